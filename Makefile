@@ -1,0 +1,33 @@
+# Flotilla: two entry points for a fresh machine.
+#   make run   set up the venv and run the main job on the embedded default
+#   make test  set up everything the tests need and run the whole suite
+# Everything installs itself; re-running skips what is already in place.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.flotilla-installed
+MISSION ?= config/missions/tank_experiment.yaml
+
+.PHONY: run test venv bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $@
+
+venv: $(STAMP)
+
+run: venv
+	$(BIN)/flotilla check $(MISSION)
+	$(BIN)/flotilla design $(MISSION)
+
+test: venv
+	$(BIN)/python -m pytest -q
+
+bench: venv
+	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info

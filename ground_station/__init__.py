@@ -1,0 +1,3 @@
+"""Flotilla ground station: missions, the ensemble model, the controller daemon."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,1 @@
+"""Mission files: loading, validation with file:line errors, the Mission type."""

@@ -1,0 +1,67 @@
+"""What a loaded, validated mission is. Produced only by ``mission.loader``.
+
+Task indices are 0-based in code; names are what users see. Positions are
+metres in the tank frame (x along the tank's long side, y to its left, z up;
+yaw in radians, counter-clockwise from +x).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    position_m: tuple  # (x, y) metres, tank frame
+
+
+@dataclass(frozen=True)
+class Boat:
+    name: str
+    system_id: int        # MAVLink system id, 1..254
+    xbee_address: int     # 64-bit XBee address (SH << 32 | SL)
+    rigid_body_id: int    # Motive rigid-body (streaming) id
+
+
+@dataclass(frozen=True)
+class GainDesignSpec:
+    """The constraint set of paper eq. 9 as the mission states it."""
+
+    min_outflow: float                       # 1/s; diag(K) <= -min_outflow
+    max_rate: dict = field(default_factory=dict)  # {(src, dst): 1/s} upper bounds
+
+
+@dataclass(frozen=True)
+class Mission:
+    source: str                 # path of the YAML file
+    name: str
+    site: str
+    tasks: tuple                # of Task
+    edges: tuple                # undirected edges as (i, j), i < j, sorted
+    n_robots: int
+    boats: tuple                # of Boat; empty when the team is given as N
+    initial: np.ndarray         # int counts per task, sums to n_robots
+    target: np.ndarray          # int counts per task (Xd), sums to n_robots
+    K: np.ndarray               # gain matrix (1/s), explicit or designed
+    gain_source: str            # "explicit" or "designed"
+    gain_design: object         # design result (model.design) when designed, else None
+    beta: object                # symmetric M x M array (1/s per robot^2 ... see MODEL.md), None if auto
+    beta_rule: str              # how beta was read: "scalar", "per-task (mean of endpoints)", "per-edge", "auto"
+    circle_radius_m: float
+    duration_s: float
+    mocap: dict
+    radio: dict
+    raw: dict = field(default_factory=dict, repr=False)  # the parsed YAML, for later sections
+
+    @property
+    def task_names(self):
+        return [t.name for t in self.tasks]
+
+    @property
+    def n_tasks(self):
+        return len(self.tasks)
+
+    @property
+    def beta_auto(self):
+        return self.beta is None

@@ -1,0 +1,1 @@
+"""The ensemble model of MODEL.md: rates, gains, moments, exact master equation."""
