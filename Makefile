@@ -11,6 +11,13 @@ MISSION ?= config/missions/tank_experiment.yaml
 
 .PHONY: run test venv bench clean
 
+# Each area that needs tools beyond the venv (MicroPython, simavr, avr-gcc,
+# node) adds a fragment mk/AREA.mk that defines its setup target and appends
+# it to TEST_DEPS (and RUN_DEPS if `make run` needs it too).
+TEST_DEPS :=
+RUN_DEPS :=
+-include mk/*.mk
+
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
@@ -19,11 +26,11 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-run: venv
+run: venv $(RUN_DEPS)
 	$(BIN)/flotilla check $(MISSION)
 	$(BIN)/flotilla design $(MISSION)
 
-test: venv
+test: venv $(TEST_DEPS)
 	$(BIN)/python -m pytest -q
 
 bench: venv
