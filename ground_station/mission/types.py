@@ -46,12 +46,13 @@ class Mission:
     K: np.ndarray               # gain matrix (1/s), explicit or designed
     gain_source: str            # "explicit" or "designed"
     gain_design: object         # design result (model.design) when designed, else None
-    beta: object                # symmetric M x M array (1/s per robot^2 ... see MODEL.md), None if auto
+    beta: object                # symmetric M x M array, 1/(s*robot), zero off the graph; None if auto
     beta_rule: str              # how beta was read: "scalar", "per-task (mean of endpoints)", "per-edge", "auto"
     circle_radius_m: float
     duration_s: float
     mocap: dict
     radio: dict
+    bus: dict
     raw: dict = field(default_factory=dict, repr=False)  # the parsed YAML, for later sections
 
     @property
