@@ -1,0 +1,16 @@
+"""MAVLink 2 for Flotilla: the one dialect (flotilla.xml), its generated
+bindings, a byte-stream endpoint, and the message constructors.
+
+``dialect()`` returns the pymavlink module generated from ``flotilla.xml``
+(``MAVLink`` class, ``MAVLink_*_message`` classes with ``crc_extra``, enum
+constants). It is generated on first call into a cache (see ``codegen``).
+"""
+
+from .codegen import DIALECT_XML, load_dialect
+
+__all__ = ["dialect", "DIALECT_XML"]
+
+
+def dialect():
+    """The generated pymavlink module of drivers/mavlink/flotilla.xml."""
+    return load_dialect()

@@ -1,0 +1,71 @@
+<?xml version="1.0"?>
+<!--
+  Flotilla MAVLink 2 dialect: common.xml plus the two messages it lacks.
+  The wire protocol (which standard messages and commands Flotilla uses and
+  what each field means) is described in docs/protocol.md.
+
+  Message ids 44660..44669 are reserved for this dialect. They clash with no
+  message of pymavlink's shipped dialects (common 0..12920, ardupilotmega
+  150..11060, icarous 42000..42001, cubepilot 50001.., csAirLink 52000..,
+  storm32 60000..).
+
+  Bindings are generated from this file by pymavlink's mavgen; never edit
+  generated code, never commit it (drivers/mavlink/codegen.py).
+-->
+<mavlink>
+  <include>common.xml</include>
+  <dialect>44</dialect>
+  <enums>
+    <enum name="FLOTILLA_BOAT_STATE">
+      <description>What a boat is doing. Reported in FLOTILLA_BOAT_STATUS.state and in bits 0..7 of HEARTBEAT.custom_mode.</description>
+      <entry value="0" name="FLOTILLA_BOAT_STATE_IDLE">
+        <description>Motors off, waiting for a go command (after boot, after a hold, after a resume from e-stop).</description>
+      </entry>
+      <entry value="1" name="FLOTILLA_BOAT_STATE_GO">
+        <description>Travelling to the commanded task's circle.</description>
+      </entry>
+      <entry value="2" name="FLOTILLA_BOAT_STATE_CIRCLE">
+        <description>Holding the circle of the commanded radius around the commanded task.</description>
+      </entry>
+      <entry value="3" name="FLOTILLA_BOAT_STATE_FAILSAFE">
+        <description>Motors off because poses or the ground station's heartbeat stopped (see FLOTILLA_FAILSAFE). Clears by itself when both are back; the boat then resumes its last go command.</description>
+      </entry>
+      <entry value="4" name="FLOTILLA_BOAT_STATE_ESTOP">
+        <description>Emergency stop: motors off, latched until MAV_CMD_COMPONENT_ARM_DISARM with param1=1 (resume).</description>
+      </entry>
+    </enum>
+    <enum name="FLOTILLA_FAILSAFE" bitmask="true">
+      <description>Failsafe causes active on a boat (bitmask).</description>
+      <entry value="1" name="FLOTILLA_FAILSAFE_POSE_LOST">
+        <description>No pose of this boat arrived for longer than the pose timeout (default 1 s).</description>
+      </entry>
+      <entry value="2" name="FLOTILLA_FAILSAFE_GCS_LOST">
+        <description>The ground station's heartbeat has been missing longer than the heartbeat timeout (default 3 s); never set before the first heartbeat was seen.</description>
+      </entry>
+    </enum>
+  </enums>
+  <messages>
+    <message id="44660" name="FLOTILLA_POSE_RELAY">
+      <description>Motion-capture poses of up to 8 boats in one broadcast from the ground station. Slot i holds the pose of the boat whose MAVLink system id is sysid_base + i; a slot whose x is INT16_MIN (-32768) is empty (boat absent or not tracked in this frame). A fleet larger than 8 (or with non-consecutive system ids) is sent as several messages carrying the same frame. Positions are in the tank frame (x along the long side, y to its left, z up), millimetres, so the tank must fit in +-32.767 m. One message signed is 76 bytes: it fits one XBee 802.15.4 (100 B) or Zigbee (84 B unicast, 92 B broadcast) RF payload.</description>
+      <field type="int16_t[8]" name="x" units="mm">Boat x position, tank frame. INT16_MIN: empty slot.</field>
+      <field type="int16_t[8]" name="y" units="mm">Boat y position, tank frame.</field>
+      <field type="int16_t[8]" name="yaw">Boat yaw in units of 1e-4 rad, counter-clockwise from +x, wrapped to [-31416, 31416] (-pi..pi).</field>
+      <field type="uint16_t" name="frame">Motion-capture frame number modulo 65536; the same for every message of one relay cycle.</field>
+      <field type="uint8_t" name="sysid_base">System id of the boat in slot 0 (1..254).</field>
+    </message>
+    <message id="44661" name="FLOTILLA_BOAT_STATUS">
+      <description>Boat telemetry, sent by each boat at 1 Hz next to its HEARTBEAT.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Boat clock (ms since boot, wraps).</field>
+      <field type="uint16_t" name="pose_age_ms" units="ms">Time since this boat's last pose arrived, saturating at 65535.</field>
+      <field type="uint16_t" name="rx_dropped_xbee">Received XBee API frames dropped (bad checksum, bad length, garbage between frames), wraps at 65536.</field>
+      <field type="uint16_t" name="rx_bad_crc">Received MAVLink frames dropped for a bad CRC, wraps at 65536.</field>
+      <field type="uint16_t" name="rx_bad_signature">Received MAVLink frames dropped for a missing or bad signature, wraps at 65536.</field>
+      <field type="int16_t" name="thrust_left" units="d%">Left thruster command, -1000..1000 (per mille of full thrust, positive forward).</field>
+      <field type="int16_t" name="thrust_right" units="d%">Right thruster command, -1000..1000 (per mille of full thrust, positive forward).</field>
+      <field type="uint8_t" name="state" enum="FLOTILLA_BOAT_STATE">Current state.</field>
+      <field type="uint8_t" name="task">Task index of the last go command, 255 if none yet.</field>
+      <field type="uint8_t" name="last_command_seq">MAVLink packet sequence number of the last command accepted (the seq byte of its COMMAND_INT frame header; echoed in COMMAND_ACK.result_param2).</field>
+      <field type="uint8_t" name="failsafe" enum="FLOTILLA_FAILSAFE" display="bitmask">Failsafe causes active now.</field>
+    </message>
+  </messages>
+</mavlink>
