@@ -54,6 +54,7 @@ class Mission:
     radio: dict
     bus: dict
     raw: dict = field(default_factory=dict, repr=False)  # the parsed YAML, for later sections
+    target_tolerance: float = 1.0  # robots; K's stationary mean is within this of target per task
 
     @property
     def task_names(self):

@@ -1,0 +1,133 @@
+"""The optional ``mocap``, ``radio`` and ``bus`` sections: validation and defaults.
+
+Each reader returns a plain dict with every key present (defaults filled in).
+"""
+
+import ipaddress
+
+from . import fields as f
+
+MOCAP_DEFAULTS = {
+    "server": "127.0.0.1",           # Motive (NatNet) host
+    "transport": "multicast",        # multicast | unicast
+    "multicast_group": "239.255.42.99",
+    "command_port": 1510,
+    "data_port": 1511,
+    "rate_hz": 120.0,                # OptiTrack frame rate in the paper's tank
+    "up_axis": "y",                  # Motive default is Y-up; the tank frame is z-up
+    "pose_timeout_s": 1.0,
+}
+
+XBEE_BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400)
+RADIO_MODULES = ("xbee-802.15.4", "xbee-zigbee")
+RADIO_DEFAULTS = {
+    "port": "/dev/ttyUSB0",
+    "baud": 57600,
+    "api_mode": 2,                   # 1, or 2 = escaped
+    "module": "xbee-802.15.4",
+    "pose_rate_hz": 20.0,
+    "heartbeat_hz": 1.0,
+    "signing": True,                 # MAVLink 2 signing on the link
+}
+
+BUS_MODES = ("peer", "client", "router")
+BUS_DEFAULTS = {
+    "mode": "peer",
+    "listen": ["tcp/127.0.0.1:7447"],
+    "connect": [],
+}
+
+_HOST = r"[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?"
+_ENDPOINT = r"[a-z][a-z0-9]*/\S+"
+
+
+def _port(node):
+    return f.integer(node, 1, 65535, what="a port number (integer 1..65535)")
+
+
+def read_mocap(node):
+    out = dict(MOCAP_DEFAULTS)
+    if node is None:
+        return out
+    m = f.mapping(node, tuple(MOCAP_DEFAULTS))
+    if "server" in m:
+        out["server"] = f.string(m["server"], _HOST, "a host name or IPv4 address")
+    if "transport" in m:
+        out["transport"] = f.string(m["transport"], choices=("multicast", "unicast"))
+    if "multicast_group" in m:
+        text = f.string(m["multicast_group"])
+        try:
+            ok = ipaddress.IPv4Address(text).is_multicast
+        except ValueError:
+            ok = False
+        if not ok:
+            raise m["multicast_group"].error(f"must be an IPv4 multicast address (224.0.0.0/4), got {text!r}")
+        out["multicast_group"] = text
+    for key in ("command_port", "data_port"):
+        if key in m:
+            out[key] = _port(m[key])
+    if out["command_port"] == out["data_port"]:
+        bad = m.get("data_port") or m.get("command_port")
+        raise bad.error(f"command_port and data_port must differ (both {out['data_port']})")
+    if "rate_hz" in m:
+        out["rate_hz"] = f.number(m["rate_hz"], 0, lo_open=True, unit="Hz")
+    if "up_axis" in m:
+        out["up_axis"] = f.string(m["up_axis"], choices=("y", "z"))
+    if "pose_timeout_s" in m:
+        out["pose_timeout_s"] = f.number(m["pose_timeout_s"], 0, lo_open=True, unit="s")
+    return out
+
+
+def read_radio(node):
+    out = dict(RADIO_DEFAULTS)
+    if node is None:
+        return out
+    m = f.mapping(node, tuple(RADIO_DEFAULTS))
+    if "port" in m:
+        out["port"] = f.string(m["port"], r"\S+", "a serial device path")
+    if "baud" in m:
+        baud = f.integer(m["baud"], what="an XBee baud rate")
+        if baud not in XBEE_BAUDS:
+            raise m["baud"].error(f"must be an XBee baud rate ({', '.join(map(str, XBEE_BAUDS))}), got {baud}")
+        out["baud"] = baud
+    if "api_mode" in m:
+        mode = f.integer(m["api_mode"], what="1 or 2")
+        if mode not in (1, 2):
+            raise m["api_mode"].error(f"must be 1 or 2 (2 = escaped), got {mode}")
+        out["api_mode"] = mode
+    if "module" in m:
+        out["module"] = f.string(m["module"], choices=RADIO_MODULES)
+    for key in ("pose_rate_hz", "heartbeat_hz"):
+        if key in m:
+            out[key] = f.number(m[key], 0, lo_open=True, unit="Hz")
+    if "signing" in m:
+        out["signing"] = f.boolean(m["signing"])
+    return out
+
+
+def _endpoints(node):
+    items = f.sequence(node, what="a list of Zenoh endpoints like tcp/127.0.0.1:7447")
+    out = []
+    for item in items:
+        text = f.string(item, _ENDPOINT, "a Zenoh endpoint like tcp/127.0.0.1:7447")
+        if text in out:
+            raise item.error(f"endpoint {text!r} is listed twice")
+        out.append(text)
+    return out
+
+
+def read_bus(node):
+    out = {k: (list(v) if isinstance(v, list) else v) for k, v in BUS_DEFAULTS.items()}
+    if node is None:
+        return out
+    m = f.mapping(node, tuple(BUS_DEFAULTS))
+    if "mode" in m:
+        out["mode"] = f.string(m["mode"], choices=BUS_MODES)
+    for key in ("listen", "connect"):
+        if key in m:
+            out[key] = _endpoints(m[key])
+    return out
+
+
+__all__ = ["read_mocap", "read_radio", "read_bus", "MOCAP_DEFAULTS", "RADIO_DEFAULTS",
+           "BUS_DEFAULTS", "XBEE_BAUDS", "RADIO_MODULES"]
