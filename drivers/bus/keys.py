@@ -1,0 +1,81 @@
+"""Key expressions of the Flotilla bus.
+
+Every key lives under ``flotilla/<site>/``:
+
+==============================  ===============================  ==========================
+key                             payload (drivers.bus.messages)   published by
+==============================  ===============================  ==========================
+``flotilla/<site>/mocap``       MocapFrame                       mocap daemon
+``flotilla/<site>/state``       AllocationState                  allocation daemon
+``flotilla/<site>/cmd/<boat>``  Command                          allocation daemon
+``flotilla/<site>/telemetry/<boat>``  Telemetry                  radio daemon
+``flotilla/<site>/alive/<node>`` liveliness token (no payload)   every daemon
+==============================  ===============================  ==========================
+
+Site, boat and node names must be single key-expression chunks; we accept only
+``[A-Za-z0-9_-]{1,64}`` (no ``/``, no wildcards ``*``/``$``, no ``?`` or ``#``),
+so a name can never widen or break a key.
+"""
+
+import re
+
+from .errors import BusNameError
+
+ROOT = "flotilla"
+_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
+
+
+def check_name(name, what="name"):
+    """Return ``name`` if it is a valid key chunk, else raise BusNameError naming ``what``."""
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise BusNameError(
+            f"{what} {name!r} is not a valid bus key chunk "
+            "(1-64 characters from A-Z a-z 0-9 _ -)")
+    return name
+
+
+def _base(site):
+    return f"{ROOT}/{check_name(site, 'site')}"
+
+
+def mocap(site):
+    return f"{_base(site)}/mocap"
+
+
+def state(site):
+    return f"{_base(site)}/state"
+
+
+def cmd(site, boat):
+    return f"{_base(site)}/cmd/{check_name(boat, 'boat')}"
+
+
+def telemetry(site, boat):
+    return f"{_base(site)}/telemetry/{check_name(boat, 'boat')}"
+
+
+def alive(site, node):
+    return f"{_base(site)}/alive/{check_name(node, 'node')}"
+
+
+def cmd_all(site):
+    """Matches the commands to every boat of the site."""
+    return f"{_base(site)}/cmd/*"
+
+
+def telemetry_all(site):
+    """Matches the telemetry of every boat of the site."""
+    return f"{_base(site)}/telemetry/*"
+
+
+def alive_all(site):
+    return f"{_base(site)}/alive/*"
+
+
+def boat_of(key):
+    """The boat name of a ``.../cmd/<boat>`` or ``.../telemetry/<boat>`` key, else None."""
+    parts = str(key).split("/")
+    if len(parts) == 4 and parts[0] == ROOT and parts[2] in ("cmd", "telemetry") \
+            and _NAME.fullmatch(parts[3]):
+        return parts[3]
+    return None

@@ -1,0 +1,316 @@
+"""Versioned wire schema of the Flotilla bus messages.
+
+Every payload is ``header + body``, little-endian, fixed-width fields:
+
+    header  magic  2 bytes  b"FB"
+            version u8      SCHEMA_VERSION (1)
+            type    u8      MessageType
+
+Body per type (``f64`` IEEE double, ``str`` = u8 length + ASCII bytes):
+
+    MOCAP_FRAME (1)       t_s f64, frame_number u32, n u16,
+                          n x (body_id i32, x_m f64, y_m f64, yaw_rad f64, valid u8)
+    ALLOCATION_STATE (2)  t_s f64, n u16, n x count u16
+    COMMAND (3)           seq u32, task u16, x_m f64, y_m f64, radius_m f64
+    TELEMETRY (4)         t_s f64, state str, task i16 (-1 = none), last_seq u32,
+                          n u8, n x (name str, value u32)
+
+Why binary and not JSON: the mocap frame is the hot message (120 Hz, every
+boat); a 16-boat frame is 18 + 16 * 29 = 482 bytes here against 1.5-2 kB as
+JSON (full-precision doubles), decoding is a few ``struct`` calls with exact length checks, and the
+schema is pinned by this docstring rather than by whatever keys a producer
+happens to write. Doubles (not float32) so that what is sent is exactly what
+is received. Times ``t_s`` are seconds of the publisher's clock.
+
+Decoding is total: any bytes either give a message or raise
+:class:`DecodeError` (bad magic, unknown version, unknown type, truncation,
+trailing bytes, out-of-range or non-finite values). A new incompatible layout
+gets a new SCHEMA_VERSION; old readers then reject it with a clear error
+instead of misreading it.
+"""
+
+import enum
+import math
+import re
+import struct
+from dataclasses import dataclass
+
+from .errors import DecodeError, EncodeError
+
+MAGIC = b"FB"
+SCHEMA_VERSION = 1
+MAX_MESSAGE_BYTES = 65536
+MAX_POSES = 1024
+MAX_TASKS = 1024
+MAX_COUNTERS = 32
+_LABEL = re.compile(r"[a-z0-9_]{1,32}")
+
+_HEADER = struct.Struct("<2sBB")
+_FRAME_HEAD = struct.Struct("<dIH")
+_POSE = struct.Struct("<idddB")
+_ALLOC_HEAD = struct.Struct("<dH")
+_COMMAND = struct.Struct("<IHddd")
+_U8 = struct.Struct("<B")
+_U16 = struct.Struct("<H")
+_I16 = struct.Struct("<h")
+_U32 = struct.Struct("<I")
+_F64 = struct.Struct("<d")
+
+
+class MessageType(enum.IntEnum):
+    MOCAP_FRAME = 1
+    ALLOCATION_STATE = 2
+    COMMAND = 3
+    TELEMETRY = 4
+
+
+@dataclass(frozen=True)
+class Pose:
+    """One rigid body in the tank frame: metres, radians CCW from +x."""
+
+    body_id: int      # Motive rigid-body id (int32)
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    valid: bool       # tracked in this frame
+
+
+@dataclass(frozen=True)
+class MocapFrame:
+    t_s: float              # capture time, seconds
+    frame_number: int       # Motive frame number (uint32)
+    poses: tuple = ()       # of Pose
+
+
+@dataclass(frozen=True)
+class AllocationState:
+    t_s: float
+    counts: tuple           # robots per task, task order (uint16 each)
+
+
+@dataclass(frozen=True)
+class Command:
+    """Go to task ``task`` at (x_m, y_m) and circle it at ``radius_m``."""
+
+    seq: int                # uint32, increases per boat
+    task: int               # task index (uint16)
+    x_m: float
+    y_m: float
+    radius_m: float         # > 0
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    t_s: float
+    state: str              # short label, [a-z0-9_]{1,32}, e.g. "circling"
+    task: int               # current task index, -1 when none
+    last_seq: int           # seq of the last command the boat accepted (uint32)
+    counters: tuple = ()    # of (label, uint32) pairs, e.g. (("rx", 12), ("crc_errors", 0))
+
+    def counter(self, name, default=None):
+        return dict(self.counters).get(name, default)
+
+
+_TYPE_OF = {MocapFrame: MessageType.MOCAP_FRAME, AllocationState: MessageType.ALLOCATION_STATE,
+            Command: MessageType.COMMAND, Telemetry: MessageType.TELEMETRY}
+
+
+# ---------------------------------------------------------------- encoding
+
+def _finite(value, field):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise EncodeError(f"{field}: {value!r} is not a number") from None
+    if not math.isfinite(v):
+        raise EncodeError(f"{field}: {value!r} is not finite")
+    return v
+
+
+def _uint(value, bits, field, low=0):
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise EncodeError(f"{field}: {value!r} is not an integer")
+    high = (1 << bits) - 1 if low == 0 else (1 << (bits - 1)) - 1
+    if not low <= value <= high:
+        raise EncodeError(f"{field}: {value} outside [{low}, {high}]")
+    return value
+
+
+def _label(value, field):
+    if not isinstance(value, str) or not _LABEL.fullmatch(value):
+        raise EncodeError(f"{field}: {value!r} is not a label ([a-z0-9_]{{1,32}})")
+    raw = value.encode("ascii")
+    return _U8.pack(len(raw)) + raw
+
+
+def encode(msg):
+    """The wire bytes of ``msg`` (one of the message dataclasses); EncodeError if unrepresentable."""
+    mtype = _TYPE_OF.get(type(msg))
+    if mtype is None:
+        raise EncodeError(f"not a bus message: {type(msg).__name__}")
+    parts = [_HEADER.pack(MAGIC, SCHEMA_VERSION, mtype)]
+    if mtype is MessageType.MOCAP_FRAME:
+        poses = tuple(msg.poses)
+        if len(poses) > MAX_POSES:
+            raise EncodeError(f"poses: {len(poses)} poses, at most {MAX_POSES}")
+        parts.append(_FRAME_HEAD.pack(_finite(msg.t_s, "t_s"),
+                                      _uint(msg.frame_number, 32, "frame_number"), len(poses)))
+        for i, p in enumerate(poses):
+            if not isinstance(p, Pose):
+                raise EncodeError(f"poses[{i}]: not a Pose")
+            parts.append(_POSE.pack(_uint(p.body_id, 32, f"poses[{i}].body_id", low=-(1 << 31)),
+                                    _finite(p.x_m, f"poses[{i}].x_m"),
+                                    _finite(p.y_m, f"poses[{i}].y_m"),
+                                    _finite(p.yaw_rad, f"poses[{i}].yaw_rad"),
+                                    1 if p.valid else 0))
+    elif mtype is MessageType.ALLOCATION_STATE:
+        counts = tuple(msg.counts)
+        if len(counts) > MAX_TASKS:
+            raise EncodeError(f"counts: {len(counts)} tasks, at most {MAX_TASKS}")
+        parts.append(_ALLOC_HEAD.pack(_finite(msg.t_s, "t_s"), len(counts)))
+        parts.extend(_U16.pack(_uint(c, 16, f"counts[{i}]")) for i, c in enumerate(counts))
+    elif mtype is MessageType.COMMAND:
+        radius = _finite(msg.radius_m, "radius_m")
+        if radius <= 0:
+            raise EncodeError(f"radius_m: {radius} is not > 0")
+        parts.append(_COMMAND.pack(_uint(msg.seq, 32, "seq"), _uint(msg.task, 16, "task"),
+                                   _finite(msg.x_m, "x_m"), _finite(msg.y_m, "y_m"), radius))
+    else:
+        counters = tuple(msg.counters)
+        if len(counters) > MAX_COUNTERS:
+            raise EncodeError(f"counters: {len(counters)} counters, at most {MAX_COUNTERS}")
+        parts.append(_F64.pack(_finite(msg.t_s, "t_s")))
+        parts.append(_label(msg.state, "state"))
+        parts.append(_I16.pack(_uint(msg.task, 16, "task", low=-1)))
+        parts.append(_U32.pack(_uint(msg.last_seq, 32, "last_seq")))
+        parts.append(_U8.pack(len(counters)))
+        names = set()
+        for i, pair in enumerate(counters):
+            try:
+                name, value = pair
+            except (TypeError, ValueError):
+                raise EncodeError(f"counters[{i}]: not a (label, value) pair") from None
+            if name in names:
+                raise EncodeError(f"counters[{i}]: duplicate label {name!r}")
+            names.add(name)
+            parts.append(_label(name, f"counters[{i}].name"))
+            parts.append(_U32.pack(_uint(value, 32, f"counters[{i}].value")))
+    return b"".join(parts)
+
+
+# ---------------------------------------------------------------- decoding
+
+class _Reader:
+    """Bounds-checked cursor over a payload; every failure is a DecodeError."""
+
+    def __init__(self, data, what):
+        self.data = data
+        self.pos = 0
+        self.what = what
+
+    def take(self, st, field):
+        end = self.pos + st.size
+        if end > len(self.data):
+            raise DecodeError(f"{self.what}: truncated at {field} "
+                              f"(needs {end} bytes, has {len(self.data)})")
+        values = st.unpack_from(self.data, self.pos)
+        self.pos = end
+        return values
+
+    def f64(self, field):
+        (v,) = self.take(_F64, field)
+        return _check_finite(v, self.what, field)
+
+    def label(self, field):
+        (n,) = self.take(_U8, field)
+        end = self.pos + n
+        if end > len(self.data):
+            raise DecodeError(f"{self.what}: truncated in {field}")
+        raw = bytes(self.data[self.pos:end])
+        self.pos = end
+        try:
+            text = raw.decode("ascii")
+        except UnicodeDecodeError:
+            text = None
+        if text is None or not _LABEL.fullmatch(text):
+            raise DecodeError(f"{self.what}: {field} {raw!r} is not a label")
+        return text
+
+    def finish(self):
+        if self.pos != len(self.data):
+            raise DecodeError(f"{self.what}: {len(self.data) - self.pos} trailing bytes")
+
+
+def _check_finite(v, what, field):
+    if not math.isfinite(v):
+        raise DecodeError(f"{what}: {field} is not finite")
+    return v
+
+
+def decode(data):
+    """The message in ``data`` (bytes-like); DecodeError for anything else."""
+    try:
+        data = memoryview(data).cast("B")
+    except TypeError:
+        raise DecodeError(f"payload is {type(data).__name__}, not bytes") from None
+    if len(data) > MAX_MESSAGE_BYTES:
+        raise DecodeError(f"payload of {len(data)} bytes exceeds {MAX_MESSAGE_BYTES}")
+    r = _Reader(data, "message")
+    magic, version, mtype = r.take(_HEADER, "header")
+    if magic != MAGIC:
+        raise DecodeError(f"bad magic {bytes(magic)!r}, expected {MAGIC!r}: not a Flotilla bus message")
+    if version != SCHEMA_VERSION:
+        raise DecodeError(f"unknown schema version {version} (this build reads {SCHEMA_VERSION})")
+    try:
+        mtype = MessageType(mtype)
+    except ValueError:
+        raise DecodeError(f"unknown message type {mtype}") from None
+    r.what = mtype.name.lower()
+    if mtype is MessageType.MOCAP_FRAME:
+        t_s, frame_number, n = r.take(_FRAME_HEAD, "frame header")
+        _check_finite(t_s, r.what, "t_s")
+        if n > MAX_POSES:
+            raise DecodeError(f"{r.what}: {n} poses, at most {MAX_POSES}")
+        poses = []
+        for i in range(n):
+            body_id, x, y, yaw, valid = r.take(_POSE, f"poses[{i}]")
+            for field, v in (("x_m", x), ("y_m", y), ("yaw_rad", yaw)):
+                _check_finite(v, r.what, f"poses[{i}].{field}")
+            if valid > 1:
+                raise DecodeError(f"{r.what}: poses[{i}].valid is {valid}, not 0 or 1")
+            poses.append(Pose(body_id, x, y, yaw, bool(valid)))
+        msg = MocapFrame(t_s, frame_number, tuple(poses))
+    elif mtype is MessageType.ALLOCATION_STATE:
+        t_s, n = r.take(_ALLOC_HEAD, "header")
+        _check_finite(t_s, r.what, "t_s")
+        if n > MAX_TASKS:
+            raise DecodeError(f"{r.what}: {n} tasks, at most {MAX_TASKS}")
+        counts = tuple(r.take(_U16, f"counts[{i}]")[0] for i in range(n))
+        msg = AllocationState(t_s, counts)
+    elif mtype is MessageType.COMMAND:
+        seq, task, x, y, radius = r.take(_COMMAND, "body")
+        for field, v in (("x_m", x), ("y_m", y), ("radius_m", radius)):
+            _check_finite(v, r.what, field)
+        if radius <= 0:
+            raise DecodeError(f"{r.what}: radius_m {radius} is not > 0")
+        msg = Command(seq, task, x, y, radius)
+    else:
+        t_s = r.f64("t_s")
+        state = r.label("state")
+        (task,) = r.take(_I16, "task")
+        if task < -1:
+            raise DecodeError(f"{r.what}: task {task} < -1")
+        (last_seq,) = r.take(_U32, "last_seq")
+        (n,) = r.take(_U8, "counter count")
+        if n > MAX_COUNTERS:
+            raise DecodeError(f"{r.what}: {n} counters, at most {MAX_COUNTERS}")
+        counters = []
+        for i in range(n):
+            name = r.label(f"counters[{i}].name")
+            (value,) = r.take(_U32, f"counters[{i}].value")
+            counters.append((name, value))
+        if len({name for name, _ in counters}) != n:
+            raise DecodeError(f"{r.what}: duplicate counter labels")
+        msg = Telemetry(t_s, state, task, last_seq, tuple(counters))
+    r.finish()
+    return msg
