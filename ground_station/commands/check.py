@@ -26,6 +26,18 @@ def _vec(values):
     return "[" + ", ".join(str(int(v)) for v in values) + "]"
 
 
+def _beta(mission):
+    if mission.beta is None:
+        return f"{mission.beta_rule} (designed by flotilla design)"
+    names = mission.task_names
+    values = {float(mission.beta[i, j]) for i, j in mission.edges}
+    if len(values) <= 1:
+        b = values.pop() if values else 0.0
+        return f"{mission.beta_rule}: {b:g} 1/(s*robot) on every edge"
+    per_edge = ", ".join(f"{names[i]}-{names[j]} {mission.beta[i, j]:g}" for i, j in mission.edges)
+    return f"{mission.beta_rule}: {per_edge} 1/(s*robot)"
+
+
 def summary(mission):
     """The lines printed for one good mission."""
     names = mission.task_names
@@ -47,7 +59,7 @@ def summary(mission):
         f"  initial   {_vec(mission.initial)}",
         f"  target    {_vec(mission.target)}",
         f"  gains     {gains}",
-        f"  beta      {mission.beta_rule}",
+        f"  beta      {_beta(mission)}",
         f"  duration  {mission.duration_s:g} s",
     ]
 
