@@ -21,7 +21,8 @@ the process only dials ``connect`` (at least one endpoint) and does not
 listen, so ``listen`` must be left at its default or empty.
 
 Endpoints: ``tcp/HOST:PORT``, ``udp/HOST:PORT``, ``ws/HOST:PORT`` or
-``unixsock-stream/PATH``; TLS and QUIC need key material this section cannot
+``unixsock-stream/PATH``, optionally followed by zenoh's ``?metadata`` and
+``#config`` parts (e.g. ``tcp/192.168.1.10:7447#iface=eth0``); TLS and QUIC need key material this section cannot
 carry and are refused.
 """
 
@@ -120,7 +121,7 @@ def _endpoints(value, field):
         if proto not in _PROTOCOLS:
             raise BusConfigError(f, f"protocol {proto!r} not supported (use one of {', '.join(_PROTOCOLS)})")
         if proto != "unixsock-stream":
-            m = _HOSTPORT.fullmatch(address)
+            m = _HOSTPORT.fullmatch(re.split(r"[?#]", address, maxsplit=1)[0])
             if not m or int(m["port"]) > 65535:
                 raise BusConfigError(f, f"{ep!r}: address must be HOST:PORT with PORT 0..65535")
         if ep in out:

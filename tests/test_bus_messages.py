@@ -1,0 +1,153 @@
+"""Wire schema of the bus: round trips, exact layout, rejection of bad input, decoder fuzz."""
+
+import math
+import struct
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from drivers.bus import messages as m
+from drivers.bus.errors import DecodeError, EncodeError
+
+finite = st.floats(allow_nan=False, allow_infinity=False)
+u32 = st.integers(0, 2**32 - 1)
+label = st.from_regex(r"[a-z0-9_]{1,32}", fullmatch=True)
+
+poses = st.builds(m.Pose, body_id=st.integers(-2**31, 2**31 - 1), x_m=finite, y_m=finite,
+                  yaw_rad=finite, valid=st.booleans())
+frames = st.builds(m.MocapFrame, t_s=finite, frame_number=u32,
+                   poses=st.lists(poses, max_size=40).map(tuple))
+allocs = st.builds(m.AllocationState, t_s=finite,
+                   counts=st.lists(st.integers(0, 65535), max_size=64).map(tuple))
+commands = st.builds(m.Command, seq=u32, task=st.integers(0, 65535), x_m=finite, y_m=finite,
+                     radius_m=st.floats(min_value=1e-9, max_value=1e6))
+counters = st.dictionaries(label, u32, max_size=m.MAX_COUNTERS).map(lambda d: tuple(d.items()))
+telemetry = st.builds(m.Telemetry, t_s=finite, state=label, task=st.integers(-1, 32767),
+                      last_seq=u32, counters=counters)
+any_message = st.one_of(frames, allocs, commands, telemetry)
+
+
+def example_messages():
+    return [
+        m.MocapFrame(12.5, 7, (m.Pose(1, 1.0, 0.75, -3.0, True), m.Pose(2, -0.5, 2.25, 0.1, False))),
+        m.MocapFrame(0.0, 0, ()),
+        m.AllocationState(3.25, (1, 2, 0, 1)),
+        m.Command(seq=9, task=2, x_m=1.5, y_m=0.75, radius_m=0.25),
+        m.Telemetry(4.0, "circling", 2, 9, (("rx", 10), ("crc_errors", 1))),
+        m.Telemetry(4.0, "idle", -1, 0, ()),
+    ]
+
+
+@pytest.mark.parametrize("msg", example_messages(), ids=lambda x: type(x).__name__)
+def test_round_trip_examples(msg):
+    data = m.encode(msg)
+    assert data[:2] == b"FB" and data[2] == m.SCHEMA_VERSION
+    assert m.decode(data) == msg
+
+
+@settings(max_examples=300)
+@given(any_message)
+def test_round_trip_generated(msg):
+    assert m.decode(m.encode(msg)) == msg
+
+
+def test_every_type_has_a_round_trip_example():
+    assert {type(x) for x in example_messages()} == {m.MocapFrame, m.AllocationState,
+                                                     m.Command, m.Telemetry}
+    assert {m.encode(x)[3] for x in example_messages()} == set(m.MessageType)
+
+
+def test_layout_is_the_documented_one():
+    data = m.encode(m.Command(seq=258, task=3, x_m=1.0, y_m=-2.0, radius_m=0.5))
+    assert data == b"FB\x01\x03" + struct.pack("<IHddd", 258, 3, 1.0, -2.0, 0.5)
+    frame = m.MocapFrame(1.0, 5, tuple(m.Pose(i, 0.0, 0.0, 0.0, True) for i in range(16)))
+    assert len(m.encode(frame)) == 4 + 14 + 16 * 29
+    assert m.encode(m.AllocationState(2.0, (4, 0))) == (
+        b"FB\x01\x02" + struct.pack("<dH", 2.0, 2) + struct.pack("<HH", 4, 0))
+
+
+@pytest.mark.parametrize("data, words", [
+    (b"", "truncated"),
+    (b"FB", "truncated"),
+    (b"XX\x01\x03" + bytes(30), "bad magic"),
+    (b"FB\x02\x03" + bytes(30), "unknown schema version 2"),
+    (b"FB\x01\x09", "unknown message type 9"),
+    (b"FB\x01\x03" + bytes(10), "truncated"),
+    (m.encode(m.Command(1, 0, 0.0, 0.0, 1.0)) + b"\x00", "trailing"),
+    (b"FB\x01\x03" + struct.pack("<IHddd", 1, 0, math.nan, 0.0, 1.0), "not finite"),
+    (b"FB\x01\x03" + struct.pack("<IHddd", 1, 0, 0.0, 0.0, 0.0), "radius_m"),
+    (b"FB\x01\x01" + struct.pack("<dIH", 0.0, 0, 1) + struct.pack("<idddB", 1, 0, 0, 0, 2),
+     "valid is 2"),
+    (b"FB\x01\x01" + struct.pack("<dIH", 0.0, 0, 5000), "at most"),
+    (b"FB\x01\x04" + struct.pack("<d", 0.0) + b"\x03AB!", "not a label"),
+    (bytes(m.MAX_MESSAGE_BYTES + 1), "exceeds"),
+])
+def test_decode_rejects_with_a_clear_reason(data, words):
+    with pytest.raises(DecodeError, match=words):
+        m.decode(data)
+
+
+def test_decode_rejects_non_bytes():
+    with pytest.raises(DecodeError, match="not bytes"):
+        m.decode("FB\x01\x03")
+    with pytest.raises(DecodeError):
+        m.decode(None)
+
+
+@pytest.mark.parametrize("msg, words", [
+    (m.Command(-1, 0, 0.0, 0.0, 1.0), "seq"),
+    (m.Command(1, 70000, 0.0, 0.0, 1.0), "task"),
+    (m.Command(1, 0, math.inf, 0.0, 1.0), "x_m"),
+    (m.Command(1, 0, 0.0, 0.0, -1.0), "radius_m"),
+    (m.Command(1.5, 0, 0.0, 0.0, 1.0), "seq"),
+    (m.AllocationState(0.0, (1, -1)), r"counts\[1\]"),
+    (m.Telemetry(0.0, "Bad State", 0, 0), "state"),
+    (m.Telemetry(0.0, "ok", -2, 0), "task"),
+    (m.Telemetry(0.0, "ok", 0, 0, (("rx", 1), ("rx", 2))), "duplicate"),
+    (m.MocapFrame(0.0, 0, (m.Pose(2**31, 0, 0, 0, True),)), "body_id"),
+    (m.MocapFrame(0.0, 0, ("not a pose",)), "Pose"),
+    ("not a message", "not a bus message"),
+])
+def test_encode_rejects_unrepresentable(msg, words):
+    with pytest.raises(EncodeError, match=words):
+        m.encode(msg)
+
+
+def _only_decode_error(data):
+    try:
+        msg = m.decode(data)
+    except DecodeError:
+        return None
+    # Whatever decodes must re-encode to the same bytes: nothing is misread silently.
+    assert m.encode(msg) == bytes(data)
+    return msg
+
+
+@settings(max_examples=500, deadline=200)
+@given(st.binary(max_size=600))
+def test_fuzz_random_bytes(data):
+    _only_decode_error(data)
+
+
+@settings(max_examples=500, deadline=200)
+@given(st.sampled_from([m.MessageType.MOCAP_FRAME, m.MessageType.ALLOCATION_STATE,
+                        m.MessageType.COMMAND, m.MessageType.TELEMETRY]),
+       st.binary(max_size=300))
+def test_fuzz_valid_header_random_body(mtype, body):
+    _only_decode_error(b"FB\x01" + bytes([mtype]) + body)
+
+
+@settings(max_examples=500, deadline=200, suppress_health_check=[HealthCheck.too_slow])
+@given(any_message, st.data())
+def test_fuzz_mutated_valid_messages(msg, data):
+    raw = bytearray(m.encode(msg))
+    n_flips = data.draw(st.integers(1, 4))
+    for _ in range(n_flips):
+        i = data.draw(st.integers(0, len(raw) - 1))
+        raw[i] = data.draw(st.integers(0, 255))
+    cut = data.draw(st.integers(0, len(raw)))
+    tail = data.draw(st.binary(max_size=8))
+    _only_decode_error(bytes(raw))
+    _only_decode_error(bytes(raw[:cut]))
+    _only_decode_error(bytes(raw) + tail)
