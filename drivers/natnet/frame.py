@@ -1,0 +1,274 @@
+"""NAT_FRAMEOFDATA: one frame of motion-capture data, NatNet 3.0-4.1.
+
+Payload, in order (counts are int32; in 4.1+ every list count is followed by
+the int32 byte size of the list's contents):
+
+  frame number                int32
+  marker sets                 count, [size], {name\\0, int32 n, n x 3 float}
+  legacy (unlabeled) markers  count, [size], n x 3 float
+  rigid bodies                count, [size], {int32 id, 3 float pos (m),
+                              4 float quat qx qy qz qw, float mean error (m),
+                              int16 params (bit 0x01: tracking valid)}
+  skeletons                   count, [size], {int32 id, count, rigid bodies}
+  assets (4.1+)               count, [size], {int32 id, count, {int32 id, pos,
+                              quat, float error, int16 params}, count,
+                              {int32 id, pos, float size, int16 params, float residual}}
+  labeled markers             count, [size], {int32 id, pos, float size,
+                              int16 params, float residual}
+  force plates                count, [size], {int32 id, count channels,
+                              {count frames, n float}}
+  devices                     same layout as force plates
+  suffix                      uint32 timecode, uint32 timecode subframe,
+                              double timestamp (s), uint64 camera mid-exposure,
+                              uint64 camera data received, uint64 transmit
+                              (host clock ticks), [4.1+: uint32 precision
+                              timestamp s, uint32 fraction], int16 params,
+                              int32 end-of-data tag (0)
+
+In 4.1+ each list is read inside the window its byte size declares, so a list
+longer than its size is malformed and bytes a newer server appends to a list
+are skipped.
+"""
+
+import math
+from dataclasses import dataclass
+
+from .messages import NAT_FRAMEOFDATA, pack_packet
+from .wire import ParseError, Reader, Writer, has_list_sizes
+
+RB_TRACKING_VALID = 0x01
+RIGID_BODY_BYTES = 4 + 12 + 16 + 4 + 2
+LABELED_MARKER_BYTES = 4 + 12 + 4 + 2 + 4
+
+
+@dataclass(frozen=True)
+class RigidBodySample:
+    """One rigid body as Motive streams it (Motive's axes, metres)."""
+
+    id: int
+    position_m: tuple            # (x, y, z)
+    orientation: tuple           # (qx, qy, qz, qw)
+    mean_error_m: float = 0.0
+    params: int = RB_TRACKING_VALID
+
+    @property
+    def tracking_valid(self):
+        return bool(self.params & RB_TRACKING_VALID)
+
+
+@dataclass(frozen=True)
+class LabeledMarker:
+    id: int
+    position_m: tuple
+    size_m: float = 0.014
+    params: int = 0
+    residual: float = 0.0
+
+
+@dataclass(frozen=True)
+class Asset:
+    id: int
+    rigid_bodies: tuple = ()     # of RigidBodySample
+    markers: tuple = ()          # of LabeledMarker
+
+
+@dataclass(frozen=True)
+class AnalogDevice:
+    """A force plate or device: channels of analog sub-frames."""
+
+    id: int
+    channels: tuple = ()         # of tuples of float
+
+
+@dataclass(frozen=True)
+class FrameOfData:
+    frame_number: int
+    rigid_bodies: tuple = ()
+    marker_sets: tuple = ()      # of (name, tuple of (x, y, z))
+    legacy_markers: tuple = ()   # of (x, y, z)
+    skeletons: tuple = ()        # of (id, tuple of RigidBodySample)
+    assets: tuple = ()           # of Asset (4.1+)
+    labeled_markers: tuple = ()
+    force_plates: tuple = ()     # of AnalogDevice
+    devices: tuple = ()          # of AnalogDevice
+    timecode: int = 0
+    timecode_sub: int = 0
+    timestamp_s: float = 0.0
+    stamp_camera_mid_exposure: int = 0   # host clock ticks (ServerInfo.clock_frequency_hz)
+    stamp_data_received: int = 0
+    stamp_transmit: int = 0
+    precision_timestamp_s: int = None    # 4.1+ (PTP seconds; 0 when absent)
+    precision_timestamp_frac: int = None
+    params: int = 0              # 0x01 recording, 0x02 tracked models changed
+
+    @property
+    def tracked_models_changed(self):
+        return bool(self.params & 0x02)
+
+
+# ---------------------------------------------------------------- parsing
+
+def _list(r, version, min_item_bytes, what):
+    """(count, reader for the items): the window of the declared size in 4.1+."""
+    n = r.count(min_item_bytes, f"{what} count")
+    if has_list_sizes(version):
+        size = r.i32(f"{what} byte size")
+        sub = r.window(size, what)
+        if n * min_item_bytes > size:
+            raise ParseError("bad_count", f"{n} {what} cannot fit in {size} bytes")
+        return n, sub
+    return n, r
+
+
+def _rigid_body(r):
+    rb_id = r.i32("rigid body id")
+    pos = r.vec3("rigid body position")
+    quat = r.quat("rigid body orientation")
+    err = r.f32("mean marker error")
+    params = r.i16("rigid body params")
+    return RigidBodySample(rb_id, pos, quat, err, params)
+
+
+def _labeled_marker(r):
+    m_id = r.i32("marker id")
+    pos = r.vec3("marker position")
+    size = r.f32("marker size")
+    params = r.i16("marker params")
+    residual = r.f32("marker residual")
+    return LabeledMarker(m_id, pos, size, params, residual)
+
+
+def _analog(r, what):
+    d_id = r.i32(f"{what} id")
+    channels = []
+    for _ in range(r.count(4, f"{what} channel count")):
+        channels.append(r.floats(r.count(4, f"{what} frame count"), f"{what} samples"))
+    return AnalogDevice(d_id, tuple(channels))
+
+
+def parse_frame(payload, version):
+    """Decode a NAT_FRAMEOFDATA payload (no header); ParseError when malformed."""
+    if version[0] < 3:
+        raise ParseError("unsupported_version", f"NatNet {version[0]}.{version[1]} frames")
+    r = Reader(payload)
+    frame_number = r.i32("frame number")
+
+    n, sub = _list(r, version, 5, "marker sets")
+    marker_sets = []
+    for _ in range(n):
+        name = sub.cstring("marker set name")
+        marker_sets.append((name, tuple(sub.vec3("marker") for _ in range(sub.count(12, "markers")))))
+
+    n, sub = _list(r, version, 12, "legacy markers")
+    legacy = tuple(sub.vec3("legacy marker") for _ in range(n))
+
+    n, sub = _list(r, version, RIGID_BODY_BYTES, "rigid bodies")
+    rigid = tuple(_rigid_body(sub) for _ in range(n))
+
+    n, sub = _list(r, version, 8, "skeletons")
+    skeletons = []
+    for _ in range(n):
+        sk_id = sub.i32("skeleton id")
+        bones = tuple(_rigid_body(sub) for _ in range(sub.count(RIGID_BODY_BYTES, "bones")))
+        skeletons.append((sk_id, bones))
+
+    assets = []
+    if has_list_sizes(version):
+        n, sub = _list(r, version, 12, "assets")
+        for _ in range(n):
+            a_id = sub.i32("asset id")
+            bodies = tuple(_rigid_body(sub) for _ in range(sub.count(RIGID_BODY_BYTES, "asset bodies")))
+            markers = tuple(_labeled_marker(sub) for _ in range(sub.count(LABELED_MARKER_BYTES, "asset markers")))
+            assets.append(Asset(a_id, bodies, markers))
+
+    n, sub = _list(r, version, LABELED_MARKER_BYTES, "labeled markers")
+    labeled = tuple(_labeled_marker(sub) for _ in range(n))
+
+    n, sub = _list(r, version, 8, "force plates")
+    plates = tuple(_analog(sub, "force plate") for _ in range(n))
+
+    n, sub = _list(r, version, 8, "devices")
+    devices = tuple(_analog(sub, "device") for _ in range(n))
+
+    timecode = r.u32("timecode")
+    timecode_sub = r.u32("timecode subframe")
+    timestamp = r.f64("timestamp")
+    mid = r.u64("camera mid-exposure timestamp")
+    received = r.u64("camera data received timestamp")
+    transmit = r.u64("transmit timestamp")
+    prec_s = prec_frac = None
+    if has_list_sizes(version):
+        prec_s = r.u32("precision timestamp")
+        prec_frac = r.u32("precision timestamp fraction")
+    params = r.i16("frame params")
+    # The end-of-data tag (int32 0) follows in Motive's packets; not required.
+    if not math.isfinite(timestamp):
+        raise ParseError("malformed", "timestamp is not finite")
+    return FrameOfData(frame_number, rigid, tuple(marker_sets), legacy, tuple(skeletons),
+                       tuple(assets), labeled, plates, devices, timecode, timecode_sub, timestamp,
+                       mid, received, transmit, prec_s, prec_frac, params)
+
+
+# ---------------------------------------------------------------- packing
+
+def _pack_rigid_body(w, rb):
+    w.i32(rb.id).vec3(rb.position_m).quat(rb.orientation).f32(rb.mean_error_m).i16(rb.params)
+
+
+def _pack_labeled_marker(w, m):
+    w.i32(m.id).vec3(m.position_m).f32(m.size_m).i16(m.params).f32(m.residual)
+
+
+def _pack_analog(w, dev):
+    w.i32(dev.id).i32(len(dev.channels))
+    for ch in dev.channels:
+        w.i32(len(ch)).floats(list(ch))
+
+
+def _pack_list(w, version, items, pack_item):
+    body = Writer()
+    for item in items:
+        pack_item(body, item)
+    w.i32(len(items))
+    w.sized(version, body.bytes())
+
+
+def pack_frame(frame, version):
+    """A full NAT_FRAMEOFDATA packet (header included) for NatNet ``version``."""
+    if version[0] < 3:
+        raise ValueError("only NatNet 3.0 and later are packed")
+    w = Writer().i32(frame.frame_number)
+
+    def marker_set(b, ms):
+        b.cstring(ms[0]).i32(len(ms[1]))
+        for p in ms[1]:
+            b.vec3(p)
+
+    def skeleton(b, sk):
+        b.i32(sk[0]).i32(len(sk[1]))
+        for rb in sk[1]:
+            _pack_rigid_body(b, rb)
+
+    def asset(b, a):
+        b.i32(a.id).i32(len(a.rigid_bodies))
+        for rb in a.rigid_bodies:
+            _pack_rigid_body(b, rb)
+        b.i32(len(a.markers))
+        for m in a.markers:
+            _pack_labeled_marker(b, m)
+
+    _pack_list(w, version, frame.marker_sets, marker_set)
+    _pack_list(w, version, frame.legacy_markers, lambda b, p: b.vec3(p))
+    _pack_list(w, version, frame.rigid_bodies, _pack_rigid_body)
+    _pack_list(w, version, frame.skeletons, skeleton)
+    if has_list_sizes(version):
+        _pack_list(w, version, frame.assets, asset)
+    _pack_list(w, version, frame.labeled_markers, _pack_labeled_marker)
+    _pack_list(w, version, frame.force_plates, _pack_analog)
+    _pack_list(w, version, frame.devices, _pack_analog)
+    w.u32(frame.timecode).u32(frame.timecode_sub).f64(frame.timestamp_s)
+    w.u64(frame.stamp_camera_mid_exposure).u64(frame.stamp_data_received).u64(frame.stamp_transmit)
+    if has_list_sizes(version):
+        w.u32(frame.precision_timestamp_s or 0).u32(frame.precision_timestamp_frac or 0)
+    w.i16(frame.params).i32(0)
+    return pack_packet(NAT_FRAMEOFDATA, w.bytes())
