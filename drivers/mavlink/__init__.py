@@ -6,11 +6,15 @@ bindings, a byte-stream endpoint, and the message constructors.
 constants). It is generated on first call into a cache (see ``codegen``).
 """
 
-from .codegen import DIALECT_XML, load_dialect
+from pathlib import Path
+
+DIALECT_XML = Path(__file__).resolve().parent / "flotilla.xml"
 
 __all__ = ["dialect", "DIALECT_XML"]
 
 
 def dialect():
     """The generated pymavlink module of drivers/mavlink/flotilla.xml."""
+    from .codegen import load_dialect
+
     return load_dialect()

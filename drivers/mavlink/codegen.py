@@ -33,7 +33,7 @@ import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-DIALECT_XML = HERE / "flotilla.xml"
+DIALECT_XML = HERE / "flotilla.xml"  # same as drivers.mavlink.DIALECT_XML
 DIALECT_NAME = "flotilla"
 WIRE_PROTOCOL = "2.0"
 
