@@ -41,13 +41,17 @@ class Node:
         self.source = source
 
     def error(self, problem, at_key=False, field=None):
-        """A :class:`MissionError` at this value (or at its key)."""
-        line = self.key_line if at_key else self.line
+        """A :class:`MissionError` at this value (or at its key).
+
+        Scalars report their own line; collections (often block lists or
+        mappings that start on the next line) the line of their key.
+        """
+        line = self.key_line if at_key or self.kind != "scalar" else self.line
         return MissionError(self.source, line, field or self.path or "mission", _one_line(problem))
 
     def child_error(self, name, problem):
-        """Error about a key ``name`` missing from this mapping (at the mapping's line)."""
-        return MissionError(self.source, self.line, key_path(self.path, name), _one_line(problem))
+        """Error about a key ``name`` missing from this mapping (at the mapping's key line)."""
+        return MissionError(self.source, self.key_line, key_path(self.path, name), _one_line(problem))
 
     def get(self, key):
         return self.value.get(key) if self.kind == "map" else None
