@@ -25,7 +25,7 @@ def test_defaults_are_loopback_peer_without_multicast():
         assert zget(z, "listen/endpoints") == ["tcp/127.0.0.1:7447"]
         assert zget(z, "connect/endpoints") == []
         assert zget(z, "scouting/multicast/enabled") is False
-        assert zget(z, "scouting/gossip/enabled") is True
+        assert zget(z, "scouting/gossip/enabled") is None  # zenoh's default: on
 
 
 def test_router_client_mode():

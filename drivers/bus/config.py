@@ -11,8 +11,12 @@ What is always set, whatever the section says:
 
 * multicast scouting off: nothing is announced on, or discovered from, the lab
   network; processes find each other only through ``listen``/``connect``;
-* gossip scouting on in peer mode, so peers that all dial one peer (e.g. the
-  ground station) learn each other's listen endpoints and connect directly;
+* gossip scouting left at zenoh's default (on), so peers that all dial one
+  peer (e.g. the ground station) learn each other's listen endpoints and
+  connect directly;
+* ``scouting/delay`` left at zenoh's default: ``open`` may wait up to 0.5 s
+  for the connections to settle (seen with eclipse-zenoh 1.10 on loopback,
+  in some opens only). Readiness is still checked explicitly (see session).
 * the default listen endpoint is loopback only; listening elsewhere must be
   written in the mission.
 
@@ -94,7 +98,6 @@ class BusConfig:
             ("listen/endpoints", json.dumps(list(self.listen)), f"{where}.listen"),
             ("connect/endpoints", json.dumps(list(self.connect)), f"{where}.connect"),
             ("scouting/multicast/enabled", "false", None),
-            ("scouting/gossip/enabled", "true" if self.mode == "peer" else "false", None),
         ]
         if self.listen:
             # A busy port must fail the open, not leave a session nobody can reach.
