@@ -287,3 +287,17 @@ def test_console_script_exit_2_one_line(tmp_path, edits, field):
     assert proc.stdout == ""
     assert proc.stderr.count("\n") == 1
     assert re.match(rf"{re.escape(str(path))}:\d+: {re.escape(field)}: \S", proc.stderr), proc.stderr
+
+
+def test_recursive_and_exploding_aliases(tmp_path, capsys):
+    rec = tmp_path / "rec.yaml"
+    rec.write_text("name: &a [*a]\n")
+    assert main(["check", str(rec)]) == 2
+    assert capsys.readouterr().err == f"{rec}:1: name[0]: recursive alias (a value contains itself)\n"
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 7)]
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text("\n".join(lines) + "\n")
+    assert main(["check", str(bomb)]) == 2
+    err = capsys.readouterr().err
+    assert re.match(rf"{re.escape(str(bomb))}:\d+: a\d+(\[\d+\])*: more than 100000 values", err), err

@@ -109,36 +109,59 @@ def parse_text(text, source):
             raise MissionError(source, 0, "yaml", _one_line(str(err))) from None
         if root is None:
             raise MissionError(source, 1, "mission", "file is empty; expected a mapping of mission keys")
-        return _convert(loader, root, root.start_mark.line + 1, "", source)
+        return _Converter(loader, source).convert(root, root.start_mark.line + 1, "")
     finally:
         loader.dispose()
 
 
-def _convert(loader, node, key_line, path, source):
-    line = node.start_mark.line + 1
-    if isinstance(node, yaml.MappingNode):
+MAX_NODES = 100_000  # a mission has a few hundred values; aliases must not blow up
+
+
+class _Converter:
+    def __init__(self, loader, source):
+        self.loader = loader
+        self.source = source
+        self.count = 0
+        self.open = set()  # ids of collection nodes being converted (recursive aliases)
+
+    def convert(self, node, key_line, path):
+        line = node.start_mark.line + 1
+        self.count += 1
+        if self.count > MAX_NODES:
+            raise MissionError(self.source, line, path or "mission",
+                               f"more than {MAX_NODES} values (aliases expanding too far?)")
+        if isinstance(node, yaml.ScalarNode):
+            value = _construct(self.loader, node, path, self.source)
+            return Node("scalar", value, line, key_line, path, self.source)
+        if id(node) in self.open:
+            raise MissionError(self.source, line, path or "mission", "recursive alias (a value contains itself)")
+        self.open.add(id(node))
+        try:
+            if isinstance(node, yaml.MappingNode):
+                return Node("map", self._mapping(node, path), line, key_line, path, self.source)
+            items = [self.convert(item, item.start_mark.line + 1, f"{path}[{i}]")
+                     for i, item in enumerate(node.value)]
+            return Node("seq", items, line, key_line, path, self.source)
+        finally:
+            self.open.discard(id(node))
+
+    def _mapping(self, node, path):
         out = {}
         for knode, vnode in node.value:
             kline = knode.start_mark.line + 1
             if not isinstance(knode, yaml.ScalarNode):
-                raise MissionError(source, kline, path or "mission", "mapping keys must be plain names, not collections")
-            key = _construct(loader, knode, path, source)
+                raise MissionError(self.source, kline, path or "mission",
+                                   "mapping keys must be plain names, not collections")
+            key = _construct(self.loader, knode, path, self.source)
             if not isinstance(key, str):
-                raise MissionError(source, kline, key_path(path, str(key)),
+                raise MissionError(self.source, kline, key_path(path, str(key)),
                                    f"key {knode.value!r} must be a string (quote it)")
             cpath = key_path(path, key)
             if key in out:
-                raise MissionError(source, kline, cpath,
+                raise MissionError(self.source, kline, cpath,
                                    f"duplicate key (first given on line {out[key].key_line})")
-            out[key] = _convert(loader, vnode, kline, cpath, source)
-        return Node("map", out, line, key_line, path, source)
-    if isinstance(node, yaml.SequenceNode):
-        items = [
-            _convert(loader, item, item.start_mark.line + 1, f"{path}[{i}]", source)
-            for i, item in enumerate(node.value)
-        ]
-        return Node("seq", items, line, key_line, path, source)
-    return Node("scalar", _construct(loader, node, path, source), line, key_line, path, source)
+            out[key] = self.convert(vnode, kline, cpath)
+        return out
 
 
 def _construct(loader, node, path, source):
