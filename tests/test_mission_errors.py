@@ -184,9 +184,11 @@ CASES = [
     case(TANK, [("heartbeat_hz: 1", "heartbeat_hz: -1")], "heartbeat_hz: -1",
          "radio.heartbeat_hz", "must be > 0 Hz", "heartbeat"),
     case(TANK, [("  signing: true", "  signing: true\nbus: {mode: mesh}")], "bus: {mode: mesh}",
-         "bus.mode", "must be one of peer, client, router", "bus-mode"),
+         "bus.mode", "'mesh' is not one of peer, client", "bus-mode"),
     case(TANK, [("  signing: true", '  signing: true\nbus: {listen: "tcp/127.0.0.1:7447"}')], "bus: {listen",
-         "bus.listen", "must be a list of Zenoh endpoints", "bus-listen-type"),
+         "bus.listen", "must be a list of endpoints", "bus-listen-type"),
+    case(TANK, [("  signing: true", '  signing: true\nbus:\n  listen:\n    - "tcp/127.0.0.1:7447"\n    - "tls/x:1"')],
+         '"tls/x:1"', "bus.listen[1]", "protocol 'tls' not supported", "bus-endpoint-protocol"),
     # --- top-level numbers
     case(TANK, [("duration_s: 240", "duration_s: 0")], "duration_s: 0", "duration_s", "must be > 0 s", "duration-zero"),
     case(TANK, [("circle_radius_m: 0.25", "circle_radius_m: -0.25")], "circle_radius_m: -0.25",

@@ -86,7 +86,7 @@ def read_gains(node, names, edges, target):
 
     try:
         result = design_gains(len(names), list(edges), np.asarray(target, dtype=float), spec, names=names)
-    except DesignError as err:
+    except (DesignError, GainError) as err:
         raise dnode.error(f"cannot design gains: {err}") from None
     return np.asarray(result.K, dtype=float), "designed", result
 

@@ -30,7 +30,6 @@ RADIO_DEFAULTS = {
     "signing": True,                 # MAVLink 2 signing on the link
 }
 
-BUS_MODES = ("peer", "client", "router")
 BUS_DEFAULTS = {
     "mode": "peer",
     "listen": ["tcp/127.0.0.1:7447"],
@@ -38,7 +37,6 @@ BUS_DEFAULTS = {
 }
 
 _HOST = r"[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?"
-_ENDPOINT = r"[a-z][a-z0-9]*/\S+"
 
 
 def _port(node):
@@ -105,27 +103,29 @@ def read_radio(node):
     return out
 
 
-def _endpoints(node):
-    items = f.sequence(node, what="a list of Zenoh endpoints like tcp/127.0.0.1:7447")
-    out = []
-    for item in items:
-        text = f.string(item, _ENDPOINT, "a Zenoh endpoint like tcp/127.0.0.1:7447")
-        if text in out:
-            raise item.error(f"endpoint {text!r} is listed twice")
-        out.append(text)
-    return out
+def _walk(node):
+    yield node
+    children = node.value.values() if node.kind == "map" else node.value if node.kind == "seq" else ()
+    for child in children:
+        yield from _walk(child)
 
 
 def read_bus(node):
+    """The bus section, validated by the bus package itself (``drivers.bus.config``),
+    so the mission loader and the bus accept exactly the same sections."""
     out = {k: (list(v) if isinstance(v, list) else v) for k, v in BUS_DEFAULTS.items()}
     if node is None:
         return out
     m = f.mapping(node, tuple(BUS_DEFAULTS))
-    if "mode" in m:
-        out["mode"] = f.string(m["mode"], choices=BUS_MODES)
-    for key in ("listen", "connect"):
-        if key in m:
-            out[key] = _endpoints(m[key])
+    out.update({k: v.plain() for k, v in m.items()})
+    from drivers.bus.config import BusConfig
+    from drivers.bus.errors import BusConfigError
+
+    try:
+        BusConfig.from_section(out, where=node.path)
+    except BusConfigError as err:
+        at = {n.path: n for n in _walk(node)}.get(err.field, node)
+        raise at.error(err.problem, field=err.field) from None
     return out
 
 
