@@ -1,0 +1,260 @@
+"""The boat: radio in, state machine, guidance, motors and telemetry out.
+
+``Boat.step()`` does one pass: drain the UART, act on whole frames, check the
+failsafes, run guidance every CONTROL_PERIOD_MS and send telemetry every
+TELEMETRY_PERIOD_MS.  All times are ``clock.ticks_ms()`` values compared with
+``clock.ticks_diff`` (wrap-around safe).  Hardware is reached only through the
+objects passed in (see hw_machine / hw_host).
+
+States (FLOTILLA_BOAT_STATE): IDLE, GO, CIRCLE, FAILSAFE (motors off while
+poses or the GCS heartbeat are missing; the go command resumes when both are
+back), ESTOP (latched until an explicit resume).
+"""
+
+
+from micropython import const
+
+import mavlink_table as D
+from flotboat import config as C
+from flotboat import guidance, mavlink, xbee
+
+_NO_TASK = const(255)
+_EMPTY_SLOT = const(-32768)
+
+_HEARTBEAT = D.MESSAGES[D.MSG_ID_HEARTBEAT]
+_COMMAND_INT = D.MESSAGES[D.MSG_ID_COMMAND_INT]
+_COMMAND_ACK = D.MESSAGES[D.MSG_ID_COMMAND_ACK]
+_POSE_RELAY = D.MESSAGES[D.MSG_ID_FLOTILLA_POSE_RELAY]
+_BOAT_STATUS = D.MESSAGES[D.MSG_ID_FLOTILLA_BOAT_STATUS]
+
+
+class Boat:
+    def __init__(self, uart, left, right, clock, system_id, gcs64=C.BROADCAST64, key=None):
+        self.uart = uart
+        self.left = left
+        self.right = right
+        self.clock = clock
+        self.sysid = system_id
+        self.gcs64 = gcs64
+        self.enc = mavlink.Encoder(system_id, D.BOAT_COMPONENT_ID, key)
+        self.parser = mavlink.Parser(D.MESSAGES, key)
+        self.decoder = xbee.Decoder(self._on_xbee, C.XBEE_MAX_FRAME)
+        now = clock.ticks_ms()
+        self.last_now = now
+        self.uptime_ms = 0
+        self.next_control = now
+        self.next_telemetry = now
+        # latest own pose (m, m, rad) and when it came
+        self.pose = None
+        self.pose_at = now
+        self.gcs_at = now
+        self.gcs_seen = False
+        # command state
+        self.mode = D.FLOTILLA_BOAT_STATE_IDLE   # IDLE, GO or CIRCLE
+        self.estop = False
+        self.task = _NO_TASK
+        self.target = None   # (cx m, cy m, radius m, direction +1 ccw / -1 cw, speed m/s or 0)
+        self.last_seq = 0
+        self.failsafe = 0
+        self.thrust = (0, 0)
+        self.ignored = 0     # well-formed messages that are not for this boat
+        self._set_motors(0, 0)
+
+    # --- loop ------------------------------------------------------------------
+    def step(self):
+        n = self.uart.any()
+        if n:
+            data = self.uart.read(n)
+            if data:
+                self.decoder.feed(data)
+        now = self.clock.ticks_ms()
+        diff = self.clock.ticks_diff
+        self.uptime_ms += diff(now, self.last_now)
+        self.last_now = now
+        self._update_failsafe(now)
+        if diff(now, self.next_control) >= 0:
+            self._control()
+            nxt = self.clock.ticks_add(self.next_control, C.CONTROL_PERIOD_MS)
+            if diff(now, nxt) >= 0:   # fell behind: no burst of catch-up steps
+                nxt = self.clock.ticks_add(now, C.CONTROL_PERIOD_MS)
+            self.next_control = nxt
+        if diff(now, self.next_telemetry) >= 0:
+            self._telemetry(now)
+            nxt = self.clock.ticks_add(self.next_telemetry, C.TELEMETRY_PERIOD_MS)
+            if diff(now, nxt) >= 0:
+                nxt = self.clock.ticks_add(now, C.TELEMETRY_PERIOD_MS)
+            self.next_telemetry = nxt
+
+    def state(self):
+        if self.estop:
+            return D.FLOTILLA_BOAT_STATE_ESTOP
+        if self.mode != D.FLOTILLA_BOAT_STATE_IDLE and self.failsafe:
+            return D.FLOTILLA_BOAT_STATE_FAILSAFE
+        return self.mode
+
+    # --- failsafes and control ---------------------------------------------------
+    def _update_failsafe(self, now):
+        fs = 0
+        diff = self.clock.ticks_diff
+        if self.pose is None or diff(now, self.pose_at) > C.POSE_TIMEOUT_MS:
+            fs |= D.FLOTILLA_FAILSAFE_POSE_LOST
+        if self.gcs_seen and diff(now, self.gcs_at) > C.GCS_TIMEOUT_MS:
+            fs |= D.FLOTILLA_FAILSAFE_GCS_LOST
+        self.failsafe = fs
+        if self.state() in (D.FLOTILLA_BOAT_STATE_GO, D.FLOTILLA_BOAT_STATE_CIRCLE):
+            return
+        if self.thrust != (0, 0):
+            self._set_motors(0, 0)   # at once, not at the next control tick
+
+    def _control(self):
+        st = self.state()
+        if st != D.FLOTILLA_BOAT_STATE_GO and st != D.FLOTILLA_BOAT_STATE_CIRCLE:
+            self._set_motors(0, 0)
+            return
+        x, y, yaw = self.pose
+        cx, cy, radius, direction, speed = self.target
+        circling = st == D.FLOTILLA_BOAT_STATE_CIRCLE
+        if not speed:
+            speed = (C.CIRCLE_SPEED_MMPS if circling else C.GO_SPEED_MMPS) / 1000.0
+        v, rate, dist = guidance.circle_command(x, y, yaw, cx, cy, radius, direction,
+                                                speed, circling)
+        if not circling and abs(dist - radius) < C.CAPTURE_BAND_MM / 1000.0:
+            self.mode = D.FLOTILLA_BOAT_STATE_CIRCLE
+        l, r = guidance.mix(v, rate)
+        self._set_motors(l, r)
+
+    def _set_motors(self, l, r):
+        self.thrust = (l, r)
+        self.left.set(l)
+        self.right.set(r)
+
+    # --- radio in ------------------------------------------------------------------
+    def _on_xbee(self, frame_data):
+        rx = xbee.parse_rx64(frame_data)
+        if rx is None:
+            self.ignored += 1   # TX status, modem status, AT responses...
+            return
+        for msgid, sysid, compid, seq, payload in self.parser.parse(rx[3]):
+            self._on_message(msgid, sysid, compid, seq, payload)
+
+    def _on_message(self, msgid, sysid, compid, seq, payload):
+        now = self.clock.ticks_ms()
+        if msgid == D.MSG_ID_FLOTILLA_POSE_RELAY:
+            m = mavlink.unpack(_POSE_RELAY, payload)
+            slot = self.sysid - m["sysid_base"]
+            if 0 <= slot < D.POSE_SLOTS and m["x"][slot] != _EMPTY_SLOT:
+                self.pose = (m["x"][slot] / 1000.0, m["y"][slot] / 1000.0,
+                             m["yaw"][slot] / D.YAW_SCALE)
+                self.pose_at = now
+            return
+        if msgid == D.MSG_ID_HEARTBEAT:
+            m = mavlink.unpack(_HEARTBEAT, payload)
+            if m["type"] == D.MAV_TYPE_GCS:
+                self.gcs_at = now
+                self.gcs_seen = True
+            return
+        if msgid == D.MSG_ID_COMMAND_INT:
+            m = mavlink.unpack(_COMMAND_INT, payload)
+            if m["target_system"] != self.sysid and m["target_system"] != 0:
+                self.ignored += 1
+                return
+            result = self._on_command(m)
+            if result == D.MAV_RESULT_ACCEPTED:
+                self.last_seq = seq
+            self._send(D.MSG_ID_COMMAND_ACK, _COMMAND_ACK, {
+                "command": m["command"], "result": result, "result_param2": seq,
+                "target_system": sysid, "target_component": compid})
+            self._update_failsafe(now)
+            return
+        self.ignored += 1
+
+    def _on_command(self, m):
+        cmd = m["command"]
+        p1 = m["param1"]
+        if cmd == D.MAV_CMD_NAV_LOITER_UNLIM:
+            # go to the task and circle it (docs/protocol.md): x, y metres * 1e4
+            # (tank frame), param1 task index, param2 speed m/s (0 default),
+            # param3 radius m, positive clockwise seen from above.
+            if self.estop:
+                return D.MAV_RESULT_DENIED
+            radius = m["param3"]
+            direction = -1 if radius > 0 else 1
+            radius = abs(radius)
+            if not radius > 0.0:      # 0 or NaN
+                radius = C.CIRCLE_RADIUS_MM / 1000.0
+            speed = m["param2"]
+            if not speed > 0.0:
+                speed = 0.0
+            elif speed > C.FULL_SPEED_MMPS / 1000.0:
+                speed = C.FULL_SPEED_MMPS / 1000.0
+            task = int(p1) if p1 == p1 and 0 <= p1 < _NO_TASK else _NO_TASK
+            self.task = task
+            self.target = (m["x"] / D.COMMAND_XY_SCALE, m["y"] / D.COMMAND_XY_SCALE,
+                           radius, direction, speed)
+            self.mode = D.FLOTILLA_BOAT_STATE_GO
+            self.next_control = self.clock.ticks_ms()   # act at once
+            return D.MAV_RESULT_ACCEPTED
+        if cmd == D.MAV_CMD_DO_FLIGHTTERMINATION or cmd == D.MAV_CMD_COMPONENT_ARM_DISARM:
+            if cmd == D.MAV_CMD_COMPONENT_ARM_DISARM and p1 == 1.0:
+                self.estop = False           # resume: clears the latch, boat idles
+            elif cmd == D.MAV_CMD_DO_FLIGHTTERMINATION and not p1 > 0.5:
+                return D.MAV_RESULT_ACCEPTED  # "terminate: no" changes nothing
+            else:
+                self.estop = True            # e-stop, latched
+            self.mode = D.FLOTILLA_BOAT_STATE_IDLE
+            self._set_motors(0, 0)
+            return D.MAV_RESULT_ACCEPTED
+        if cmd == D.MAV_CMD_DO_PAUSE_CONTINUE:
+            if p1 == 0.0:                    # hold: motors off, wait for a go
+                self.mode = D.FLOTILLA_BOAT_STATE_IDLE
+                self._set_motors(0, 0)
+                return D.MAV_RESULT_ACCEPTED
+            if self.estop or self.target is None:
+                return D.MAV_RESULT_DENIED
+            self.mode = D.FLOTILLA_BOAT_STATE_GO   # continue the last go command
+            self.next_control = self.clock.ticks_ms()
+            return D.MAV_RESULT_ACCEPTED
+        return D.MAV_RESULT_UNSUPPORTED
+
+    # --- radio out ---------------------------------------------------------------
+    def _send(self, msgid, msgdef, values):
+        frame = self.enc.frame(msgid, msgdef, values)
+        self.uart.write(xbee.encode(xbee.tx64(self.gcs64, frame)))
+
+    def _telemetry(self, now):
+        st = self.state()
+        if st == D.FLOTILLA_BOAT_STATE_ESTOP:
+            status = D.MAV_STATE_EMERGENCY
+        elif st == D.FLOTILLA_BOAT_STATE_FAILSAFE:
+            status = D.MAV_STATE_CRITICAL
+        elif st == D.FLOTILLA_BOAT_STATE_IDLE:
+            status = D.MAV_STATE_STANDBY
+        else:
+            status = D.MAV_STATE_ACTIVE
+        base = D.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if not self.estop:
+            base |= D.MAV_MODE_FLAG_SAFETY_ARMED
+        if st == D.FLOTILLA_BOAT_STATE_GO or st == D.FLOTILLA_BOAT_STATE_CIRCLE:
+            base |= D.MAV_MODE_FLAG_GUIDED_ENABLED
+        custom = ((st << D.CUSTOM_MODE_STATE_SHIFT) | (self.task << D.CUSTOM_MODE_TASK_SHIFT)
+                  | (self.failsafe << D.CUSTOM_MODE_FAILSAFE_SHIFT))
+        self._send(D.MSG_ID_HEARTBEAT, _HEARTBEAT, {
+            "custom_mode": custom, "type": D.MAV_TYPE_SURFACE_BOAT,
+            "autopilot": D.MAV_AUTOPILOT_GENERIC, "base_mode": base,
+            "system_status": status, "mavlink_version": 3})
+        age = 65535
+        if self.pose is not None:
+            age = self.clock.ticks_diff(now, self.pose_at)
+            if age > 65535:
+                age = 65535
+        drops = self.parser.drops
+        self._send(D.MSG_ID_FLOTILLA_BOAT_STATUS, _BOAT_STATUS, {
+            "time_boot_ms": self.uptime_ms & 0xFFFFFFFF,
+            "pose_age_ms": age,
+            "rx_dropped_xbee": (self.decoder.dropped + self.decoder.junk) & 0xFFFF,
+            "rx_bad_crc": (drops[mavlink.DROP_CRC] + drops[mavlink.DROP_SHORT]
+                           + drops[mavlink.DROP_MAGIC] + drops[mavlink.DROP_INCOMPAT]) & 0xFFFF,
+            "rx_bad_signature": drops[mavlink.DROP_SIGNATURE] & 0xFFFF,
+            "thrust_left": self.thrust[0], "thrust_right": self.thrust[1],
+            "state": st, "task": self.task, "last_command_seq": self.last_seq,
+            "failsafe": self.failsafe})

@@ -1,0 +1,57 @@
+"""Host hardware for tests: a UART fed and drained by the harness, motors that
+remember their command, and a clock the harness advances.
+
+``ticks_add`` / ``ticks_diff`` are the runtime's own (``time`` on MicroPython,
+the CPython stand-ins of ``onboard/host/cpython_shim.py`` under CPython), so
+wrap-around behaves as on the runtime under test.
+"""
+
+
+class HostUart:
+    def __init__(self):
+        self.rx = bytearray()
+        self.tx = bytearray()
+
+    def any(self):
+        return len(self.rx)
+
+    def read(self, n):
+        if not self.rx:
+            return None
+        data = bytes(self.rx[:n])
+        self.rx = self.rx[n:]
+        return data
+
+    def write(self, b):
+        self.tx.extend(b)
+        return len(b)
+
+    # harness side
+    def inject(self, data):
+        self.rx.extend(data)
+
+    def take_tx(self):
+        data = bytes(self.tx)
+        self.tx = bytearray()
+        return data
+
+
+class HostMotor:
+    def __init__(self):
+        self.value = 0
+
+    def set(self, permille):
+        self.value = permille
+
+
+class HostClock:
+    def __init__(self, ticks_add, ticks_diff, start=0):
+        self.ticks_add = ticks_add
+        self.ticks_diff = ticks_diff
+        self.now = start
+
+    def ticks_ms(self):
+        return self.now
+
+    def advance(self, ms):
+        self.now = self.ticks_add(self.now, ms)

@@ -1,0 +1,399 @@
+"""Play a behaviour scenario (JSON data) against a runner and check what came out.
+
+The harness is the ground station and the world: it encodes the ground
+station's frames with the reference implementations (pymavlink bindings of
+the one dialect, drivers.mavlink.messages, drivers.xbee.frames), simulates
+the boat's hull (differential-drive kinematics from the thrust commands),
+relays the simulated pose, and decodes every byte the boat sends with
+drivers.xbee and pymavlink.  Times in a scenario are seconds since the boat
+booted.
+
+Scenario keys (see tests/scenarios/*.json)::
+
+    name, description
+    duration_s, step_ms (default 20)
+    boat:   {system_id, start: [x_m, y_m, yaw_rad], wrap_in_ms (optional)}
+    plant:  {full_speed_mps, full_yaw_rate_rps}     hull of the simulation
+    others: [{system_id, pose: [x, y, yaw]}]       other boats in the relay
+    pose_hz (20), heartbeat_hz (1), pose_noise_m (0), seed (0), signing (false)
+    streams: {"poses": [[on_s, off_s], ...], "heartbeat": [[on_s, off_s], ...]}
+    events: [{at_s, send: go|estop|resume|hold|continue, ...args, corrupt?}
+             | {at_s, raw_hex}]
+    expect: [{check: ..., ...}]  (see CHECKS)
+"""
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drivers.mavlink import dialect
+from drivers.mavlink import messages as P
+from drivers.xbee import frames as XF
+
+HERE = Path(__file__).resolve().parent
+GCS64 = 0x0013A20040000001
+BOAT64 = 0x0013A20040A1B2C1
+STATES = {"idle": 0, "go": 1, "circle": 2, "failsafe": 3, "estop": 4}
+FAILSAFES = {"pose_lost": 1, "gcs_lost": 2}
+
+
+def load(name):
+    path = HERE / (name if name.endswith(".json") else name + ".json")
+    return json.loads(path.read_text())
+
+
+def all_names():
+    return sorted(p.stem for p in HERE.glob("*.json"))
+
+
+@dataclass
+class Sent:
+    t: float
+    event: dict
+    seq: int | None      # MAVLink seq of the command frame (None: raw bytes)
+    command: int | None
+
+
+@dataclass
+class Trace:
+    t: list = field(default_factory=list)          # step end times, s
+    left: list = field(default_factory=list)
+    right: list = field(default_factory=list)
+    pose: list = field(default_factory=list)       # plant (x, y, yaw) at step end
+    heartbeats: list = field(default_factory=list)  # (t, msg)
+    statuses: list = field(default_factory=list)   # (t, msg)
+    acks: list = field(default_factory=list)       # (t, msg)
+    sent: list = field(default_factory=list)       # Sent, in event order
+    bad_boat_frames: int = 0                       # boat output the references reject
+    info: dict = field(default_factory=dict)
+
+    def arrays(self):
+        return (np.array(self.t), np.array(self.left), np.array(self.right),
+                np.array(self.pose).reshape(-1, 3))
+
+
+class GroundStation:
+    """Encodes what the ground station sends; decodes what the boat sends."""
+
+    def __init__(self, key=None):
+        self.d = dialect()
+        self.tx = self.d.MAVLink(None, srcSystem=P.GCS_SYSTEM_ID, srcComponent=P.GCS_COMPONENT_ID)
+        self.rx = self.d.MAVLink(None, srcSystem=P.GCS_SYSTEM_ID, srcComponent=P.GCS_COMPONENT_ID)
+        self.rx.robust_parsing = True
+        if key:
+            for m in (self.tx, self.rx):
+                m.signing.secret_key = key
+                m.signing.link_id = 1
+            self.tx.signing.sign_outgoing = True
+        self.pending = b""
+        self.bad = 0
+
+    def frame(self, msg):
+        """(XBee API-2 bytes of an RX64 frame carrying msg, MAVLink seq used)."""
+        seq = self.tx.seq
+        mav = msg.pack(self.tx)
+        self.tx.seq = (self.tx.seq + 1) % 256
+        return XF.encode_frame(XF.rx64_packet(GCS64, mav), escaped=True), seq, mav
+
+    def decode(self, data):
+        """MAVLink messages in the boat's XBee output (whole frames per step)."""
+        out = []
+        buf = self.pending + data
+        parts = buf.split(b"\x7e")
+        self.pending = b""
+        for part in parts[1:]:
+            raw = b"\x7e" + part
+            try:
+                fd = XF.decode_frame(raw, escaped=True)
+                fr = XF.parse_frame_data(fd)
+            except XF.FrameError:
+                self.bad += 1
+                continue
+            if not isinstance(fr, XF.Tx64Request) or fr.dest64 != GCS64:
+                self.bad += 1
+                continue
+            msgs = self.rx.parse_buffer(fr.payload) or []
+            for m in msgs:
+                if m.get_type() == "BAD_DATA":
+                    self.bad += 1
+                else:
+                    out.append(m)
+        if parts[0]:
+            self.bad += 1
+        return out
+
+
+def _in_windows(t, windows):
+    return any(a <= t < b for a, b in windows)
+
+
+def _command_msg(ev, sysid):
+    target = ev.get("target", "self")
+    target = sysid if target == "self" else (0 if target == "all" else int(target))
+    kind = ev["send"]
+    if kind == "go":
+        return P.go_command(target, ev["task"], ev["x_m"], ev["y_m"], ev.get("radius_m", 0.25),
+                            clockwise=ev.get("clockwise", False), speed_m_s=ev.get("speed_mps", 0.0))
+    return {"estop": P.estop_command, "resume": P.resume_command, "hold": P.hold_command,
+            "continue": P.continue_command}[kind](target)
+
+
+def _corrupt(raw, how):
+    """Damage a whole XBee frame (escaped bytes) in a named way."""
+    data = bytearray(raw)
+    if how == "xbee_checksum":
+        body = bytearray(XF.unescape(bytes(data[1:])))
+        body[-1] ^= 0x55
+        return b"\x7e" + XF.escape(bytes(body))
+    if how == "xbee_truncated":
+        return bytes(data[:len(data) // 2])
+    if how == "mavlink_crc":
+        fd = bytearray(XF.decode_frame(bytes(data), escaped=True))
+        fd[11 + 12] ^= 0xFF   # a payload byte of the MAVLink frame inside the RX64
+        return XF.encode_frame(bytes(fd), escaped=True)
+    raise ValueError(f"corrupt: unknown kind {how!r}")
+
+
+def run_scenario(sc, runner):
+    """Play scenario ``sc`` (dict) on ``runner``; returns a Trace."""
+    boat = sc["boat"]
+    sysid = boat["system_id"]
+    step_ms = int(sc.get("step_ms", 20))
+    dt = step_ms / 1000.0
+    steps = int(round(sc["duration_s"] * 1000 / step_ms))
+    plant = sc.get("plant", {"full_speed_mps": 0.4, "full_yaw_rate_rps": 2.0})
+    vmax, wmax = plant["full_speed_mps"], plant["full_yaw_rate_rps"]
+    pose_period = 1.0 / sc.get("pose_hz", 20)
+    hb_period = 1.0 / sc.get("heartbeat_hz", 1)
+    streams = sc.get("streams", {})
+    pose_on = streams.get("poses", [[0, 1e9]])
+    hb_on = streams.get("heartbeat", [[0, 1e9]])
+    noise = sc.get("pose_noise_m", 0.0)
+    rng = np.random.default_rng(sc.get("seed", 0))
+    key = bytes(range(32)) if sc.get("signing") else None
+    gs = GroundStation(key)
+    others = {o["system_id"]: tuple(o["pose"]) for o in sc.get("others", [])}
+    events = sorted(enumerate(sc.get("events", [])), key=lambda ie: (ie[1]["at_s"], ie[0]))
+    trace = Trace()
+    trace.sent = [None] * len(events)
+    trace.info = runner.start(sysid, GCS64, key, boat.get("wrap_in_ms"))
+    x, y, yaw = boat.get("start", [0.0, 0.0, 0.0])
+    next_pose = 0.0
+    next_hb = 0.0
+    frame_no = 0
+    ev_i = 0
+    left = right = 0
+    for k in range(steps):
+        t0 = k * dt
+        t1 = t0 + dt
+        rx = b""
+        # everything due in (t0, t1] is delivered before the boat runs at t1
+        while next_pose <= t1 + 1e-9:
+            if _in_windows(next_pose, pose_on):
+                poses = dict(others)
+                px, py = x, y
+                if noise:
+                    px += rng.normal(0, noise)
+                    py += rng.normal(0, noise)
+                poses[sysid] = (px, py, yaw)
+                for msg in P.pose_relay_messages(poses, frame_no):
+                    rx += gs.frame(msg)[0]
+                frame_no += 1
+            next_pose += pose_period
+        while next_hb <= t1 + 1e-9:
+            if _in_windows(next_hb, hb_on):
+                rx += gs.frame(P.gcs_heartbeat())[0]
+            next_hb += hb_period
+        while ev_i < len(events) and events[ev_i][1]["at_s"] <= t1 + 1e-9:
+            idx, ev = events[ev_i]
+            if "raw_hex" in ev:
+                rx += bytes.fromhex(ev["raw_hex"])
+                trace.sent[idx] = Sent(t1, ev, None, None)
+            else:
+                msg = _command_msg(ev, sysid)
+                raw, seq, _ = gs.frame(msg)
+                if ev.get("corrupt"):
+                    raw = _corrupt(raw, ev["corrupt"])
+                rx += raw
+                trace.sent[idx] = Sent(t1, ev, seq, msg.command)
+            ev_i += 1
+        # hull moves under the thrust held during (t0, t1]
+        v = vmax * (left + right) / 2000.0
+        w = wmax * (right - left) / 2000.0
+        x += v * math.cos(yaw) * dt
+        y += v * math.sin(yaw) * dt
+        yaw = math.atan2(math.sin(yaw + w * dt), math.cos(yaw + w * dt))
+        obs = runner.step(step_ms, rx)
+        left, right = obs.left, obs.right
+        trace.t.append(t1)
+        trace.left.append(left)
+        trace.right.append(right)
+        trace.pose.append((x, y, yaw))
+        for m in gs.decode(obs.tx):
+            name = m.get_type()
+            if name == "HEARTBEAT":
+                trace.heartbeats.append((t1, m))
+            elif name == "FLOTILLA_BOAT_STATUS":
+                trace.statuses.append((t1, m))
+            elif name == "COMMAND_ACK":
+                trace.acks.append((t1, m))
+    trace.bad_boat_frames = gs.bad
+    return trace
+
+
+# ----------------------------------------------------------------------------- checks
+
+def _window(trace, a, b):
+    t, l, r, pose = trace.arrays()
+    sel = (t >= a - 1e-9) & (t <= b + 1e-9)
+    if not sel.any():
+        raise AssertionError(f"no steps in [{a}, {b}] s")
+    return t[sel], l[sel], r[sel], pose[sel]
+
+
+def _status_at(trace, at):
+    for t, m in trace.statuses:
+        if t >= at - 1e-9:
+            return t, m
+    raise AssertionError(f"no FLOTILLA_BOAT_STATUS at or after {at} s")
+
+
+def check_motors_off(trace, c):
+    t, l, r, _ = _window(trace, c["from_s"], c["to_s"])
+    on = (l != 0) | (r != 0)
+    assert not on.any(), f"motors not off at t={t[on][0]:.2f} s ({l[on][0]}, {r[on][0]})"
+
+
+def check_motors_running(trace, c):
+    t, l, r, _ = _window(trace, c["from_s"], c["to_s"])
+    frac = float(((l != 0) | (r != 0)).mean())
+    assert frac >= c.get("min_fraction", 0.95), f"thrust on only {frac:.0%} of [{c['from_s']}, {c['to_s']}] s"
+
+
+def check_motors_off_within(trace, c):
+    """Motors go off within within_s after after_s and stay off until until_s."""
+    t, l, r, _ = _window(trace, c["after_s"], c["until_s"])
+    off = (l == 0) & (r == 0)
+    late = t > c["after_s"] + c["within_s"] + 1e-9
+    bad = late & ~off
+    assert not bad.any(), f"motors still on at t={t[bad][0]:.2f} s"
+    if "not_before_s" in c:
+        early = (t < c["not_before_s"]) & off
+        assert not early.any(), f"motors off too early at t={t[early][0]:.2f} s"
+
+
+def check_turns_toward(trace, c):
+    """Heading error to the point shrinks to max_rad by at_s (the boat turned to it)."""
+    px, py = c["point"]
+    t, _, _, pose = _window(trace, c["from_s"], c["at_s"])
+    def err(p):
+        b = math.atan2(py - p[1], px - p[0])
+        return abs(math.atan2(math.sin(b - p[2]), math.cos(b - p[2])))
+    e0, e1 = err(pose[0]), err(pose[-1])
+    assert e1 <= c["max_rad"], f"heading error {e1:.2f} rad at {t[-1]:.2f} s (was {e0:.2f})"
+    if "min_initial_rad" in c:
+        assert e0 >= c["min_initial_rad"], f"scenario starts already facing the point ({e0:.2f} rad)"
+
+
+def check_approaches(trace, c):
+    px, py = c["point"]
+    _, _, _, pose = _window(trace, c["from_s"], c["to_s"])
+    d0 = math.hypot(pose[0][0] - px, pose[0][1] - py)
+    d1 = math.hypot(pose[-1][0] - px, pose[-1][1] - py)
+    assert d1 <= d0 - c["min_gain_m"], f"distance to point {d0:.2f} -> {d1:.2f} m"
+
+
+def check_radius(trace, c):
+    cx, cy = c["center"]
+    t, _, _, pose = _window(trace, c["from_s"], c["to_s"])
+    rho = np.hypot(pose[:, 0] - cx, pose[:, 1] - cy)
+    assert rho.min() >= c["min_m"] and rho.max() <= c["max_m"], \
+        f"radius {rho.min():.3f}..{rho.max():.3f} m outside [{c['min_m']}, {c['max_m']}]"
+    ang = np.unwrap(np.arctan2(pose[:, 1] - cy, pose[:, 0] - cx))
+    turned = ang[-1] - ang[0]
+    want = 1 if c.get("direction", "ccw") == "ccw" else -1
+    assert turned * want >= c.get("min_turn_rad", math.pi), \
+        f"went {turned:.2f} rad around the centre (wanted {c.get('direction', 'ccw')})"
+
+
+def check_status(trace, c):
+    t, m = _status_at(trace, c["at_s"])
+    assert t <= c["at_s"] + c.get("within_s", 1.1), f"first status after {c['at_s']} s only at {t:.2f} s"
+    if "state" in c:
+        assert m.state == STATES[c["state"]], f"state {m.state} at {t:.2f} s, expected {c['state']}"
+    if "failsafe" in c:
+        want = sum(FAILSAFES[f] for f in c["failsafe"])
+        assert m.failsafe == want, f"failsafe bits {m.failsafe} at {t:.2f} s, expected {want}"
+    if "task" in c:
+        assert m.task == c["task"], f"task {m.task} at {t:.2f} s, expected {c['task']}"
+    if "last_command_of_event" in c:
+        want = trace.sent[c["last_command_of_event"]].seq
+        assert m.last_command_seq == want, f"last_command_seq {m.last_command_seq}, expected {want}"
+    for name, lo in c.get("min", {}).items():
+        assert getattr(m, name) >= lo, f"{name} = {getattr(m, name)} at {t:.2f} s, expected >= {lo}"
+    for name, hi in c.get("max", {}).items():
+        assert getattr(m, name) <= hi, f"{name} = {getattr(m, name)} at {t:.2f} s, expected <= {hi}"
+
+
+def check_ack(trace, c):
+    s = trace.sent[c["of_event"]]
+    result = getattr(dialect(), "MAV_RESULT_" + c.get("result", "ACCEPTED"))
+    for t, m in trace.acks:
+        if m.result_param2 == s.seq and m.command == s.command and t >= s.t - 1e-9:
+            assert t <= s.t + c.get("within_s", 0.1), f"ACK of event {c['of_event']} only at {t:.2f} s"
+            assert m.result == result, f"ACK result {m.result}, expected {c.get('result', 'ACCEPTED')}"
+            assert (m.target_system, m.target_component) == (P.GCS_SYSTEM_ID, P.GCS_COMPONENT_ID)
+            return
+    raise AssertionError(f"no COMMAND_ACK for event {c['of_event']} (seq {s.seq})")
+
+
+def check_no_ack(trace, c):
+    s = trace.sent[c["of_event"]]
+    for t, m in trace.acks:
+        if m.result_param2 == s.seq and m.command == s.command and t >= s.t - 1e-9:
+            raise AssertionError(f"event {c['of_event']} (damaged) was acknowledged at {t:.2f} s")
+
+
+def check_heartbeats(trace, c):
+    a, b = c["from_s"], c["to_s"]
+    times = [t for t, m in trace.heartbeats if a <= t <= b]
+    n = len(times)
+    want = (b - a) * c.get("rate_hz", 1.0)
+    assert abs(n - want) <= 1, f"{n} heartbeats in [{a}, {b}] s, expected about {want:.0f}"
+    for t, m in trace.heartbeats:
+        assert m.type == dialect().MAV_TYPE_SURFACE_BOAT
+        assert m.get_srcSystem() == trace.info.get("system_id", m.get_srcSystem())
+    if "state" in c:
+        last = [m for t, m in trace.heartbeats if a <= t <= b][-1]
+        state, _task, _fs = P.decode_custom_mode(last.custom_mode)
+        assert state == STATES[c["state"]], f"heartbeat state {state}, expected {c['state']}"
+
+
+CHECKS = {
+    "motors_off": check_motors_off,
+    "motors_running": check_motors_running,
+    "motors_off_within": check_motors_off_within,
+    "turns_toward": check_turns_toward,
+    "approaches": check_approaches,
+    "radius": check_radius,
+    "status": check_status,
+    "ack": check_ack,
+    "no_ack": check_no_ack,
+    "heartbeats": check_heartbeats,
+}
+
+
+def check(sc, trace):
+    """Evaluate every expectation; returns a list of failure lines (empty: all hold)."""
+    failures = []
+    if trace.bad_boat_frames:
+        failures.append(f"{trace.bad_boat_frames} boat frames rejected by drivers.xbee/pymavlink")
+    for i, c in enumerate(sc.get("expect", [])):
+        try:
+            CHECKS[c["check"]](trace, c)
+        except AssertionError as err:
+            failures.append(f"expect[{i}] {c['check']}: {err}")
+    return failures
