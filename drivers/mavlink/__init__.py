@@ -13,8 +13,18 @@ DIALECT_XML = Path(__file__).resolve().parent / "flotilla.xml"
 __all__ = ["dialect", "DIALECT_XML"]
 
 
-def dialect():
-    """The generated pymavlink module of drivers/mavlink/flotilla.xml."""
-    from .codegen import load_dialect
+_DIALECT = None
 
-    return load_dialect()
+
+def dialect():
+    """The generated pymavlink module of drivers/mavlink/flotilla.xml.
+
+    Generated (or found in the cache) on the first call of the process; later
+    calls return the same module object.
+    """
+    global _DIALECT
+    if _DIALECT is None:
+        from .codegen import load_dialect
+
+        _DIALECT = load_dialect()
+    return _DIALECT

@@ -1,0 +1,97 @@
+"""``flotilla link-budget MISSION``: bytes per second of every radio stream and the link load."""
+
+import json
+
+from drivers.mavlink.budget import LOAD_LIMIT, budget_summary, link_budget
+
+from ..errors import UsageError
+from ..mission.loader import load_mission
+
+NAME = "link-budget"
+HELP = "radio link load of a mission: every MAVLink stream with XBee framing, escaping and signing"
+DESCRIPTION = """\
+Count the bytes the mission's radio link carries, per stream and per direction,
+and say whether it fits. Every figure comes from really encoded frames: the
+MAVLink 2 messages of docs/protocol.md (signed when radio.signing, 13 bytes),
+wrapped in the XBee API frame of radio.module (802.15.4: TX64 0x00 / RX64 0x80
+/ TX status 0x89, 15/14/7 bytes of framing; Zigbee: TX 0x10 / RX 0x90 / 0x8B),
+escaped for radio.api_mode 2 (the mean over 256 sample frames; "worst" escapes
+every byte), at 10 bits per byte on the UART (8N1).
+
+Streams: pose relay at radio.pose_rate_hz (8 boats per FLOTILLA_POSE_RELAY,
+broadcast), ground-station HEARTBEAT, each boat's HEARTBEAT and
+FLOTILLA_BOAT_STATUS at radio.heartbeat_hz, commands at the upper bound
+N * max_i(-K[i,i]) switches per second with their COMMAND_ACK and the module's
+TX status. The UART is full duplex: uplink (ground station TX, the boats' RX)
+and downlink (ground station RX) are budgeted separately; the load is the
+larger. "largest fleet" is the most boats (system ids 1..n) that keep the load
+under the limit at the mission's pose rate.
+
+Examples:
+  flotilla link-budget config/missions/tank_experiment.yaml
+  flotilla link-budget config/missions/tank_experiment.yaml --boats 16
+  flotilla link-budget config/missions/tank_experiment.yaml --json
+"""
+
+
+def add_arguments(parser):
+    parser.add_argument("mission", metavar="MISSION", help="mission YAML file")
+    parser.add_argument("--boats", type=int, default=None, metavar="N",
+                        help="budget a fleet of N boats (system ids 1..N) instead of the mission's team")
+    parser.add_argument("--limit", type=float, default=LOAD_LIMIT, metavar="FRACTION",
+                        help=f"load limit as a fraction of the baud rate (default {LOAD_LIMIT})")
+    parser.add_argument("--json", action="store_true", help="print the budget as JSON")
+
+
+def _pct(x):
+    return f"{100.0 * x:5.1f}%"
+
+
+def render(b):
+    sign = "signed" if b["signing"] else "unsigned"
+    lines = [
+        f"link budget: {b['mission']}: {b['n_boats']} boats, {b['module']} API mode {b['api_mode']}, "
+        f"{b['baud']} baud 8N1 ({b['uart_bits_per_byte']} bits/byte), MAVLink 2 {sign}",
+        f"pose relay {b['pose_rate_hz']:g} Hz: {b['pose_messages_per_cycle']} message(s) per cycle, "
+        f"up to {b['boats_per_pose_message']} boats each",
+        f"commands: {b['n_boats']} boats x max outflow {b['max_outflow_per_s']:g}/s = "
+        f"{b['commands_per_s']:.3g}/s (upper bound), each with an ack and a TX status",
+        "",
+        f"{'stream':<15} {'dir':<8} {'frames/s':>9} {'MAVLink B':>9} {'wire B':>7} {'worst':>6} {'B/s':>8} {'load':>7}",
+    ]
+    for s in b["streams"]:
+        lines.append(
+            f"{s['name']:<15} {s['direction']:<8} {s['frames_per_s']:9.3f} {s['mavlink_bytes_per_frame']:9.1f} "
+            f"{s['bytes_per_frame']:7.2f} {s['bytes_per_frame_worst']:6.0f} {s['bytes_per_s']:8.1f} "
+            f"{_pct(s['bytes_per_s'] * b['uart_bits_per_byte'] / b['baud']):>7}")
+    up, down = b["directions"]["uplink"], b["directions"]["downlink"]
+    lines += [
+        "",
+        f"uplink   (station TX, boats RX): {up['bytes_per_s']:8.1f} B/s = {up['bits_per_s']:7.0f} bit/s = {_pct(up['load'])}",
+        f"downlink (station RX):           {down['bytes_per_s']:8.1f} B/s = {down['bits_per_s']:7.0f} bit/s = {_pct(down['load'])}",
+        f"load {_pct(b['load']).strip()} of the link, limit {_pct(b['limit']).strip()}: "
+        + ("fits" if b["fits"] else "DOES NOT FIT"),
+    ]
+    if b["frames_over_rf_limit"]:
+        lines.append(f"frames larger than the RF payload limit {b['rf_payload_limit']}: "
+                     + ", ".join(b["frames_over_rf_limit"]))
+    if b["largest_fleet"]:
+        lines.append(f"largest fleet at {b['pose_rate_hz']:g} Hz pose under {_pct(b['limit']).strip()}: "
+                     f"{b['largest_fleet']} boats (load {_pct(b['largest_fleet_load']).strip()})")
+    else:
+        lines.append(f"no fleet fits at {b['pose_rate_hz']:g} Hz pose under {_pct(b['limit']).strip()}")
+    return "\n".join(lines)
+
+
+def run(args):
+    if args.boats is not None and not 1 <= args.boats <= 254:
+        raise UsageError(f"--boats: {args.boats} is not a fleet size in 1..254")
+    if not 0 < args.limit <= 1:
+        raise UsageError(f"--limit: {args.limit} is not a fraction in (0, 1]")
+    mission = load_mission(args.mission)
+    budget = link_budget(mission, n_boats=args.boats, limit=args.limit)
+    if args.json:
+        print(json.dumps(budget_summary(budget), indent=2))
+    else:
+        print(render(budget))
+    return 0 if budget["fits"] else 1
