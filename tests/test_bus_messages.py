@@ -107,6 +107,10 @@ def test_decode_rejects_non_bytes():
     (m.Telemetry(0.0, "ok", 0, 0, (("rx", 1), ("rx", 2))), "duplicate"),
     (m.MocapFrame(0.0, 0, (m.Pose(2**31, 0, 0, 0, True),)), "body_id"),
     (m.MocapFrame(0.0, 0, ("not a pose",)), "Pose"),
+    (m.MocapFrame(0.0, 0, (m.Pose(1, 0.0, 10**400, 0.0, True),)), r"poses\[0\].y_m"),
+    (m.MocapFrame(0.0, 0, (m.Pose(1, 0.0, 0.0, math.nan, True),)), r"poses\[0\].yaw_rad"),
+    (m.MocapFrame(0.0, 0, (m.Pose(True, 0.0, 0.0, 0.0, True),)), "body_id"),
+    (m.Command(1, 0, 0.0, 10**400, 1.0), "y_m"),
     ("not a message", "not a bus message"),
 ])
 def test_encode_rejects_unrepresentable(msg, words):

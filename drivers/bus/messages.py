@@ -34,6 +34,8 @@ import math
 import re
 import struct
 from dataclasses import dataclass
+from math import isfinite
+from typing import NamedTuple
 
 from .errors import DecodeError, EncodeError
 
@@ -64,9 +66,12 @@ class MessageType(enum.IntEnum):
     TELEMETRY = 4
 
 
-@dataclass(frozen=True)
-class Pose:
-    """One rigid body in the tank frame: metres, radians CCW from +x."""
+class Pose(NamedTuple):
+    """One rigid body in the tank frame: metres, radians CCW from +x.
+
+    A NamedTuple rather than a dataclass: a frame carries one per boat at
+    120 Hz, and tuples are several times cheaper to build.
+    """
 
     body_id: int      # Motive rigid-body id (int32)
     x_m: float
@@ -120,7 +125,7 @@ _TYPE_OF = {MocapFrame: MessageType.MOCAP_FRAME, AllocationState: MessageType.AL
 def _finite(value, field):
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise EncodeError(f"{field}: {value!r} is not a number") from None
     if not math.isfinite(v):
         raise EncodeError(f"{field}: {value!r} is not finite")
@@ -143,6 +148,30 @@ def _label(value, field):
     return _U8.pack(len(raw)) + raw
 
 
+def _pack_poses(poses):
+    # Fast path for well-formed poses; anything odd goes through the checks that name it.
+    try:
+        out = []
+        for p in poses:
+            if type(p) is not Pose or type(p.body_id) is not int \
+                    or not (isfinite(p.x_m) and isfinite(p.y_m) and isfinite(p.yaw_rad)):
+                raise ValueError
+            out.append(_POSE.pack(p.body_id, p.x_m, p.y_m, p.yaw_rad, 1 if p.valid else 0))
+        return b"".join(out)
+    except (ValueError, TypeError, OverflowError, struct.error):
+        pass
+    out = []
+    for i, p in enumerate(poses):
+        if not isinstance(p, Pose):
+            raise EncodeError(f"poses[{i}]: not a Pose")
+        out.append(_POSE.pack(_uint(p.body_id, 32, f"poses[{i}].body_id", low=-(1 << 31)),
+                              _finite(p.x_m, f"poses[{i}].x_m"),
+                              _finite(p.y_m, f"poses[{i}].y_m"),
+                              _finite(p.yaw_rad, f"poses[{i}].yaw_rad"),
+                              1 if p.valid else 0))
+    return b"".join(out)
+
+
 def encode(msg):
     """The wire bytes of ``msg`` (one of the message dataclasses); EncodeError if unrepresentable."""
     mtype = _TYPE_OF.get(type(msg))
@@ -155,14 +184,7 @@ def encode(msg):
             raise EncodeError(f"poses: {len(poses)} poses, at most {MAX_POSES}")
         parts.append(_FRAME_HEAD.pack(_finite(msg.t_s, "t_s"),
                                       _uint(msg.frame_number, 32, "frame_number"), len(poses)))
-        for i, p in enumerate(poses):
-            if not isinstance(p, Pose):
-                raise EncodeError(f"poses[{i}]: not a Pose")
-            parts.append(_POSE.pack(_uint(p.body_id, 32, f"poses[{i}].body_id", low=-(1 << 31)),
-                                    _finite(p.x_m, f"poses[{i}].x_m"),
-                                    _finite(p.y_m, f"poses[{i}].y_m"),
-                                    _finite(p.yaw_rad, f"poses[{i}].yaw_rad"),
-                                    1 if p.valid else 0))
+        parts.append(_pack_poses(poses))
     elif mtype is MessageType.ALLOCATION_STATE:
         counts = tuple(msg.counts)
         if len(counts) > MAX_TASKS:
@@ -271,14 +293,20 @@ def decode(data):
         _check_finite(t_s, r.what, "t_s")
         if n > MAX_POSES:
             raise DecodeError(f"{r.what}: {n} poses, at most {MAX_POSES}")
+        end = r.pos + n * _POSE.size
+        if end > len(data):
+            raise DecodeError(f"{r.what}: truncated in poses ({n} announced, "
+                              f"{(len(data) - r.pos) // _POSE.size} present)")
         poses = []
-        for i in range(n):
-            body_id, x, y, yaw, valid = r.take(_POSE, f"poses[{i}]")
-            for field, v in (("x_m", x), ("y_m", y), ("yaw_rad", yaw)):
-                _check_finite(v, r.what, f"poses[{i}].{field}")
+        for i, (body_id, x, y, yaw, valid) in enumerate(_POSE.iter_unpack(data[r.pos:end])):
+            if not (isfinite(x) and isfinite(y) and isfinite(yaw)):
+                bad = next(f for f, v in (("x_m", x), ("y_m", y), ("yaw_rad", yaw))
+                           if not isfinite(v))
+                raise DecodeError(f"{r.what}: poses[{i}].{bad} is not finite")
             if valid > 1:
                 raise DecodeError(f"{r.what}: poses[{i}].valid is {valid}, not 0 or 1")
-            poses.append(Pose(body_id, x, y, yaw, bool(valid)))
+            poses.append(Pose(body_id, x, y, yaw, valid == 1))
+        r.pos = end
         msg = MocapFrame(t_s, frame_number, tuple(poses))
     elif mtype is MessageType.ALLOCATION_STATE:
         t_s, n = r.take(_ALLOC_HEAD, "header")
