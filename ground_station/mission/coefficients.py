@@ -44,8 +44,7 @@ def _task_pair(node, key, names, pattern, form):
 
 def _directed_rates(node, names, edge_set, lo_open=False):
     """``{(src, dst): rate}`` from a mapping of "src->dst" keys, all on edges."""
-    items = f.mapping(node, known=tuple(node.value) if node.kind == "map" else (),
-                      what='a mapping of "src->dst": rate (1/s)')
+    items = f.keyed(node, 'a mapping of "src->dst": rate (1/s)')
     rates, first = {}, {}
     for key, child in items.items():
         src, dst = _task_pair(child, key, names, _DIRECTED, '"src->dst" (flow from src to dst)')
@@ -143,8 +142,7 @@ def read_beta(node, names, edges):
         raise node.error("give exactly one of per_task or per_edge")
     if "per_task" in m:
         pnode = m["per_task"]
-        items = f.mapping(pnode, tuple(pnode.value) if pnode.kind == "map" else (),
-                          what="a mapping {task: beta}")
+        items = f.keyed(pnode, "a mapping {task: beta}")
         per = {}
         for key, child in items.items():
             if key not in names:
@@ -157,8 +155,7 @@ def read_beta(node, names, edges):
             beta[i, j] = beta[j, i] = 0.5 * (per[i] + per[j])
         return beta, BETA_RULES["per_task"]
     enode = m["per_edge"]
-    items = f.mapping(enode, tuple(enode.value) if enode.kind == "map" else (),
-                      what='a mapping {"a-b": beta}')
+    items = f.keyed(enode, 'a mapping {"a-b": beta}')
     edge_set, first = set(edges), {}
     for key, child in items.items():
         i, j = sorted(_task_pair(child, key, names, _UNDIRECTED, '"a-b" (an undirected edge)'))

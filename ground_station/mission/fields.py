@@ -47,6 +47,13 @@ def mapping(node, known, required=(), what="a mapping"):
     return node.value
 
 
+def keyed(node, what):
+    """The ``dict[str, Node]`` of a mapping whose keys are data (task names, "a->b")."""
+    if node.kind != "map":
+        raise node.error(f"must be {what}, got {describe(node)}")
+    return node.value
+
+
 def sequence(node, length=None, min_len=0, what="a list"):
     """The ``list[Node]`` of a sequence, optionally of a fixed length."""
     if node.kind != "seq":
