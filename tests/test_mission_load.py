@@ -152,7 +152,7 @@ def test_check_prints_summary_for_every_shipped_mission(capsys):
     for path in SHIPPED:
         m = load_mission(path)
         block = out.split(f"{path}: ok: {m.name} (site {m.site})\n", 1)[1]
-        assert re.search(rf"tasks +4: t1 t2 t3 t4\n", block)
+        assert re.search(r"tasks +4: t1 t2 t3 t4\n", block)
         assert f"team      N={m.n_robots}" in block
         assert f"initial   {m.initial.tolist()}" in block
         assert f"target    {m.target.tolist()}" in block
