@@ -1,0 +1,240 @@
+"""A virtual XBee module on a pseudo-terminal, for tests and the HIL harness.
+
+``VirtualXBeeModule`` opens a pty pair (``os.openpty``); :attr:`port` is the
+slave path (``/dev/pts/N``) that pyserial, ``flotilla radio probe`` or the
+onboard code open like a real module's ``/dev/ttyUSB0``.  A thread on the
+master side speaks API frames in the module's own AP mode:
+
+* 0x08 local AT command: answers 0x88 from its settings (SH, SL, MY, NI, ID,
+  CH, AP, BD, VR, HV, CE, MM, PL, RR, NP, AI ...); with a parameter it stores
+  the new value; WR, AC, CN, FR answer OK; unknown commands answer status 2.
+  Changing AP or BD takes effect after the answer, as on a real module.
+* 0x00 TX64 / 0x10 TX request: transmits on the attached
+  :class:`~drivers.xbee.virtual.VirtualAir` (if any) and answers 0x89 / 0x8B.
+* Packets from the air come out as 0x80 RX64 (802.15.4) or 0x90 RX (Zigbee).
+
+Fault modes, to test the host side: ``silent=True`` never answers; AP=0
+(transparent mode) ignores API frames; a host whose tty speed differs from the
+module's BD setting is not understood (no answer), as with a real baud
+mismatch.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import select
+import termios
+import threading
+import tty
+
+from . import frames as fr
+from .decoder import FrameDecoder
+from .probe import BD_RATES
+from .virtual import VirtualAir, status_frame
+
+
+_TERMIOS_SPEEDS = {getattr(termios, f"B{rate}"): rate for rate in BD_RATES
+                   if hasattr(termios, f"B{rate}")}
+
+
+def bd_index(baud: int) -> int:
+    return BD_RATES.index(baud) if baud in BD_RATES else baud
+
+
+def bd_baud(value: int) -> int:
+    return BD_RATES[value] if 0 <= value < len(BD_RATES) else value
+
+
+class VirtualXBeeModule:
+    """One virtual module behind ``/dev/pts/N``; use as a context manager."""
+
+    def __init__(self, address64=0x0013A20040A1B2C1, module: str = "xbee-802.15.4",
+                 api_mode: int = 2, baud: int = 57600, node_id: str = "FLOTILLA",
+                 pan_id: int = 0x3332, channel: int = 0x0C, firmware: int | None = None,
+                 hardware: int | None = None, my16: int = 0xFFFE,
+                 air: VirtualAir | None = None, silent: bool = False, check_baud: bool = True):
+        self.address64 = fr.address64(address64)
+        self.module = module
+        zigbee = module == "xbee-zigbee"
+        self.silent = silent
+        self.check_baud = check_baud
+        self.air = air
+        self.settings: dict[str, bytes] = {
+            "SH": (self.address64 >> 32).to_bytes(4, "big"),
+            "SL": (self.address64 & 0xFFFFFFFF).to_bytes(4, "big"),
+            "MY": my16.to_bytes(2, "big"),
+            "NI": node_id.encode("ascii"),
+            "ID": pan_id.to_bytes(8 if zigbee else 2, "big"),
+            "CH": bytes((channel,)),
+            "AP": bytes((api_mode,)),
+            "BD": bd_index(baud).to_bytes(4, "big"),
+            "VR": (firmware if firmware is not None else (0x4060 if zigbee else 0x10EF)).to_bytes(2, "big"),
+            "HV": (hardware if hardware is not None else (0x2241 if zigbee else 0x1746)).to_bytes(2, "big"),
+            "CE": b"\x01",
+            "PL": b"\x04",
+            "NP": (84 if zigbee else 100).to_bytes(2, "big"),
+        }
+        if zigbee:
+            self.settings["AI"] = b"\x00"
+        else:
+            self.settings["MM"] = b"\x02"
+            self.settings["RR"] = b"\x03"
+        self.host_frames: list = []   # every frame the host sent, parsed
+        self.write_dropped = 0        # bytes not written because the host did not read
+        self._lock = threading.Lock()
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        self._set_tty_speed(baud)
+        os.set_blocking(self._master, False)
+        self.port = os.ttyname(self._slave)
+        self._decoder = FrameDecoder(escaped=self.api_mode == 2)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"virtual-xbee {self.port}",
+                                        daemon=True)
+        if air is not None:
+            air.attach(self.address64, self._from_air)
+        self._thread.start()
+
+    # -- settings ---------------------------------------------------------
+
+    @property
+    def api_mode(self) -> int:
+        return self.settings["AP"][0]
+
+    @property
+    def baud(self) -> int:
+        return bd_baud(int.from_bytes(self.settings["BD"], "big"))
+
+    def _set_tty_speed(self, baud):
+        speed = next((k for k, v in _TERMIOS_SPEEDS.items() if v == baud), None)
+        if speed is None:
+            return
+        attrs = termios.tcgetattr(self._slave)
+        attrs[4] = attrs[5] = speed
+        termios.tcsetattr(self._slave, termios.TCSANOW, attrs)
+
+    def _host_speed_ok(self) -> bool:
+        if not self.check_baud:
+            return True
+        try:
+            speed = termios.tcgetattr(self._slave)[5]
+        except termios.error:
+            return True
+        host = _TERMIOS_SPEEDS.get(speed)
+        return host is None or host == self.baud
+
+    # -- life cycle -------------------------------------------------------
+
+    def close(self):
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        if self.air is not None:
+            self.air.detach(self.address64)
+        for fd in (self._master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- host side --------------------------------------------------------
+
+    def inject(self, source64, payload: bytes, rssi_dbm: int = -40, source16: int = fr.UNKNOWN16):
+        """Hand the host a received packet, as if heard over the air."""
+        if self.module == "xbee-zigbee":
+            data = fr.rx_packet(source64, payload, source16=source16)
+        else:
+            data = fr.rx64_packet(source64, payload, rssi_dbm=rssi_dbm)
+        self._send(data)
+
+    def inject_raw(self, data: bytes):
+        """Write raw bytes to the host (garbage, hand-made frames)."""
+        self._write(bytes(data))
+
+    def _from_air(self, source64, payload, rssi_dbm):
+        if not self._stop.is_set() and self.api_mode in (1, 2):
+            self.inject(source64, payload, rssi_dbm)
+
+    def _send(self, frame_data: bytes):
+        self._write(fr.encode_frame(frame_data, self.api_mode == 2))
+
+    def _write(self, data: bytes):
+        with self._lock:
+            view = memoryview(data)
+            while view:
+                try:
+                    n = os.write(self._master, view)
+                except BlockingIOError:
+                    self.write_dropped += len(view)
+                    return
+                except OSError:
+                    return
+                view = view[n:]
+
+    def _run(self):
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([self._master], [], [], 0.05)
+            except (OSError, ValueError):
+                return
+            if not ready:
+                continue
+            try:
+                chunk = os.read(self._master, 4096)
+            except OSError as err:
+                if err.errno in (errno.EAGAIN, errno.EINTR):
+                    continue
+                return
+            if not chunk or self.silent or self.api_mode not in (1, 2):
+                continue
+            if not self._host_speed_ok():
+                continue
+            for frame in self._decoder.feed(chunk):
+                self.host_frames.append(frame)
+                self._handle(frame)
+
+    def _handle(self, frame):
+        if isinstance(frame, fr.AtCommand):
+            self._answer_at(frame)
+        elif isinstance(frame, (fr.Tx64Request, fr.TxRequest)):
+            broadcast = frame.dest64 == fr.BROADCAST64
+            delivered = broadcast
+            if self.air is not None:
+                delivered = self.air.transmit(self.address64, frame.dest64, frame.payload)
+            if frame.frame_id:
+                module = "xbee-802.15.4" if isinstance(frame, fr.Tx64Request) else "xbee-zigbee"
+                self._send(status_frame(module, frame.frame_id, delivered, broadcast))
+
+    def _answer_at(self, frame: fr.AtCommand):
+        cmd = frame.command.upper()
+        if cmd in ("WR", "AC", "CN", "FR", "RE"):
+            self._reply(frame, 0, b"")
+            return
+        if cmd not in self.settings:
+            self._reply(frame, 2, b"")
+            return
+        if frame.parameter:
+            if cmd in ("SH", "SL", "VR", "HV", "NP", "AI"):
+                self._reply(frame, 3, b"")  # read-only
+                return
+            if cmd == "AP" and frame.parameter[-1] not in (0, 1, 2):
+                self._reply(frame, 3, b"")
+                return
+            self._reply(frame, 0, b"")
+            self.settings[cmd] = bytes(frame.parameter)
+            if cmd == "AP":
+                self._decoder = FrameDecoder(escaped=self.api_mode == 2)
+            return
+        self._reply(frame, 0, self.settings[cmd])
+
+    def _reply(self, frame, status, data):
+        if frame.frame_id:
+            self._send(fr.at_response(frame.frame_id, frame.command.encode("latin-1"), status, data))

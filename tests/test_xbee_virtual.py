@@ -1,0 +1,112 @@
+"""In-process virtual radios (open_radio("virtual")) and the virtual module's AT behaviour."""
+
+import numpy as np
+import pytest
+
+from drivers.xbee import frames as fr
+from drivers.xbee.link import RadioError, RadioLink, open_radio
+from drivers.xbee.serial_link import XBeeSerialLink
+from drivers.xbee.virtual import VirtualAir, virtual_pair
+from drivers.xbee.virtual_module import VirtualXBeeModule
+
+A = 0x0013A20040000001
+B = 0x0013A20040000002
+C = 0x0013A20040000003
+
+
+def test_pair_unicast_broadcast_and_reports():
+    a, b, air = virtual_pair(A, B)
+    assert isinstance(a, RadioLink) and a.address64 == A
+    fid = a.send(B, b"hello")
+    assert b.receive(timeout_s=1.0) == (A, b"hello", -40)
+    report = a.delivery(fid, timeout_s=1.0)
+    assert report.delivered and report.frame_id == fid and report.status_text == "success"
+    assert a.delivery(fid) is None  # fetched once
+    a.broadcast(b"all")
+    assert b.receive(timeout_s=1.0).payload == b"all"
+    assert a.receive() is None  # a broadcast is not heard by its sender
+    fid = a.send("0013A200400000FF", b"nobody")
+    assert [r.delivered for r in a.deliveries()] == [False]
+    b.close()
+    fid = a.send(B, b"gone")
+    assert not a.delivery(fid, timeout_s=0.5).delivered
+
+
+def test_zigbee_reports_use_0x8b_status():
+    a, b, _ = virtual_pair(A, B, module="xbee-zigbee")
+    fid = a.send(C, b"x")
+    report = a.delivery(fid, timeout_s=1.0)
+    assert (report.delivered, report.status, report.retries) == (False, 0x21, 2)
+    a.send(B, b"y")
+    assert b.receive(timeout_s=1.0) == (A, b"y", None)
+    assert a.max_payload == 84
+
+
+def test_seeded_loss_is_reproducible():
+    def run(seed):
+        air = VirtualAir(rng=np.random.default_rng(seed), loss=0.3)
+        a = open_radio("virtual", air=air, address64=A)
+        b = open_radio("virtual", air=air, address64=B)
+        delivered = [a.delivery(a.send(B, bytes([i]))).delivered for i in range(200)]
+        got = []
+        while (r := b.receive()) is not None:
+            got.append(r.payload[0])
+        return delivered, got
+
+    d1, g1 = run(7)
+    d2, g2 = run(7)
+    assert (d1, g1) == (d2, g2)
+    assert g1 == [i for i, ok in enumerate(d1) if ok]
+    assert 30 < d1.count(False) < 90  # about 30 % of 200
+
+
+def test_air_errors():
+    air = VirtualAir()
+    open_radio("virtual", air=air, address64=A)
+    with pytest.raises(RadioError, match="already in use"):
+        open_radio("virtual", air=air, address64=A)
+    with pytest.raises(RadioError, match="broadcast address"):
+        open_radio("virtual", air=air, address64=fr.BROADCAST64)
+    with pytest.raises(RadioError, match="seeded"):
+        VirtualAir(loss=0.1)
+    with pytest.raises(RadioError, match="radio kind"):
+        open_radio("lora")
+
+
+def test_factory_opens_serial_kind():
+    with VirtualXBeeModule() as vm:
+        link = open_radio("xbee", port=vm.port, baud=57600, api_mode=2, module="xbee-802.15.4")
+        try:
+            assert isinstance(link, XBeeSerialLink)
+            assert link.read_address() == vm.address64
+        finally:
+            link.close()
+
+
+def test_virtual_module_at_set_and_errors():
+    with VirtualXBeeModule(node_id="GS") as vm, XBeeSerialLink(vm.port) as link:
+        assert link.at_command("NI").data == b"GS"
+        assert link.at_command("NI", b"BOAT7").ok
+        assert link.at_command("NI").data == b"BOAT7"
+        assert link.at_command("SH", b"\x00").status == 3      # read-only
+        assert link.at_command("Q9").status_text == "invalid command"
+        assert link.at_command("WR").ok
+
+
+def test_virtual_module_switches_api_mode_after_answer():
+    with VirtualXBeeModule(api_mode=2) as vm:
+        with XBeeSerialLink(vm.port, api_mode=2) as link:
+            assert link.at_command("AP", b"\x01").ok
+        assert vm.api_mode == 1
+        with XBeeSerialLink(vm.port, api_mode=1) as link:
+            assert link.at_command("AP").data == b"\x01"
+
+
+def test_virtual_module_ignores_wrong_baud_and_transparent_mode():
+    with VirtualXBeeModule(baud=9600) as vm:
+        with XBeeSerialLink(vm.port, baud=57600) as link:
+            assert link.at_command("SH", timeout_s=0.2) is None
+        with XBeeSerialLink(vm.port, baud=9600) as link:
+            assert link.at_command("SH", timeout_s=1.0).ok
+    with VirtualXBeeModule(api_mode=0) as vm, XBeeSerialLink(vm.port) as link:
+        assert link.at_command("SH", timeout_s=0.2) is None
