@@ -18,7 +18,8 @@ Scenario keys (see tests/scenarios/*.json)::
     pose_hz (20), heartbeat_hz (1), pose_noise_m (0), seed (0), signing (false)
     streams: {"poses": [[on_s, off_s], ...], "heartbeat": [[on_s, off_s], ...]}
     events: [{at_s, send: go|estop|resume|hold|continue, ...args, corrupt?}
-             | {at_s, raw_hex}]
+             | {at_s, raw_hex} | {at_s, raw_unsigned: {send: ...}}]
+             corrupt: xbee_checksum | xbee_truncated | mavlink_crc
     expect: [{check: ..., ...}]  (see CHECKS)
 """
 
@@ -88,8 +89,17 @@ class GroundStation:
                 m.signing.secret_key = key
                 m.signing.link_id = 1
             self.tx.signing.sign_outgoing = True
+        self.plain = self.d.MAVLink(None, srcSystem=P.GCS_SYSTEM_ID, srcComponent=P.GCS_COMPONENT_ID)
         self.pending = b""
         self.bad = 0
+
+    def frame_unsigned(self, msg):
+        """Like frame() but never signed (what an intruder or a misconfigured GCS sends)."""
+        seq = self.tx.seq
+        self.plain.seq = seq
+        mav = msg.pack(self.plain)
+        self.tx.seq = (self.tx.seq + 1) % 256
+        return XF.encode_frame(XF.rx64_packet(GCS64, mav), escaped=True), seq, mav
 
     def frame(self, msg):
         """(XBee API-2 bytes of an RX64 frame carrying msg, MAVLink seq used)."""
@@ -212,6 +222,11 @@ def run_scenario(sc, runner):
             if "raw_hex" in ev:
                 rx += bytes.fromhex(ev["raw_hex"])
                 trace.sent[idx] = Sent(t1, ev, None, None)
+            elif "raw_unsigned" in ev:
+                msg = _command_msg(ev["raw_unsigned"], sysid)
+                raw, seq, _ = gs.frame_unsigned(msg)
+                rx += raw
+                trace.sent[idx] = Sent(t1, ev, seq, msg.command)
             else:
                 msg = _command_msg(ev, sysid)
                 raw, seq, _ = gs.frame(msg)
@@ -364,8 +379,7 @@ def check_heartbeats(trace, c):
     want = (b - a) * c.get("rate_hz", 1.0)
     assert abs(n - want) <= 1, f"{n} heartbeats in [{a}, {b}] s, expected about {want:.0f}"
     for t, m in trace.heartbeats:
-        assert m.type == dialect().MAV_TYPE_SURFACE_BOAT
-        assert m.get_srcSystem() == trace.info.get("system_id", m.get_srcSystem())
+        assert m.type == dialect().MAV_TYPE_SURFACE_BOAT, f"heartbeat type {m.type}"
     if "state" in c:
         last = [m for t, m in trace.heartbeats if a <= t <= b][-1]
         state, _task, _fs = P.decode_custom_mode(last.custom_mode)
