@@ -95,6 +95,16 @@ def test_mission_errors_name_the_file():
     assert bus_config_from_mission(ok).listen == ("tcp/127.0.0.1:7000",)
 
 
+def test_bus_for_mission():
+    from drivers.bus import Bus
+    mission = SimpleNamespace(source="m.yaml", site="mcoste_tank",
+                              bus={"mode": "peer", "listen": ["tcp/127.0.0.1:7447"], "connect": []})
+    bus = Bus.for_mission(mission)
+    assert bus.site == "mcoste_tank" and bus.config == BusConfig()
+    with pytest.raises(MissionError, match="m.yaml:0: site: .*not a valid bus key chunk"):
+        Bus.for_mission(SimpleNamespace(source="m.yaml", site="a/b", bus={}))
+
+
 def test_with_endpoints_revalidates():
     cfg = BusConfig().with_endpoints(listen=[], connect=["tcp/127.0.0.1:9"])
     assert cfg.listen == () and cfg.connect == ("tcp/127.0.0.1:9",)

@@ -29,8 +29,10 @@ from typing import NamedTuple
 
 import zenoh
 
+from ground_station.errors import MissionError
+
 from . import keys
-from .config import BusConfig, zenoh_message
+from .config import BusConfig, bus_config_from_mission, zenoh_message
 from .errors import BusError, BusTimeout, DecodeError
 from .messages import decode, encode
 
@@ -166,6 +168,15 @@ class Bus:
         self.clock = clock
         self._session = None
         self._entities = []
+
+    @classmethod
+    def for_mission(cls, mission, clock=time.monotonic):
+        """A Bus (not yet open) for ``mission.bus`` on ``mission.site``; MissionError if bad."""
+        try:
+            site = keys.check_name(mission.site, "site")
+        except BusError as err:
+            raise MissionError(mission.source, 0, "site", str(err)) from None
+        return cls(bus_config_from_mission(mission), site=site, clock=clock)
 
     # -- lifecycle
     def open(self):
