@@ -1,0 +1,217 @@
+"""``flotilla simulate MISSION``: exact stochastic simulation of the ensemble."""
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from ..errors import FlotillaError, UsageError
+from ..mission.loader import load_mission
+from ..model.gains import convergence_rate
+
+NAME = "simulate"
+HELP = "exact stochastic simulation (Gillespie) of a mission's robot ensemble"
+DESCRIPTION = """\
+Run many independent replicas of the mission's ensemble with the exact
+stochastic simulation algorithm (Gillespie's direct method: every robot
+switch is one event, no tau-leaping), with the mission's gains K, its beta
+(and Remark 1 reversal), from its initial allocation. Prints, per task, the
+time-averaged mean, variance and relative variance (variance / mean) over
+[--after, --horizon], each with its standard error (each run's time average
+is one independent sample), the switches per run and the speed (events/s).
+
+A seed replays bit for bit, whatever the number of threads; run r of a seed
+is the same whatever --runs is.
+
+Examples:
+  flotilla simulate config/missions/paper_example1.yaml
+  flotilla simulate config/missions/paper_example1.yaml --runs 2000 --horizon 100 --after 10
+  flotilla simulate config/missions/tank_experiment.yaml --json
+  flotilla simulate config/missions/paper_example1.yaml --plot fig2.png   # one run + mean ODE
+"""
+
+DEFAULT_RUNS = 1000
+DEFAULT_POINTS = 101
+SETTLE_TIME_CONSTANTS = 5.0   # default burn-in: 5 / (slowest rate of the mean), at most half the horizon
+PROGRESS_CHUNKS = 40
+
+
+def add_arguments(parser):
+    parser.add_argument("mission", metavar="MISSION", help="mission YAML file")
+    parser.add_argument("--runs", type=int, default=DEFAULT_RUNS, help=f"independent replicas (default {DEFAULT_RUNS})")
+    parser.add_argument("--horizon", type=float, default=None, metavar="T",
+                        help="simulated time per run, s (default: the mission's duration_s)")
+    parser.add_argument("--after", type=float, default=None, metavar="T0",
+                        help="burn-in, s: statistics are time averages over [T0, T] (default: "
+                             f"{SETTLE_TIME_CONSTANTS:g} time constants of the mean, at most T/2)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed, >= 0 (default 0)")
+    parser.add_argument("--points", type=int, default=DEFAULT_POINTS, metavar="P",
+                        help=f"output time grid points from 0 to T inclusive (default {DEFAULT_POINTS})")
+    parser.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    parser.add_argument("--plot", metavar="FILE.png", default=None,
+                        help="draw run 0 as dots and the mean ODE as lines (as the paper's Figure 2)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _beta(mission):
+    if not mission.beta_auto:
+        return np.asarray(mission.beta, dtype=float)
+    try:
+        from ..model.beta_design import design_beta
+    except ImportError:
+        raise FlotillaError(f"{mission.source}: beta: auto needs the beta designer "
+                            "(ground_station.model.beta_design), which this installation lacks; "
+                            "give beta as a number, per_task or per_edge") from None
+    designed = design_beta(mission)
+    return np.asarray(getattr(designed, "beta", designed), dtype=float)
+
+
+def _check_args(args, horizon, after):
+    if args.runs < 1:
+        raise UsageError(f"--runs must be >= 1, got {args.runs}")
+    if args.points < 1:
+        raise UsageError(f"--points must be >= 1, got {args.points}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.threads is not None and args.threads < 1:
+        raise UsageError(f"--threads must be >= 1, got {args.threads}")
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise UsageError(f"--horizon must be a positive number of seconds, got {horizon:g}")
+    if not (math.isfinite(after) and 0 <= after < horizon):
+        raise UsageError(f"--after must be in [0, horizon) = [0, {horizon:g}) s, got {after:g}")
+
+
+def _default_after(K, horizon):
+    rate = convergence_rate(K)
+    settle = SETTLE_TIME_CONSTANTS / rate if rate > 0 else math.inf
+    return min(settle, horizon / 2), settle
+
+
+def _progress(args, runs):
+    """(callback or None, chunk size, closer) for a tqdm bar on stderr."""
+    if args.quiet or args.json and not sys.stderr.isatty() or not sys.stderr.isatty() or runs < 2 * PROGRESS_CHUNKS:
+        return None, None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=runs, unit="run", file=sys.stderr, desc="simulate", leave=False)
+    return bar.update, max(1, runs // PROGRESS_CHUNKS), bar.close
+
+
+def _nan_to_none(values):
+    return [None if not math.isfinite(v) else float(v) for v in values]
+
+
+def report(mission, result, beta, settle_s):
+    """The JSON-ready summary of a simulation."""
+    st = result.stationary()
+    return {
+        "mission": mission.name,
+        "source": mission.source,
+        "tasks": mission.task_names,
+        "N": int(mission.n_robots),
+        "initial": [int(v) for v in mission.initial],
+        "beta_rule": mission.beta_rule,
+        "beta_per_edge": {f"{mission.task_names[i]}-{mission.task_names[j]}": float(beta[i, j])
+                          for i, j in mission.edges},
+        "seed": result.seed,
+        "runs": result.runs,
+        "horizon": result.horizon_s,
+        "after": result.after_s,
+        "settled": bool(result.after_s >= settle_s),
+        "mean": [float(v) for v in st.mean],
+        "mean_stderr": _nan_to_none(st.mean_stderr),
+        "variance": [float(v) for v in st.variance],
+        "variance_stderr": _nan_to_none(st.variance_stderr),
+        "relative_variance": _nan_to_none(st.relative_variance),
+        "switches": {
+            "mean": float(result.switches.mean()),
+            "per_run": [int(v) for v in result.switches],
+            "rate_after_per_s": result.switch_rate(),
+        },
+        "events": result.events,
+        "events_per_second": float(result.events_per_second),
+        "threads": result.threads,
+        "wall_s": float(result.wall_s),
+    }
+
+
+def _print_table(rep):
+    print(f"{rep['mission']}: N={rep['N']}, {rep['runs']} runs of {rep['horizon']:g} s from "
+          f"{rep['initial']}, seed {rep['seed']}, beta {rep['beta_rule']}")
+    print(f"time averages over [{rep['after']:g}, {rep['horizon']:g}] s (+- one standard error):")
+    print(f"  {'task':<10} {'mean':>16} {'variance':>16} {'var/mean':>9}")
+    for k, name in enumerate(rep["tasks"]):
+        rv = rep["relative_variance"][k]
+        mse, vse = rep["mean_stderr"][k], rep["variance_stderr"][k]
+        mean = f"{rep['mean'][k]:.3f}" + (f" +- {mse:.3f}" if mse is not None else "")
+        var = f"{rep['variance'][k]:.3f}" + (f" +- {vse:.3f}" if vse is not None else "")
+        print(f"  {name:<10} {mean:>16} {var:>16} {'-' if rv is None else f'{rv:.3f}':>9}")
+    sw = rep["switches"]
+    print(f"switches per run: {sw['mean']:.2f} over [0, {rep['horizon']:g}] s; "
+          f"{sw['rate_after_per_s']:.3g} 1/s after the burn-in")
+    print(f"speed: {rep['events_per_second'] / 1e6:.2f} M events/s on {rep['threads']} thread(s), "
+          f"{rep['events']:,} events in {rep['wall_s']:.2f} s")
+
+
+def plot(mission, result, path):
+    """One realization (run 0) as dots and the mean ODE as lines, per task."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..sim.meanpath import mean_path
+
+    fine = np.linspace(0.0, result.horizon_s, 400)
+    mean = mean_path(mission.K, mission.initial, fine)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, name in enumerate(mission.task_names):
+        colour = f"C{k}"
+        ax.plot(fine, mean[:, k], color=colour, lw=1.5, label=f"{name} mean ODE")
+        ax.plot(result.times, result.counts[0, :, k], ".", color=colour, ms=4, label=f"{name} run 0")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("robots at task")
+    ax.set_title(f"{mission.name}: one SSA run (dots) and E[X] from dE[X]/dt = K E[X] (lines)")
+    ax.legend(ncol=2, fontsize=7)
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=120)
+    except OSError as err:
+        raise FlotillaError(f"--plot {path}: cannot write: {err.strerror}") from None
+    finally:
+        plt.close(fig)
+
+
+def run(args):
+    mission = load_mission(args.mission)
+    horizon = float(args.horizon) if args.horizon is not None else float(mission.duration_s)
+    default_after, settle = _default_after(mission.K, horizon)
+    after = float(args.after) if args.after is not None else default_after
+    _check_args(args, horizon, after)
+    beta = _beta(mission)
+
+    from ..sim import simulate
+
+    tick, chunk, close = _progress(args, args.runs)
+    try:
+        result = simulate(mission.K, beta, mission.edges, mission.initial, horizon, args.runs, args.seed,
+                          points=args.points, after_s=after, threads=args.threads, chunk=chunk,
+                          progress=tick)
+    finally:
+        close()
+    rep = report(mission, result, beta, settle)
+    if args.plot:
+        plot(mission, result, args.plot)
+    if args.json:
+        json.dump(rep, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        _print_table(rep)
+        if not rep["settled"]:
+            print(f"note: the mean settles in about {settle:.3g} s ({SETTLE_TIME_CONSTANTS:g} time constants); "
+                  f"statistics after {after:g} s still include the transient", file=sys.stderr)
+        if args.plot:
+            print(f"plot: {args.plot}")
+    return 0

@@ -1,0 +1,148 @@
+"""Run many exact SSA replicas of the ensemble and collect what they show.
+
+    result = simulate(K, beta, edges, x0, horizon_s=100.0, runs=1000, seed=1)
+    result.counts            # (R, P, M) robots per task at result.times (s)
+    result.switches          # (R,) task changes per run over [0, horizon]
+    result.stationary()      # time-averaged mean/variance over [after, horizon]
+
+``K`` is the gain matrix of MODEL.md (``K[i, j]``: rate constant, 1/s, of flow
+j -> i), ``beta`` the symmetric per-edge matrix (1/(s*robot)), ``edges`` the
+undirected task graph. Replica ``r`` of a seed is the same whatever ``runs``,
+the chunk size or the thread count (see :mod:`.prng`).
+"""
+
+import time
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from ..model.rates import EdgeRates
+from .kernel import run_replicas
+from .prng import ZIG_FE, ZIG_KE, ZIG_WE, replica_states
+from .stats import StationaryStats, stationary_stats
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    times: np.ndarray          # (P,) output grid, s
+    counts: np.ndarray         # (R, P, M) int32 robots per task at each grid time
+    switches: np.ndarray       # (R,) int64 events (= robot task changes) in [0, horizon]
+    switches_after: np.ndarray  # (R,) int64 events in (after, horizon]
+    time_mean: np.ndarray      # (R, M) per-run time average of X over [after, horizon], robots
+    time_sq: np.ndarray        # (R, M) per-run time average of X**2 over [after, horizon]
+    seed: int
+    horizon_s: float
+    after_s: float
+    wall_s: float              # seconds spent in the compiled kernel
+    threads: int               # numba threads used
+
+    @property
+    def runs(self):
+        return self.counts.shape[0]
+
+    @property
+    def events(self):
+        return int(self.switches.sum())
+
+    @property
+    def events_per_second(self):
+        return self.events / self.wall_s if self.wall_s > 0 else float("inf")
+
+    def stationary(self) -> StationaryStats:
+        """Time-averaged mean, variance and relative variance per task, with standard errors."""
+        return stationary_stats(self.time_mean, self.time_sq)
+
+    def switch_rate(self):
+        """Mean switches per second over (after, horizon] (1/s), all robots together."""
+        return float(self.switches_after.mean() / (self.horizon_s - self.after_s))
+
+
+def _edge_arrays(K, beta, edges):
+    er = EdgeRates(K, beta, edges)
+    return (er.i.astype(np.int64), er.j.astype(np.int64), er.k_ji.astype(np.float64),
+            er.k_ij.astype(np.float64), er.b.astype(np.float64), er.n_tasks)
+
+
+def _check_inputs(x0, m, horizon_s, after_s, runs, times):
+    x0 = np.asarray(x0)
+    if x0.ndim == 1:
+        x0 = np.broadcast_to(x0, (runs, x0.shape[0]))
+    if x0.shape != (runs, m):
+        raise ValueError(f"x0 must have {m} counts (or one row per run), got shape {x0.shape}")
+    if np.any(x0 < 0) or np.any(x0 != np.round(x0)):
+        raise ValueError("x0 must be whole non-negative robot counts")
+    if not horizon_s > 0:
+        raise ValueError(f"horizon must be > 0 s, got {horizon_s}")
+    if not 0 <= after_s < horizon_s:
+        raise ValueError(f"burn-in 'after' must be in [0, horizon), got {after_s} (horizon {horizon_s})")
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) < 0) or times[0] < 0 or times[-1] > horizon_s:
+        raise ValueError("output times must be sorted and lie in [0, horizon]")
+    return np.ascontiguousarray(x0, dtype=np.int64)
+
+
+def simulate(K, beta, edges, x0, horizon_s, runs, seed, *, points=101, times=None, after_s=0.0,
+             threads=None, chunk=None, progress=None):
+    """Exact SSA of ``runs`` replicas from ``x0`` over [0, ``horizon_s``] seconds.
+
+    ``times``: output grid (s); default ``points`` equally spaced times from 0
+    to the horizon inclusive. ``after_s``: burn-in (s) before the time averages.
+    ``threads``: numba threads (default: all). ``chunk``: replicas per kernel
+    call (``progress(done)`` is called after each). Returns :class:`SimResult`.
+    """
+    e_i, e_j, k_ji, k_ij, b, m = _edge_arrays(K, beta, edges)
+    horizon_s = float(horizon_s)
+    after_s = float(after_s)
+    runs = int(runs)
+    if times is None:
+        if int(points) < 1:
+            raise ValueError(f"points must be >= 1, got {points}")
+        times = np.linspace(0.0, horizon_s, int(points))
+    times = np.ascontiguousarray(times, dtype=np.float64)
+    x0 = _check_inputs(x0, m, horizon_s, after_s, runs, times)
+
+    counts = np.zeros((runs, times.size, m), dtype=np.int32)
+    integ = np.zeros((runs, m))
+    integ_sq = np.zeros((runs, m))
+    events = np.zeros(runs, dtype=np.int64)
+    events_after = np.zeros(runs, dtype=np.int64)
+
+    old_threads = numba.get_num_threads()
+    n_threads = old_threads if threads is None else max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    chunk = runs if chunk is None else max(1, int(chunk))
+    wall = 0.0
+    numba.set_num_threads(n_threads)
+    try:
+        _warm_up()
+        for lo in range(0, runs, chunk):
+            hi = min(runs, lo + chunk)
+            states = replica_states(seed, lo, hi - lo)
+            start = time.perf_counter()
+            run_replicas(x0[lo:hi], e_i, e_j, k_ji, k_ij, b, times, after_s, horizon_s, states,
+                         ZIG_KE, ZIG_WE, ZIG_FE, counts[lo:hi], integ[lo:hi], integ_sq[lo:hi], events[lo:hi], events_after[lo:hi])
+            wall += time.perf_counter() - start
+            if progress is not None:
+                progress(hi - lo)
+    finally:
+        numba.set_num_threads(old_threads)
+    span = horizon_s - after_s
+    return SimResult(times=times, counts=counts, switches=events, switches_after=events_after,
+                     time_mean=integ / span, time_sq=integ_sq / span, seed=int(seed),
+                     horizon_s=horizon_s, after_s=after_s, wall_s=wall, threads=n_threads)
+
+
+_WARM = []
+
+
+def _warm_up():
+    """Compile (or load from the cache) the kernel once so it is not timed."""
+    if _WARM:
+        return
+    one = np.ones(1, dtype=np.int64)
+    run_replicas(np.array([[1, 1]], dtype=np.int64), np.zeros(1, np.int64), one, np.ones(1), np.ones(1),
+                 np.zeros(1), np.zeros(1), 0.0, 1e-3, replica_states(0, 0, 1), ZIG_KE, ZIG_WE, ZIG_FE,
+                 np.zeros((1, 1, 2), np.int32),
+                 np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1, np.int64), np.zeros(1, np.int64))
+    _WARM.append(True)
