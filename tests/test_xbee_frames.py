@@ -145,3 +145,10 @@ def test_short_known_frames_rejected():
     for t in (0x00, 0x10, 0x80, 0x90, 0x88, 0x89, 0x8B, 0x08):
         with pytest.raises(fr.FrameError):
             fr.parse_frame_data(bytes([t, 1]))
+
+
+def test_at_status_low_nibble():
+    # XBee 3 may flag bits above the status nibble on a good answer.
+    resp = fr.parse_frame_data(fr.at_response(1, "SH", 0x40, b"\x00\x13\xa2\x00"))
+    assert resp.ok and resp.status_text == "OK"
+    assert not fr.parse_frame_data(fr.at_response(1, "SH", 0x42)).ok

@@ -110,3 +110,14 @@ def test_virtual_module_ignores_wrong_baud_and_transparent_mode():
             assert link.at_command("SH", timeout_s=1.0).ok
     with VirtualXBeeModule(api_mode=0) as vm, XBeeSerialLink(vm.port) as link:
         assert link.at_command("SH", timeout_s=0.2) is None
+
+
+def test_radio_kwargs_from_mission_section():
+    from drivers.xbee.link import radio_kwargs
+    section = {"port": "/dev/ttyUSB0", "baud": 57600, "api_mode": 2, "module": "xbee-802.15.4",
+               "pose_rate_hz": 20, "heartbeat_hz": 1, "signing": True}
+    assert radio_kwargs(section) == {"port": "/dev/ttyUSB0", "baud": 57600, "api_mode": 2,
+                                     "module": "xbee-802.15.4"}
+    with VirtualXBeeModule() as vm:
+        with open_radio("xbee", **radio_kwargs(dict(section, port=vm.port))) as link:
+            assert link.read_address() == vm.address64

@@ -378,13 +378,15 @@ class AtResponse:
     data: bytes
     frame_type = AT_RESPONSE
 
+    # The low nibble is the command status; XBee 3 firmware may set high bits
+    # (e.g. 0x40: RF disabled) on an otherwise successful answer.
     @property
     def ok(self) -> bool:
-        return self.status == 0
+        return self.status & 0x0F == 0
 
     @property
     def status_text(self) -> str:
-        return AT_STATUS_TEXT.get(self.status, f"status 0x{self.status:02X}")
+        return AT_STATUS_TEXT.get(self.status & 0x0F, f"status 0x{self.status:02X}")
 
 
 @dataclass(frozen=True)

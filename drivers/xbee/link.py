@@ -186,6 +186,12 @@ class RadioLink(abc.ABC):
         self.close()
 
 
+def radio_kwargs(section: dict) -> dict:
+    """``open_radio("xbee", **radio_kwargs(mission.radio))``: the serial-link keys of a
+    mission's ``radio`` section (port, baud, api_mode, module)."""
+    return {key: section[key] for key in ("port", "baud", "api_mode", "module") if key in section}
+
+
 def open_radio(kind: str, **kw) -> RadioLink:
     """A RadioLink by name: ``"xbee"`` (serial module) or ``"virtual"`` (in-process)."""
     if kind == "xbee":
