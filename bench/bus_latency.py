@@ -16,6 +16,7 @@ bounded in count and in seconds.
 import argparse
 import math
 import os
+import select
 import socket
 import statistics
 import subprocess
@@ -67,8 +68,7 @@ def child(args):
         report = bus.publisher(REPORT)
         pong.wait_matched(10)
         report.wait_matched(10)
-        print(f"udp {udp.getsockname()[1]}", flush=True)
-        print("ready", flush=True)
+        print(f"ready udp {udp.getsockname()[1]}", flush=True)  # one line: see readline()
 
         def mirror():
             while not stop.is_set():
@@ -166,6 +166,12 @@ def flood(bus, payloads, max_s, express, report_sub):
     return sent, count, bad, dropped, elapsed
 
 
+def readline(proc, timeout_s):
+    # select() sees the pipe, not the text buffer: only for a child's first line.
+    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
+    return proc.stdout.readline() if ready else ""
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -190,12 +196,10 @@ def main(argv=None):
         with bus:
             report = bus.subscriber(REPORT, capacity=4)
             pong = bus.subscriber(PONG, capacity=16)
-            line = proc.stdout.readline().split()
-            if len(line) != 2 or line[0] != "udp":
-                raise SystemExit("bench: child did not start")
-            udp_port = int(line[1])
-            if proc.stdout.readline().strip() != "ready":
-                raise SystemExit("bench: child not ready")
+            line = readline(proc, 15).split()
+            if len(line) != 3 or line[:2] != ["ready", "udp"]:
+                raise SystemExit("bench: child did not get ready within 15 s")
+            udp_port = int(line[2])
             z = rtt_zenoh(bus, pong, payload, args.rounds, args.max_s)
             u = rtt_udp(udp_port, payload, args.rounds, args.max_s)
             runs = [("batched", flood(bus, payloads, args.max_s, False, report)),

@@ -1,5 +1,6 @@
 """Bus sessions on loopback: two processes both ways, readiness, queues, garbage, clean close."""
 
+import select
 import subprocess
 import sys
 import threading
@@ -37,6 +38,12 @@ def spawn_echo(endpoint, boat, count, ready_timeout_s=5):
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def readline(proc, timeout_s):
+    """One line of the child's stdout, or '' if none comes within ``timeout_s`` seconds."""
+    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
+    return proc.stdout.readline() if ready else ""
+
+
 def test_two_processes_commands_and_telemetry_both_ways(bus):
     n = 200
     telemetry = bus.subscriber(keys.telemetry_all(SITE))
@@ -47,7 +54,7 @@ def test_two_processes_commands_and_telemetry_both_ways(bus):
         bus.wait_alive("echo-boat1", timeout_s=5)
         assert "echo-boat1" in bus.alive()
         # The child prints "ready" once its telemetry publisher sees our subscriber.
-        assert child.stdout.readline().strip() == "ready"
+        assert readline(child, 5).strip() == "ready"
         sent = [Command(seq=i, task=i % 4, x_m=0.5 * i, y_m=-0.25 * i, radius_m=0.25)
                 for i in range(1, n + 1)]
         # First half in a burst (ordering under load), then lock-step (each answered
