@@ -199,6 +199,8 @@ class NatNetClient:
     # ------------------------------------------------------------ running
 
     def _send(self, packet):
+        if self._cmd is None:
+            return
         try:
             self._cmd.sendto(packet, self._server_addr)
         except OSError as err:

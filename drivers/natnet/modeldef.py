@@ -137,7 +137,7 @@ def _walk_asset(r, version):
     r.i32("asset id")
     for _ in range(r.count(21, "asset rigid bodies")):
         _parse_rigid_body_desc(r, version)
-    for _ in range(r.count(27, "asset markers")):
+    for _ in range(r.count(23, "asset markers")):
         r.cstring("marker name")
         r.skip(4 + 12 + 4 + 2, "asset marker")
 

@@ -15,6 +15,7 @@ by hand: ``serve_commands(timeout_s)`` and ``send_frame()``.
 
 import select
 import socket
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -27,7 +28,7 @@ from .messages import (DEFAULT_MULTICAST_GROUP, NAT_CONNECT, NAT_KEEPALIVE, NAT_
                        pack_server_info, split_packet)
 from .modeldef import (MarkerSetDescription, ModelDefs, RigidBodyDescription, RigidBodyMarkerDesc,
                        camera_body, pack_model_defs)
-from .wire import ParseError
+from .wire import ParseError, has_list_sizes
 
 VERSIONS = {"3.0": (3, 0), "3.1": (3, 1), "4.0": (4, 0), "4.1": (4, 1)}
 CLOCK_FREQUENCY_HZ = 10_000_000     # ticks per second of the virtual host clock
@@ -127,14 +128,17 @@ class VirtualNatNetServer:
             if not isinstance(st, BodyState):
                 st = BodyState(*st)
             params = RB_TRACKING_VALID if st.tracking_valid else 0
-            bodies.append(RigidBodySample(int(rb_id), tuple(st.position_m), tuple(st.orientation),
-                                          st.mean_error_m, params))
+            bodies.append(RigidBodySample(int(rb_id), _f32s(st.position_m), _f32s(st.orientation),
+                                          _f32s((st.mean_error_m,))[0], params))
         ticks = int(t_s * CLOCK_FREQUENCY_HZ)
         extras = {}
         if self.extras:
             extras = dict(
                 marker_sets=tuple((self.rigid_bodies.get(b.id, str(b.id)), (b.position_m,)) for b in bodies),
-                labeled_markers=tuple(LabeledMarker(1 << 16 | i, b.position_m) for i, b in enumerate(bodies)))
+                labeled_markers=tuple(LabeledMarker(1 << 16 | i, b.position_m, _f32s((0.014,))[0])
+                                      for i, b in enumerate(bodies)))
+        if has_list_sizes(self.version):
+            extras.update(precision_timestamp_s=0, precision_timestamp_frac=0)
         return FrameOfData(self.frame_number, tuple(bodies), timestamp_s=t_s,
                            stamp_camera_mid_exposure=ticks, stamp_data_received=ticks + 20_000,
                            stamp_transmit=ticks + 30_000, **extras)
@@ -239,6 +243,11 @@ class VirtualNatNetServer:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+def _f32s(values):
+    """Values as float32 would carry them, so a frame compares equal to its decoding."""
+    return struct.unpack(f"<{len(values)}f", struct.pack(f"<{len(values)}f", *values))
 
 
 def _free_udp_port(host):
