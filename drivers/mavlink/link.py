@@ -10,7 +10,10 @@ Decoding is our own framer around the generated dialect's ``decode``:
   a candidate frame that fails its CRC, names an unknown message id or sets
   unknown incompat flags is dropped **one byte at a time** (the search for the
   next 0xFD restarts right after the rejected marker), so a corrupted length
-  byte never swallows the good frames behind it;
+  byte never swallows the good frames behind it; a frame whose CRC is good
+  but whose signature is rejected gives up only its CRC-covered part (the
+  13 signature bytes are searched again, as they may be the start of the
+  next frame after a truncated one);
 - signing is checked here, not by pymavlink: the 6-byte SHA-256 signature
   first, then the timestamp rule (per link id, system, component: strictly
   increasing; a new stream at most one minute behind our own clock). pymavlink
@@ -155,6 +158,12 @@ class MavlinkEndpoint:
             msg = self._decode(frame)
             if msg is None:
                 self._skip_marker()
+                continue
+            if msg is False and buf[2] & IFLAG_SIGNED:
+                # CRC good, signature rejected: the signature block is not
+                # covered by the CRC, so trust only header+payload+CRC and
+                # look for the next frame inside the 13 signature bytes.
+                del buf[:total - SIGNATURE_LEN]
                 continue
             del buf[:total]
             if msg is not False:

@@ -27,6 +27,9 @@ and downlink (ground station RX) are budgeted separately; the load is the
 larger. "largest fleet" is the most boats (system ids 1..n) that keep the load
 under the limit at the mission's pose rate.
 
+Exit status 0 when the load fits under the limit, 1 when it does not, 2 for
+a bad mission or bad arguments.
+
 Examples:
   flotilla link-budget config/missions/tank_experiment.yaml
   flotilla link-budget config/missions/tank_experiment.yaml --boats 16
@@ -60,8 +63,9 @@ def render(b):
         f"{'stream':<15} {'dir':<8} {'frames/s':>9} {'MAVLink B':>9} {'wire B':>7} {'worst':>6} {'B/s':>8} {'load':>7}",
     ]
     for s in b["streams"]:
+        mav = f"{s['mavlink_bytes_per_frame']:9.1f}" if s["cast"] != "local" else f"{'-':>9}"
         lines.append(
-            f"{s['name']:<15} {s['direction']:<8} {s['frames_per_s']:9.3f} {s['mavlink_bytes_per_frame']:9.1f} "
+            f"{s['name']:<15} {s['direction']:<8} {s['frames_per_s']:9.3f} {mav} "
             f"{s['bytes_per_frame']:7.2f} {s['bytes_per_frame_worst']:6.0f} {s['bytes_per_s']:8.1f} "
             f"{_pct(s['bytes_per_s'] * b['uart_bits_per_byte'] / b['baud']):>7}")
     up, down = b["directions"]["uplink"], b["directions"]["downlink"]

@@ -1,0 +1,166 @@
+"""The MAVLink stream endpoint: counters, signing rules, resync, and a fuzzed decoder."""
+
+import hashlib
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from drivers.mavlink import messages as M
+from drivers.mavlink.link import MAX_FRAME, LinkError, MavlinkEndpoint
+
+KEY = hashlib.sha256(b"test key").digest()
+T0 = 1.8e9
+
+
+def clock():
+    return T0
+
+
+def _frames(n=6, key=KEY, sysid=255, compid=190):
+    tx = MavlinkEndpoint(sysid, compid, key, clock=clock)
+    poses = {s: (0.3 * s, 0.2 * s, 0.1 * s) for s in range(1, 12)}
+    msgs = M.pose_relay_messages(poses, 3) + [M.gcs_heartbeat(), M.go_command(2, 1, 1.0, 2.0, 0.25),
+                                              M.estop_command(), M.boat_status(5, 1, 2, 3, 1)]
+    return [tx.encode(msgs[i % len(msgs)]) for i in range(n)]
+
+
+def test_byte_by_byte_feeding_gives_the_same_messages():
+    frames = _frames(8)
+    whole = MavlinkEndpoint(1, 1, KEY, clock=clock).feed(b"".join(frames))
+    rx = MavlinkEndpoint(1, 1, KEY, clock=clock)
+    one = []
+    for b in b"".join(frames):
+        one += rx.feed(bytes([b]))
+        assert rx.buffered < MAX_FRAME
+    assert [m.get_msgbuf() for m in one] == [m.get_msgbuf() for m in whole] and len(one) == 8
+
+
+def test_bad_crc_is_counted_and_the_next_frame_still_decodes():
+    a, b = _frames(2)
+    bad = bytearray(a)
+    bad[20] ^= 0x40
+    rx = MavlinkEndpoint(1, 1, KEY, clock=clock)
+    got = rx.feed(bytes(bad) + b)
+    assert [m.get_msgbuf() for m in got] == [bytearray(b)]
+    assert rx.stats.bad_crc == 1 and rx.stats.frames_received == 1
+
+
+def test_corrupted_length_byte_does_not_swallow_the_frames_behind_it():
+    frames = _frames(4)
+    bad = bytearray(frames[0])
+    bad[1] = 250                    # claims a much longer payload
+    rx = MavlinkEndpoint(1, 1, KEY, clock=clock)
+    got = rx.feed(bytes(bad) + b"".join(frames[1:]) + bytes(MAX_FRAME))
+    assert [bytes(m.get_msgbuf()) for m in got] == frames[1:]
+
+
+def test_signature_rules():
+    frames = _frames(3)
+    rx = MavlinkEndpoint(1, 1, KEY, clock=clock)
+    assert len(rx.feed(frames[0])) == 1
+    assert rx.feed(frames[0]) == []                       # replay: same timestamp
+    assert rx.stats.bad_signature == 1
+    wrong = MavlinkEndpoint(1, 1, bytes(32), clock=clock)
+    assert wrong.feed(b"".join(frames)) == [] and wrong.stats.bad_signature == 3
+    unsigned = _frames(2, key=None)
+    assert rx.feed(b"".join(unsigned)) == [] and rx.stats.bad_signature == 3
+    lenient = MavlinkEndpoint(1, 1, KEY, accept_unsigned=True, clock=clock)
+    assert len(lenient.feed(b"".join(unsigned))) == 2
+    keyless = MavlinkEndpoint(1, 1, None, clock=clock)   # cannot check: accepts signed frames
+    assert len(keyless.feed(b"".join(frames))) == 3
+
+
+def test_old_new_stream_is_rejected_and_a_forged_timestamp_does_not_lock_out_the_sender():
+    old = MavlinkEndpoint(255, 190, KEY, clock=lambda: T0 - 120).encode(M.gcs_heartbeat())
+    rx = MavlinkEndpoint(1, 1, KEY, clock=clock)
+    assert rx.feed(old) == [] and rx.stats.bad_signature == 1
+    # a frame with a far-future timestamp but a wrong signature must not move the stream's clock
+    later = MavlinkEndpoint(255, 190, KEY, clock=lambda: T0 + 3600).encode(M.gcs_heartbeat())
+    forged = bytearray(later)
+    forged[-1] ^= 1
+    fresh = MavlinkEndpoint(1, 1, KEY, clock=clock)
+    assert fresh.feed(bytes(forged)) == []
+    assert len(fresh.feed(_frames(1)[0])) == 1
+
+
+def test_sequence_gaps_count_dropped_frames():
+    frames = _frames(10)
+    rx = MavlinkEndpoint(1, 1, KEY, clock=clock)
+    rx.feed(b"".join(frames[:3] + frames[7:]))
+    assert rx.stats.dropped == 4 and rx.stats.frames_received == 6
+
+
+def test_incoming_timestamp_advances_our_own():
+    ahead = MavlinkEndpoint(255, 190, KEY, clock=lambda: T0 + 30).encode(M.gcs_heartbeat())
+    boat = MavlinkEndpoint(1, 1, KEY, clock=lambda: 0.0)   # a boat without a clock
+    assert len(boat.feed(ahead)) == 1
+    reply = boat.encode(M.boat_heartbeat(0))
+    assert int.from_bytes(reply[-12:-6], "little") >= int.from_bytes(ahead[-12:-6], "little")
+
+
+def test_configuration_errors():
+    with pytest.raises(LinkError, match="32"):
+        MavlinkEndpoint(1, 1, b"short")
+    with pytest.raises(LinkError):
+        MavlinkEndpoint(300, 1)
+
+
+GOOD = _frames(12)
+
+
+@st.composite
+def mutated_streams(draw):
+    parts = []
+    for _ in range(draw(st.integers(1, 8))):
+        kind = draw(st.sampled_from(["good", "flip", "cut", "junk", "stx", "dup"]))
+        frame = bytearray(draw(st.sampled_from(GOOD)))
+        if kind == "flip":
+            i = draw(st.integers(0, len(frame) - 1))
+            frame[i] ^= 1 << draw(st.integers(0, 7))
+        elif kind == "cut":
+            frame = frame[:draw(st.integers(0, len(frame) - 1))]
+        elif kind == "junk":
+            frame = bytearray(draw(st.binary(max_size=300)))
+        elif kind == "stx":
+            frame = bytearray([0xFD]) + bytearray(draw(st.binary(max_size=20)))
+        elif kind == "dup":
+            frame = frame + frame
+        parts.append(bytes(frame))
+    return parts
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.binary(max_size=2000), st.integers(1, 64))
+def test_fuzz_random_bytes_never_raise_and_stay_bounded(data, chunk):
+    rx = MavlinkEndpoint(1, 1, KEY, clock=clock)
+    for i in range(0, len(data), chunk):
+        rx.feed(data[i:i + chunk])
+        assert rx.buffered < MAX_FRAME
+    s = rx.stats
+    assert s.frames_received + s.bad_crc + s.bad_signature + s.unknown_msgid + s.malformed <= len(data) + 1
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated_streams(), st.sampled_from(GOOD))
+def test_fuzz_mutated_frames_then_a_good_frame_is_always_recovered(parts, last):
+    rx = MavlinkEndpoint(1, 1, KEY, accept_unsigned=False, clock=clock)
+    got = []
+    for p in parts:
+        got += rx.feed(p)
+        assert rx.buffered < MAX_FRAME
+    # a good frame followed by enough filler to flush any false frame start
+    got_after = rx.feed(last + bytes(MAX_FRAME))
+    assert rx.buffered < MAX_FRAME
+    accepted = [bytes(m.get_msgbuf()) for m in got_after]
+    # the final frame decodes unless the signing rule rejects it: its timestamp
+    # is not newer than one already accepted from the same stream (replay/reorder)
+    newest = max((_ts(bytes(m.get_msgbuf())) for m in got), default=-1)
+    if _ts(last) > newest:
+        assert last in accepted
+    else:
+        assert last not in accepted and rx.stats.bad_signature >= 1
+
+
+def _ts(frame):
+    return int.from_bytes(frame[-12:-6], "little")
