@@ -29,6 +29,7 @@ Memory: at most ``max_frame_data + 3`` unescaped bytes (mode 2) or
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass
 
 from . import frames as fr
@@ -36,6 +37,8 @@ from . import frames as fr
 # Largest frame data a real module produces: a 0x90 RX of a 255-byte
 # fragmented Zigbee payload is 267 bytes; 802.15.4 RX64 carries at most 100.
 DEFAULT_MAX_FRAME_DATA = 300
+
+_SPECIAL = re.compile(b"[\x7d\x7e]")
 
 
 @dataclass
@@ -134,6 +137,17 @@ class FrameDecoder:
                 self._in_frame = True
                 i = j + 1
                 continue
+            if not self._pending_escape and len(body) >= 2:
+                # Bulk copy of plain bytes up to the next 0x7D/0x7E or frame end.
+                need = ((body[0] << 8) | body[1]) + 3 - len(body)
+                m = _SPECIAL.search(chunk, i, min(n, i + need))
+                stop = m.start() if m else min(n, i + need)
+                if stop > i:
+                    body += chunk[i:stop]
+                    i = stop
+                    if len(body) == ((body[0] << 8) | body[1]) + 3:
+                        self._finish(out)
+                    continue
             b = chunk[i]
             i += 1
             if b == fr.START:
@@ -155,14 +169,18 @@ class FrameDecoder:
                     self._reset_frame()
                 continue
             if len(body) > 2 and len(body) == ((body[0] << 8) | body[1]) + 3:
-                data = bytes(body[2:-1])
-                if (sum(data) + body[-1]) & 0xFF == 0xFF:
-                    self.stats.frames += 1
-                    out.append(data)
-                else:
-                    self.stats.bad_checksum += 1
-                self._reset_frame()
+                self._finish(out)
         return out
+
+    def _finish(self, out):
+        body = self._body
+        data = bytes(body[2:-1])
+        if (sum(data) + body[-1]) & 0xFF == 0xFF:
+            self.stats.frames += 1
+            out.append(data)
+        else:
+            self.stats.bad_checksum += 1
+        self._reset_frame()
 
     def _scan_raw(self, final: bool) -> list[bytes]:
         out = []
