@@ -162,3 +162,18 @@ def test_garbage_on_the_stream_is_counted_not_raised():
             frames = collect(c, 20)
     assert len(frames) == 20
     assert c.dropped_total == 3
+
+
+def test_changed_models_are_fetched_again():
+    """Motive flags 'tracked models changed' (0x02); the client re-reads the descriptions."""
+    with VirtualNatNetServer(NAMES, tank_poses, rate_hz=300) as srv:
+        with NatNetClient(command_port=srv.command_port) as c:
+            c.connect()
+            assert c.rigid_body_names == NAMES
+            collect(c, 3)
+            srv.set_rigid_bodies({1: "renamed", 7: "new"})
+            deadline = time.monotonic() + 2.0
+            while c.rigid_body_names != {1: "renamed", 7: "new"} and time.monotonic() < deadline:
+                c.poll(0.05)
+    assert c.rigid_body_names == {1: "renamed", 7: "new"}
+    assert srv.requests["request_modeldef"] == 2

@@ -95,6 +95,7 @@ class VirtualNatNetServer:
         self.frame_number = 0
         self.frames_sent = 0
         self.requests = {}             # message name -> count
+        self._models_changed = False
         self._t0 = clock()
         self._thread = None
         self._stop = threading.Event()
@@ -120,6 +121,12 @@ class VirtualNatNetServer:
                       [*sorted(self.rigid_bodies.values()), "all"])
         return ModelDefs(rigid_bodies=bodies, marker_sets=msets, others=(camera_body("cam0"),))
 
+    def set_rigid_bodies(self, rigid_bodies):
+        """Change the described bodies; the next frame flags 'tracked models changed' (0x02)."""
+        with self._lock:
+            self.rigid_bodies = dict(rigid_bodies)
+            self._models_changed = True
+
     def make_frame(self, t_s):
         states = self.poses(t_s)
         bodies = []
@@ -139,6 +146,10 @@ class VirtualNatNetServer:
                                       for i, b in enumerate(bodies)))
         if has_list_sizes(self.version):
             extras.update(precision_timestamp_s=0, precision_timestamp_frac=0)
+        with self._lock:
+            if self._models_changed:
+                extras["params"] = 0x02
+                self._models_changed = False
         return FrameOfData(self.frame_number, tuple(bodies), timestamp_s=t_s,
                            stamp_camera_mid_exposure=ticks, stamp_data_received=ticks + 20_000,
                            stamp_transmit=ticks + 30_000, **extras)
