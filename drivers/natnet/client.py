@@ -224,7 +224,7 @@ class NatNetClient:
         dropped[reason] = dropped.get(reason, 0) + 1
 
     def _count_message(self, message_id):
-        name = MESSAGE_NAMES.get(message_id, f"id_{message_id}")
+        name = MESSAGE_NAMES.get(message_id, "other")      # bounded set of keys
         messages = self.stats["messages"]
         messages[name] = messages.get(name, 0) + 1
 

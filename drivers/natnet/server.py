@@ -191,7 +191,7 @@ class VirtualNatNetServer:
                 if addr in self.clients:
                     self.clients[addr] = now
         else:
-            self._count(f"id_{message_id}")
+            self._count("other")
             self._reply(pack_packet(NAT_UNRECOGNIZED_REQUEST), addr)
 
     def _count(self, name):

@@ -68,8 +68,8 @@ def add_arguments(parser):
                        help="expect Motive to stream unicast")
     group.add_argument("--multicast", dest="transport", action="store_const", const="multicast",
                        help="expect Motive to stream multicast")
-    p.add_argument("--command-port", type=_port, help="NatNet command port (default 1510)")
-    p.add_argument("--data-port", type=_port, help="NatNet data port (default 1511; 3.0+ servers say theirs)")
+    p.add_argument("--command-port", type=_port, metavar="PORT", help="NatNet command port (default 1510)")
+    p.add_argument("--data-port", type=_port, metavar="PORT", help="NatNet data port (default 1511; 3.0+ servers say theirs)")
     p.add_argument("--multicast-group", metavar="ADDR", help="default 239.255.42.99 (3.0+ servers say theirs)")
     p.add_argument("--up-axis", choices=("y", "z"), help="Motive's up axis (default y)")
     p.add_argument("--frames", type=_positive(int), metavar="N", help="stop after N frames")
