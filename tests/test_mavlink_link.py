@@ -99,6 +99,17 @@ def test_incoming_timestamp_advances_our_own():
     assert int.from_bytes(reply[-12:-6], "little") >= int.from_bytes(ahead[-12:-6], "little")
 
 
+def test_send_writes_frames_and_returns_their_seq():
+    sent = []
+    tx = MavlinkEndpoint(255, 190, KEY, clock=clock, write=sent.append)
+    seqs = [tx.send(M.go_command(2, 1, 1.0, 2.0, 0.25)) for _ in range(3)]
+    assert seqs == [0, 1, 2] and [f[4] for f in sent] == seqs
+    rx = MavlinkEndpoint(2, 1, KEY, clock=clock)
+    assert [m.get_seq() for m in rx.feed(b"".join(sent))] == seqs
+    with pytest.raises(LinkError, match="write"):
+        MavlinkEndpoint(1, 1).send(M.gcs_heartbeat())
+
+
 def test_configuration_errors():
     with pytest.raises(LinkError, match="32"):
         MavlinkEndpoint(1, 1, b"short")

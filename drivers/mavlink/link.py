@@ -73,11 +73,12 @@ class MavlinkEndpoint:
     ``signing_key``: 32 bytes to sign every outgoing frame and require valid
     signatures on incoming ones (``accept_unsigned=True`` also lets unsigned
     frames in). ``clock``: seconds (Unix time) for signing timestamps; the
-    one injectable time source of the endpoint.
+    one injectable time source of the endpoint. ``write``: optional callable
+    taking bytes, used by :meth:`send`.
     """
 
     def __init__(self, system_id, component_id, signing_key=None, link_id=0,
-                 accept_unsigned=False, clock=time.time):
+                 accept_unsigned=False, clock=time.time, write=None):
         if not 0 <= int(system_id) <= 255 or not 0 <= int(component_id) <= 255:
             raise LinkError(f"system/component id out of 0..255: {system_id}/{component_id}")
         if signing_key is not None and len(bytes(signing_key)) != 32:
@@ -90,6 +91,7 @@ class MavlinkEndpoint:
         self._key = bytes(signing_key) if signing_key is not None else None
         self._accept_unsigned = bool(accept_unsigned) or self._key is None
         self._clock = clock
+        self._write = write
         self._streams = {}   # (link_id, system, component) -> last accepted timestamp
         self._buf = bytearray()
         self.stats = LinkStats()
@@ -129,6 +131,14 @@ class MavlinkEndpoint:
         self.stats.frames_sent += 1
         self.stats.bytes_sent += len(buf)
         return buf
+
+    def send(self, msg):
+        """Encode ``msg``, hand the bytes to ``write``; returns the header seq it carried."""
+        if self._write is None:
+            raise LinkError("send: this endpoint has no write callable (use encode)")
+        seq = self._tx.seq
+        self._write(self.encode(msg))
+        return seq
 
     # ------------------------------------------------------------ decoding
     def feed(self, data):
