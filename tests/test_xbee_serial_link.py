@@ -74,6 +74,8 @@ def test_garbage_and_unknown_16bit_source_do_not_block(raw_pty):
         assert first == (None, b"a", -40)
         assert second == (BOAT1, b"b", -40)
         assert link.decoder.stats.garbage_bytes == 8
+        stats = link.stats()
+        assert (stats["garbage_bytes"], stats["frames"], stats["rx_overflow"]) == (8, 2, 0)
 
 
 def test_receive_queue_is_bounded(raw_pty):

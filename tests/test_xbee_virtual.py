@@ -40,6 +40,7 @@ def test_zigbee_reports_use_0x8b_status():
     a.send(B, b"y")
     assert b.receive(timeout_s=1.0) == (A, b"y", None)
     assert a.max_payload == 84
+    assert a.stats() == {"rx_overflow": 0}
 
 
 def test_seeded_loss_is_reproducible():

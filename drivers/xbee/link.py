@@ -179,6 +179,10 @@ class RadioLink(abc.ABC):
             self._reports.clear()
             return out
 
+    def stats(self) -> dict:
+        """Counters of what the link dropped (names stable; implementations add keys)."""
+        return {"rx_overflow": getattr(self, "rx_overflow", 0)}
+
     def __enter__(self):
         return self
 

@@ -158,6 +158,13 @@ class XBeeSerialLink(RadioLink):
         with self._rx_cv:
             self._rx_cv.notify_all()
 
+    def stats(self) -> dict:
+        """Decoder drop counts plus receive-queue overflow and unused frames."""
+        out = self.decoder.stats.as_dict()
+        out.update(rx_overflow=self.rx_overflow, other_frames=self.other_frames,
+                   last_modem_status=self.last_modem_status)
+        return out
+
     # -- AT commands ------------------------------------------------------
 
     def at_command(self, command: str, parameter: bytes = b"",

@@ -27,12 +27,15 @@ import select
 import termios
 import threading
 import tty
+from collections import deque
 
 from . import frames as fr
 from .decoder import FrameDecoder
 from .probe import BD_RATES
 from .virtual import VirtualAir, status_frame
 
+
+HOST_FRAMES_KEPT = 4096
 
 _TERMIOS_SPEEDS = {getattr(termios, f"B{rate}"): rate for rate in BD_RATES
                    if hasattr(termios, f"B{rate}")}
@@ -80,7 +83,8 @@ class VirtualXBeeModule:
         else:
             self.settings["MM"] = b"\x02"
             self.settings["RR"] = b"\x03"
-        self.host_frames: list = []   # every frame the host sent, parsed
+        # the last HOST_FRAMES_KEPT frames the host sent, parsed
+        self.host_frames: deque = deque(maxlen=HOST_FRAMES_KEPT)
         self.write_dropped = 0        # bytes not written because the host did not read
         self._lock = threading.Lock()
         self._master, self._slave = os.openpty()
