@@ -11,7 +11,7 @@ booted.
 Scenario keys (see tests/scenarios/*.json)::
 
     name, description
-    duration_s, step_ms (default 20)
+    duration_s, step_ms (default 50: one pose relay per step at 20 Hz)
     boat:   {system_id, start: [x_m, y_m, yaw_rad], wrap_in_ms (optional)}
     plant:  {full_speed_mps, full_yaw_rate_rps}     hull of the simulation
     others: [{system_id, pose: [x, y, yaw]}]       other boats in the relay
@@ -171,7 +171,7 @@ def run_scenario(sc, runner):
     """Play scenario ``sc`` (dict) on ``runner``; returns a Trace."""
     boat = sc["boat"]
     sysid = boat["system_id"]
-    step_ms = int(sc.get("step_ms", 20))
+    step_ms = int(sc.get("step_ms", 50))
     dt = step_ms / 1000.0
     steps = int(round(sc["duration_s"] * 1000 / step_ms))
     plant = sc.get("plant", {"full_speed_mps": 0.4, "full_yaw_rate_rps": 2.0})

@@ -76,7 +76,7 @@ def tool_missing(runtime):
     return None
 
 
-def command_for(runtime, script):
+def command_for(runtime, script, heapsize=HEAPSIZE):
     paths = [str(HOST), str(ONBOARD), str(BUILD)]
     env = dict(os.environ)
     if runtime == "cpython":
@@ -84,21 +84,21 @@ def command_for(runtime, script):
         return [sys.executable, "-S", str(script)], env
     if runtime == "micropython-unix":
         env["MICROPYPATH"] = os.pathsep.join(paths)
-        return [str(MPY_UNIX), "-X", f"heapsize={HEAPSIZE}", str(script)], env
+        return [str(MPY_UNIX), "-X", f"heapsize={heapsize}", str(script)], env
     if runtime == "micropython-wasm":
-        cmd = ["node", str(WASM_RUNNER), str(MPY_WASM_DIR), "-X", f"heapsize={HEAPSIZE}"]
+        cmd = ["node", str(WASM_RUNNER), str(MPY_WASM_DIR), "-X", f"heapsize={heapsize}"]
         for p in paths:
             cmd += ["--path", p]
         return cmd + [str(script)], env
     raise RunnerError(f"unknown runtime {runtime!r}; known: {', '.join(RUNTIMES)}")
 
 
-def run_script(runtime, script, stdin=b"", timeout=60):
+def run_script(runtime, script, stdin=b"", timeout=60, heapsize="4m"):
     """Run a MicroPython-compatible script on a runtime; (returncode, stdout, stderr)."""
     reason = tool_missing(runtime)
     if reason:
         raise RunnerError(reason)
-    cmd, env = command_for(runtime, script)
+    cmd, env = command_for(runtime, script, heapsize)
     proc = subprocess.run(cmd, input=stdin, capture_output=True, env=env, timeout=timeout)
     return proc.returncode, proc.stdout, proc.stderr
 
