@@ -76,8 +76,10 @@ def tool_missing(runtime):
     return None
 
 
-def command_for(runtime, script, heapsize=HEAPSIZE):
-    paths = [str(HOST), str(ONBOARD), str(BUILD)]
+def command_for(runtime, script, heapsize=HEAPSIZE, paths=None):
+    """(argv, env) running ``script`` on ``runtime`` with ``paths`` importable
+    (default: the host layer, onboard/ and the generated table)."""
+    paths = [str(p) for p in (paths or (HOST, ONBOARD, BUILD))]
     env = dict(os.environ)
     if runtime == "cpython":
         env["PYTHONPATH"] = os.pathsep.join(paths)

@@ -1,0 +1,219 @@
+"""``flotilla onboard``: put the MicroPython boat code on a board."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from ground_station.errors import FlotillaError, UsageError
+
+NAME = "onboard"
+HELP = "copy the MicroPython boat code to a board (deploy) or to a folder (stage)"
+DESCRIPTION = """\
+Put the MicroPython code of one boat (onboard/) on its board with mpremote.
+
+  flotilla onboard deploy --port /dev/ttyUSB0 --system-id 3
+      generates the MAVLink table from drivers/mavlink/flotilla.xml, writes
+      boat_id.py (system id, ground-station XBee address, signing key, pins),
+      copies main.py, boat_id.py, mavlink_table.py and flotboat/ to the board
+      and resets it; the boat starts on boot.
+  flotilla onboard deploy --port /dev/ttyACM0 --mission config/missions/tank_experiment.yaml \\
+          --boat boat1 --key-file ~/.flotilla/link.key --gcs-address 0013A20040000001
+      takes the system id from the mission's team; signs with the 32-byte key.
+  flotilla onboard stage --out /tmp/boat3 --system-id 3
+      writes the same files into a folder instead (inspect, or copy by hand).
+  flotilla onboard deploy --port /dev/ttyUSB0 --system-id 3 --dry-run
+      stages and prints the mpremote command without running it.
+
+Pins default to an ESP32 wiring (UART 2 on TX 17 / RX 16, ESCs on 25 and 26);
+change them with --uart-id, --tx-pin, --rx-pin, --left-pin, --right-pin.
+"""
+
+ROOT = Path(__file__).resolve().parents[2]
+ONBOARD = ROOT / "onboard"
+HOST_ONLY = {"hw_host.py"}   # test-only modules, not copied to a board
+
+
+class OnboardError(FlotillaError):
+    """Deployment problem (missing port, mpremote failure, bad identity)."""
+
+
+def _int_auto(text):
+    try:
+        return int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+
+
+def _address64(text):
+    from drivers.xbee.frames import FrameError, address64
+
+    try:
+        return address64(text)
+    except FrameError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _identity_arguments(p):
+    who = p.add_argument_group("identity")
+    who.add_argument("--system-id", type=_int_auto, help="MAVLink system id of the boat (1..254)")
+    who.add_argument("--mission", help="mission YAML whose team lists the boat (with --boat)")
+    who.add_argument("--boat", help="boat name in the mission's team.boats")
+    who.add_argument("--gcs-address", type=_address64, default=0xFFFF,
+                     help="64-bit XBee address of the ground station's module (16 hex digits); "
+                     "default broadcast 000000000000FFFF")
+    who.add_argument("--key-file", help="MAVLink 2 signing key: a file of 32 raw bytes or 64 hex "
+                     "digits; without it the boat neither signs nor requires signatures")
+    pins = p.add_argument_group("wiring")
+    pins.add_argument("--uart-id", type=int, default=2, help="machine.UART id of the XBee (default 2)")
+    pins.add_argument("--tx-pin", type=int, default=17, help="UART TX pin (default 17)")
+    pins.add_argument("--rx-pin", type=int, default=16, help="UART RX pin (default 16)")
+    pins.add_argument("--left-pin", type=int, default=25, help="left ESC PWM pin (default 25)")
+    pins.add_argument("--right-pin", type=int, default=26, help="right ESC PWM pin (default 26)")
+
+
+def add_arguments(parser):
+    sub = parser.add_subparsers(dest="onboard_command", metavar="ACTION")
+    sub.required = True
+    d = sub.add_parser("deploy", help="copy the boat code to a board over USB serial (mpremote)",
+                       description="Stage the boat code and copy it to a MicroPython board with "
+                       "mpremote, then reset the board.\n\nExample:  flotilla onboard deploy "
+                       "--port /dev/ttyUSB0 --system-id 3",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    d.add_argument("--port", required=True, help="serial device of the board, e.g. /dev/ttyUSB0")
+    d.add_argument("--dry-run", action="store_true", help="stage and print the mpremote command only")
+    _identity_arguments(d)
+    s = sub.add_parser("stage", help="write the files a board gets into a folder",
+                       description="Write main.py, boat_id.py, mavlink_table.py and flotboat/ "
+                       "into a folder.\n\nExample:  flotilla onboard stage --out /tmp/boat3 "
+                       "--system-id 3",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("--out", required=True, help="folder to write (created; must be empty if it exists)")
+    _identity_arguments(s)
+
+
+def _system_id(args):
+    if args.mission or args.boat:
+        if not (args.mission and args.boat):
+            raise UsageError("--mission and --boat go together")
+        if args.system_id is not None:
+            raise UsageError("give --system-id or --mission/--boat, not both")
+        from ground_station.mission.loader import load_mission
+
+        mission = load_mission(args.mission)
+        for b in mission.boats:
+            if b.name == args.boat:
+                return b.system_id
+        names = ", ".join(b.name for b in mission.boats) or "none (team given as N)"
+        raise UsageError(f"--boat {args.boat}: not in {args.mission} (boats: {names})")
+    if args.system_id is None:
+        raise UsageError("--system-id N (or --mission FILE --boat NAME) is required")
+    if not 1 <= args.system_id <= 254:
+        raise UsageError(f"--system-id {args.system_id}: a boat's system id is 1..254")
+    return args.system_id
+
+
+def _key(path):
+    if not path:
+        return None
+    p = Path(path).expanduser()
+    try:
+        raw = p.read_bytes()
+    except OSError as err:
+        raise UsageError(f"--key-file {path}: {err.strerror}") from None
+    text = raw.strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    if len(raw) == 32:
+        return raw
+    raise UsageError(f"--key-file {path}: expected 32 raw bytes or 64 hex digits, got {len(raw)} bytes")
+
+
+def boat_id_source(system_id, gcs64, key, uart_id, tx_pin, rx_pin, left_pin, right_pin):
+    """Text of boat_id.py (MicroPython)."""
+    key_text = "None" if key is None else repr(bytes(key))
+    return (
+        '"""Identity and wiring of this boat. Written by `flotilla onboard deploy`."""\n\n'
+        f"SYSTEM_ID = {int(system_id)}\n"
+        f"GCS64 = 0x{int(gcs64):016X}\n"
+        f"KEY = {key_text}\n"
+        f"UART_ID = {int(uart_id)}\n"
+        f"TX_PIN = {int(tx_pin)}\n"
+        f"RX_PIN = {int(rx_pin)}\n"
+        f"LEFT_PIN = {int(left_pin)}\n"
+        f"RIGHT_PIN = {int(right_pin)}\n"
+    )
+
+
+def stage(out, system_id, gcs64=0xFFFF, key=None, uart_id=2, tx_pin=17, rx_pin=16,
+          left_pin=25, right_pin=26):
+    """Write the board's files into ``out``; returns the list of written paths (relative)."""
+    from drivers.mavlink.onboard_table import write_onboard_table
+
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise UsageError(f"--out {out}: folder exists and is not empty")
+    (out / "flotboat").mkdir(parents=True, exist_ok=True)
+    written = []
+    for src in sorted((ONBOARD / "flotboat").glob("*.py")):
+        if src.name in HOST_ONLY:
+            continue
+        shutil.copyfile(src, out / "flotboat" / src.name)
+        written.append(f"flotboat/{src.name}")
+    shutil.copyfile(ONBOARD / "main.py", out / "main.py")
+    write_onboard_table(out / "mavlink_table.py")
+    (out / "boat_id.py").write_text(boat_id_source(system_id, gcs64, key, uart_id, tx_pin,
+                                                   rx_pin, left_pin, right_pin))
+    written += ["main.py", "mavlink_table.py", "boat_id.py"]
+    return written
+
+
+def mpremote_command(port):
+    """The mpremote invocation (run inside the staged folder)."""
+    return [sys.executable, "-m", "mpremote", "connect", port,
+            "cp", "-r", "flotboat", ":", "+",
+            "cp", "main.py", "boat_id.py", "mavlink_table.py", ":", "+",
+            "reset"]
+
+
+def _stage_from_args(args, out):
+    return stage(out, _system_id(args), args.gcs_address, _key(args.key_file), args.uart_id,
+                 args.tx_pin, args.rx_pin, args.left_pin, args.right_pin)
+
+
+def run(args):
+    if not ONBOARD.is_dir():
+        raise OnboardError(f"{ONBOARD}: onboard code not found (run from a source checkout)")
+    if args.onboard_command == "stage":
+        files = _stage_from_args(args, args.out)
+        print(f"staged {len(files)} files in {args.out}: {', '.join(files)}")
+        return 0
+    port = args.port
+    if not args.dry_run and not os.path.exists(port):
+        raise OnboardError(f"--port {port}: no such serial device (board unplugged? "
+                           "`mpremote connect list` shows the ports)")
+    with tempfile.TemporaryDirectory(prefix="flotilla-onboard-") as tmp:
+        files = _stage_from_args(args, tmp)
+        cmd = mpremote_command(port)
+        if args.dry_run:
+            print(f"staged {len(files)} files: {', '.join(files)}")
+            print("would run (in the staged folder): " + " ".join(cmd))
+            return 0
+        try:
+            proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=120)
+        except subprocess.TimeoutExpired:
+            raise OnboardError(f"mpremote on {port}: no answer within 120 s (board busy or not "
+                               "running MicroPython?)") from None
+        if proc.returncode != 0:
+            lines = (proc.stderr.strip() or proc.stdout.strip() or "no output").splitlines()
+            raise OnboardError(f"mpremote on {port} failed: {lines[-1]}")
+    print(f"deployed {len(files)} files to {port}; board reset")
+    return 0
