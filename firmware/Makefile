@@ -1,0 +1,113 @@
+# Flotilla boat firmware for the Arduino Fio, built with Debian's avr-gcc and
+# arduino-core-avr (no Arduino IDE, no arduino-mk), plus the simavr harness.
+#
+#   make -C firmware            firmware ELF/HEX + size check + harness
+#   make -C firmware size       print flash/SRAM use (fails over the limits)
+#   make -C firmware clean
+#
+# Everything lands in $(BUILD) (repo build/firmware, never committed),
+# including the MAVLink C headers generated from drivers/mavlink/flotilla.xml.
+
+ROOT     := $(abspath $(dir $(lastword $(MAKEFILE_LIST)))/..)
+BUILD    ?= $(ROOT)/build/firmware
+PYTHON   ?= $(ROOT)/.venv/bin/python
+ARDUINO  ?= /usr/share/arduino/hardware/arduino/avr
+CORE_DIR := $(ARDUINO)/cores/arduino
+VARIANT  := $(ARDUINO)/variants/eightanaloginputs
+SKETCH   := $(ROOT)/firmware/flotboat
+SIM_DIR  := $(ROOT)/firmware/sim
+MAVGEN   := $(BUILD)/mavlink
+
+MCU      := atmega328p
+F_CPU    := 8000000L
+FLASH_LIMIT := 30720
+SRAM_BYTES  := 2048
+MIN_STACK   := 512
+
+CC       := avr-gcc
+CXX      := avr-g++
+AR       := avr-gcc-ar
+OBJCOPY  := avr-objcopy
+SIZE     := avr-size
+
+DEFS     := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_FIO -DARDUINO_ARCH_AVR \
+            -DSERIAL_RX_BUFFER_SIZE=256 -DSERIAL_TX_BUFFER_SIZE=128
+COMMON   := $(DEFS) -Os -g -Wall -ffunction-sections -fdata-sections -I$(CORE_DIR) -I$(VARIANT)
+CFLAGS   := $(COMMON) -std=gnu11
+# avr-gcc 5.4's <float.h> lacks DECIMAL_DIG in C++ (the core's WString.cpp needs it)
+CXXFLAGS := $(COMMON) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -DDECIMAL_DIG=__DECIMAL_DIG__
+SKFLAGS  := $(CXXFLAGS) -Wextra -Wno-unused-parameter -Wno-address-of-packed-member -I$(SKETCH) -I$(MAVGEN)
+LDFLAGS  := -mmcu=$(MCU) -Os -Wl,--gc-sections
+
+CORE_C   := $(wildcard $(CORE_DIR)/*.c)
+CORE_CXX := $(wildcard $(CORE_DIR)/*.cpp)
+CORE_S   := $(wildcard $(CORE_DIR)/*.S)
+CORE_OBJ := $(patsubst $(CORE_DIR)/%,$(BUILD)/core/%.o,$(CORE_C) $(CORE_CXX) $(CORE_S))
+SK_SRC   := $(wildcard $(SKETCH)/*.cpp)
+SK_OBJ   := $(patsubst $(SKETCH)/%.cpp,$(BUILD)/sketch/%.o,$(SK_SRC)) $(BUILD)/sketch/flotboat.ino.o
+SK_HDR   := $(wildcard $(SKETCH)/*.h)
+MAV_STAMP := $(MAVGEN)/flotilla/mavlink.h
+
+ELF      := $(BUILD)/flotboat.elf
+HEX      := $(BUILD)/flotboat.hex
+SIM      := $(BUILD)/flotsim
+
+.PHONY: all size clean
+all: $(HEX) $(BUILD)/size.txt $(SIM)
+
+# --- MAVLink C headers from the one dialect ------------------------------------
+$(MAV_STAMP): $(ROOT)/drivers/mavlink/flotilla.xml $(ROOT)/drivers/mavlink/codegen.py
+	rm -rf $(MAVGEN).tmp
+	cd $(ROOT) && $(PYTHON) -m drivers.mavlink.codegen --lang C --out $(MAVGEN).tmp
+	rm -rf $(MAVGEN) && mv $(MAVGEN).tmp $(MAVGEN)
+
+# --- Arduino core as an archive (only what is used gets linked) ----------------
+$(BUILD)/core/%.c.o: $(CORE_DIR)/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS) -c $< -o $@
+$(BUILD)/core/%.cpp.o: $(CORE_DIR)/%.cpp
+	@mkdir -p $(@D)
+	$(CXX) $(CXXFLAGS) -c $< -o $@
+$(BUILD)/core/%.S.o: $(CORE_DIR)/%.S
+	@mkdir -p $(@D)
+	$(CC) $(COMMON) -x assembler-with-cpp -c $< -o $@
+$(BUILD)/core.a: $(CORE_OBJ)
+	rm -f $@
+	$(AR) rcs $@ $^
+
+# --- the sketch -------------------------------------------------------------------
+$(BUILD)/sketch/%.o: $(SKETCH)/%.cpp $(SK_HDR) $(MAV_STAMP)
+	@mkdir -p $(@D)
+	$(CXX) $(SKFLAGS) -c $< -o $@
+$(BUILD)/sketch/flotboat.ino.o: $(SKETCH)/flotboat.ino $(SK_HDR) $(MAV_STAMP)
+	@mkdir -p $(@D)
+	$(CXX) $(SKFLAGS) -x c++ -c $< -o $@
+
+$(ELF): $(SK_OBJ) $(BUILD)/core.a
+	$(CC) $(LDFLAGS) -o $@ $(SK_OBJ) $(BUILD)/core.a -lm
+$(HEX): $(ELF)
+	$(OBJCOPY) -O ihex -R .eeprom $< $@
+
+# Flash = .text + .data, SRAM = .data + .bss; fail over the Fio's limits.
+$(BUILD)/size.txt: $(ELF)
+	@$(SIZE) -A $< > $@.raw
+	@awk -v flash_limit=$(FLASH_LIMIT) -v sram=$(SRAM_BYTES) -v min_stack=$(MIN_STACK) ' \
+	  $$1 == ".text" { t = $$2 } $$1 == ".data" { d = $$2 } $$1 == ".bss" { b = $$2 } \
+	  END { flash = t + d; ram = d + b; free = sram - ram; \
+	        printf "flash %d of %d bytes (text %d + data %d)\n", flash, flash_limit, t, d; \
+	        printf "sram %d of %d bytes (data %d + bss %d), %d left for the stack (need %d)\n", ram, sram, d, b, free, min_stack; \
+	        if (flash > flash_limit) { print "FAIL: flash over the limit"; exit 1 } \
+	        if (free < min_stack) { print "FAIL: too little SRAM left for the stack"; exit 1 } }' $@.raw > $@.tmp \
+	  || { cat $@.tmp; rm -f $@.tmp $@; exit 1; }
+	@mv $@.tmp $@
+	@cat $@
+
+size: $(BUILD)/size.txt
+
+# --- simavr harness (host C, linked against libsimavr) -------------------------
+$(SIM): $(SIM_DIR)/flotsim.c
+	@mkdir -p $(@D)
+	gcc -O2 -Wall -Wextra -std=gnu11 -I/usr/include/simavr -o $@ $< -lsimavr -lutil
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,310 @@
+#include <Arduino.h>
+#include <math.h>
+
+#include "boat.h"
+#include "config.h"
+#include "fb_mavlink.h"
+#include "guidance.h"
+#include "mav.h"
+#include "motors.h"
+#include "xbee.h"
+
+#define RX64 0x80
+#define RX64_HEADER 11   /* type, source64 (8), rssi, options */
+
+static struct {
+    uint8_t sysid;
+    uint32_t last_now, uptime_ms, next_control, next_telemetry;
+    bool have_pose;
+    float px, py, pyaw;          /* own pose: m, m, rad */
+    uint32_t pose_at, gcs_at;
+    bool gcs_seen;
+    uint8_t mode;                /* IDLE, GO or CIRCLE */
+    bool estop;
+    uint8_t task;
+    bool have_target;
+    float cx, cy, radius, speed; /* m, m, m, m/s (0: default speed) */
+    int8_t direction;            /* +1 ccw, -1 cw */
+    uint8_t last_seq;
+    uint8_t failsafe;
+    int16_t thr_l, thr_r;
+    uint16_t ignored;            /* well-formed messages not for this boat */
+} B;
+
+static void set_motors(int16_t l, int16_t r)
+{
+    B.thr_l = l;
+    B.thr_r = r;
+    fb_motors_set(l, r);
+}
+
+static uint8_t state(void)
+{
+    if (B.estop)
+        return FLOTILLA_BOAT_STATE_ESTOP;
+    if (B.mode != FLOTILLA_BOAT_STATE_IDLE && B.failsafe)
+        return FLOTILLA_BOAT_STATE_FAILSAFE;
+    return B.mode;
+}
+
+static bool due(uint32_t now, uint32_t at)
+{
+    return (int32_t)(now - at) >= 0;
+}
+
+void fb_boat_init(const struct fb_identity *id, uint32_t now)
+{
+    memset(&B, 0, sizeof(B));
+    B.sysid = id->system_id;
+    fb_xbee_set_dest(id->gcs64);
+    fb_mav_init(id->system_id, FB_BOAT_COMPONENT_ID, id->signing ? id->key : NULL);
+    B.last_now = now;
+    B.next_control = now;
+    B.next_telemetry = now;
+    B.pose_at = now;
+    B.gcs_at = now;
+    B.mode = FLOTILLA_BOAT_STATE_IDLE;
+    B.task = FB_TASK_NONE;
+    set_motors(0, 0);
+}
+
+/* --- failsafes and control ------------------------------------------------------ */
+
+static void update_failsafe(uint32_t now)
+{
+    uint8_t fs = 0;
+    if (!B.have_pose || (uint32_t)(now - B.pose_at) > FB_POSE_TIMEOUT_MS)
+        fs |= FLOTILLA_FAILSAFE_POSE_LOST;
+    if (B.gcs_seen && (uint32_t)(now - B.gcs_at) > FB_GCS_TIMEOUT_MS)
+        fs |= FLOTILLA_FAILSAFE_GCS_LOST;
+    B.failsafe = fs;
+    uint8_t st = state();
+    if (st == FLOTILLA_BOAT_STATE_GO || st == FLOTILLA_BOAT_STATE_CIRCLE)
+        return;
+    if (B.thr_l || B.thr_r)
+        set_motors(0, 0);   /* at once, not at the next control tick */
+}
+
+static void control(void)
+{
+    uint8_t st = state();
+    if (st != FLOTILLA_BOAT_STATE_GO && st != FLOTILLA_BOAT_STATE_CIRCLE) {
+        set_motors(0, 0);
+        return;
+    }
+    bool circling = st == FLOTILLA_BOAT_STATE_CIRCLE;
+    float speed = B.speed;
+    if (!(speed != 0.0f))
+        speed = (circling ? FB_CIRCLE_SPEED_MMPS : FB_GO_SPEED_MMPS) / 1000.0f;
+    struct fb_guidance_out g;
+    fb_circle_command(B.px, B.py, B.pyaw, B.cx, B.cy, B.radius, B.direction, speed, circling, &g);
+    if (!circling && fabsf(g.dist_m - B.radius) < FB_CAPTURE_BAND_MM / 1000.0f)
+        B.mode = FLOTILLA_BOAT_STATE_CIRCLE;
+    int16_t l, r;
+    fb_mix(g.speed_mps, g.yaw_rate_rps, &l, &r);
+    set_motors(l, r);
+}
+
+/* --- radio out ------------------------------------------------------------------- */
+
+static void send_ack(uint16_t command, uint8_t result, uint8_t seq, uint8_t sysid, uint8_t compid)
+{
+    mavlink_command_ack_t ack;
+    memset(&ack, 0, sizeof(ack));
+    ack.command = command;
+    ack.result = result;
+    ack.result_param2 = seq;
+    ack.target_system = sysid;
+    ack.target_component = compid;
+    fb_mav_send_ack(&ack);
+}
+
+static void telemetry(uint32_t now)
+{
+    uint8_t st = state();
+    mavlink_heartbeat_t hb;
+    memset(&hb, 0, sizeof(hb));
+    if (st == FLOTILLA_BOAT_STATE_ESTOP)
+        hb.system_status = MAV_STATE_EMERGENCY;
+    else if (st == FLOTILLA_BOAT_STATE_FAILSAFE)
+        hb.system_status = MAV_STATE_CRITICAL;
+    else if (st == FLOTILLA_BOAT_STATE_IDLE)
+        hb.system_status = MAV_STATE_STANDBY;
+    else
+        hb.system_status = MAV_STATE_ACTIVE;
+    hb.base_mode = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+    if (!B.estop)
+        hb.base_mode |= MAV_MODE_FLAG_SAFETY_ARMED;
+    if (st == FLOTILLA_BOAT_STATE_GO || st == FLOTILLA_BOAT_STATE_CIRCLE)
+        hb.base_mode |= MAV_MODE_FLAG_GUIDED_ENABLED;
+    hb.custom_mode = ((uint32_t)st << FB_CUSTOM_MODE_STATE_SHIFT)
+                     | ((uint32_t)B.task << FB_CUSTOM_MODE_TASK_SHIFT)
+                     | ((uint32_t)B.failsafe << FB_CUSTOM_MODE_FAILSAFE_SHIFT);
+    hb.type = MAV_TYPE_SURFACE_BOAT;
+    hb.autopilot = MAV_AUTOPILOT_GENERIC;
+    hb.mavlink_version = FB_HEARTBEAT_MAVLINK_VERSION;
+    fb_mav_send_heartbeat(&hb);
+
+    mavlink_flotilla_boat_status_t s;
+    memset(&s, 0, sizeof(s));
+    s.time_boot_ms = B.uptime_ms;
+    uint32_t age = 65535;
+    if (B.have_pose) {
+        age = now - B.pose_at;
+        if (age > 65535)
+            age = 65535;
+    }
+    s.pose_age_ms = (uint16_t)age;
+    s.rx_dropped_xbee = (uint16_t)(fb_xbee_dropped + fb_xbee_junk);
+    s.rx_bad_crc = (uint16_t)(fb_mav_drops[FB_DROP_CRC] + fb_mav_drops[FB_DROP_SHORT]
+                              + fb_mav_drops[FB_DROP_MAGIC] + fb_mav_drops[FB_DROP_INCOMPAT]);
+    s.rx_bad_signature = fb_mav_drops[FB_DROP_SIGNATURE];
+    s.thrust_left = B.thr_l;
+    s.thrust_right = B.thr_r;
+    s.state = st;
+    s.task = B.task;
+    s.last_command_seq = B.last_seq;
+    s.failsafe = B.failsafe;
+    fb_mav_send_status(&s);
+}
+
+/* --- loop ------------------------------------------------------------------------ */
+
+void fb_boat_step(uint32_t now)
+{
+    B.uptime_ms += now - B.last_now;
+    B.last_now = now;
+    update_failsafe(now);
+    if (due(now, B.next_control)) {
+        control();
+        uint32_t nxt = B.next_control + FB_CONTROL_PERIOD_MS;
+        if (due(now, nxt))   /* fell behind: no burst of catch-up steps */
+            nxt = now + FB_CONTROL_PERIOD_MS;
+        B.next_control = nxt;
+    }
+    if (due(now, B.next_telemetry)) {
+        telemetry(now);
+        uint32_t nxt = B.next_telemetry + FB_TELEMETRY_PERIOD_MS;
+        if (due(now, nxt))
+            nxt = now + FB_TELEMETRY_PERIOD_MS;
+        B.next_telemetry = nxt;
+    }
+}
+
+/* --- radio in -------------------------------------------------------------------- */
+
+void boat_on_xbee_frame(const uint8_t *data, uint8_t len)
+{
+    if (len < RX64_HEADER || data[0] != RX64) {
+        B.ignored++;   /* TX status, modem status, AT responses... */
+        return;
+    }
+    fb_mav_parse(data + RX64_HEADER, (uint8_t)(len - RX64_HEADER));
+}
+
+/* Payload of plen bytes into a zeroed struct of size n (MAVLink 2 trims zeros). */
+static void unpack(void *dst, uint8_t n, const uint8_t *payload, uint8_t plen)
+{
+    memset(dst, 0, n);
+    memcpy(dst, payload, plen < n ? plen : n);
+}
+
+static uint8_t on_command(const mavlink_command_int_t *m)
+{
+    uint16_t cmd = m->command;
+    float p1 = m->param1;
+    if (cmd == MAV_CMD_NAV_LOITER_UNLIM) {
+        /* go to the task and circle it (docs/protocol.md): x, y metres * 1e4
+         * (tank frame), param1 task index, param2 speed m/s (0 default),
+         * param3 radius m, positive clockwise seen from above. */
+        if (B.estop)
+            return MAV_RESULT_DENIED;
+        float radius = m->param3;
+        int8_t direction = radius > 0.0f ? -1 : 1;
+        radius = fabsf(radius);
+        if (!(radius > 0.0f))   /* 0 or NaN */
+            radius = FB_CIRCLE_RADIUS_MM / 1000.0f;
+        float speed = m->param2;
+        if (!(speed > 0.0f))
+            speed = 0.0f;
+        else if (speed > FB_FULL_SPEED_MMPS / 1000.0f)
+            speed = FB_FULL_SPEED_MMPS / 1000.0f;
+        B.task = (p1 == p1 && p1 >= 0.0f && p1 < (float)FB_TASK_NONE) ? (uint8_t)p1 : FB_TASK_NONE;
+        B.cx = m->x / (float)FB_COMMAND_XY_SCALE;
+        B.cy = m->y / (float)FB_COMMAND_XY_SCALE;
+        B.radius = radius;
+        B.direction = direction;
+        B.speed = speed;
+        B.have_target = true;
+        B.mode = FLOTILLA_BOAT_STATE_GO;
+        B.next_control = millis();   /* act at once */
+        return MAV_RESULT_ACCEPTED;
+    }
+    if (cmd == MAV_CMD_DO_FLIGHTTERMINATION || cmd == MAV_CMD_COMPONENT_ARM_DISARM) {
+        if (cmd == MAV_CMD_COMPONENT_ARM_DISARM && p1 == 1.0f)
+            B.estop = false;                 /* resume: clears the latch, boat idles */
+        else if (cmd == MAV_CMD_DO_FLIGHTTERMINATION && !(p1 > 0.5f))
+            return MAV_RESULT_ACCEPTED;      /* "terminate: no" changes nothing */
+        else
+            B.estop = true;                  /* e-stop, latched */
+        B.mode = FLOTILLA_BOAT_STATE_IDLE;
+        set_motors(0, 0);
+        return MAV_RESULT_ACCEPTED;
+    }
+    if (cmd == MAV_CMD_DO_PAUSE_CONTINUE) {
+        if (p1 == 0.0f) {                    /* hold: motors off, wait for a go */
+            B.mode = FLOTILLA_BOAT_STATE_IDLE;
+            set_motors(0, 0);
+            return MAV_RESULT_ACCEPTED;
+        }
+        if (B.estop || !B.have_target)
+            return MAV_RESULT_DENIED;
+        B.mode = FLOTILLA_BOAT_STATE_GO;     /* continue the last go command */
+        B.next_control = millis();
+        return MAV_RESULT_ACCEPTED;
+    }
+    return MAV_RESULT_UNSUPPORTED;
+}
+
+void boat_on_message(uint32_t msgid, uint8_t sysid, uint8_t compid, uint8_t seq,
+                     const uint8_t *payload, uint8_t plen)
+{
+    uint32_t now = millis();
+    if (msgid == MAVLINK_MSG_ID_FLOTILLA_POSE_RELAY) {
+        mavlink_flotilla_pose_relay_t m;
+        unpack(&m, sizeof(m), payload, plen);
+        int16_t slot = (int16_t)B.sysid - m.sysid_base;
+        if (slot >= 0 && slot < FB_POSE_SLOTS && m.x[slot] != FB_POSE_EMPTY) {
+            B.px = m.x[slot] / 1000.0f;
+            B.py = m.y[slot] / 1000.0f;
+            B.pyaw = m.yaw[slot] / (float)FB_YAW_SCALE;
+            B.have_pose = true;
+            B.pose_at = now;
+        }
+        return;
+    }
+    if (msgid == MAVLINK_MSG_ID_HEARTBEAT) {
+        mavlink_heartbeat_t m;
+        unpack(&m, sizeof(m), payload, plen);
+        if (m.type == MAV_TYPE_GCS) {
+            B.gcs_at = now;
+            B.gcs_seen = true;
+        }
+        return;
+    }
+    if (msgid == MAVLINK_MSG_ID_COMMAND_INT) {
+        mavlink_command_int_t m;
+        unpack(&m, sizeof(m), payload, plen);
+        if (m.target_system != B.sysid && m.target_system != 0) {
+            B.ignored++;
+            return;
+        }
+        uint8_t result = on_command(&m);
+        if (result == MAV_RESULT_ACCEPTED)
+            B.last_seq = seq;
+        send_ack(m.command, result, seq, sysid, compid);
+        update_failsafe(now);
+        return;
+    }
+    B.ignored++;
+}

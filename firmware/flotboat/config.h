@@ -1,0 +1,74 @@
+/* Every tunable constant of the Arduino Fio boat firmware, in one place.
+ *
+ * Same values and units as the MicroPython boat (onboard/flotboat/config.py)
+ * and the protocol constants of drivers/mavlink/messages.py; the test
+ * tests/test_firmware_build.py checks that both agree with this file.
+ * Units are in the names: MS milliseconds, MM millimetres, MMPS mm/s,
+ * MRADPS mrad/s, PERMILLE per mille, US microseconds.
+ * Every value is a plain integer literal (the tests read this file).
+ */
+#pragma once
+
+/* --- board ---------------------------------------------------------------- */
+#define FB_F_CPU_HZ              8000000   /* Arduino Fio: ATmega328P at 8 MHz, 3.3 V */
+#define FB_FLASH_LIMIT_BYTES     30720     /* 32 KiB minus the 2 KiB bootloader */
+#define FB_SRAM_BYTES            2048
+#define FB_MIN_STACK_BYTES       512       /* SRAM that data+bss must leave free */
+
+/* --- identity defaults (used when the EEPROM holds no valid identity) ------ */
+#define FB_DEFAULT_SYSTEM_ID     1
+#define FB_BROADCAST64           0xFFFF    /* XBee 64-bit broadcast address */
+#define FB_IDENTITY_MAGIC0       0x46      /* 'F' */
+#define FB_IDENTITY_MAGIC1       0x42      /* 'B' */
+#define FB_IDENTITY_VERSION      1
+#define FB_IDENTITY_EEPROM_ADDR  0
+
+/* --- timing (milliseconds; compared by wrap-safe unsigned subtraction) ----- */
+#define FB_CONTROL_PERIOD_MS     50        /* guidance + mixing at 20 Hz */
+#define FB_TELEMETRY_PERIOD_MS   1000      /* HEARTBEAT + FLOTILLA_BOAT_STATUS at 1 Hz */
+#define FB_POSE_TIMEOUT_MS       1000      /* motors off after this long without an own pose */
+#define FB_GCS_TIMEOUT_MS        3000      /* failsafe after this long without a GCS heartbeat
+                                              (armed only once a first heartbeat was seen) */
+
+/* --- guidance --------------------------------------------------------------- */
+#define FB_CIRCLE_RADIUS_MM      250       /* used when a go command gives radius 0 */
+#define FB_CIRCLE_SPEED_MMPS     150       /* speed along the circle */
+#define FB_GO_SPEED_MMPS         250       /* transit speed towards the circle */
+#define FB_CAPTURE_BAND_MM       80        /* GO -> CIRCLE once |distance - radius| < this */
+#define FB_ORBIT_GAIN_PERMILLE   2500      /* course = tangent + atan(k (d - R) / R) */
+#define FB_HEADING_GAIN_PERMILLE 3000      /* yaw-rate command per rad of course error (1/s) */
+#define FB_MAX_YAW_RATE_MRADPS   1500      /* yaw-rate command limit */
+
+/* --- thrust model and mixing ------------------------------------------------ */
+#define FB_FULL_SPEED_MMPS       400       /* both thrusters at +1000 */
+#define FB_FULL_YAW_RATE_MRADPS  2000      /* thrusters at -1000 / +1000 */
+#define FB_DEAD_BAND_PERMILLE    40        /* smaller thrust commands are sent as 0 */
+#define FB_MAX_THRUST_PERMILLE   1000
+
+/* --- PWM outputs: Timer1, phase-correct PWM, TOP = ICR1 (mode 10) ----------- */
+#define FB_PWM_FREQ_HZ           50        /* RC-style bidirectional ESCs */
+#define FB_PWM_NEUTRAL_US        1500
+#define FB_PWM_SPAN_US           400       /* +-1000 per mille -> 1100..1900 us */
+#define FB_TIMER1_PRESCALER      8         /* 1 MHz timer clock: pulse = 2 * OCR1x us */
+#define FB_TIMER1_TOP            10000     /* F_CPU / prescaler / (2 * PWM_FREQ_HZ) */
+#define FB_LEFT_MOTOR_PIN        9         /* OC1A (PB1) */
+#define FB_RIGHT_MOTOR_PIN       10        /* OC1B (PB2) */
+
+/* --- radio ------------------------------------------------------------------ */
+#define FB_UART_BAUD             57600
+#define FB_XBEE_MAX_FRAME        128       /* bytes of XBee frame data buffered at most */
+#define FB_SIGNING_STREAMS       4         /* (sysid, compid, link id) replay records kept */
+
+/* --- protocol (docs/protocol.md, drivers/mavlink/messages.py) -------------- */
+#define FB_GCS_SYSTEM_ID         255
+#define FB_GCS_COMPONENT_ID      190
+#define FB_BOAT_COMPONENT_ID     1
+#define FB_POSE_SLOTS            8
+#define FB_POSE_EMPTY            -32768
+#define FB_YAW_SCALE             10000     /* pose relay yaw units per radian */
+#define FB_COMMAND_XY_SCALE      10000     /* COMMAND_INT x/y units per metre */
+#define FB_TASK_NONE             255
+#define FB_CUSTOM_MODE_STATE_SHIFT    0
+#define FB_CUSTOM_MODE_TASK_SHIFT     8
+#define FB_CUSTOM_MODE_FAILSAFE_SHIFT 16
+#define FB_HEARTBEAT_MAVLINK_VERSION  3

@@ -1,0 +1,450 @@
+/* flotsim: run the boat firmware under simavr with UART0 on a private pty.
+ *
+ * Unlike simavr's stock uart_pty part (one fixed link name shared by every
+ * run, a polling thread, hangs on shutdown) this harness:
+ *  - opens its own pseudo-terminal (openpty) and prints "pty PATH" as the
+ *    first line on stdout, for the client (pyserial, pymavlink) to open;
+ *  - waits for the client to open the pty before the CPU starts;
+ *  - bridges UART0 both ways through simavr's IRQs: UART_IRQ_OUTPUT bytes go
+ *    to the pty, pty bytes are fed to UART_IRQ_INPUT only while the UART
+ *    says it can take them (UART_IRQ_OUT_XON / UART_IRQ_OUT_XOFF);
+ *  - runs flat out (default) or paced to the wall clock (--paced);
+ *  - stops at a simulated-time limit (--limit-ms);
+ *  - reads the motor outputs from the Timer1 compare registers OCR1A/OCR1B
+ *    (simavr 1.6 raises no PWM pin events in phase-correct mode).
+ *
+ * Free-running mode: prints "motors T_US OCR1A OCR1B" every --log-ms of
+ * simulated time, ends with "done T_US" at the limit or "closed T_US" when
+ * the client closes the pty.
+ *
+ * Lock-step mode (--lockstep), for tests that must tie scenario time to
+ * simulated time: commands, one per line, on stdin:
+ *     run T_US RX_TOTAL   wait until RX_TOTAL bytes in all have come from the
+ *                         pty (so nothing the client wrote is still in the
+ *                         kernel), then simulate up to T_US microseconds of
+ *                         simulated time; replies
+ *                         "at T_US CYCLE OCR1A OCR1B TX_TOTAL"
+ *                         (TX_TOTAL: UART bytes sent by the AVR so far; the
+ *                         client reads the pty until it has them all)
+ *     quit
+ * Everything else on stdout is one line per event; diagnostics go to stderr.
+ * Exit status: 0 done, 1 usage/setup error, 2 client timeout, 3 AVR crashed.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <pty.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <sim_avr.h>
+#include <sim_elf.h>
+#include <sim_io.h>
+#include <avr_uart.h>
+#include <avr_eeprom.h>
+
+/* ATmega328P data-space addresses of the Timer1 registers */
+#define ADDR_ICR1L  0x86
+#define ADDR_OCR1AL 0x88
+#define ADDR_OCR1BL 0x8A
+
+#define QCAP 65536
+
+struct queue {
+    uint8_t buf[QCAP];
+    size_t head, len;
+};
+
+static struct queue rxq;   /* pty -> AVR */
+static struct queue txq;   /* AVR -> pty */
+static uint64_t rx_total;  /* bytes read from the pty */
+static uint64_t tx_total;  /* bytes the AVR sent */
+static int uart_off = 1;   /* XOFF: the UART cannot take input now */
+static avr_irq_t *irq_input;
+static int master = -1;
+static avr_t *avr;
+
+static void die(int code, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "flotsim: ");
+    vfprintf(stderr, fmt, ap);
+    fprintf(stderr, "\n");
+    va_end(ap);
+    exit(code);
+}
+
+static int q_push(struct queue *q, uint8_t b)
+{
+    if (q->len == QCAP)
+        return 0;
+    q->buf[(q->head + q->len) % QCAP] = b;
+    q->len++;
+    return 1;
+}
+
+static void logger(avr_t *a, const int level, const char *fmt, va_list ap)
+{
+    (void)a;
+    if (level <= LOG_ERROR)
+        vfprintf(stderr, fmt, ap);
+}
+
+static void feed_uart(void)
+{
+    while (!uart_off && rxq.len) {
+        uint8_t b = rxq.buf[rxq.head];
+        rxq.head = (rxq.head + 1) % QCAP;
+        rxq.len--;
+        avr_raise_irq(irq_input, b);   /* may call on_xoff() re-entrantly */
+    }
+}
+
+static void on_uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    (void)param;
+    if (!q_push(&txq, (uint8_t)value))
+        die(2, "pty client does not read: %d bytes of AVR output pending", QCAP);
+    tx_total++;
+}
+
+static void on_xon(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    (void)value;
+    (void)param;
+    uart_off = 0;
+    feed_uart();
+}
+
+static void on_xoff(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    (void)value;
+    (void)param;
+    uart_off = 1;
+}
+
+static void no_sleep(avr_t *a, avr_cycle_count_t how_long)
+{
+    (void)a;
+    (void)how_long;   /* never usleep: time is simulated, pacing is ours */
+}
+
+static uint16_t reg16(unsigned lo_addr)
+{
+    return (uint16_t)(avr->data[lo_addr] | (avr->data[lo_addr + 1] << 8));
+}
+
+static uint64_t sim_us(void)
+{
+    return (uint64_t)avr->cycle * 1000000ULL / avr->frequency;
+}
+
+static uint64_t wall_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000000ULL + (uint64_t)ts.tv_nsec;
+}
+
+/* Move bytes between the pty and the queues; wait up to timeout_ms (-1:
+ * forever) for something to happen, also on stdin when watch_stdin.
+ * Returns poll's revents of stdin (0 when not watched or nothing). */
+static int service(int timeout_ms, int watch_stdin)
+{
+    struct pollfd p[2];
+    int n = 0, in_i = -1;
+    p[n].fd = master;
+    p[n].events = POLLIN | (txq.len ? POLLOUT : 0);
+    p[n].revents = 0;
+    n++;
+    if (watch_stdin) {
+        in_i = n;
+        p[n].fd = 0;
+        p[n].events = POLLIN;
+        p[n].revents = 0;
+        n++;
+    }
+    int r = poll(p, (nfds_t)n, timeout_ms);
+    if (r < 0) {
+        if (errno == EINTR)
+            return 0;
+        die(1, "poll: %s", strerror(errno));
+    }
+    if (p[0].revents & POLLIN) {
+        uint8_t buf[4096];
+        size_t room = QCAP - rxq.len;
+        if (room > sizeof(buf))
+            room = sizeof(buf);
+        if (room) {
+            ssize_t k = read(master, buf, room);
+            for (ssize_t i = 0; i < k; i++)
+                q_push(&rxq, buf[i]);
+            if (k > 0)
+                rx_total += (uint64_t)k;
+        }
+    }
+    if (p[0].revents & POLLOUT) {
+        while (txq.len) {
+            size_t chunk = txq.len;
+            if (txq.head + chunk > QCAP)
+                chunk = QCAP - txq.head;
+            ssize_t k = write(master, txq.buf + txq.head, chunk);
+            if (k <= 0)
+                break;
+            txq.head = (txq.head + (size_t)k) % QCAP;
+            txq.len -= (size_t)k;
+        }
+    }
+    if ((p[0].revents & POLLHUP) && !(p[0].revents & POLLIN))
+        return -1;   /* client closed the pty */
+    return in_i >= 0 ? p[in_i].revents : 0;
+}
+
+/* Simulate until the cycle counter reaches `until`. */
+static void run_until(avr_cycle_count_t until, int paced, uint64_t wall0, avr_cycle_count_t cyc0)
+{
+    const avr_cycle_count_t chunk = avr->frequency / 1000;   /* 1 ms of simulated time */
+    while (avr->cycle < until) {
+        avr_cycle_count_t stop = avr->cycle + chunk;
+        if (stop > until)
+            stop = until;
+        while (avr->cycle < stop) {
+            int st = avr_run(avr);
+            if (st == cpu_Done || st == cpu_Crashed)
+                die(3, "AVR stopped (%s) at %llu us, pc 0x%x", st == cpu_Done ? "done" : "crashed",
+                    (unsigned long long)sim_us(), avr->pc);
+        }
+        service(0, 0);
+        feed_uart();
+        if (paced) {
+            uint64_t sim_ns = (uint64_t)(avr->cycle - cyc0) * 1000000000ULL / avr->frequency;
+            uint64_t w = wall_ns() - wall0;
+            if (sim_ns > w) {
+                uint64_t d = sim_ns - w;
+                struct timespec ts = {(time_t)(d / 1000000000ULL), (long)(d % 1000000000ULL)};
+                nanosleep(&ts, NULL);
+            }
+        }
+    }
+}
+
+static void usage(void)
+{
+    fprintf(stderr,
+            "usage: flotsim [options] FIRMWARE.elf\n"
+            "  --mcu NAME           AVR part (default atmega328p)\n"
+            "  --freq HZ            clock (default 8000000)\n"
+            "  --eeprom FILE        load FILE into EEPROM at address 0 before the start\n"
+            "  --poke-at-pc ADDR    when the CPU first reaches byte address ADDR ...\n"
+            "  --poke-u32 ADDR=VAL  ... write the little-endian u32 VAL at data address ADDR\n"
+            "                       (e.g. timer0_millis at main, to test millis() wrap-around)\n"
+            "  --limit-ms MS        stop at MS of simulated time (0: none; default 0)\n"
+            "  --paced              run at wall-clock speed (default: flat out)\n"
+            "  --log-ms MS          free-running: print motors every MS of simulated time (default 100)\n"
+            "  --lockstep           take run/quit commands on stdin (see the source header)\n"
+            "  --wait-client-ms MS  give up when nobody opens the pty within MS (default 10000)\n");
+    exit(1);
+}
+
+int main(int argc, char **argv)
+{
+    const char *mcu = "atmega328p", *elf = NULL, *eeprom = NULL;
+    unsigned long freq = 8000000;
+    unsigned long long limit_ms = 0, log_ms = 100, wait_ms = 10000;
+    long poke_pc = -1, poke_addr = -1;
+    unsigned long poke_val = 0;
+    int paced = 0, lockstep = 0;
+
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(a, "--mcu") && v) mcu = v, i++;
+        else if (!strcmp(a, "--freq") && v) freq = strtoul(v, NULL, 0), i++;
+        else if (!strcmp(a, "--eeprom") && v) eeprom = v, i++;
+        else if (!strcmp(a, "--poke-at-pc") && v) poke_pc = strtol(v, NULL, 0), i++;
+        else if (!strcmp(a, "--poke-u32") && v) {
+            char *eq = strchr(v, '=');
+            if (!eq) usage();
+            poke_addr = strtol(v, NULL, 0);
+            poke_val = strtoul(eq + 1, NULL, 0);
+            i++;
+        }
+        else if (!strcmp(a, "--limit-ms") && v) limit_ms = strtoull(v, NULL, 0), i++;
+        else if (!strcmp(a, "--log-ms") && v) log_ms = strtoull(v, NULL, 0), i++;
+        else if (!strcmp(a, "--wait-client-ms") && v) wait_ms = strtoull(v, NULL, 0), i++;
+        else if (!strcmp(a, "--paced")) paced = 1;
+        else if (!strcmp(a, "--lockstep")) lockstep = 1;
+        else if (a[0] == '-') usage();
+        else elf = a;
+    }
+    if (!elf || (poke_pc >= 0) != (poke_addr >= 0) || (!lockstep && log_ms == 0))
+        usage();
+
+    avr_global_logger_set(logger);
+    elf_firmware_t fw;
+    memset(&fw, 0, sizeof(fw));
+    if (elf_read_firmware(elf, &fw) != 0)
+        die(1, "%s: cannot read the ELF file", elf);
+    snprintf(fw.mmcu, sizeof(fw.mmcu), "%s", mcu);
+    fw.frequency = (uint32_t)freq;
+    avr = avr_make_mcu_by_name(fw.mmcu);
+    if (!avr)
+        die(1, "unknown AVR part %s", mcu);
+    avr_init(avr);
+    avr->log = LOG_ERROR;   /* simavr 1.6 warns on every OCR1x write in mode 10 (it does not model it) */
+    avr_load_firmware(avr, &fw);
+    avr->frequency = (uint32_t)freq;
+    avr->sleep = no_sleep;
+
+    if (eeprom) {
+        static uint8_t ee[4096];
+        FILE *f = fopen(eeprom, "rb");
+        if (!f)
+            die(1, "%s: %s", eeprom, strerror(errno));
+        size_t n = fread(ee, 1, sizeof(ee), f);
+        fclose(f);
+        avr_eeprom_desc_t d = {.ee = ee, .offset = 0, .size = (uint32_t)n};
+        /* simavr 1.6 returns -1 from this ioctl on success too: read it back */
+        avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
+        avr_eeprom_desc_t g = {.ee = NULL, .offset = 0, .size = (uint32_t)n};
+        avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &g);
+        if (!g.ee || memcmp(g.ee, ee, n) != 0)
+            die(1, "%s: EEPROM image not loaded (%zu bytes)", eeprom, n);
+    }
+
+    uint32_t flags = 0;
+    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
+    flags &= ~(uint32_t)(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP);
+    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    irq_input = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
+                            on_uart_out, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON),
+                            on_xon, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF),
+                            on_xoff, NULL);
+
+    /* our own pty, raw; the slave is closed so that POLLHUP on the master
+     * tells whether a client holds it open */
+    int slave;
+    char path[256];
+    if (openpty(&master, &slave, path, NULL, NULL) != 0)
+        die(1, "openpty: %s", strerror(errno));
+    struct termios tio;
+    if (tcgetattr(slave, &tio) == 0) {
+        cfmakeraw(&tio);
+        tcsetattr(slave, TCSANOW, &tio);
+    }
+    close(slave);
+    fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
+    printf("pty %s\n", path);
+    fflush(stdout);
+
+    uint64_t t0 = wall_ns();
+    for (;;) {
+        struct pollfd p = {master, POLLIN, 0};
+        poll(&p, 1, 10);
+        if (!(p.revents & POLLHUP))
+            break;
+        if (wall_ns() - t0 > wait_ms * 1000000ULL)
+            die(2, "nobody opened %s within %llu ms", path, wait_ms);
+    }
+
+    if (poke_pc >= 0) {
+        avr_cycle_count_t guard = avr->cycle + 10ULL * freq;
+        while (avr->pc != (avr_flashaddr_t)poke_pc) {
+            int st = avr_run(avr);
+            if (st == cpu_Done || st == cpu_Crashed || avr->cycle > guard)
+                die(1, "never reached pc 0x%lx", poke_pc);
+        }
+        for (int k = 0; k < 4; k++)
+            avr->data[poke_addr + k] = (uint8_t)(poke_val >> (8 * k));
+    }
+
+    const avr_cycle_count_t limit = limit_ms ? (avr_cycle_count_t)limit_ms * freq / 1000 : 0;
+    uint64_t wall0 = wall_ns();
+    avr_cycle_count_t cyc0 = avr->cycle;
+
+    if (lockstep) {
+        char line[256];
+        size_t have = 0;
+        for (;;) {
+            int rev = service(-1, 1);
+            if (rev < 0)
+                return 0;
+            if (!(rev & (POLLIN | POLLHUP)))
+                continue;
+            ssize_t k = read(0, line + have, sizeof(line) - 1 - have);
+            if (k <= 0)
+                return 0;   /* stdin closed */
+            have += (size_t)k;
+            line[have] = 0;
+            char *nl;
+            while ((nl = strchr(line, '\n'))) {
+                *nl = 0;
+                unsigned long long t_us = 0, want_rx = 0;
+                if (!strcmp(line, "quit"))
+                    return 0;
+                if (sscanf(line, "run %llu %llu", &t_us, &want_rx) != 2)
+                    die(1, "bad command: %s", line);
+                uint64_t wait0 = wall_ns();
+                while (rx_total < want_rx) {
+                    if (service(100, 0) < 0)
+                        die(2, "client closed the pty");
+                    if (wall_ns() - wait0 > 10000000000ULL)
+                        die(2, "waited 10 s for %llu bytes from the pty, have %llu",
+                            want_rx, (unsigned long long)rx_total);
+                }
+                feed_uart();
+                avr_cycle_count_t until = (avr_cycle_count_t)t_us * freq / 1000000ULL;
+                if (limit && until > limit)
+                    until = limit;
+                run_until(until, paced, wall0, cyc0);
+                printf("at %llu %llu %u %u %llu\n", (unsigned long long)sim_us(),
+                       (unsigned long long)avr->cycle, reg16(ADDR_OCR1AL), reg16(ADDR_OCR1BL),
+                       (unsigned long long)tx_total);
+                fflush(stdout);
+                size_t rest = have - (size_t)(nl + 1 - line);
+                memmove(line, nl + 1, rest);
+                have = rest;
+                line[have] = 0;
+            }
+        }
+    }
+
+    const avr_cycle_count_t log_every = (avr_cycle_count_t)log_ms * freq / 1000;
+    avr_cycle_count_t next_log = avr->cycle;
+    for (;;) {
+        if (avr->cycle >= next_log) {
+            printf("motors %llu %u %u icr1 %u\n", (unsigned long long)sim_us(),
+                   reg16(ADDR_OCR1AL), reg16(ADDR_OCR1BL), reg16(ADDR_ICR1L));
+            fflush(stdout);
+            next_log += log_every;
+        }
+        if (limit && avr->cycle >= limit) {
+            while (txq.len && service(100, 0) >= 0)
+                ;
+            printf("done %llu\n", (unsigned long long)sim_us());
+            return 0;
+        }
+        avr_cycle_count_t until = next_log;
+        if (limit && until > limit)
+            until = limit;
+        run_until(until, paced, wall0, cyc0);
+        if (service(0, 0) < 0) {
+            printf("closed %llu\n", (unsigned long long)sim_us());
+            return 0;
+        }
+    }
+}

@@ -1,0 +1,305 @@
+"""Run the boat firmware under simavr (build/firmware/flotsim) from Python.
+
+``FirmwareRunner`` implements the scenario runner interface of
+tests/scenarios/runtimes.py (``start`` / ``step`` / ``close``) on the real
+ELF: the harness runs in lock-step mode, the ground station's bytes go in
+and the boat's bytes come out through the harness's pseudo-terminal opened
+with pyserial like a real XBee port, and the motor commands are read from
+the Timer1 compare registers (OCR1A left, OCR1B right).  Scenario time is
+simulated time: step k delivers its bytes at (k * dt) and returns the state
+at ((k + 1) * dt) of simulated time (8 MHz cycles).
+
+``identity_image`` builds the EEPROM identity record the firmware reads at
+boot (layout in firmware/flotboat/identity.h); ``python fwsim.py identity
+...`` writes it as Intel HEX for ``avrdude -U eeprom:w:FILE:i``.
+"""
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+BUILD = Path(os.environ.get("FLOTILLA_FIRMWARE_BUILD", ROOT / "build" / "firmware"))
+ELF = BUILD / "flotboat.elf"
+FLOTSIM = BUILD / "flotsim"
+CONFIG_H = ROOT / "firmware" / "flotboat" / "config.h"
+
+UART_BAUD = 57600
+IDENTITY_LEN = 47
+TICKS_PERIOD = 1 << 32          # millis() is a uint32_t
+
+
+class FirmwareError(RuntimeError):
+    """The harness could not start, died, or broke the lock-step protocol."""
+
+
+@dataclass
+class Observation:
+    tx: bytes            # bytes the boat wrote to its UART during the step
+    left: int            # thrust command decoded from OCR1A, per mille
+    right: int           # from OCR1B
+    state: int | None = None
+    failsafe: int | None = None
+    ocr: tuple = (0, 0)  # raw (OCR1A, OCR1B)
+    sim_us: int = 0
+
+
+def config_constants(path=CONFIG_H):
+    """``{NAME: int}`` of every ``#define FB_NAME <integer>`` in config.h (prefix dropped)."""
+    out = {}
+    for m in re.finditer(r"^#define\s+FB_(\w+)\s+(-?(?:0x[0-9A-Fa-f]+|\d+))\b", Path(path).read_text(), re.M):
+        out[m.group(1)] = int(m.group(2), 0)
+    return out
+
+
+def ocr_to_permille(ocr, cfg=None):
+    """Thrust command (per mille) from an OCR1x value; 0 when the timer is not set up yet.
+
+    Phase-correct PWM at F_CPU / prescaler: the pulse is 2 * OCR timer counts.
+    """
+    if ocr == 0:
+        return 0
+    c = cfg or _CFG
+    pulse_ns = 2 * ocr * c["TIMER1_PRESCALER"] * 1_000_000_000 // c["F_CPU_HZ"]
+    delta_ns = pulse_ns - c["PWM_NEUTRAL_US"] * 1000
+    return round(delta_ns * c["MAX_THRUST_PERMILLE"] / (c["PWM_SPAN_US"] * 1000))
+
+
+_CFG = config_constants()
+
+
+def crc16_mcrf4xx(data, crc=0xFFFF):
+    for b in data:
+        t = (b ^ crc) & 0xFF
+        t = (t ^ (t << 4)) & 0xFF
+        crc = ((crc >> 8) ^ (t << 8) ^ (t << 3) ^ (t >> 4)) & 0xFFFF
+    return crc
+
+
+def identity_image(system_id, gcs64, key=None):
+    """The 47-byte EEPROM identity record (firmware/flotboat/identity.h)."""
+    if not 1 <= system_id <= 254:
+        raise ValueError(f"system_id: {system_id} is not in 1..254")
+    if not 0 <= gcs64 < 1 << 64:
+        raise ValueError(f"gcs64: {gcs64:#x} is not a 64-bit address")
+    if key is not None and len(key) != 32:
+        raise ValueError(f"key: {len(key)} bytes, a MAVLink signing key has 32")
+    rec = bytearray(b"FB")
+    rec.append(_CFG["IDENTITY_VERSION"])
+    rec.append(system_id)
+    rec += gcs64.to_bytes(8, "big")
+    rec.append(1 if key else 0)
+    rec += key if key else bytes(32)
+    rec += crc16_mcrf4xx(rec).to_bytes(2, "little")
+    assert len(rec) == IDENTITY_LEN
+    return bytes(rec)
+
+
+def intel_hex(data, base=0):
+    """Intel HEX text of ``data`` at ``base`` (16 bytes a record)."""
+    lines = []
+    for off in range(0, len(data), 16):
+        chunk = data[off:off + 16]
+        addr = base + off
+        rec = bytes([len(chunk), addr >> 8 & 0xFF, addr & 0xFF, 0]) + chunk
+        lines.append(":" + (rec + bytes([-sum(rec) & 0xFF])).hex().upper())
+    lines.append(":00000001FF")
+    return "\n".join(lines) + "\n"
+
+
+def split_whole_frames(buf):
+    """``(whole, rest)``: the XBee API-2 bytes of ``buf`` up to the end of its
+    last complete frame, and the incomplete frame after it.
+
+    The UART sends at 57,600 baud, so a frame the boat starts late in a step
+    ends in the next one; the scenario harness decodes whole frames per step.
+    """
+    end = 0
+    i = 0
+    n = len(buf)
+    while True:
+        start = buf.find(b"\x7e", i)
+        if start < 0:
+            return buf, b""          # no frame start: junk, hand it over
+        j = start + 1
+        vals = []
+        esc = False
+        need = None
+        complete = False
+        while j < n:
+            b = buf[j]
+            j += 1
+            if b == 0x7E:            # a new frame starts: this one was cut short
+                j -= 1
+                complete = True
+                break
+            if esc:
+                b ^= 0x20
+                esc = False
+            elif b == 0x7D:
+                esc = True
+                continue
+            vals.append(b)
+            if len(vals) == 2:
+                need = (vals[0] << 8 | vals[1]) + 3   # length bytes + data + checksum
+            if need is not None and len(vals) == need:
+                complete = True
+                break
+        if not complete:
+            return buf[:start], buf[start:]
+        end = j
+        i = j
+        if i >= n:
+            return buf[:end], b""
+
+
+def symbol_addresses(elf=ELF):
+    """``{name: address}`` from avr-nm (flash byte addresses, data addresses minus 0x800000)."""
+    out = subprocess.run(["avr-nm", str(elf)], capture_output=True, text=True, check=True).stdout
+    syms = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 3:
+            addr = int(parts[0], 16)
+            syms[parts[2]] = addr - 0x800000 if addr >= 0x800000 else addr
+    return syms
+
+
+class FirmwareRunner:
+    """Hosts the firmware ELF in flotsim (lock-step) for the scenario harness."""
+
+    def __init__(self, elf=ELF, flotsim=FLOTSIM, timeout_s=10.0):
+        for p in (elf, flotsim):
+            if not Path(p).is_file():
+                raise FirmwareError(f"{p} missing: run `make -C firmware` (or `make test`)")
+        self.elf = Path(elf)
+        self.flotsim = Path(flotsim)
+        self.timeout_s = timeout_s
+        self.proc = None
+        self.ser = None
+        self._tmp = None
+
+    # --- runner interface -----------------------------------------------------
+    def start(self, system_id, gcs64, key=None, wrap_in_ms=None):
+        import serial
+
+        self._tmp = tempfile.TemporaryDirectory(prefix="flotsim-")
+        ee = Path(self._tmp.name) / "eeprom.bin"
+        ee.write_bytes(identity_image(system_id, gcs64, key))
+        cmd = [str(self.flotsim), "--lockstep", "--eeprom", str(ee)]
+        start = 0
+        if wrap_in_ms:
+            syms = symbol_addresses(self.elf)
+            start = (TICKS_PERIOD - int(wrap_in_ms)) % TICKS_PERIOD
+            cmd += ["--poke-at-pc", hex(syms["main"]),
+                    "--poke-u32", f"{syms['timer0_millis']:#x}={start:#x}"]
+        cmd.append(str(self.elf))
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, bufsize=0)
+        first = self._line()
+        if not first.startswith("pty "):
+            self._died(f"expected 'pty PATH', got {first!r}")
+        self.pty = first.split(None, 1)[1]
+        self.ser = serial.Serial(self.pty, UART_BAUD, timeout=self.timeout_s)
+        self.t_us = 0
+        self.rx_total = 0
+        self.tx_total = 0
+        self.pending = b""
+        return {"runtime": "simavr", "start": start, "period": TICKS_PERIOD,
+                "pty": self.pty, "elf": str(self.elf)}
+
+    def step(self, dt_ms, rx):
+        if rx:
+            self.ser.write(rx)
+            self.ser.flush()
+            self.rx_total += len(rx)
+        self.t_us += int(dt_ms) * 1000
+        try:
+            self.proc.stdin.write(f"run {self.t_us} {self.rx_total}\n".encode())
+        except BrokenPipeError:
+            self._died("harness gone")
+        reply = self._line().split()
+        if len(reply) != 6 or reply[0] != "at":
+            self._died(f"bad reply {reply!r}")
+        sim_us, _cycle, a, b, tx_total = (int(v) for v in reply[1:])
+        need = tx_total - self.tx_total
+        tx = b""
+        while len(tx) < need:
+            chunk = self.ser.read(need - len(tx))
+            if not chunk:
+                self._died(f"pty gave {len(tx)} of {need} bytes")
+            tx += chunk
+        self.tx_total = tx_total
+        tx, self.pending = split_whole_frames(self.pending + tx)
+        return Observation(tx, ocr_to_permille(a), ocr_to_permille(b), ocr=(a, b), sim_us=sim_us)
+
+    def close(self):
+        if self.proc and self.proc.poll() is None:
+            try:
+                self.proc.stdin.write(b"quit\n")
+                self.proc.stdin.close()
+            except (BrokenPipeError, OSError):
+                pass
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.ser:
+            self.ser.close()
+            self.ser = None
+        if self.proc:
+            for f in (self.proc.stdout, self.proc.stderr):
+                if f:
+                    f.close()
+        if self._tmp:
+            self._tmp.cleanup()
+            self._tmp = None
+
+    # --- internals ------------------------------------------------------------
+    def _line(self):
+        line = self.proc.stdout.readline()
+        if not line:
+            self._died("harness closed its stdout")
+        return line.decode().strip()
+
+    def _died(self, why):
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait()
+        err = self.proc.stderr.read().decode(errors="replace").strip()
+        raise FirmwareError(f"flotsim: {why} (exit {self.proc.returncode}): {err}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(
+        prog="fwsim.py", description="Firmware helpers: write a boat's EEPROM identity record.",
+        epilog="example: python firmware/sim/fwsim.py identity --system-id 3 "
+               "--gcs64 0x0013A20040000001 --out boat3.eep.hex && "
+               "avrdude -p m328p -c arduino -P /dev/ttyUSB0 -b 57600 -U eeprom:w:boat3.eep.hex:i")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    ident = sub.add_parser("identity", help="EEPROM identity record as Intel HEX (or raw with --raw)")
+    ident.add_argument("--system-id", type=int, required=True, help="MAVLink system id, 1..254")
+    ident.add_argument("--gcs64", type=lambda s: int(s, 0), default=0xFFFF,
+                       help="ground station's XBee 64-bit address (default broadcast 0xFFFF)")
+    ident.add_argument("--key-hex", help="32-byte MAVLink signing key as 64 hex digits (signing on)")
+    ident.add_argument("--out", required=True, help="output file")
+    ident.add_argument("--raw", action="store_true", help="write the 47 raw bytes, not Intel HEX")
+    args = ap.parse_args(argv)
+    try:
+        key = bytes.fromhex(args.key_hex) if args.key_hex else None
+        rec = identity_image(args.system_id, args.gcs64, key)
+    except ValueError as err:
+        print(f"fwsim.py: {err}", file=sys.stderr)
+        return 2
+    Path(args.out).write_bytes(rec) if args.raw else Path(args.out).write_text(intel_hex(rec))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
