@@ -11,6 +11,9 @@ travel as hex strings.  Requests:
   {"op": "xbee_tx64", "dest", "payload", "frame_id"} -> hex of the whole API-2 frame
   {"op": "xbee_decode", "chunks": [hex, ...], "max_len"} ->
       {"frames": [hex, ...], "dropped", "junk", "rx64": [[src, rssi, options, payload hex] | null]}
+  {"op": "boat_feed", "sysid", "key", "chunks": [hex, ...], "step_ms"} -> counters and state
+      after feeding each chunk to a Boat's UART and stepping it
+  {"op": "mix", "cases": [[speed m/s, yaw rate rad/s], ...]} -> [[left, right], ...]
   {"op": "ticks", "start", "steps": [ms, ...]} -> [[ticks, diff_from_start], ...] with the
       runtime's own ticks_add/ticks_diff
 """
@@ -80,6 +83,26 @@ def handle(req):
             rx.append(None if r is None else [r[0], r[1], r[2], _hex(r[3])])
         return {"frames": [_hex(f) for f in frames], "dropped": d.dropped, "junk": d.junk,
                 "rx64": rx}
+    if op == "boat_feed":
+        from flotboat import hw_host
+        from flotboat.boat import Boat
+        uart = hw_host.HostUart()
+        clock = hw_host.HostClock(_ticks_add, _ticks_diff, 0)
+        left = hw_host.HostMotor()
+        right = hw_host.HostMotor()
+        boat = Boat(uart, left, right, clock, req["sysid"], 0xFFFF, _key(req))
+        for c in req["chunks"]:
+            uart.inject(_unhex(c))
+            clock.advance(req.get("step_ms", 20))
+            boat.step()
+            uart.take_tx()
+        return {"xbee_frames": boat.decoder.frames, "xbee_dropped": boat.decoder.dropped,
+                "xbee_junk": boat.decoder.junk, "mav_good": boat.parser.good,
+                "mav_drops": boat.parser.drops, "ignored": boat.ignored, "state": boat.state(),
+                "task": boat.task, "motors": [left.value, right.value], "rx_left": len(uart.rx)}
+    if op == "mix":
+        from flotboat import guidance
+        return [list(guidance.mix(v, w)) for v, w in req["cases"]]
     if op == "ticks":
         t0 = _ticks_add(0, req["start"])
         t = t0

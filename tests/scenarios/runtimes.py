@@ -32,7 +32,7 @@ TOOLS = ROOT / ".tools"
 MPY_UNIX = TOOLS / "mpy-venv" / "bin" / "micropython"
 MPY_WASM_DIR = TOOLS / "mpy-wasm"
 WASM_RUNNER = HOST / "wasm" / "run.mjs"
-HEAPSIZE = "512k"
+HEAPSIZE = os.environ.get("FLOTILLA_ONBOARD_HEAP", "512k")
 
 RUNTIMES = ("cpython", "micropython-unix", "micropython-wasm")
 
@@ -50,18 +50,24 @@ class Observation:
     failsafe: int | None = None
 
 
+_table_done = []
+
+
 def ensure_table():
-    """Generate build/onboard/mavlink_table.py from the dialect (atomic, cheap when cached)."""
+    """Generate build/onboard/mavlink_table.py from the dialect (atomic; once per process)."""
+    target = BUILD / "mavlink_table.py"
+    if _table_done:
+        return target
     from drivers.mavlink.onboard_table import write_onboard_table
 
     BUILD.mkdir(parents=True, exist_ok=True)
     tmp = BUILD / f".mavlink_table.{os.getpid()}.py"
     write_onboard_table(tmp)
-    target = BUILD / "mavlink_table.py"
     if target.is_file() and target.read_bytes() == tmp.read_bytes():
         tmp.unlink()
     else:
         os.replace(tmp, target)
+    _table_done.append(True)
     return target
 
 
@@ -119,13 +125,13 @@ class Runner:
 
 
 class ProcessRunner(Runner):
-    def __init__(self, runtime):
+    def __init__(self, runtime, heapsize=HEAPSIZE):
         reason = tool_missing(runtime)
         if reason:
             raise RunnerError(reason)
         ensure_table()
         self.runtime = runtime
-        cmd, env = command_for(runtime, HOST / "driver.py")
+        cmd, env = command_for(runtime, HOST / "driver.py", heapsize)
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, env=env, bufsize=0)
         self.info = None
@@ -141,19 +147,29 @@ class ProcessRunner(Runner):
         while len(buf) < n:
             chunk = self.proc.stdout.read(n - len(buf))
             if not chunk:
-                self._died()
+                self._died(buf)
             buf += chunk
+        self._last = buf[-200:]
         return buf
 
     def _get(self):
         head = self._read(3)
         n = head[1] | head[2] << 8
-        return head[:1], self._read(n) if n else b""
+        try:
+            return head[:1], self._read(n) if n else b""
+        except RunnerError as err:
+            raise RunnerError(f"{err}\n(after {head!r})") from None
 
-    def _died(self):
-        self.proc.kill()
+    def _died(self, seen=b""):
+        try:
+            self.proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        rest = getattr(self, "_last", b"") + seen + self.proc.stdout.read()
         err = self.proc.stderr.read().decode(errors="replace")
-        raise RunnerError(f"{self.runtime} boat process died:\n{err}")
+        # some ports print tracebacks on stdout: show what came instead of records
+        raise RunnerError(f"{self.runtime} boat process died (exit {self.proc.returncode}):\n"
+                          f"{err}{rest.decode(errors='replace')[-2000:]}")
 
     def start(self, system_id, gcs64, key=None, wrap_in_ms=None):
         cfg = {"system_id": system_id, "gcs64": gcs64, "key": key.hex() if key else None,
@@ -161,7 +177,7 @@ class ProcessRunner(Runner):
         self._put(b"I", json.dumps(cfg).encode())
         tag, payload = self._get()
         if tag != b"R":
-            raise RunnerError(f"{self.runtime}: expected R record, got {tag!r}")
+            self._died(tag + payload)
         self.info = json.loads(payload)
         return self.info
 
@@ -179,7 +195,7 @@ class ProcessRunner(Runner):
                 left, right, state, failsafe, _ticks = struct.unpack("<hhBBI", payload)
                 return Observation(tx, left, right, state, failsafe)
             else:
-                raise RunnerError(f"{self.runtime}: unexpected record {tag!r}")
+                self._died(tag + payload)
 
     def close(self):
         if self.proc.poll() is None:
