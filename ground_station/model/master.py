@@ -69,6 +69,71 @@ def enumerate_states(n_robots, n_tasks):
     return out
 
 
+def _dot(a, b):
+    # Not np.dot: a threaded BLAS dot on a loaded machine costs more than it saves.
+    return float(np.add.reduce(a * b))
+
+
+def _bicgstab_jacobi(A, b, tol=1e-13, maxiter=5000):
+    """BiCGSTAB on ``(A D^-1) y = b``, ``x = D^-1 y`` (D = diag A); None if it fails.
+
+    The diagonal scaling turns the generator block into the embedded jump
+    chain, which evens out exit rates that differ by orders of magnitude
+    between states (the beta terms grow like X_i X_j).
+    """
+    d = A.diagonal()
+    if np.any(d == 0):
+        return None
+    AD = (A @ sp.diags(1.0 / d)).tocsr()
+    y = np.zeros_like(b)
+    r = b.copy()
+    rh = r.copy()
+    rho = alpha = omega = 1.0
+    v = np.zeros_like(b)
+    p = np.zeros_like(b)
+    bn = np.sqrt(_dot(b, b))
+    if bn == 0:
+        return np.zeros_like(b)
+    for _ in range(maxiter):
+        rho_new = _dot(rh, r)
+        if rho_new == 0 or omega == 0:
+            return None
+        p = r + (rho_new / rho) * (alpha / omega) * (p - omega * v)
+        rho = rho_new
+        v = AD @ p
+        den = _dot(rh, v)
+        if den == 0:
+            return None
+        alpha = rho / den
+        s = r - alpha * v
+        t = AD @ s
+        tt = _dot(t, t)
+        omega = _dot(t, s) / tt if tt > 0 else 0.0
+        y += alpha * p + omega * s
+        r = s - omega * t
+        if np.sqrt(_dot(r, r)) <= tol * bn:
+            return y / d
+    return None
+
+
+def _sparse_solve(A, b):
+    """Solve ``A x = b`` for a (column diagonally dominant) generator block.
+
+    First Jacobi-preconditioned BiCGSTAB (about 70 iterations for N = 52,
+    M = 4); if it breaks down or stalls, a sparse LU (SuperLU). Either way
+    the residual is checked against a tight bound, so both give the same
+    answer to rounding; a failure is an error, never a silent answer.
+    """
+    A = A.tocsc()
+    x = _bicgstab_jacobi(A.tocsr(), b) if A.shape[0] > 500 else None
+    if x is None:
+        x = spsolve(A, b, permc_spec="MMD_AT_PLUS_A")
+    scale = np.abs(b).max() + abs(A).max() * np.abs(x).max()
+    if not np.all(np.isfinite(x)) or np.abs(A @ x - b).max() > 1e-10 * max(scale, 1e-300):
+        raise ModelError("the sparse solve of the master equation failed (generator near singular)")
+    return x
+
+
 class MasterEquation:
     """Exact law of the counts for given :class:`EdgeRates` and team size ``n_robots``."""
 
@@ -117,14 +182,34 @@ class MasterEquation:
     def _class_law(self, idx):
         if idx.size == 1:
             return np.ones(1)
-        # Fix p[0] = 1 and solve the remaining rows: G[1:, 1:] p[1:] = -G[1:, 0].
-        # (Replacing a row by ones would add a dense row and ruin the sparse LU.)
+        # Fix p[r] = 1 at a reference state r and solve the other rows:
+        # G[-r, -r] p[-r] = -G[-r, r]. (Replacing a row by ones would add a
+        # dense row and ruin the sparse LU.) r is the class state nearest the
+        # mean of eq. 7, so that p[r] is among the largest and the solution
+        # neither overflows nor loses the bulk of the law to rounding.
         G = self.generator[idx][:, idx].tocsc()
-        A = G[1:, 1:]
-        b = -G[1:, 0].toarray().ravel()
-        p = np.concatenate([[1.0], spsolve(A, b)])
+        r = self._reference(idx)
+        keep = np.r_[0:r, r + 1:idx.size]
+        A = G[keep][:, keep].tocsc()
+        b = -G[keep, r].toarray().ravel()
+        p = np.empty(idx.size)
+        p[r] = 1.0
+        p[keep] = _sparse_solve(A, b)
+        if not np.all(np.isfinite(p)):
+            raise ModelError("the stationary solve of the master equation failed (singular generator)")
         p = np.maximum(p, 0.0)
         return p / p.sum()
+
+    def _reference(self, idx):
+        """Position in ``idx`` of the state nearest the stationary mean of eq. 7."""
+        from .gains import GainError, stationary_mean
+        from .moments import gain_from_rates
+
+        try:
+            mu = stationary_mean(gain_from_rates(self.rates), self.n_robots)
+        except GainError:
+            mu = self.states[idx].mean(axis=0)
+        return int(np.argmin(np.abs(self.states[idx] - mu).sum(axis=1)))
 
     def stationary(self, p0=None):
         """Long-run distribution over states.

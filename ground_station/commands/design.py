@@ -1,0 +1,194 @@
+"""``flotilla design MISSION``: gains, betas and the predicted stationary law."""
+
+import importlib.util
+import json
+
+import numpy as np
+
+from ..errors import FlotillaError, ModelError, UsageError
+from ..model.gains import convergence_rate, residual
+from ..model.master import MAX_STATES, MasterEquation, n_states
+from ..model.moments import mean_ode, moment_ode, stationary_moments
+from ..model.rates import EdgeRates
+
+NAME = "design"
+HELP = "design or check the gains of a mission and predict its stationary allocation"
+DESCRIPTION = f"""\
+Print the gain matrix (1/s), the per-edge betas and the rule that produced
+them, the residual ||K Xd|| (robots/s), the convergence rate of the mean
+(1/s), and the predicted stationary mean, variance and relative variance
+(RV = variance / mean, 0 where the mean is 0) per task.
+
+The stationary law comes from the exact master equation when the team fits
+in {MAX_STATES:,} states (C(N+M-1, M-1)); otherwise from the closed second-moment
+equations if no rate reverses near the stationary law; otherwise the command
+says that only `flotilla simulate` can answer.
+
+examples:
+  flotilla design config/missions/tank_experiment.yaml
+  flotilla design config/missions/paper_table1_n52.yaml --json
+  flotilla design config/missions/paper_example1.yaml --plot example1.png
+"""
+
+
+def add_arguments(parser):
+    parser.add_argument("mission", metavar="MISSION", help="mission YAML file")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    parser.add_argument("--plot", metavar="FILE.png",
+                        help="draw the mean ODE from X0 with a +-2 sigma band into FILE.png")
+    parser.add_argument("--beta", choices=["auto"],
+                        help="'auto': design the betas (issue 3) instead of using the mission's")
+
+
+def _design_beta(mission):
+    """Betas from ``model.beta_design`` (issue 3) when it is installed."""
+    if importlib.util.find_spec("ground_station.model.beta_design") is None:
+        raise FlotillaError("beta design (beta: auto) is not available yet in this version")
+    from ..model import beta_design
+
+    result = beta_design.design_beta(mission)
+    beta = np.asarray(getattr(result, "beta", result), dtype=float)
+    return beta, f"auto ({getattr(result, 'method', 'designed')})"
+
+
+def _stationary(rates, mission):
+    """Dict with the predicted stationary law and the method that produced it."""
+    n, m = mission.n_robots, mission.n_tasks
+    s = n_states(n, m)
+    out = {"method": None, "mean": None, "variance": None, "covariance": None,
+           "relative_variance": None, "n_states": s, "expected_switch_rate": None,
+           "expected_switches": None, "note": None}
+    if s <= MAX_STATES:
+        me = MasterEquation(rates, n)
+        p0 = me.point_mass(mission.initial)
+        pi = me.stationary(p0)
+        mean, cov = me.mean(pi), me.covariance(pi)
+        out.update(method="exact", expected_switch_rate=me.switch_rate(pi),
+                   expected_switches={"duration_s": mission.duration_s,
+                                      "value": me.expected_switches(p0, mission.duration_s)})
+        out["_solver"] = me
+    else:
+        try:
+            mean, cov = stationary_moments(rates, n, target=mission.target, names=mission.task_names)
+        except ModelError as err:
+            out["note"] = (f"{s:,} states exceed the exact limit of {MAX_STATES:,} and {err}")
+            return out
+        out["method"] = "moments"
+        out["note"] = f"{s:,} states exceed the exact limit of {MAX_STATES:,}"
+    var = np.diag(cov)
+    rv = np.where(mean > 1e-12, var / np.where(mean > 1e-12, mean, 1.0), 0.0)
+    out.update(mean=mean.tolist(), variance=var.tolist(), covariance=cov.tolist(),
+               relative_variance=rv.tolist())
+    return out
+
+
+def _report(mission, K, beta, beta_rule, stat, args):
+    names = mission.task_names
+    res = residual(K, mission.target)
+    conv = convergence_rate(K)
+    gd = mission.gain_design
+    obj = {
+        "mission": mission.name,
+        "source": mission.source,
+        "tasks": names,
+        "n_robots": mission.n_robots,
+        "edges": [[names[i], names[j]] for i, j in mission.edges],
+        "K": K.tolist(),
+        "gain_source": mission.gain_source,
+        "gain_method": gd.method if gd is not None else "explicit (as given)",
+        "balanced": bool(gd.balanced) if gd is not None else None,
+        "beta": beta.tolist(),
+        "beta_rule": beta_rule,
+        "initial": [int(x) for x in mission.initial],
+        "target": [int(x) for x in mission.target],
+        "residual": res,
+        "convergence_rate": conv,
+        "stationary": {k: v for k, v in stat.items() if not k.startswith("_")},
+    }
+    if args.json:
+        print(json.dumps(obj, indent=2))
+        return
+    print(f"mission {mission.name} ({mission.source}): {mission.n_robots} robots, {len(names)} tasks")
+    print(f"gains (1/s), {obj['gain_method']}:")
+    for i, j in mission.edges:
+        print(f"  {names[i]:>8} -> {names[j]:<8} {K[j, i]:9.4f}    {names[j]:>8} -> {names[i]:<8} {K[i, j]:9.4f}")
+    print(f"beta per edge (1/(s*robot)), rule: {beta_rule}:")
+    for i, j in mission.edges:
+        print(f"  {names[i]:>8} - {names[j]:<8} {beta[i, j]:9.4g}")
+    print(f"residual ||K Xd|| = {res:.3g} robots/s; convergence rate {conv:.4g} 1/s")
+    if stat["method"] is None:
+        print(f"stationary law: not predicted: {stat['note']}")
+        return
+    how = (f"exact master equation, {stat['n_states']:,} states" if stat["method"] == "exact"
+           else f"closed second moments ({stat['note']})")
+    print(f"stationary law ({how}):")
+    print(f"  {'task':>8} {'target':>7} {'mean':>9} {'variance':>9} {'RV':>7}")
+    for k, name in enumerate(names):
+        print(f"  {name:>8} {int(mission.target[k]):7d} {stat['mean'][k]:9.3f} "
+              f"{stat['variance'][k]:9.3f} {stat['relative_variance'][k]:7.3f}")
+    if stat["expected_switch_rate"] is not None:
+        es = stat["expected_switches"]
+        print(f"expected switches: {stat['expected_switch_rate']:.4g} per second at the stationary law; "
+              f"{es['value']:.2f} over {es['duration_s']:g} s from X0")
+
+
+def _plot(path, mission, rates, K, stat):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    horizon = float(mission.duration_s)
+    times = np.linspace(0.0, horizon, 121)
+    mean = mean_ode(K, mission.initial, times)
+    sigma, source = None, ""
+    me = stat.get("_solver")
+    if me is not None:
+        P = me.transient(me.point_mass(mission.initial), times)
+        sigma = np.sqrt(np.maximum(np.einsum("ts,sk->tk", P, me.states ** 2) - (P @ me.states) ** 2, 0))
+        source = "exact transient"
+    else:
+        try:
+            _, covs = moment_ode(rates, mission.initial, times, names=mission.task_names)
+            sigma = np.sqrt(np.maximum(np.diagonal(covs, axis1=1, axis2=2), 0))
+            source = "moment ODE"
+        except ModelError as err:
+            source = f"no band: {err}"
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for k, name in enumerate(mission.task_names):
+        line, = ax.plot(times, mean[:, k], label=f"{name} (target {int(mission.target[k])})")
+        if sigma is not None:
+            ax.fill_between(times, mean[:, k] - 2 * sigma[:, k], mean[:, k] + 2 * sigma[:, k],
+                            color=line.get_color(), alpha=0.2)
+        ax.axhline(mission.target[k], color=line.get_color(), ls=":", lw=0.8)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("robots")
+    ax.set_title(f"{mission.name}: mean ODE from X0, +-2 sigma ({source})"[:110], fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=100)
+    except OSError as err:
+        raise UsageError(f"--plot {path}: cannot write: {err.strerror or err}") from None
+    finally:
+        plt.close(fig)
+
+
+def run(args):
+    from ..mission.loader import load_mission
+
+    mission = load_mission(args.mission)
+    K = np.asarray(mission.K, dtype=float)
+    if args.beta == "auto" or mission.beta_auto:
+        beta, beta_rule = _design_beta(mission)
+    else:
+        beta, beta_rule = np.asarray(mission.beta, dtype=float), mission.beta_rule
+    rates = EdgeRates(K, beta, mission.edges)
+    stat = _stationary(rates, mission)
+    if args.plot:
+        _plot(args.plot, mission, rates, K, stat)
+    _report(mission, K, beta, beta_rule, stat, args)
+    if args.plot and not args.json:
+        print(f"plot written to {args.plot}")
+    return 0
+
