@@ -264,7 +264,8 @@ def _outflow_bound_check(n_tasks, allowed, spec, names):
     for t in range(n_tasks):
         outs = [(s, d) for s, d in allowed if s == t]
         if not outs:
-            raise DesignError(f"task {names[t]} has no allowed outgoing edge, so it cannot drain")
+            raise DesignError(f"task {names[t]} has no allowed outgoing edge (its neighbours may not "
+                              f"receive robots), so diag(K) <= -min_outflow cannot hold")
         cap = sum(_upper(spec, s, d) for s, d in outs)
         if cap < c:
             raise DesignError(f"task {names[t]}: max_rate on its allowed outgoing edges sums to "
