@@ -1,7 +1,7 @@
 """Boot entry of a boat (copied to the board's root by `flotilla onboard deploy`).
 
 Identity and wiring come from boat_id.py, written by the deploy command:
-SYSTEM_ID, GCS64, KEY (32 bytes or None), UART_ID, TX_PIN, RX_PIN,
+SYSTEM_ID, KEY (32 bytes or None), UART_ID, TX_PIN, RX_PIN,
 LEFT_PIN, RIGHT_PIN.  Motors are set to neutral on any exit (Ctrl-C, error).
 """
 
@@ -17,7 +17,7 @@ def run():
     right = HW.Motor(ID.RIGHT_PIN)
     try:
         uart = HW.Uart(ID.UART_ID, ID.TX_PIN, ID.RX_PIN)
-        boat = Boat(uart, left, right, HW.Clock(), ID.SYSTEM_ID, ID.GCS64, ID.KEY)
+        boat = Boat(uart, left, right, HW.Clock(), ID.SYSTEM_ID, ID.KEY)
         while True:
             boat.step()
             time.sleep_ms(2)

@@ -156,7 +156,7 @@ def _boat(key=None):
 
     uart = hw_host.HostUart()
     clock = hw_host.HostClock(cpython_shim.ticks_add, cpython_shim.ticks_diff, 0)
-    return Boat(uart, hw_host.HostMotor(), hw_host.HostMotor(), clock, 3, 0xFFFF, key), uart, clock
+    return Boat(uart, hw_host.HostMotor(), hw_host.HostMotor(), clock, 3, key), uart, clock
 
 
 _seed_frames = good_frames(np.random.default_rng(1), 3, 20)

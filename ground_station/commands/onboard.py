@@ -19,12 +19,13 @@ Put the MicroPython code of one boat (onboard/) on its board with mpremote.
 
   flotilla onboard deploy --port /dev/ttyUSB0 --system-id 3
       generates the MAVLink table from drivers/mavlink/flotilla.xml, writes
-      boat_id.py (system id, ground-station XBee address, signing key, pins),
+      boat_id.py (system id, signing key, pins),
       copies main.py, boat_id.py, mavlink_table.py and flotboat/ to the board
       and resets it; the boat starts on boot.
   flotilla onboard deploy --port /dev/ttyACM0 --mission config/missions/tank_experiment.yaml \\
-          --boat boat1 --key-file ~/.flotilla/link.key --gcs-address 0013A20040000001
+          --boat boat1 --key-file ~/.flotilla/link.key
       takes the system id from the mission's team; signs with the 32-byte key.
+      (The boat answers the XBee address the ground station sends from.)
   flotilla onboard stage --out /tmp/boat3 --system-id 3
       writes the same files into a folder instead (inspect, or copy by hand).
   flotilla onboard deploy --port /dev/ttyUSB0 --system-id 3 --dry-run
@@ -50,23 +51,11 @@ def _int_auto(text):
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
 
 
-def _address64(text):
-    from drivers.xbee.frames import FrameError, address64
-
-    try:
-        return address64(text)
-    except FrameError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-
-
 def _identity_arguments(p):
     who = p.add_argument_group("identity")
     who.add_argument("--system-id", type=_int_auto, help="MAVLink system id of the boat (1..254)")
     who.add_argument("--mission", help="mission YAML whose team lists the boat (with --boat)")
     who.add_argument("--boat", help="boat name in the mission's team.boats")
-    who.add_argument("--gcs-address", type=_address64, default=0xFFFF,
-                     help="64-bit XBee address of the ground station's module (16 hex digits); "
-                     "default broadcast 000000000000FFFF")
     who.add_argument("--key-file", help="MAVLink 2 signing key: a file of 32 raw bytes or 64 hex "
                      "digits; without it the boat neither signs nor requires signatures")
     pins = p.add_argument_group("wiring")
@@ -137,13 +126,12 @@ def _key(path):
     raise UsageError(f"--key-file {path}: expected 32 raw bytes or 64 hex digits, got {len(raw)} bytes")
 
 
-def boat_id_source(system_id, gcs64, key, uart_id, tx_pin, rx_pin, left_pin, right_pin):
+def boat_id_source(system_id, key, uart_id, tx_pin, rx_pin, left_pin, right_pin):
     """Text of boat_id.py (MicroPython)."""
     key_text = "None" if key is None else repr(bytes(key))
     return (
         '"""Identity and wiring of this boat. Written by `flotilla onboard deploy`."""\n\n'
         f"SYSTEM_ID = {int(system_id)}\n"
-        f"GCS64 = 0x{int(gcs64):016X}\n"
         f"KEY = {key_text}\n"
         f"UART_ID = {int(uart_id)}\n"
         f"TX_PIN = {int(tx_pin)}\n"
@@ -153,7 +141,7 @@ def boat_id_source(system_id, gcs64, key, uart_id, tx_pin, rx_pin, left_pin, rig
     )
 
 
-def stage(out, system_id, gcs64=0xFFFF, key=None, uart_id=2, tx_pin=17, rx_pin=16,
+def stage(out, system_id, key=None, uart_id=2, tx_pin=17, rx_pin=16,
           left_pin=25, right_pin=26):
     """Write the board's files into ``out``; returns the list of written paths (relative)."""
     from drivers.mavlink.onboard_table import write_onboard_table
@@ -170,7 +158,7 @@ def stage(out, system_id, gcs64=0xFFFF, key=None, uart_id=2, tx_pin=17, rx_pin=1
         written.append(f"flotboat/{src.name}")
     shutil.copyfile(ONBOARD / "main.py", out / "main.py")
     write_onboard_table(out / "mavlink_table.py")
-    (out / "boat_id.py").write_text(boat_id_source(system_id, gcs64, key, uart_id, tx_pin,
+    (out / "boat_id.py").write_text(boat_id_source(system_id, key, uart_id, tx_pin,
                                                    rx_pin, left_pin, right_pin))
     written += ["main.py", "mavlink_table.py", "boat_id.py"]
     return written
@@ -185,7 +173,7 @@ def mpremote_command(port):
 
 
 def _stage_from_args(args, out):
-    return stage(out, _system_id(args), args.gcs_address, _key(args.key_file), args.uart_id,
+    return stage(out, _system_id(args), _key(args.key_file), args.uart_id,
                  args.tx_pin, args.rx_pin, args.left_pin, args.right_pin)
 
 

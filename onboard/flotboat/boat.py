@@ -6,9 +6,11 @@ TELEMETRY_PERIOD_MS.  All times are ``clock.ticks_ms()`` values compared with
 ``clock.ticks_diff`` (wrap-around safe).  Hardware is reached only through the
 objects passed in (see hw_machine / hw_host).
 
-States (FLOTILLA_BOAT_STATE): IDLE, GO, CIRCLE, FAILSAFE (motors off while
-poses or the GCS heartbeat are missing; the go command resumes when both are
-back), ESTOP (latched until an explicit resume).
+States (FLOTILLA_BOAT_STATE, docs/protocol.md): IDLE, GO, CIRCLE, FAILSAFE
+(motors off while the own pose or the GCS heartbeat is missing; when both are
+back the boat resumes its go command in GO, or idles if it had none), ESTOP
+(latched until an explicit resume).  Only frames from the ground station
+(system 255) are obeyed; replies go to the XBee address it last sent from.
 """
 
 
@@ -29,13 +31,16 @@ _BOAT_STATUS = D.MESSAGES[D.MSG_ID_FLOTILLA_BOAT_STATUS]
 
 
 class Boat:
-    def __init__(self, uart, left, right, clock, system_id, gcs64=C.BROADCAST64, key=None):
+    def __init__(self, uart, left, right, clock, system_id, key=None):
         self.uart = uart
         self.left = left
         self.right = right
         self.clock = clock
         self.sysid = system_id
-        self.gcs64 = gcs64
+        # the ground station's XBee address: the RX64 source of its last valid
+        # frame; the boat sends nothing before it has heard the station
+        self.gcs64 = None
+        self._rx_src = None
         self.enc = mavlink.Encoder(system_id, D.BOAT_COMPONENT_ID, key)
         self.parser = mavlink.Parser(D.MESSAGES, key)
         self.decoder = xbee.Decoder(self._on_xbee, C.XBEE_MAX_FRAME)
@@ -88,7 +93,7 @@ class Boat:
     def state(self):
         if self.estop:
             return D.FLOTILLA_BOAT_STATE_ESTOP
-        if self.mode != D.FLOTILLA_BOAT_STATE_IDLE and self.failsafe:
+        if self.failsafe:
             return D.FLOTILLA_BOAT_STATE_FAILSAFE
         return self.mode
 
@@ -100,6 +105,8 @@ class Boat:
             fs |= D.FLOTILLA_FAILSAFE_POSE_LOST
         if self.gcs_seen and diff(now, self.gcs_at) > C.GCS_TIMEOUT_MS:
             fs |= D.FLOTILLA_FAILSAFE_GCS_LOST
+        if self.failsafe and not fs and self.mode == D.FLOTILLA_BOAT_STATE_CIRCLE:
+            self.mode = D.FLOTILLA_BOAT_STATE_GO   # resume the go command from scratch
         self.failsafe = fs
         if self.state() in (D.FLOTILLA_BOAT_STATE_GO, D.FLOTILLA_BOAT_STATE_CIRCLE):
             return
@@ -134,10 +141,15 @@ class Boat:
         if rx is None:
             self.ignored += 1   # TX status, modem status, AT responses...
             return
+        self._rx_src = rx[0]
         for msgid, sysid, compid, seq, payload in self.parser.parse(rx[3]):
             self._on_message(msgid, sysid, compid, seq, payload)
 
     def _on_message(self, msgid, sysid, compid, seq, payload):
+        if sysid != D.GCS_SYSTEM_ID:
+            self.ignored += 1   # only the ground station is obeyed
+            return
+        self.gcs64 = self._rx_src
         now = self.clock.ticks_ms()
         if msgid == D.MSG_ID_FLOTILLA_POSE_RELAY:
             m = mavlink.unpack(_POSE_RELAY, payload)
@@ -172,16 +184,14 @@ class Boat:
         cmd = m["command"]
         p1 = m["param1"]
         if cmd == D.MAV_CMD_NAV_LOITER_UNLIM:
-            # go to the task and circle it (docs/protocol.md): x, y metres * 1e4
-            # (tank frame), param1 task index, param2 speed m/s (0 default),
-            # param3 radius m, positive clockwise seen from above.
-            if self.estop:
-                return D.MAV_RESULT_DENIED
+            # go to the task and circle it (docs/protocol.md): frame LOCAL_ENU,
+            # x, y metres * 1e4 (tank frame), param1 task index, param2 speed
+            # m/s (0 default), param3 radius m, positive clockwise from above.
             radius = m["param3"]
+            if self.estop or m["frame"] != D.MAV_FRAME_LOCAL_ENU or not abs(radius) > 0.0:
+                return D.MAV_RESULT_DENIED     # e-stopped, wrong frame, radius 0 or NaN
             direction = -1 if radius > 0 else 1
             radius = abs(radius)
-            if not radius > 0.0:      # 0 or NaN
-                radius = C.CIRCLE_RADIUS_MM / 1000.0
             speed = m["param2"]
             if not speed > 0.0:
                 speed = 0.0
@@ -194,22 +204,26 @@ class Boat:
             self.mode = D.FLOTILLA_BOAT_STATE_GO
             self.next_control = self.clock.ticks_ms()   # act at once
             return D.MAV_RESULT_ACCEPTED
+        if cmd == D.MAV_CMD_COMPONENT_ARM_DISARM and p1 == 1.0:
+            if self.estop:                   # resume: clears the latch, boat idles
+                self.estop = False
+                self.mode = D.FLOTILLA_BOAT_STATE_IDLE
+            return D.MAV_RESULT_ACCEPTED     # not e-stopped: no change
         if cmd == D.MAV_CMD_DO_FLIGHTTERMINATION or cmd == D.MAV_CMD_COMPONENT_ARM_DISARM:
-            if cmd == D.MAV_CMD_COMPONENT_ARM_DISARM and p1 == 1.0:
-                self.estop = False           # resume: clears the latch, boat idles
-            elif cmd == D.MAV_CMD_DO_FLIGHTTERMINATION and not p1 > 0.5:
-                return D.MAV_RESULT_ACCEPTED  # "terminate: no" changes nothing
-            else:
-                self.estop = True            # e-stop, latched
+            if cmd == D.MAV_CMD_DO_FLIGHTTERMINATION and not p1 > 0.5:
+                return D.MAV_RESULT_FAILED   # "terminate: no" changes nothing
+            self.estop = True                # e-stop (or disarm), latched
             self.mode = D.FLOTILLA_BOAT_STATE_IDLE
             self._set_motors(0, 0)
             return D.MAV_RESULT_ACCEPTED
         if cmd == D.MAV_CMD_DO_PAUSE_CONTINUE:
-            if p1 == 0.0:                    # hold: motors off, wait for a go
+            if self.estop:
+                return D.MAV_RESULT_DENIED
+            if p1 == 0.0:                    # hold: motors off, task kept, not latched
                 self.mode = D.FLOTILLA_BOAT_STATE_IDLE
                 self._set_motors(0, 0)
                 return D.MAV_RESULT_ACCEPTED
-            if self.estop or self.target is None:
+            if self.target is None:
                 return D.MAV_RESULT_DENIED
             self.mode = D.FLOTILLA_BOAT_STATE_GO   # continue the last go command
             self.next_control = self.clock.ticks_ms()
@@ -218,6 +232,10 @@ class Boat:
 
     # --- radio out ---------------------------------------------------------------
     def _send(self, msgid, msgdef, values):
+        if self.gcs64 is None:
+            return   # not heard the ground station yet: stay silent
+        if self.parser.timestamp > self.enc.timestamp:
+            self.enc.timestamp = self.parser.timestamp   # signing clock follows the station
         frame = self.enc.frame(msgid, msgdef, values)
         self.uart.write(xbee.encode(xbee.tx64(self.gcs64, frame)))
 

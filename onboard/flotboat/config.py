@@ -1,14 +1,11 @@
 """Every tunable constant of the boat, in one place (integers: mm, ms, mrad, per mille).
 
-Identity (system id, ground-station address, signing key) is not here: it is
-per boat and is passed to ``Boat`` by ``main.py`` (written by
-``flotilla onboard deploy``).
+Identity (system id, signing key) and wiring are not here: they are per boat,
+in ``boat_id.py`` written by ``flotilla onboard deploy``.  Protocol numbers
+(message ids, enums, scales) are in the generated ``mavlink_table``.
 """
 
 from micropython import const
-
-# --- identity defaults -------------------------------------------------------
-BROADCAST64 = const(0xFFFF)          # XBee 64-bit broadcast address
 
 # --- timing (milliseconds; all compared with ticks_diff) ---------------------
 CONTROL_PERIOD_MS = const(50)        # guidance + mixing at 20 Hz

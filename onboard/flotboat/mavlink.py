@@ -15,7 +15,10 @@ zero bytes of the payload (at least one byte is kept); receivers pad them back.
 
 Signing (optional): signature = link id (1) | timestamp (u48 LE, 10 us units
 since 2015-01-01) | first 6 bytes of SHA-256(key32 | header | payload | crc |
-link id | timestamp).
+link id | timestamp).  Timestamps must increase strictly per (system,
+component, link id); a new stream may be at most one minute behind the
+receiver's clock, which is raised to every valid timestamp (docs/protocol.md).
+A boat has no real-time clock: its Encoder continues from the Parser's clock.
 """
 
 import struct
@@ -34,6 +37,8 @@ DROP_CRC = const(2)        # checksum mismatch
 DROP_UNKNOWN = const(3)    # message id not in the table (CRC cannot be checked)
 DROP_INCOMPAT = const(4)   # unknown incompatibility flags
 DROP_SIGNATURE = const(5)  # unsigned when a key is set, bad signature or replay
+
+SIGN_NEW_STREAM_WINDOW = const(6000000)  # 1 minute in 10 us units
 
 
 def crc16(data, crc=0xFFFF):
@@ -156,6 +161,7 @@ class Parser:
         self.drops = [0, 0, 0, 0, 0, 0]
         self.good = 0
         self.last_ts = {}  # (sysid, compid, link id) -> last accepted timestamp
+        self.timestamp = 0  # own signing clock: the newest valid timestamp seen (10 us)
 
     def dropped(self):
         return sum(self.drops)
@@ -214,7 +220,12 @@ class Parser:
             return False
         stream = (sysid, compid, link_id)
         last = self.last_ts.get(stream)
-        if last is not None and ts <= last:
-            return False
+        if last is None:
+            if ts + SIGN_NEW_STREAM_WINDOW < self.timestamp:
+                return False   # a new stream more than a minute behind our clock
+        elif ts <= last:
+            return False       # replayed or reordered
         self.last_ts[stream] = ts
+        if ts > self.timestamp:
+            self.timestamp = ts
         return True

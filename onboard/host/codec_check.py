@@ -90,7 +90,7 @@ def handle(req):
         clock = hw_host.HostClock(_ticks_add, _ticks_diff, 0)
         left = hw_host.HostMotor()
         right = hw_host.HostMotor()
-        boat = Boat(uart, left, right, clock, req["sysid"], 0xFFFF, _key(req))
+        boat = Boat(uart, left, right, clock, req["sysid"], _key(req))
         for c in req["chunks"]:
             uart.inject(_unhex(c))
             clock.advance(req.get("step_ms", 20))

@@ -6,7 +6,7 @@ WebAssembly port; the harness (tests/onboard_harness.py) speaks to it.
 Record = tag (1 byte) | length (u16 little-endian) | payload.
 
 Harness -> driver:
-  I  JSON {"system_id": int, "gcs64": int, "key": hex or null,
+  I  JSON {"system_id": int, "key": hex or null,
            "start_ticks": int or null, "wrap_in_ms": int or null}
      -> replies R with JSON {"runtime", "start", "period"}
   U  bytes arriving at the boat's UART (from the XBee)
@@ -88,8 +88,7 @@ def main():
             clock = hw_host.HostClock(ticks_add, ticks_diff, start)
             key = cfg.get("key")
             key = bytes.fromhex(key) if key else None
-            boat = Boat(uart, left, right, clock, cfg["system_id"],
-                        cfg.get("gcs64", 0xFFFF), key)
+            boat = Boat(uart, left, right, clock, cfg["system_id"], key)
             info = {"runtime": sys.implementation.name, "start": start, "period": period,
                     "maxsize_bits": 64 if sys.maxsize > (1 << 32) else 32}
             _put(out, b"R", json.dumps(info).encode())

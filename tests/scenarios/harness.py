@@ -19,6 +19,9 @@ Scenario keys (see tests/scenarios/*.json)::
     streams: {"poses": [[on_s, off_s], ...], "heartbeat": [[on_s, off_s], ...]}
     events: [{at_s, send: go|estop|resume|hold|continue, ...args, corrupt?}
              | {at_s, raw_hex} | {at_s, raw_unsigned: {send: ...}}]
+             send: command takes {command: MAV_CMD number, param1}; any command
+             takes override: {field: value} (set on the COMMAND_INT before
+             packing) and from_system: N (sent by another system id)
              corrupt: xbee_checksum | xbee_truncated | mavlink_crc
     expect: [{check: ..., ...}]  (see CHECKS)
 """
@@ -93,6 +96,19 @@ class GroundStation:
         self.pending = b""
         self.bad = 0
 
+    def frame_from(self, msg, system_id):
+        """A frame signed like the station's but from another system id."""
+        other = self.d.MAVLink(None, srcSystem=system_id, srcComponent=P.GCS_COMPONENT_ID)
+        if self.tx.signing.secret_key:
+            other.signing.secret_key = self.tx.signing.secret_key
+            other.signing.sign_outgoing = True
+            other.signing.link_id = 2
+        seq = self.tx.seq
+        other.seq = seq
+        mav = msg.pack(other)
+        self.tx.seq = (self.tx.seq + 1) % 256
+        return XF.encode_frame(XF.rx64_packet(GCS64 + 1, mav), escaped=True), seq, mav
+
     def frame_unsigned(self, msg):
         """Like frame() but never signed (what an intruder or a misconfigured GCS sends)."""
         seq = self.tx.seq
@@ -145,10 +161,18 @@ def _command_msg(ev, sysid):
     target = sysid if target == "self" else (0 if target == "all" else int(target))
     kind = ev["send"]
     if kind == "go":
-        return P.go_command(target, ev["task"], ev["x_m"], ev["y_m"], ev.get("radius_m", 0.25),
-                            clockwise=ev.get("clockwise", False), speed_m_s=ev.get("speed_mps", 0.0))
-    return {"estop": P.estop_command, "resume": P.resume_command, "hold": P.hold_command,
-            "continue": P.continue_command}[kind](target)
+        msg = P.go_command(target, ev["task"], ev["x_m"], ev["y_m"], ev.get("radius_m", 0.25),
+                           clockwise=ev.get("clockwise", False), speed_m_s=ev.get("speed_mps", 0.0))
+    elif kind == "command":   # any COMMAND_INT: {"command": MAV_CMD number, "param1": ...}
+        msg = P.hold_command(target)
+        msg.command = int(ev["command"])
+        msg.param1 = float(ev.get("param1", 0.0))
+    else:
+        msg = {"estop": P.estop_command, "resume": P.resume_command, "hold": P.hold_command,
+               "continue": P.continue_command}[kind](target)
+    for name, value in ev.get("override", {}).items():   # e.g. {"frame": 1} or {"param3": 0.0}
+        setattr(msg, name, value)
+    return msg
 
 
 def _corrupt(raw, how):
@@ -189,7 +213,7 @@ def run_scenario(sc, runner):
     events = sorted(enumerate(sc.get("events", [])), key=lambda ie: (ie[1]["at_s"], ie[0]))
     trace = Trace()
     trace.sent = [None] * len(events)
-    trace.info = runner.start(sysid, GCS64, key, boat.get("wrap_in_ms"))
+    trace.info = runner.start(sysid, key, boat.get("wrap_in_ms"))
     x, y, yaw = boat.get("start", [0.0, 0.0, 0.0])
     next_pose = 0.0
     next_hb = 0.0
@@ -225,6 +249,11 @@ def run_scenario(sc, runner):
             elif "raw_unsigned" in ev:
                 msg = _command_msg(ev["raw_unsigned"], sysid)
                 raw, seq, _ = gs.frame_unsigned(msg)
+                rx += raw
+                trace.sent[idx] = Sent(t1, ev, seq, msg.command)
+            elif "from_system" in ev:    # a command from someone else than the station
+                msg = _command_msg(ev, sysid)
+                raw, seq, _ = gs.frame_from(msg, int(ev["from_system"]))
                 rx += raw
                 trace.sent[idx] = Sent(t1, ev, seq, msg.command)
             else:
@@ -386,7 +415,15 @@ def check_heartbeats(trace, c):
         assert state == STATES[c["state"]], f"heartbeat state {state}, expected {c['state']}"
 
 
+def check_silent(trace, c):
+    """The boat sends nothing in [from_s, to_s] (it has not heard the station)."""
+    for kind in (trace.heartbeats, trace.statuses, trace.acks):
+        for t, m in kind:
+            assert not c["from_s"] <= t <= c["to_s"], f"boat sent {m.get_type()} at {t:.2f} s"
+
+
 CHECKS = {
+    "silent": check_silent,
     "motors_off": check_motors_off,
     "motors_running": check_motors_running,
     "motors_off_within": check_motors_off_within,

@@ -2,7 +2,7 @@
 
 Interface (what a firmware/simavr runner implements too)::
 
-    runner.start(system_id, gcs64, key=None, wrap_in_ms=None) -> dict
+    runner.start(system_id, key=None, wrap_in_ms=None) -> dict
         boot the boat; ``wrap_in_ms``: start the boat's tick counter that many
         milliseconds before it wraps (None: wherever the implementation starts).
         Returns facts such as {"runtime": ..., "period": ticks period}.
@@ -114,7 +114,7 @@ def run_script(runtime, script, stdin=b"", timeout=60, heapsize="4m"):
 class Runner:
     """Documentation of the interface; see the module docstring."""
 
-    def start(self, system_id, gcs64, key=None, wrap_in_ms=None):
+    def start(self, system_id, key=None, wrap_in_ms=None):
         raise NotImplementedError
 
     def step(self, dt_ms, rx):
@@ -171,8 +171,8 @@ class ProcessRunner(Runner):
         raise RunnerError(f"{self.runtime} boat process died (exit {self.proc.returncode}):\n"
                           f"{err}{rest.decode(errors='replace')[-2000:]}")
 
-    def start(self, system_id, gcs64, key=None, wrap_in_ms=None):
-        cfg = {"system_id": system_id, "gcs64": gcs64, "key": key.hex() if key else None,
+    def start(self, system_id, key=None, wrap_in_ms=None):
+        cfg = {"system_id": system_id, "key": key.hex() if key else None,
                "wrap_in_ms": wrap_in_ms}
         self._put(b"I", json.dumps(cfg).encode())
         tag, payload = self._get()
