@@ -11,6 +11,10 @@ from ..model.master import MAX_STATES, MasterEquation, n_states
 from ..model.moments import mean_ode, moment_ode, stationary_moments
 from ..model.rates import EdgeRates
 
+# Largest transient solve (multiply-adds, see MasterEquation.transient_cost)
+# the command does on its own: about a second on one core.
+TRANSIENT_BUDGET = 3e8
+
 NAME = "design"
 HELP = "design or check the gains of a mission and predict its stationary allocation"
 DESCRIPTION = f"""\
@@ -63,10 +67,14 @@ def _stationary(rates, mission):
         p0 = me.point_mass(mission.initial)
         pi = me.stationary(p0)
         mean, cov = me.mean(pi), me.covariance(pi)
-        out.update(method="exact", expected_switch_rate=me.switch_rate(pi),
-                   expected_switches={"duration_s": mission.duration_s,
-                                      "value": me.expected_switches(p0, mission.duration_s)})
-        out["_solver"] = me
+        out.update(method="exact", expected_switch_rate=me.switch_rate(pi))
+        if me.transient_cost(mission.duration_s) <= TRANSIENT_BUDGET:
+            out["expected_switches"] = {"duration_s": mission.duration_s,
+                                        "value": me.expected_switches(p0, mission.duration_s)}
+            out["_solver"] = me
+        else:
+            out["note"] = ("expected switches over the mission skipped: the exact transient would "
+                           "take too long (large exit rates); use `flotilla simulate`")
     else:
         try:
             mean, cov = stationary_moments(rates, n, target=mission.target, names=mission.task_names)
@@ -80,6 +88,13 @@ def _stationary(rates, mission):
     out.update(mean=mean.tolist(), variance=var.tolist(), covariance=cov.tolist(),
                relative_variance=rv.tolist())
     return out
+
+
+def _balanced_at(K, mission):
+    """True when every edge carries equal flux both ways at the target."""
+    xd = np.asarray(mission.target, dtype=float)
+    tol = 1e-9 * max(1.0, float(np.abs(K).max()) * float(xd.max()))
+    return all(abs(K[j, i] * xd[i] - K[i, j] * xd[j]) <= tol for i, j in mission.edges)
 
 
 def _report(mission, K, beta, beta_rule, stat, args):
@@ -96,7 +111,7 @@ def _report(mission, K, beta, beta_rule, stat, args):
         "K": K.tolist(),
         "gain_source": mission.gain_source,
         "gain_method": gd.method if gd is not None else "explicit (as given)",
-        "balanced": bool(gd.balanced) if gd is not None else None,
+        "balanced": _balanced_at(K, mission),
         "beta": beta.tolist(),
         "beta_rule": beta_rule,
         "initial": [int(x) for x in mission.initial],
@@ -115,7 +130,8 @@ def _report(mission, K, beta, beta_rule, stat, args):
     print(f"beta per edge (1/(s*robot)), rule: {beta_rule}:")
     for i, j in mission.edges:
         print(f"  {names[i]:>8} - {names[j]:<8} {beta[i, j]:9.4g}")
-    print(f"residual ||K Xd|| = {res:.3g} robots/s; convergence rate {conv:.4g} 1/s")
+    print(f"residual ||K Xd|| = {res:.3g} robots/s ({'' if obj['balanced'] else 'not '}balanced per edge "
+          f"at the target); convergence rate {conv:.4g} 1/s")
     if stat["method"] is None:
         print(f"stationary law: not predicted: {stat['note']}")
         return
@@ -128,8 +144,12 @@ def _report(mission, K, beta, beta_rule, stat, args):
               f"{stat['variance'][k]:9.3f} {stat['relative_variance'][k]:7.3f}")
     if stat["expected_switch_rate"] is not None:
         es = stat["expected_switches"]
-        print(f"expected switches: {stat['expected_switch_rate']:.4g} per second at the stationary law; "
-              f"{es['value']:.2f} over {es['duration_s']:g} s from X0")
+        line = f"expected switches: {stat['expected_switch_rate']:.4g} per second at the stationary law"
+        if es is not None:
+            line += f"; {es['value']:.2f} over {es['duration_s']:g} s from X0"
+        print(line)
+        if stat["note"]:
+            print(f"  ({stat['note']})")
 
 
 def _plot(path, mission, rates, K, stat):
@@ -143,17 +163,22 @@ def _plot(path, mission, rates, K, stat):
     mean = mean_ode(K, mission.initial, times)
     sigma, source = None, ""
     me = stat.get("_solver")
+    if me is None and stat["method"] == "exact":
+        candidate = MasterEquation(rates, mission.n_robots)
+        if candidate.transient_cost(horizon) <= 10 * TRANSIENT_BUDGET:  # asked for: allow ~10 s
+            me = candidate
     if me is not None:
-        P = me.transient(me.point_mass(mission.initial), times)
+        P = me.transient_grid(me.point_mass(mission.initial), horizon, times.size)
         sigma = np.sqrt(np.maximum(np.einsum("ts,sk->tk", P, me.states ** 2) - (P @ me.states) ** 2, 0))
         source = "exact transient"
-    else:
+    if sigma is None:
         try:
             _, covs = moment_ode(rates, mission.initial, times, names=mission.task_names)
             sigma = np.sqrt(np.maximum(np.diagonal(covs, axis1=1, axis2=2), 0))
             source = "moment ODE"
         except ModelError as err:
-            source = f"no band: {err}"
+            source = ("no band: the exact transient is too costly and the moment closure is invalid "
+                      f"({'rates reverse' if 'reverses' in str(err) else err})")
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for k, name in enumerate(mission.task_names):
         line, = ax.plot(times, mean[:, k], label=f"{name} (target {int(mission.target[k])})")
@@ -163,8 +188,8 @@ def _plot(path, mission, rates, K, stat):
         ax.axhline(mission.target[k], color=line.get_color(), ls=":", lw=0.8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("robots")
-    ax.set_title(f"{mission.name}: mean ODE from X0, +-2 sigma ({source})"[:110], fontsize=9)
-    ax.legend(fontsize=8)
+    ax.set_title(f"{mission.name}: mean ODE from X0, +-2 sigma\n({source})", fontsize=9)
+    ax.legend(fontsize=8, loc="best", framealpha=0.6)
     fig.tight_layout()
     try:
         fig.savefig(path, dpi=100)

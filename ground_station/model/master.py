@@ -152,7 +152,7 @@ class MasterEquation:
         self.exit_rate = r.sum(axis=1)                             # total switch rate per state, 1/s
         s = self.n_states
         off = sp.csr_matrix((val, (to, frm)), shape=(s, s))
-        self.generator = (off - sp.diags(self.exit_rate)).tocsc()  # dp/dt = G p
+        self.generator = (off - sp.diags(self.exit_rate)).tocsr()  # dp/dt = G p
         self._edges_from, self._edges_to = frm, to
 
     def index(self, x):
@@ -246,6 +246,15 @@ class MasterEquation:
         return pi / pi.sum()
 
     # ---- finite time ----------------------------------------------------
+    def transient_cost(self, duration_s):
+        """Rough work (multiply-adds) of a transient solve over ``duration_s``.
+
+        expm_multiply needs about ``||G||_1 T`` sparse products, and
+        ``||G||_1`` is twice the largest exit rate of any state, however
+        unlikely that state is: large betas on large teams make it costly.
+        """
+        return 2.0 * float(self.exit_rate.max()) * float(duration_s) * self.generator.nnz
+
     def transient(self, p0, times):
         """Distributions at ``times`` (seconds, >= 0, any order) from ``p0``: (T, S)."""
         times = np.asarray(times, dtype=float)
@@ -263,6 +272,19 @@ class MasterEquation:
             out[k] = p
         return out
 
+    def transient_grid(self, p0, t_end, num):
+        """Distributions at ``num`` evenly spaced times from 0 to ``t_end`` s: (num, S).
+
+        One expm_multiply call for the whole grid (cheaper than
+        :meth:`transient` on the same times).
+        """
+        if t_end < 0:
+            raise ModelError("transient times must be >= 0 s")
+        P = expm_multiply(self.generator, np.asarray(p0, dtype=float), start=0.0, stop=float(t_end),
+                          num=int(num), endpoint=True)
+        P = np.maximum(P, 0.0)
+        return P / P.sum(axis=1, keepdims=True)
+
     def expected_switches(self, p0, duration_s):
         """Expected number of robot switches over [0, T] from ``p0``.
 
@@ -272,8 +294,8 @@ class MasterEquation:
         if duration_s < 0:
             raise ModelError("duration must be >= 0 s")
         s = self.n_states
-        aug = sp.bmat([[self.generator, sp.csc_matrix((s, 1))],
-                       [sp.csr_matrix(self.exit_rate[None, :]), sp.csc_matrix((1, 1))]]).tocsc()
+        aug = sp.bmat([[self.generator, sp.csr_matrix((s, 1))],
+                       [sp.csr_matrix(self.exit_rate[None, :]), sp.csr_matrix((1, 1))]]).tocsr()
         v = np.concatenate([np.asarray(p0, dtype=float), [0.0]])
         return float(expm_multiply(aug * float(duration_s), v)[-1])
 
