@@ -14,7 +14,7 @@ from ground_station.model.master import MasterEquation
 from ground_station.model.rates import EdgeRates
 from ground_station.sim import simulate, stationary_stats
 
-from sim_cases import EXAMPLE1_BETA, EXAMPLE1_K, N, RING, X0
+from test_sim_cases import EXAMPLE1_BETA, EXAMPLE1_K, N, RING, X0
 
 
 def z99(n_comparisons):
