@@ -2,7 +2,8 @@
 # arduino-core-avr (no Arduino IDE, no arduino-mk), plus the simavr harness.
 #
 #   make -C firmware            firmware ELF/HEX + size check + harness
-#   make -C firmware size       print flash/SRAM use (fails over the limits)
+#   make -C firmware size       print flash/SRAM use (fails over the limits;
+#                               FLASH_LIMIT=, SRAM_BYTES=, MIN_STACK= override)
 #   make -C firmware clean
 #
 # Everything lands in $(BUILD) (repo build/firmware, never committed),
@@ -52,8 +53,8 @@ ELF      := $(BUILD)/flotboat.elf
 HEX      := $(BUILD)/flotboat.hex
 SIM      := $(BUILD)/flotsim
 
-.PHONY: all size clean
-all: $(HEX) $(BUILD)/size.txt $(SIM)
+.PHONY: all size check-size clean
+all: $(HEX) check-size $(SIM)
 
 # --- MAVLink C headers from the one dialect ------------------------------------
 $(MAV_STAMP): $(ROOT)/drivers/mavlink/flotilla.xml $(ROOT)/drivers/mavlink/codegen.py
@@ -89,20 +90,18 @@ $(HEX): $(ELF)
 	$(OBJCOPY) -O ihex -R .eeprom $< $@
 
 # Flash = .text + .data, SRAM = .data + .bss; fail over the Fio's limits.
-$(BUILD)/size.txt: $(ELF)
-	@$(SIZE) -A $< > $@.raw
-	@awk -v flash_limit=$(FLASH_LIMIT) -v sram=$(SRAM_BYTES) -v min_stack=$(MIN_STACK) ' \
+# Runs on every build (prints the figures; also written to $(BUILD)/size.txt).
+check-size: $(ELF)
+	@$(SIZE) -A $< | awk -v flash_limit=$(FLASH_LIMIT) -v sram=$(SRAM_BYTES) -v min_stack=$(MIN_STACK) ' \
 	  $$1 == ".text" { t = $$2 } $$1 == ".data" { d = $$2 } $$1 == ".bss" { b = $$2 } \
 	  END { flash = t + d; ram = d + b; free = sram - ram; \
 	        printf "flash %d of %d bytes (text %d + data %d)\n", flash, flash_limit, t, d; \
 	        printf "sram %d of %d bytes (data %d + bss %d), %d left for the stack (need %d)\n", ram, sram, d, b, free, min_stack; \
 	        if (flash > flash_limit) { print "FAIL: flash over the limit"; exit 1 } \
-	        if (free < min_stack) { print "FAIL: too little SRAM left for the stack"; exit 1 } }' $@.raw > $@.tmp \
-	  || { cat $@.tmp; rm -f $@.tmp $@; exit 1; }
-	@mv $@.tmp $@
-	@cat $@
+	        if (free < min_stack) { print "FAIL: too little SRAM left for the stack"; exit 1 } }' \
+	  > $(BUILD)/size.txt; status=$$?; cat $(BUILD)/size.txt; exit $$status
 
-size: $(BUILD)/size.txt
+size: check-size
 
 # --- simavr harness (host C, linked against libsimavr) -------------------------
 $(SIM): $(SIM_DIR)/flotsim.c

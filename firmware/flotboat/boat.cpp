@@ -29,6 +29,7 @@ static struct {
     uint8_t failsafe;
     int16_t thr_l, thr_r;
     uint16_t ignored;            /* well-formed messages not for this boat */
+    uint8_t rx_src[8];           /* RX64 source of the frame being parsed */
 } B;
 
 static void set_motors(int16_t l, int16_t r)
@@ -42,7 +43,7 @@ static uint8_t state(void)
 {
     if (B.estop)
         return FLOTILLA_BOAT_STATE_ESTOP;
-    if (B.mode != FLOTILLA_BOAT_STATE_IDLE && B.failsafe)
+    if (B.failsafe)
         return FLOTILLA_BOAT_STATE_FAILSAFE;
     return B.mode;
 }
@@ -56,7 +57,6 @@ void fb_boat_init(const struct fb_identity *id, uint32_t now)
 {
     memset(&B, 0, sizeof(B));
     B.sysid = id->system_id;
-    fb_xbee_set_dest(id->gcs64);
     fb_mav_init(id->system_id, FB_BOAT_COMPONENT_ID, id->signing ? id->key : NULL);
     B.last_now = now;
     B.next_control = now;
@@ -77,6 +77,8 @@ static void update_failsafe(uint32_t now)
         fs |= FLOTILLA_FAILSAFE_POSE_LOST;
     if (B.gcs_seen && (uint32_t)(now - B.gcs_at) > FB_GCS_TIMEOUT_MS)
         fs |= FLOTILLA_FAILSAFE_GCS_LOST;
+    if (B.failsafe && !fs && B.mode == FLOTILLA_BOAT_STATE_CIRCLE)
+        B.mode = FLOTILLA_BOAT_STATE_GO;   /* resume the go command from scratch */
     B.failsafe = fs;
     uint8_t st = state();
     if (st == FLOTILLA_BOAT_STATE_GO || st == FLOTILLA_BOAT_STATE_CIRCLE)
@@ -199,6 +201,7 @@ void boat_on_xbee_frame(const uint8_t *data, uint8_t len)
         B.ignored++;   /* TX status, modem status, AT responses... */
         return;
     }
+    memcpy(B.rx_src, data + 1, 8);
     fb_mav_parse(data + RX64_HEADER, (uint8_t)(len - RX64_HEADER));
 }
 
@@ -214,16 +217,14 @@ static uint8_t on_command(const mavlink_command_int_t *m)
     uint16_t cmd = m->command;
     float p1 = m->param1;
     if (cmd == MAV_CMD_NAV_LOITER_UNLIM) {
-        /* go to the task and circle it (docs/protocol.md): x, y metres * 1e4
-         * (tank frame), param1 task index, param2 speed m/s (0 default),
-         * param3 radius m, positive clockwise seen from above. */
-        if (B.estop)
-            return MAV_RESULT_DENIED;
+        /* go to the task and circle it (docs/protocol.md): frame LOCAL_ENU,
+         * x, y metres * 1e4 (tank frame), param1 task index, param2 speed
+         * m/s (0 default), param3 radius m, positive clockwise from above. */
         float radius = m->param3;
+        if (B.estop || m->frame != MAV_FRAME_LOCAL_ENU || !(fabsf(radius) > 0.0f))
+            return MAV_RESULT_DENIED;   /* e-stopped, wrong frame, radius 0 or NaN */
         int8_t direction = radius > 0.0f ? -1 : 1;
         radius = fabsf(radius);
-        if (!(radius > 0.0f))   /* 0 or NaN */
-            radius = FB_CIRCLE_RADIUS_MM / 1000.0f;
         float speed = m->param2;
         if (!(speed > 0.0f))
             speed = 0.0f;
@@ -240,24 +241,30 @@ static uint8_t on_command(const mavlink_command_int_t *m)
         B.next_control = millis();   /* act at once */
         return MAV_RESULT_ACCEPTED;
     }
+    if (cmd == MAV_CMD_COMPONENT_ARM_DISARM && p1 == 1.0f) {
+        if (B.estop) {                       /* resume: clears the latch, boat idles */
+            B.estop = false;
+            B.mode = FLOTILLA_BOAT_STATE_IDLE;
+        }
+        return MAV_RESULT_ACCEPTED;          /* not e-stopped: no change */
+    }
     if (cmd == MAV_CMD_DO_FLIGHTTERMINATION || cmd == MAV_CMD_COMPONENT_ARM_DISARM) {
-        if (cmd == MAV_CMD_COMPONENT_ARM_DISARM && p1 == 1.0f)
-            B.estop = false;                 /* resume: clears the latch, boat idles */
-        else if (cmd == MAV_CMD_DO_FLIGHTTERMINATION && !(p1 > 0.5f))
-            return MAV_RESULT_ACCEPTED;      /* "terminate: no" changes nothing */
-        else
-            B.estop = true;                  /* e-stop, latched */
+        if (cmd == MAV_CMD_DO_FLIGHTTERMINATION && !(p1 > 0.5f))
+            return MAV_RESULT_FAILED;        /* "terminate: no" changes nothing */
+        B.estop = true;                      /* e-stop (or disarm), latched */
         B.mode = FLOTILLA_BOAT_STATE_IDLE;
         set_motors(0, 0);
         return MAV_RESULT_ACCEPTED;
     }
     if (cmd == MAV_CMD_DO_PAUSE_CONTINUE) {
-        if (p1 == 0.0f) {                    /* hold: motors off, wait for a go */
+        if (B.estop)
+            return MAV_RESULT_DENIED;
+        if (p1 == 0.0f) {                    /* hold: motors off, task kept, not latched */
             B.mode = FLOTILLA_BOAT_STATE_IDLE;
             set_motors(0, 0);
             return MAV_RESULT_ACCEPTED;
         }
-        if (B.estop || !B.have_target)
+        if (!B.have_target)
             return MAV_RESULT_DENIED;
         B.mode = FLOTILLA_BOAT_STATE_GO;     /* continue the last go command */
         B.next_control = millis();
@@ -269,6 +276,11 @@ static uint8_t on_command(const mavlink_command_int_t *m)
 void boat_on_message(uint32_t msgid, uint8_t sysid, uint8_t compid, uint8_t seq,
                      const uint8_t *payload, uint8_t plen)
 {
+    if (sysid != FB_GCS_SYSTEM_ID) {
+        B.ignored++;   /* only the ground station is obeyed */
+        return;
+    }
+    fb_xbee_set_dest(B.rx_src);
     uint32_t now = millis();
     if (msgid == MAVLINK_MSG_ID_FLOTILLA_POSE_RELAY) {
         mavlink_flotilla_pose_relay_t m;

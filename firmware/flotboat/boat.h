@@ -1,5 +1,11 @@
 /* The boat: radio in, state machine, guidance, motors and telemetry out.
  * Same behaviour as onboard/flotboat/boat.py (see docs/firmware.md).
+ * States (FLOTILLA_BOAT_STATE, docs/protocol.md): IDLE, GO, CIRCLE, FAILSAFE
+ * (motors off while the own pose or the GCS heartbeat is missing; when both
+ * are back the boat resumes its go command in GO, or idles if it had none),
+ * ESTOP (latched until an explicit resume). Only frames from the ground
+ * station (system 255) are obeyed; replies go to the XBee address it last
+ * sent from, and nothing is sent before it was heard.
  *
  * fb_boat_step(now) does one pass after the sketch drained the UART into
  * fb_xbee_feed(): check the failsafes, run guidance every
@@ -12,7 +18,6 @@
 
 struct fb_identity {
     uint8_t system_id;
-    uint8_t gcs64[8];      /* ground station's XBee address, big-endian */
     uint8_t signing;       /* 1: sign and check MAVLink 2 frames with key */
     uint8_t key[32];
 };

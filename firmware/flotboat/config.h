@@ -17,7 +17,6 @@
 
 /* --- identity defaults (used when the EEPROM holds no valid identity) ------ */
 #define FB_DEFAULT_SYSTEM_ID     1
-#define FB_BROADCAST64           0xFFFF    /* XBee 64-bit broadcast address */
 #define FB_IDENTITY_MAGIC0       0x46      /* 'F' */
 #define FB_IDENTITY_MAGIC1       0x42      /* 'B' */
 #define FB_IDENTITY_VERSION      1
@@ -31,7 +30,7 @@
                                               (armed only once a first heartbeat was seen) */
 
 /* --- guidance --------------------------------------------------------------- */
-#define FB_CIRCLE_RADIUS_MM      250       /* used when a go command gives radius 0 */
+#define FB_CIRCLE_RADIUS_MM      250       /* the paper's circle (a go command must give its radius) */
 #define FB_CIRCLE_SPEED_MMPS     150       /* speed along the circle */
 #define FB_GO_SPEED_MMPS         250       /* transit speed towards the circle */
 #define FB_CAPTURE_BAND_MM       80        /* GO -> CIRCLE once |distance - radius| < this */
@@ -58,6 +57,7 @@
 #define FB_UART_BAUD             57600
 #define FB_XBEE_MAX_FRAME        128       /* bytes of XBee frame data buffered at most */
 #define FB_SIGNING_STREAMS       4         /* (sysid, compid, link id) replay records kept */
+#define FB_SIGN_NEW_STREAM_WINDOW 6000000  /* a new stream may be 1 min (10 us units) behind */
 
 /* --- protocol (docs/protocol.md, drivers/mavlink/messages.py) -------------- */
 #define FB_GCS_SYSTEM_ID         255

@@ -6,7 +6,8 @@
  * - the message-entry table (msgid -> CRC_EXTRA, lengths) lives in flash
  *   (PROGMEM): as generated it would take ~2.9 KB of SRAM;
  * - sending goes straight into an XBee TX64 frame (xbee.cpp), byte by byte,
- *   with no whole-message buffer.
+ *   with no whole-message buffer;
+ * - SHA-256 for signing is fb_sha256.cpp (fast on AVR, constants in flash).
  */
 #pragma once
 
@@ -23,6 +24,7 @@
 #define MAVLINK_END_UART_SEND(chan, length) fb_xbee_tx_end()
 
 #include "xbee.h"
+#include "fb_sha256.h"   /* before the generated headers: replaces mavlink_sha256.h */
 #include "mavlink_types.h"
 
 extern mavlink_system_t mavlink_system;

@@ -11,16 +11,13 @@ bool fb_identity_load(struct fb_identity *id)
     eeprom_read_block(rec, (const void *)FB_IDENTITY_EEPROM_ADDR, sizeof(rec));
     memset(id, 0, sizeof(*id));
     id->system_id = FB_DEFAULT_SYSTEM_ID;
-    id->gcs64[6] = (uint8_t)(FB_BROADCAST64 >> 8);
-    id->gcs64[7] = (uint8_t)FB_BROADCAST64;
     uint16_t crc = crc_calculate(rec, FB_IDENTITY_LEN - 2);
     if (rec[0] != FB_IDENTITY_MAGIC0 || rec[1] != FB_IDENTITY_MAGIC1
         || rec[2] != FB_IDENTITY_VERSION || rec[3] == 0 || rec[3] == 255
-        || rec[45] != (uint8_t)crc || rec[46] != (uint8_t)(crc >> 8))
+        || rec[37] != (uint8_t)crc || rec[38] != (uint8_t)(crc >> 8))
         return false;
     id->system_id = rec[3];
-    memcpy(id->gcs64, rec + 4, 8);
-    id->signing = rec[12] & 1;
-    memcpy(id->key, rec + 13, 32);
+    id->signing = rec[4] & 1;
+    memcpy(id->key, rec + 5, 32);
     return true;
 }

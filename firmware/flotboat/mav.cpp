@@ -15,6 +15,7 @@ uint16_t fb_mav_good;
 
 static mavlink_signing_t signing;
 static bool signing_on;
+static uint64_t rx_clock;   /* newest valid timestamp seen (10 us units) */
 
 struct stream_t {
     uint8_t used, sysid, compid, link_id;
@@ -48,6 +49,21 @@ static bool ts_greater(const uint8_t *ts, const uint8_t *last)
     return false;
 }
 
+static uint64_t ts48(const uint8_t *p)
+{
+    uint64_t t = 0;
+    for (int8_t i = 5; i >= 0; i--)
+        t = (t << 8) | p[i];
+    return t;
+}
+
+static void raise_clock(const uint8_t *ts)
+{
+    uint64_t t = ts48(ts);
+    if (t > rx_clock)
+        rx_clock = t;
+}
+
 /* Signature of the frame at f (sig at f + sig_at) right, and not a replay. */
 static bool signature_ok(const uint8_t *f, uint8_t sig_at)
 {
@@ -66,13 +82,16 @@ static bool signature_ok(const uint8_t *f, uint8_t sig_at)
     for (uint8_t i = 0; i < FB_SIGNING_STREAMS; i++) {
         stream_t *s = &streams[i];
         if (!s->used) {
-            if (!free_slot) free_slot = s;
+            if (ts48(sig + 1) + FB_SIGN_NEW_STREAM_WINDOW < rx_clock)
+        return false;   /* a new stream more than a minute behind our clock */
+    if (!free_slot) free_slot = s;
             continue;
         }
         if (s->sysid == sysid && s->compid == compid && s->link_id == link_id) {
             if (!ts_greater(sig + 1, s->ts))
                 return false;   /* replay or old frame */
             memcpy(s->ts, sig + 1, 6);
+            raise_clock(sig + 1);
             return true;
         }
     }
@@ -83,6 +102,7 @@ static bool signature_ok(const uint8_t *f, uint8_t sig_at)
     free_slot->compid = compid;
     free_slot->link_id = link_id;
     memcpy(free_slot->ts, sig + 1, 6);
+    raise_clock(sig + 1);
     return true;
 }
 
@@ -138,17 +158,35 @@ void fb_mav_parse(const uint8_t *buf, uint8_t n)
     }
 }
 
+/* Nothing goes out before the station was heard; the signing clock (no
+ * real-time clock on board) continues from the newest valid timestamp
+ * received: the next frame carries max(own, received) + 1. */
+static bool may_send(void)
+{
+    if (!fb_xbee_has_dest())
+        return false;
+    if (signing_on && rx_clock >= signing.timestamp)
+        signing.timestamp = rx_clock + 1;
+    return true;
+}
+
 void fb_mav_send_heartbeat(const mavlink_heartbeat_t *m)
 {
+    if (!may_send())
+        return;
     mavlink_msg_heartbeat_send_struct(MAVLINK_COMM_0, m);
 }
 
 void fb_mav_send_ack(const mavlink_command_ack_t *m)
 {
+    if (!may_send())
+        return;
     mavlink_msg_command_ack_send_struct(MAVLINK_COMM_0, m);
 }
 
 void fb_mav_send_status(const mavlink_flotilla_boat_status_t *m)
 {
+    if (!may_send())
+        return;
     mavlink_msg_flotilla_boat_status_send_struct(MAVLINK_COMM_0, m);
 }

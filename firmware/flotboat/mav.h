@@ -8,7 +8,8 @@
  * comes from the generated message-entry table (in flash). A message id that
  * is not in the table is skipped by its length. With a signing key, frames
  * unsigned, badly signed or replayed (timestamp not above the last one of
- * their (sysid, compid, link id) stream) are dropped as DROP_SIGNATURE.
+ * their (sysid, compid, link id) stream, or a new stream more than a minute
+ * behind the newest valid timestamp seen) are dropped as DROP_SIGNATURE.
  * Accepted frames go to boat_on_message().
  */
 #pragma once
@@ -32,8 +33,7 @@ void fb_mav_init(uint8_t sysid, uint8_t compid, const uint8_t *key);
 void fb_mav_parse(const uint8_t *buf, uint8_t n);
 
 /* Send one message as a TX64 frame to the ground station (signed when a key
- * is set). All MAVLink sending and SHA-256 live in mav.cpp, so the SHA-256
- * round constants (256 B of SRAM, as generated) exist once. */
+ * is set). */
 struct __mavlink_heartbeat_t;
 struct __mavlink_command_ack_t;
 struct __mavlink_flotilla_boat_status_t;

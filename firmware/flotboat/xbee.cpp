@@ -79,7 +79,8 @@ void fb_xbee_feed(uint8_t b)
 
 /* --- transmit --------------------------------------------------------------- */
 
-static uint8_t tx_dest[8] = {0, 0, 0, 0, 0, 0, 0xFF, 0xFF};
+static uint8_t tx_dest[8];
+static bool tx_has_dest;
 static uint8_t tx_sum;
 
 static void put_escaped(uint8_t b)
@@ -101,6 +102,12 @@ static void put_data(uint8_t b)
 void fb_xbee_set_dest(const uint8_t dest64[8])
 {
     memcpy(tx_dest, dest64, 8);
+    tx_has_dest = true;
+}
+
+bool fb_xbee_has_dest(void)
+{
+    return tx_has_dest;
 }
 
 void fb_xbee_tx_begin(uint16_t payload_len)

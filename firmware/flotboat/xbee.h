@@ -18,8 +18,10 @@ extern uint16_t fb_xbee_junk;      /* bytes seen outside any frame */
 /* Feed one received byte; whole frames go to boat_on_xbee_frame(). */
 void fb_xbee_feed(uint8_t b);
 
-/* TX64 request to the ground station's 64-bit address (fb_xbee_set_dest). */
+/* TX64 requests go to the 64-bit address last given to fb_xbee_set_dest
+ * (the ground station's); before that fb_xbee_has_dest() is false. */
 void fb_xbee_set_dest(const uint8_t dest64[8]);
+bool fb_xbee_has_dest(void);
 void fb_xbee_tx_begin(uint16_t payload_len);
 void fb_xbee_tx_bytes(const uint8_t *p, uint16_t n);
 void fb_xbee_tx_end(void);

@@ -30,8 +30,9 @@ FLOTSIM = BUILD / "flotsim"
 CONFIG_H = ROOT / "firmware" / "flotboat" / "config.h"
 
 UART_BAUD = 57600
-IDENTITY_LEN = 47
+IDENTITY_LEN = 39
 TICKS_PERIOD = 1 << 32          # millis() is a uint32_t
+FLOTSIM_PREFIX = []            # e.g. ["perf", "record", "--"] to profile the harness
 
 
 class FirmwareError(RuntimeError):
@@ -81,18 +82,15 @@ def crc16_mcrf4xx(data, crc=0xFFFF):
     return crc
 
 
-def identity_image(system_id, gcs64, key=None):
-    """The 47-byte EEPROM identity record (firmware/flotboat/identity.h)."""
+def identity_image(system_id, key=None):
+    """The 39-byte EEPROM identity record (firmware/flotboat/identity.h)."""
     if not 1 <= system_id <= 254:
         raise ValueError(f"system_id: {system_id} is not in 1..254")
-    if not 0 <= gcs64 < 1 << 64:
-        raise ValueError(f"gcs64: {gcs64:#x} is not a 64-bit address")
     if key is not None and len(key) != 32:
         raise ValueError(f"key: {len(key)} bytes, a MAVLink signing key has 32")
     rec = bytearray(b"FB")
     rec.append(_CFG["IDENTITY_VERSION"])
     rec.append(system_id)
-    rec += gcs64.to_bytes(8, "big")
     rec.append(1 if key else 0)
     rec += key if key else bytes(32)
     rec += crc16_mcrf4xx(rec).to_bytes(2, "little")
@@ -185,13 +183,13 @@ class FirmwareRunner:
         self._tmp = None
 
     # --- runner interface -----------------------------------------------------
-    def start(self, system_id, gcs64, key=None, wrap_in_ms=None):
+    def start(self, system_id, key=None, wrap_in_ms=None):
         import serial
 
         self._tmp = tempfile.TemporaryDirectory(prefix="flotsim-")
         ee = Path(self._tmp.name) / "eeprom.bin"
-        ee.write_bytes(identity_image(system_id, gcs64, key))
-        cmd = [str(self.flotsim), "--lockstep", "--eeprom", str(ee)]
+        ee.write_bytes(identity_image(system_id, key))
+        cmd = [*FLOTSIM_PREFIX, str(self.flotsim), "--lockstep", "--eeprom", str(ee)]
         start = 0
         if wrap_in_ms:
             syms = symbol_addresses(self.elf)
@@ -280,20 +278,18 @@ def main(argv=None):
     ap = argparse.ArgumentParser(
         prog="fwsim.py", description="Firmware helpers: write a boat's EEPROM identity record.",
         epilog="example: python firmware/sim/fwsim.py identity --system-id 3 "
-               "--gcs64 0x0013A20040000001 --out boat3.eep.hex && "
+               "--out boat3.eep.hex && "
                "avrdude -p m328p -c arduino -P /dev/ttyUSB0 -b 57600 -U eeprom:w:boat3.eep.hex:i")
     sub = ap.add_subparsers(dest="cmd", required=True)
     ident = sub.add_parser("identity", help="EEPROM identity record as Intel HEX (or raw with --raw)")
     ident.add_argument("--system-id", type=int, required=True, help="MAVLink system id, 1..254")
-    ident.add_argument("--gcs64", type=lambda s: int(s, 0), default=0xFFFF,
-                       help="ground station's XBee 64-bit address (default broadcast 0xFFFF)")
     ident.add_argument("--key-hex", help="32-byte MAVLink signing key as 64 hex digits (signing on)")
     ident.add_argument("--out", required=True, help="output file")
-    ident.add_argument("--raw", action="store_true", help="write the 47 raw bytes, not Intel HEX")
+    ident.add_argument("--raw", action="store_true", help="write the 39 raw bytes, not Intel HEX")
     args = ap.parse_args(argv)
     try:
         key = bytes.fromhex(args.key_hex) if args.key_hex else None
-        rec = identity_image(args.system_id, args.gcs64, key)
+        rec = identity_image(args.system_id, key)
     except ValueError as err:
         print(f"fwsim.py: {err}", file=sys.stderr)
         return 2
