@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import simpson
-from scipy.stats import multinomial
+from scipy.stats import binom, multinomial
 
 from ground_station.errors import ModelError
 from ground_station.model.gains import gain_matrix, stationary_mean
@@ -73,8 +73,11 @@ def test_beta_zero_stationary_law_is_multinomial():
     n = 14
     me = MasterEquation(EdgeRates(EX1, np.zeros((4, 4)), RING), n)
     pi = me.stationary()
-    expected = multinomial(n, stationary_mean(EX1, n) / n).pmf(me.states)
+    q = stationary_mean(EX1, n) / n
+    expected = multinomial(n, q).pmf(me.states)
     np.testing.assert_allclose(pi, expected, atol=1e-12, rtol=1e-8)
+    np.testing.assert_allclose(me.marginal(pi, 3), binom(n, q[3]).pmf(np.arange(n + 1)), atol=1e-12)
+    np.testing.assert_allclose(me.covariance(pi), n * (np.diag(q) - np.outer(q, q)), atol=1e-9)
 
 
 def test_beta_changes_the_variance_not_the_mean():
