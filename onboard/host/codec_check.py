@@ -14,6 +14,8 @@ travel as hex strings.  Requests:
   {"op": "boat_feed", "sysid", "key", "chunks": [hex, ...], "step_ms"} -> counters and state
       after feeding each chunk to a Boat's UART and stepping it
   {"op": "mix", "cases": [[speed m/s, yaw rate rad/s], ...]} -> [[left, right], ...]
+  {"op": "bench", "steps", "frames": [hex, ...]} -> microseconds per Boat.step() with one
+      radio frame (cycled from ``frames``) arriving before each step
   {"op": "ticks", "start", "steps": [ms, ...]} -> [[ticks, diff_from_start], ...] with the
       runtime's own ticks_add/ticks_diff
 """
@@ -33,6 +35,15 @@ else:
     _ticks_diff = time.ticks_diff
 
 import mavlink_table as T
+
+
+def _now_us():
+    if sys.implementation.name == "micropython":
+        import time
+        return time.ticks_us()   # the bench runs far shorter than a ticks_us wrap
+    import time
+    return time.perf_counter() * 1e6
+
 from flotboat import mavlink, xbee
 
 
@@ -100,6 +111,22 @@ def handle(req):
                 "xbee_junk": boat.decoder.junk, "mav_good": boat.parser.good,
                 "mav_drops": boat.parser.drops, "ignored": boat.ignored, "state": boat.state(),
                 "task": boat.task, "motors": [left.value, right.value], "rx_left": len(uart.rx)}
+    if op == "bench":
+        from flotboat import hw_host
+        from flotboat.boat import Boat
+        frames = [_unhex(f) for f in req["frames"]]
+        uart = hw_host.HostUart()
+        clock = hw_host.HostClock(_ticks_add, _ticks_diff, 0)
+        boat = Boat(uart, hw_host.HostMotor(), hw_host.HostMotor(), clock, req["sysid"],
+                    _key(req))
+        n = req["steps"]
+        t0 = _now_us()
+        for i in range(n):
+            uart.inject(frames[i % len(frames)])
+            clock.advance(50)
+            boat.step()
+            uart.take_tx()
+        return (_now_us() - t0) / n
     if op == "mix":
         from flotboat import guidance
         return [list(guidance.mix(v, w)) for v, w in req["cases"]]

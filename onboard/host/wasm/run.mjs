@@ -50,6 +50,7 @@ function flushOut() {
 // Input is read in chunks (a pipe read returns what is there, blocking only
 // when nothing is) and handed out one byte per request.
 const inBuf = Buffer.alloc(65536);
+const nap = new Int32Array(new SharedArrayBuffer(4));
 let inLen = 0;
 let inPos = 0;
 let inEof = false;
@@ -63,7 +64,7 @@ function stdin() {
         inPos = 0;
         break;
       } catch (e) {
-        if (e.code === "EAGAIN") continue;
+        if (e.code === "EAGAIN") { Atomics.wait(nap, 0, 0, 1); continue; }  // non-blocking fd: nap 1 ms
         if (e.code === "EOF") { inLen = 0; break; }
         throw e;
       }
