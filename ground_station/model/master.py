@@ -20,6 +20,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import expm_multiply, spsolve
 
 from ..errors import ModelError
+from .gains import GainError, stationary_mean
+from .moments import gain_from_rates
 
 MAX_STATES = 200_000
 
@@ -202,9 +204,6 @@ class MasterEquation:
 
     def _reference(self, idx):
         """Position in ``idx`` of the state nearest the stationary mean of eq. 7."""
-        from .gains import GainError, stationary_mean
-        from .moments import gain_from_rates
-
         try:
             mu = stationary_mean(gain_from_rates(self.rates), self.n_robots)
         except GainError:
