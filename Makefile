@@ -34,6 +34,7 @@ test: venv $(TEST_DEPS)
 	$(BIN)/python -m pytest -q
 
 bench: venv
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:
