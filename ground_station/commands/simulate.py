@@ -166,7 +166,7 @@ def plot(mission, result, path):
 
     fine = np.linspace(0.0, result.horizon_s, 400)
     mean = mean_path(mission.K, mission.initial, fine)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(8, 4))
     for k, name in enumerate(mission.task_names):
         colour = f"C{k}"
         ax.plot(fine, mean[:, k], color=colour, lw=1.5, label=f"{name} mean ODE")
@@ -174,7 +174,7 @@ def plot(mission, result, path):
     ax.set_xlabel("time (s)")
     ax.set_ylabel("robots at task")
     ax.set_title(f"{mission.name}: one SSA run (dots) and E[X] from dE[X]/dt = K E[X] (lines)")
-    ax.legend(ncol=2, fontsize=7)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     try:
         fig.savefig(path, dpi=120)

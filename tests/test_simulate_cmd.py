@@ -1,0 +1,99 @@
+"""``flotilla simulate``: JSON report, reproducibility, plot, and one-line errors."""
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+
+from ground_station.cli import main
+
+EX1 = "config/missions/paper_example1.yaml"
+TANK = "config/missions/tank_experiment.yaml"
+TIMING = ("events_per_second", "wall_s", "threads")
+
+
+def run_json(capsys, *argv):
+    assert main(["simulate", *argv, "--json", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1
+    return json.loads(out)
+
+
+def test_json_report_has_every_field_and_they_are_consistent(capsys):
+    rep = run_json(capsys, EX1, "--runs", "60", "--horizon", "6", "--after", "2", "--seed", "4")
+    assert rep["tasks"] == ["t1", "t2", "t3", "t4"]
+    assert (rep["seed"], rep["runs"], rep["horizon"], rep["after"]) == (4, 60, 6.0, 2.0)
+    mean, var, rv = (np.array(rep[k]) for k in ("mean", "variance", "relative_variance"))
+    assert mean.shape == var.shape == rv.shape == (4,)
+    assert abs(mean.sum() - 30) < 1e-9
+    assert np.all(var > 0) and np.allclose(rv, var / mean)
+    per_run = rep["switches"]["per_run"]
+    assert len(per_run) == 60 and all(isinstance(v, int) and v > 0 for v in per_run)
+    assert rep["switches"]["mean"] == pytest.approx(np.mean(per_run))
+    assert rep["events"] == sum(per_run)
+    assert rep["events_per_second"] > 0
+    assert rep["beta_per_edge"]["t1-t2"] == pytest.approx((0.05 + 0.20) / 2)
+
+
+def test_same_seed_replays_and_another_seed_differs(capsys):
+    args = (TANK, "--runs", "50", "--seed", "7")
+    a, b = run_json(capsys, *args), run_json(capsys, *args, "--threads", "1")
+    c = run_json(capsys, TANK, "--runs", "50", "--seed", "8")
+    for k in TIMING:
+        a.pop(k), b.pop(k), c.pop(k)
+    assert a == b
+    assert a["switches"]["per_run"] != c["switches"]["per_run"]
+
+
+def test_defaults_come_from_the_mission(capsys):
+    rep = run_json(capsys, TANK, "--runs", "20")
+    assert rep["horizon"] == 240.0 and 0 < rep["after"] < 240.0
+    assert rep["runs"] == 20 and rep["N"] == 4
+
+
+def test_plot_writes_a_png(tmp_path, capsys):
+    out = tmp_path / "fig2.png"
+    assert main(["simulate", EX1, "--runs", "5", "--plot", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "t1" in text and "M events/s" in text and str(out) in text
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--runs", "0"], "--runs"),
+    (["--horizon", "5", "--after", "5"], "--after"),
+    (["--horizon", "-1"], "--horizon"),
+    (["--seed", "-3"], "--seed"),
+    (["--points", "0"], "--points"),
+])
+def test_bad_arguments_give_one_line_and_exit_2(capsys, argv, needle):
+    assert main(["simulate", EX1, *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err and err.startswith("flotilla simulate:")
+
+
+def test_unwritable_plot_is_a_one_line_error(capsys, tmp_path):
+    status = main(["simulate", EX1, "--runs", "2", "--plot", str(tmp_path / "no" / "dir" / "f.png")])
+    err = capsys.readouterr().err
+    assert status == 1 and err.count("\n") == 1 and "--plot" in err
+
+
+def test_bad_mission_is_a_mission_error(capsys, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\n")
+    assert main(["simulate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(bad) in err
+
+
+def test_auto_beta_uses_the_designer_or_says_it_is_missing(capsys):
+    mission = "config/missions/paper_table1_n16_auto.yaml"
+    if importlib.util.find_spec("ground_station.model.beta_design") is None:
+        assert main(["simulate", mission, "--runs", "5"]) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "beta: auto" in err and "designer" in err
+    else:
+        rep = run_json(capsys, mission, "--runs", "5")
+        assert all(b >= 0 for b in rep["beta_per_edge"].values())
