@@ -158,3 +158,14 @@ def test_staged_tree_runs_on_micropython(tmp_path, runtime):
     # the boat's signing clock continued from the station's timestamp
     ts = [int.from_bytes(f.payload[-12:-6], "little") for f in frames]
     assert ts == [123456790, 123456791]
+
+
+def test_system_id_from_the_mission(tmp_path, capsys):
+    mission = str(cmd.ROOT / "config" / "missions" / "tank_experiment.yaml")
+    out = tmp_path / "b2"
+    assert cli.main(["onboard", "stage", "--out", str(out), "--mission", mission, "--boat", "boat2"]) == 0
+    assert "SYSTEM_ID = 2\n" in (out / "boat_id.py").read_text()
+    assert cli.main(["onboard", "stage", "--out", str(tmp_path / "x"), "--mission", mission,
+                     "--boat", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "--boat nope" in err and "boat1" in err
