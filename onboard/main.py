@@ -8,6 +8,7 @@ LEFT_PIN, RIGHT_PIN.  Motors are set to neutral on any exit (Ctrl-C, error).
 import time
 
 import boat_id as ID
+from flotboat import config as C
 from flotboat import hw_machine as HW
 from flotboat.boat import Boat
 
@@ -18,9 +19,11 @@ def run():
     try:
         uart = HW.Uart(ID.UART_ID, ID.TX_PIN, ID.RX_PIN)
         boat = Boat(uart, left, right, HW.Clock(), ID.SYSTEM_ID, ID.KEY)
+        dog = HW.Watchdog()
         while True:
             boat.step()
-            time.sleep_ms(2)
+            dog.feed()
+            time.sleep_ms(C.LOOP_SLEEP_MS)
     finally:
         left.set(0)
         right.set(0)

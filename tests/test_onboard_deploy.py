@@ -69,6 +69,12 @@ class PWM:
         PWM.made.append(self)
     def duty_ns(self, ns):
         self.ns = ns
+class WDT:
+    fed = 0
+    def __init__(self, timeout):
+        self.timeout = timeout
+    def feed(self):
+        WDT.fed += 1
 class UART:
     rx = b""
     def __init__(self, uart_id, **kw):
@@ -108,6 +114,9 @@ b.next_telemetry = b.clock.ticks_ms()
 b.step()
 print("state", b.state(), u.u.kw["baudrate"])
 print(u.u.written.hex())
+dog = HW.Watchdog()
+dog.feed()
+assert dog.wdt.timeout == 1000 and machine.WDT.fed == 1
 '''
 
 

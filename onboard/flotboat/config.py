@@ -37,6 +37,10 @@ PWM_FREQ_HZ = const(50)              # RC-style bidirectional ESCs
 PWM_NEUTRAL_US = const(1500)
 PWM_SPAN_US = const(400)             # +-1000 per mille -> 1100..1900 us
 
+# --- main loop ---------------------------------------------------------------
+LOOP_SLEEP_MS = const(2)             # pause between Boat.step() calls on a board
+WATCHDOG_MS = const(1000)            # machine.WDT: a hung loop resets the board (ESCs to neutral)
+
 # --- radio -------------------------------------------------------------------
 XBEE_MAX_FRAME = const(128)          # bytes of frame data buffered at most
 UART_BAUD = const(57600)

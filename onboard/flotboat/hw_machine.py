@@ -45,6 +45,16 @@ class Motor:
         self.pwm.duty_ns(us * 1000)
 
 
+class Watchdog:
+    """machine.WDT: reset the board when the loop stops feeding it."""
+
+    def __init__(self, timeout_ms=C.WATCHDOG_MS):
+        self.wdt = machine.WDT(timeout=timeout_ms)
+
+    def feed(self):
+        self.wdt.feed()
+
+
 class Clock:
     ticks_ms = staticmethod(time.ticks_ms)
     ticks_add = staticmethod(time.ticks_add)
