@@ -42,6 +42,8 @@ def add_arguments(parser):
                         help="draw the mean ODE from X0 with a +-2 sigma band into FILE.png")
     parser.add_argument("--beta", choices=["auto"],
                         help="'auto': design the betas (issue 3) instead of using the mission's")
+    parser.add_argument("--plot-beta", metavar="FILE.png",
+                        help="with --beta auto (or beta: auto): draw Var/mean against each edge's beta")
 
 
 def _design_beta(mission):
@@ -52,7 +54,7 @@ def _design_beta(mission):
 
     result = beta_design.design_beta(mission)
     beta = np.asarray(getattr(result, "beta", result), dtype=float)
-    return beta, f"auto ({getattr(result, 'method', 'designed')})"
+    return beta, f"auto ({getattr(result, 'method', 'designed')})", result
 
 
 def _stationary(rates, mission):
@@ -97,7 +99,7 @@ def _balanced_at(K, mission):
     return all(abs(K[j, i] * xd[i] - K[i, j] * xd[j]) <= tol for i, j in mission.edges)
 
 
-def _report(mission, K, beta, beta_rule, stat, args):
+def _report(mission, K, beta, beta_rule, stat, args, extra=None):
     names = mission.task_names
     res = residual(K, mission.target)
     conv = convergence_rate(K)
@@ -120,6 +122,7 @@ def _report(mission, K, beta, beta_rule, stat, args):
         "convergence_rate": conv,
         "stationary": {k: v for k, v in stat.items() if not k.startswith("_")},
     }
+    obj.update(extra or {})
     if args.json:
         print(json.dumps(obj, indent=2))
         return
@@ -204,15 +207,23 @@ def run(args):
 
     mission = load_mission(args.mission)
     K = np.asarray(mission.K, dtype=float)
+    designed = None
     if args.beta == "auto" or mission.beta_auto:
-        beta, beta_rule = _design_beta(mission)
+        beta, beta_rule, designed = _design_beta(mission)
+    elif args.plot_beta:
+        raise UsageError("--plot-beta needs designed betas: add --beta auto")
     else:
         beta, beta_rule = np.asarray(mission.beta, dtype=float), mission.beta_rule
     rates = EdgeRates(K, beta, mission.edges)
     stat = _stationary(rates, mission)
     if args.plot:
         _plot(args.plot, mission, rates, K, stat)
-    _report(mission, K, beta, beta_rule, stat, args)
+    from ..model.beta_sweep import command_extras
+
+    extra, beta_lines = command_extras(mission, designed, args.plot_beta)
+    _report(mission, K, beta, beta_rule, stat, args, extra)
+    if beta_lines and not args.json:
+        print("\n".join(beta_lines))
     if args.plot and not args.json:
         print(f"plot written to {args.plot}")
     return 0
