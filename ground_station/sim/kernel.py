@@ -97,13 +97,16 @@ def run_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, 
             edge += cum[e] <= target
         while pair[edge] <= 0.0:  # only when u * total rounded up to total
             edge -= 1
+        # Direction, branch-free (a data-dependent branch here mispredicts half the time):
+        # i -> j when the offset falls below the i -> j rate, or when j -> i is dead.
+        f = fwd[edge]
         offset = target - (cum[edge] - pair[edge])
-        if (offset < fwd[edge] or pair[edge] - fwd[edge] <= 0.0) and fwd[edge] > 0.0:
-            x[e_i[edge]] -= 1.0
-            x[e_j[edge]] += 1.0
-        else:
-            x[e_j[edge]] -= 1.0
-            x[e_i[edge]] += 1.0
+        go_fwd = np.int64((offset < f) | (pair[edge] - f <= 0.0)) & np.int64(f > 0.0)
+        a = e_i[edge]
+        c = e_j[edge]
+        src = c + go_fwd * (a - c)
+        x[src] -= 1.0
+        x[a + c - src] += 1.0
         events += 1
         if t_next > after:
             events_after += 1
