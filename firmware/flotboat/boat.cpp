@@ -184,7 +184,9 @@ void fb_boat_step(uint32_t now)
             nxt = now + FB_CONTROL_PERIOD_MS;
         B.next_control = nxt;
     }
-    if (due(now, B.next_telemetry)) {
+    /* before the station is heard the boat is silent and the tick stays
+     * due: the first report goes out as soon as the station is heard */
+    if (due(now, B.next_telemetry) && fb_xbee_has_dest()) {
         telemetry(now);
         uint32_t nxt = B.next_telemetry + FB_TELEMETRY_PERIOD_MS;
         if (due(now, nxt))

@@ -1,0 +1,223 @@
+"""The behaviour scenarios (tests/scenarios/*.json) on the Arduino firmware under simavr.
+
+The same scenario files and expectations as tests/test_onboard_scenarios.py,
+played by the same harness, but the boat is the real AVR ELF
+(build/firmware/flotboat.elf) in the lock-step simavr harness: the ground
+station's XBee bytes go in and the boat's come out through the harness's
+pseudo-terminal (pyserial), telemetry is decoded with pymavlink, and the
+thrust commands are read from the Timer1 compare registers.
+
+Then the firmware must agree with the MicroPython implementation (run on
+CPython, the reference runtime of the onboard tests) on every scenario: the
+same sequence of states/tasks/failsafes/commands, the same ACKs, the motors
+on and off at the same steps, the same counters, and the boat's path.  And a
+run whose millis() counter wraps 40 % into the scenario must be identical to
+a plain one.
+
+Every run happens once per session (cached); firmware runs go two at a time
+(one simavr process each), so the whole file takes ~30 s on 2 idle cores.
+"""
+
+import copy
+import math
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenarios import harness, runtimes
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "firmware" / "sim"))
+import fwsim  # noqa: E402
+
+NAMES = harness.all_names()
+WRAP_NAMES = ("pose_loss", "heartbeat_loss")   # timeouts measured across the wrap
+
+# Measured limit of the hardware, not slack: with MAVLink signing each
+# SHA-256 block costs ~9.6 ms on the 8 MHz AVR, and a command that arrives
+# in the same 50 ms as the 1 Hz heartbeat, the pose relay and the boat's own
+# signed telemetry queues behind ~8 blocks and 240 bytes at 57,600 baud.
+SIGNED_ACK_S = 0.25
+
+# Agreement tolerances with the MicroPython boat (see test docstrings).
+STATE_CHANGE_S = 1.15       # one telemetry period + a step
+ACK_TIME_S = 0.11           # two steps (bytes arrive at UART speed)
+MOTOR_ONOFF_AGREE = 0.97    # fraction of steps with the same on/off decision
+PATH_M = 0.08               # largest distance between the two boats' paths
+
+
+def _firmware_run(name, wrap_in_ms=None):
+    sc = harness.load(name)
+    if wrap_in_ms is not None:
+        sc["boat"]["wrap_in_ms"] = wrap_in_ms
+    runner = fwsim.FirmwareRunner()
+    try:
+        return sc, harness.run_scenario(sc, runner)
+    finally:
+        runner.close()
+
+
+@lru_cache(maxsize=None)
+def firmware_runs():
+    """{(name, wrap_in_ms): (scenario, trace)} for every scenario (+ wrap runs)."""
+    jobs = [(n, None) for n in NAMES]
+    for n in WRAP_NAMES:
+        jobs.append((n, int(harness.load(n)["duration_s"] * 400)))
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futs = {job: pool.submit(_firmware_run, *job) for job in jobs}
+        return {job: f.result() for job, f in futs.items()}
+
+
+@lru_cache(maxsize=None)
+def reference_run(name):
+    sc = harness.load(name)
+    runner = runtimes.ProcessRunner("cpython")
+    try:
+        return harness.run_scenario(sc, runner)
+    finally:
+        runner.close()
+
+
+def firmware(name):
+    return firmware_runs()[(name, None)]
+
+
+def firmware_expectations(sc):
+    """The scenario's expectations; ACK deadlines of signed links widened to SIGNED_ACK_S."""
+    sc = copy.deepcopy(sc)
+    if sc.get("signing"):
+        for c in sc.get("expect", []):
+            if c["check"] == "ack":
+                c["within_s"] = max(c.get("within_s", 0.1), SIGNED_ACK_S)
+    return sc
+
+
+def fingerprint(trace):
+    msgs = [(t, m.get_type(), m.get_seq(), tuple(sorted(m.to_dict().items())))
+            for t, m in sorted(trace.heartbeats + trace.statuses + trace.acks,
+                               key=lambda tm: (tm[0], tm[1].get_seq()))]
+    return list(zip(trace.left, trace.right)), msgs
+
+
+_MOVING = "moving"   # GO and CIRCLE: when the boat captures the circle depends on its path
+
+
+def state_changes(trace):
+    """[(t, (state, task, failsafe, last_command_seq))] at every change in the
+    statuses, with GO and CIRCLE folded into one "moving" state."""
+    out = []
+    for t, m in trace.statuses:
+        st = _MOVING if m.state in (harness.STATES["go"], harness.STATES["circle"]) else m.state
+        key = (st, m.task, m.failsafe, m.last_command_seq)
+        if not out or out[-1][1] != key:
+            out.append((t, key))
+    return out
+
+
+def captures(trace):
+    """{(task, last_command_seq): (time the status first says CIRCLE, end of that command)}."""
+    out = {}
+    ends = {}
+    for t, m in trace.statuses:
+        k = (m.task, m.last_command_seq)
+        ends[k] = t
+        if m.state == harness.STATES["circle"] and k not in out:
+            out[k] = t
+    return {k: (t, ends[k]) for k, t in out.items()}
+
+
+def test_scenarios_found():
+    assert {"go_and_circle", "pose_loss", "heartbeat_loss", "estop_latch",
+            "malformed_frames", "retask_mid_transit", "signed_link"} <= set(NAMES)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_firmware_meets_scenario(name):
+    sc, trace = firmware(name)
+    assert trace.info["runtime"] == "simavr"
+    failures = harness.check(firmware_expectations(sc), trace)
+    assert not failures, "\n".join(failures)
+
+
+def test_signed_acks_are_bounded():
+    """With signing, every ACK still comes, within SIGNED_ACK_S; unsigned links keep the scenario's bound."""
+    sc, trace = firmware("signed_link")
+    for i, s in enumerate(trace.sent):
+        if s is None or s.seq is None or "raw_unsigned" in s.event:
+            continue
+        lat = [t - s.t for t, m in trace.acks if m.result_param2 == s.seq and t >= s.t - 1e-9]
+        assert lat and lat[0] <= SIGNED_ACK_S, f"event {i}: ACK latency {lat}"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_firmware_agrees_with_micropython(name):
+    _, fw = firmware(name)
+    py = reference_run(name)
+    assert not fw.bad_boat_frames and not py.bad_boat_frames
+
+    # same story told by the telemetry: states, tasks, failsafes, accepted commands
+    a, b = state_changes(fw), state_changes(py)
+    assert [k for _, k in a] == [k for _, k in b], f"firmware {a}\nmicropython {b}"
+    for (ta, ka), (tb, _) in zip(a[1:], b[1:]):
+        assert abs(ta - tb) <= STATE_CHANGE_S, f"{ka} at {ta:.2f} s (firmware) vs {tb:.2f} s"
+
+    # the circle captured after the same commands at about the same time (or,
+    # in one run only, just before the next command came)
+    ca, cb = captures(fw), captures(py)
+    for k in set(ca) | set(cb):
+        if k in ca and k in cb:
+            assert abs(ca[k][0] - cb[k][0]) <= STATE_CHANGE_S, f"circle of {k}: {ca[k][0]:.2f} vs {cb[k][0]:.2f} s"
+        else:
+            t_cap, t_end = ca.get(k, cb.get(k))
+            assert t_end - t_cap <= STATE_CHANGE_S, f"circle of {k} at {t_cap:.2f} s in one run only"
+
+    # the same ACKs, in the same order, at about the same time
+    acks = lambda tr: [(m.command, m.result, m.result_param2, m.target_system) for _, m in tr.acks]
+    assert acks(fw) == acks(py)
+    ack_tol = SIGNED_ACK_S if harness.load(name).get("signing") else ACK_TIME_S
+    for (ta, _), (tb, _) in zip(fw.acks, py.acks):
+        assert abs(ta - tb) <= ack_tol, f"ACK at {ta:.2f} s (firmware) vs {tb:.2f} s"
+
+    # the same counters at the end
+    last = lambda tr, f: getattr(tr.statuses[-1][1], f)
+    for f in ("rx_dropped_xbee", "rx_bad_crc", "rx_bad_signature", "task", "last_command_seq"):
+        assert last(fw, f) == last(py, f), f"{f}: firmware {last(fw, f)}, micropython {last(py, f)}"
+
+    # motors on and off together; the boats take the same path
+    fl, fr, pl, pr = (np.array(v) for v in (fw.left, fw.right, py.left, py.right))
+    agree = float((((fl != 0) | (fr != 0)) == ((pl != 0) | (pr != 0))).mean())
+    assert agree >= MOTOR_ONOFF_AGREE, f"motors on/off agree on {agree:.1%} of steps"
+    gap = float(np.hypot(*(np.array(fw.pose) - np.array(py.pose))[:, :2].T).max())
+    assert gap <= PATH_M, f"paths {gap:.3f} m apart"
+    # and, over the whole run, the same mean forward and turning thrust
+    for what, f, p in (("forward", fl + fr, pl + pr), ("turn", fr - fl, pr - pl)):
+        assert abs(float(f.mean() - p.mean())) <= 25, \
+            f"mean {what} thrust {f.mean() / 2:.0f} vs {p.mean() / 2:.0f} per mille"
+
+
+@pytest.mark.parametrize("name", WRAP_NAMES)
+def test_millis_wrap_changes_nothing(name):
+    sc, plain = firmware(name)
+    wrap_ms = int(sc["duration_s"] * 400)
+    sc_w, wrapped = firmware_runs()[(name, wrap_ms)]
+    assert wrapped.info["start"] == 2**32 - wrap_ms and plain.info["start"] == 0
+    assert fingerprint(wrapped) == fingerprint(plain)
+    assert not harness.check(firmware_expectations(sc_w), wrapped)
+
+
+def test_circle_radius_held_by_yaw_rate():
+    """On the circle the commanded differential thrust matches v/R: the yaw rate holds the radius."""
+    sc, trace = firmware("go_and_circle")
+    plant = sc["plant"]
+    t, l, r, pose = trace.arrays()
+    sel = t >= 20.0
+    v = plant["full_speed_mps"] * (l[sel] + r[sel]) / 2000.0
+    w = plant["full_yaw_rate_rps"] * (r[sel] - l[sel]) / 2000.0
+    radius = float(np.median(v / np.where(w == 0, np.nan, w)))
+    cx, cy = 2.0, 1.0
+    rho = np.hypot(pose[sel, 0] - cx, pose[sel, 1] - cy)
+    assert abs(radius - 0.25) <= 0.05, f"v/w = {radius:.3f} m"
+    assert abs(float(rho.mean()) - 0.25) <= 0.03 and math.isfinite(radius)
