@@ -97,3 +97,31 @@ def test_auto_beta_uses_the_designer_or_says_it_is_missing(capsys):
     else:
         rep = run_json(capsys, mission, "--runs", "5")
         assert all(b >= 0 for b in rep["beta_per_edge"].values())
+
+
+class _Tty:
+    """A stderr that claims to be a terminal, so the progress bar is drawn."""
+
+    def __init__(self):
+        self.parts = []
+
+    def write(self, text):
+        self.parts.append(text)
+        return len(text)
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_on_a_terminal_and_not_with_quiet(monkeypatch, capsys):
+    tty = _Tty()
+    monkeypatch.setattr("sys.stderr", tty)
+    assert main(["simulate", EX1, "--runs", "200", "--horizon", "2"]) == 0
+    drawn = "".join(tty.parts)
+    assert "simulate:" in drawn and "/200 [" in drawn
+    tty.parts.clear()
+    assert main(["simulate", EX1, "--runs", "200", "--horizon", "2", "--quiet"]) == 0
+    assert "/200 [" not in "".join(tty.parts)

@@ -91,7 +91,7 @@ def _default_after(K, horizon):
 
 def _progress(args, runs):
     """(callback or None, chunk size, closer) for a tqdm bar on stderr."""
-    if args.quiet or args.json and not sys.stderr.isatty() or not sys.stderr.isatty() or runs < 2 * PROGRESS_CHUNKS:
+    if args.quiet or not sys.stderr.isatty() or runs < 2 * PROGRESS_CHUNKS:
         return None, None, lambda: None
     from tqdm import tqdm
 
