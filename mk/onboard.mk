@@ -25,6 +25,8 @@ $(MPY_UNIX_STAMP):
 	touch $@
 
 $(MPY_WASM_STAMP): onboard/host/wasm/package.json onboard/host/wasm/package-lock.json
+	@command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 || \
+	  { echo "onboard: installing Debian's nodejs and npm"; apt-get update && apt-get install -y --no-install-recommends nodejs npm; }
 	mkdir -p $(MPY_WASM_DIR)
 	cp onboard/host/wasm/package.json onboard/host/wasm/package-lock.json $(MPY_WASM_DIR)/
 	npm ci --prefix $(MPY_WASM_DIR) --no-audit --no-fund --loglevel=error
