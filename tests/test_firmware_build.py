@@ -1,0 +1,181 @@
+"""The Arduino Fio firmware build and the simavr harness (build/firmware, made by mk/firmware.mk).
+
+- the ELF fits the Fio: flash <= 30,720 B, >= 512 B of SRAM left for the stack
+  (read from avr-size), and the build's size check fails when it would not;
+- the MAVLink message-entry table and the SHA-256 constants are in flash;
+- firmware/flotboat/config.h holds the onboard boat's constants (same values);
+- the harness: prints its own pty, waits for a client, bridges the UART both
+  ways in free-running mode, reads the motor PWM from OCR1A/OCR1B, stops at
+  the simulated-time limit, runs flat out or paced to the wall clock; the
+  EEPROM identity decides the boat's system id.
+"""
+
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import serial
+
+from drivers.mavlink import dialect
+from drivers.mavlink import messages as P
+from drivers.xbee import frames as XF
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "firmware" / "sim"))
+import fwsim  # noqa: E402
+
+ELF = fwsim.ELF
+CFG = fwsim.config_constants()
+# onboard constants with no firmware counterpart, and why
+ONBOARD_ONLY = {
+    "LOOP_SLEEP_MS": "the firmware idles (SLEEP_MODE_IDLE) until the next interrupt instead",
+}
+
+
+def avr_sizes():
+    out = subprocess.run(["avr-size", "-A", str(ELF)], capture_output=True, text=True, check=True).stdout
+    sec = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
+            sec[parts[0]] = int(parts[1])
+    return sec
+
+
+def test_elf_fits_the_fio():
+    sec = avr_sizes()
+    flash = sec[".text"] + sec.get(".data", 0)
+    sram = sec.get(".data", 0) + sec.get(".bss", 0)
+    print(f"flash {flash} B of {CFG['FLASH_LIMIT_BYTES']}, SRAM {sram} B of {CFG['SRAM_BYTES']}")
+    assert flash <= CFG["FLASH_LIMIT_BYTES"] == 30720
+    assert CFG["SRAM_BYTES"] - sram >= CFG["MIN_STACK_BYTES"] == 512
+
+
+def test_size_check_fails_over_the_limits():
+    sec = avr_sizes()
+    flash = sec[".text"] + sec[".data"]
+    ok = subprocess.run(["make", "-s", "-C", str(ROOT / "firmware"), "size"], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert f"flash {flash} of 30720 bytes" in ok.stdout
+    over = subprocess.run(["make", "-s", "-C", str(ROOT / "firmware"), "size", f"FLASH_LIMIT={flash - 1}"],
+                          capture_output=True, text=True)
+    assert over.returncode != 0 and "FAIL: flash over the limit" in over.stdout
+    tight = subprocess.run(["make", "-s", "-C", str(ROOT / "firmware"), "size", "MIN_STACK=2000"],
+                           capture_output=True, text=True)
+    assert tight.returncode != 0 and "FAIL: too little SRAM" in tight.stdout
+
+
+def test_tables_live_in_flash():
+    syms = subprocess.run(["avr-nm", "-S", str(ELF)], capture_output=True, text=True, check=True).stdout
+    table = [line.split() for line in syms.splitlines() if "mavlink_get_msg_entry" in line and "table" in line]
+    assert len(table) == 1, table
+    addr, size = int(table[0][0], 16), int(table[0][1], 16)
+    header = (fwsim.BUILD / "mavlink" / "flotilla" / "flotilla.h").read_text()
+    entries = re.search(r"#define MAVLINK_MESSAGE_CRCS \{(.*)\}\s*$", header, re.M).group(1).count("{")
+    assert addr < 0x800000, "message-entry table is in SRAM"
+    assert size == 10 * entries and entries == len(dialect().mavlink_map)
+    assert "sha256_constant" not in syms   # the generated SHA-256 (SRAM table) is replaced
+    assert avr_sizes()[".data"] < 64
+
+
+def test_config_header_matches_onboard_constants():
+    text = (ROOT / "onboard" / "flotboat" / "config.py").read_text()
+    onboard = {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\w+) = const\((-?\d+)\)", text, re.M)}
+    assert onboard, "no constants found in onboard/flotboat/config.py"
+    for name, value in onboard.items():
+        if name in ONBOARD_ONLY:
+            continue
+        assert CFG.get(name) == value, f"config.h FB_{name} = {CFG.get(name)}, onboard {value}"
+    for name in ("GCS_SYSTEM_ID", "GCS_COMPONENT_ID", "BOAT_COMPONENT_ID", "POSE_SLOTS",
+                 "POSE_EMPTY", "TASK_NONE", "CUSTOM_MODE_STATE_SHIFT", "CUSTOM_MODE_TASK_SHIFT",
+                 "CUSTOM_MODE_FAILSAFE_SHIFT", "YAW_SCALE", "COMMAND_XY_SCALE"):
+        assert CFG[name] == getattr(P, name), name
+    assert CFG["TIMER1_TOP"] == CFG["F_CPU_HZ"] // CFG["TIMER1_PRESCALER"] // (2 * CFG["PWM_FREQ_HZ"])
+
+
+def test_pwm_mapping():
+    # pulse = 2 * OCR us at 1 MHz timer clock: 1500 us neutral, +-400 us full thrust
+    assert fwsim.ocr_to_permille(750) == 0
+    assert fwsim.ocr_to_permille(950) == 1000
+    assert fwsim.ocr_to_permille(550) == -1000
+    assert fwsim.ocr_to_permille(758) == 40
+    assert fwsim.ocr_to_permille(0) == 0   # timer not set up yet: no pulses
+
+
+def _start(args, **kw):
+    proc = subprocess.Popen([str(fwsim.FLOTSIM), *args, str(ELF)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+    first = proc.stdout.readline().split()
+    assert first[0] == "pty" and first[1].startswith("/dev/pts/"), first
+    return proc, first[1]
+
+
+def _free_run(tmp_path, identity, limit_ms=2500):
+    ee = tmp_path / "ee.bin"
+    ee.write_bytes(identity)
+    proc, pty = _start(["--eeprom", str(ee), "--limit-ms", str(limit_ms), "--log-ms", "250"])
+    port = serial.Serial(pty, 57600, timeout=0.05)
+    gs = dialect().MAVLink(None, srcSystem=P.GCS_SYSTEM_ID, srcComponent=P.GCS_COMPONENT_ID)
+    port.write(XF.encode_frame(XF.rx64_packet(0x0013A20040000001, P.gcs_heartbeat().pack(gs)), escaped=True))
+    data = b""
+    try:
+        while proc.poll() is None:
+            data += port.read(4096)
+    except serial.SerialException:
+        pass   # the harness closed the pty at the limit
+    out = proc.stdout.read()
+    port.close()
+    assert proc.wait() == 0, proc.stderr.read()
+    rx = dialect().MAVLink(None)
+    msgs = []
+    for part in data.split(b"\x7e")[1:]:
+        fr = XF.parse_frame_data(XF.decode_frame(b"\x7e" + part, escaped=True))
+        assert fr.dest64 == 0x0013A20040000001   # replies go where the station sent from
+        msgs += rx.parse_buffer(fr.payload) or []
+    return out, msgs
+
+
+def test_harness_free_run_bridges_uart_and_reads_pwm(tmp_path):
+    out, msgs = _free_run(tmp_path, fwsim.identity_image(7))
+    lines = out.splitlines()
+    motors = [line.split() for line in lines if line.startswith("motors ")]
+    assert [int(m[1]) for m in motors] == list(range(0, 2_500_001, 250_000))
+    assert motors[-1][2:] == ["750", "750", "icr1", "10000"]   # neutral pulses, 50 Hz
+    assert lines[-1] == "done 2500000"
+    beats = [m for m in msgs if m.get_type() == "HEARTBEAT"]
+    assert len(beats) == 3 and all(m.get_srcSystem() == 7 for m in beats)   # at 0, 1, 2 s
+    assert beats[0].type == dialect().MAV_TYPE_SURFACE_BOAT
+
+
+def test_damaged_identity_falls_back_to_system_1(tmp_path):
+    rec = bytearray(fwsim.identity_image(7))
+    rec[3] = 9   # system id changed without the CRC
+    _, msgs = _free_run(tmp_path, bytes(rec), limit_ms=1500)
+    beats = [m for m in msgs if m.get_type() == "HEARTBEAT"]
+    assert beats and all(m.get_srcSystem() == CFG["DEFAULT_SYSTEM_ID"] for m in beats)
+
+
+def test_harness_waits_for_its_client():
+    t0 = time.monotonic()
+    proc, pty = _start(["--wait-client-ms", "300", "--limit-ms", "100"])
+    assert proc.wait(timeout=10) == 2
+    assert time.monotonic() - t0 >= 0.3
+    assert "nobody opened" in proc.stderr.read()
+
+
+@pytest.mark.parametrize("paced", [False, True])
+def test_harness_flat_out_and_paced(paced):
+    limit_ms = 1000
+    proc, pty = _start(["--limit-ms", str(limit_ms), "--log-ms", "1000"] + (["--paced"] if paced else []))
+    port = serial.Serial(pty, 57600, timeout=0.05)
+    t0 = time.monotonic()
+    out = proc.communicate(timeout=30)[0]
+    wall = time.monotonic() - t0
+    port.close()
+    assert proc.returncode == 0 and out.splitlines()[-1] == f"done {limit_ms * 1000}"
+    print(f"{'paced' if paced else 'flat out'}: {limit_ms / 1000 / wall:.2f}x real time")
+    if paced:
+        assert wall >= 0.95 * limit_ms / 1000
