@@ -6,11 +6,11 @@ Every comparison family is held at 99% with a Bonferroni split.
 """
 
 import numpy as np
-from scipy.linalg import expm
 from scipy.stats import norm
 
 from ground_station.mission.loader import load_mission
 from ground_station.model.master import MasterEquation
+from ground_station.model.moments import mean_ode
 from ground_station.model.rates import EdgeRates
 from ground_station.sim import simulate, stationary_stats
 
@@ -63,7 +63,7 @@ def test_beta_never_moves_the_simulated_stationary_mean():
 
 def test_simulated_mean_path_follows_the_mean_ode_with_and_without_beta():
     times = np.linspace(0.0, 4.0, 21)
-    ode = np.array([expm(EXAMPLE1_K * t) @ X0 for t in times])
+    ode = mean_ode(EXAMPLE1_K, X0, times)
     z = z99(2 * (times.size - 1) * 4)
     for beta, seed in ((np.zeros((4, 4)), 1), (EXAMPLE1_BETA, 2), (EXAMPLE1_BETA * 3.0, 3)):
         res = simulate(EXAMPLE1_K, beta, RING, X0, horizon_s=4.0, runs=2000, seed=seed, times=times)

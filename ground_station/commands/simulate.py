@@ -140,6 +140,8 @@ def report(mission, result, beta, settle_s):
 def _print_table(rep):
     print(f"{rep['mission']}: N={rep['N']}, {rep['runs']} runs of {rep['horizon']:g} s from "
           f"{rep['initial']}, seed {rep['seed']}, beta {rep['beta_rule']}")
+    edges = ", ".join(f"{e} {b:.4g}" for e, b in rep["beta_per_edge"].items())
+    print(f"beta per edge (1/(s*robot)): {edges}")
     print(f"time averages over [{rep['after']:g}, {rep['horizon']:g}] s (+- one standard error):")
     print(f"  {'task':<10} {'mean':>16} {'variance':>16} {'var/mean':>9}")
     for k, name in enumerate(rep["tasks"]):
@@ -162,10 +164,10 @@ def plot(mission, result, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..sim.meanpath import mean_path
+    from ..model.moments import mean_ode
 
     fine = np.linspace(0.0, result.horizon_s, 400)
-    mean = mean_path(mission.K, mission.initial, fine)
+    mean = mean_ode(mission.K, mission.initial, fine)
     fig, ax = plt.subplots(figsize=(8, 4))
     for k, name in enumerate(mission.task_names):
         colour = f"C{k}"
