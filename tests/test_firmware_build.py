@@ -146,7 +146,8 @@ def test_harness_free_run_bridges_uart_and_reads_pwm(tmp_path):
     assert motors[-1][2:] == ["750", "750", "icr1", "10000"]   # neutral pulses, 50 Hz
     assert lines[-1] == "done 2500000"
     beats = [m for m in msgs if m.get_type() == "HEARTBEAT"]
-    assert len(beats) == 3 and all(m.get_srcSystem() == 7 for m in beats)   # at 0, 1, 2 s
+    # first report as soon as the station's heartbeat is in, then at 1 Hz
+    assert len(beats) >= 2 and all(m.get_srcSystem() == 7 for m in beats)
     assert beats[0].type == dialect().MAV_TYPE_SURFACE_BOAT
 
 

@@ -15,6 +15,8 @@
 #define FB_SRAM_BYTES            2048
 #define FB_MIN_STACK_BYTES       512       /* SRAM that data+bss must leave free */
 
+#define FB_WATCHDOG_MS           1000      /* WDT: a hung loop resets the board (ESCs to neutral) */
+
 /* --- identity defaults (used when the EEPROM holds no valid identity) ------ */
 #define FB_DEFAULT_SYSTEM_ID     1
 #define FB_IDENTITY_MAGIC0       0x46      /* 'F' */

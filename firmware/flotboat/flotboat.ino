@@ -11,12 +11,26 @@
  */
 #include <Arduino.h>
 #include <avr/sleep.h>
+#include <avr/wdt.h>
 
 #include "boat.h"
 #include "config.h"
 #include "identity.h"
 #include "motors.h"
 #include "xbee.h"
+
+#if FB_WATCHDOG_MS != 1000
+#error "FB_WATCHDOG_MS: the AVR watchdog offers 15, 30, 60, 120, 250, 500, 1000, 2000... ms; set WDTO_ below"
+#endif
+
+/* After a watchdog reset the WDT stays on (at its shortest period): switch
+ * it off before the C runtime and the Arduino init() run. */
+void fb_wdt_off(void) __attribute__((naked, used, section(".init3")));
+void fb_wdt_off(void)
+{
+    MCUSR = 0;
+    wdt_disable();
+}
 
 void setup()
 {
@@ -26,10 +40,12 @@ void setup()
     Serial.begin(FB_UART_BAUD);
     fb_boat_init(&id, millis());
     set_sleep_mode(SLEEP_MODE_IDLE);
+    wdt_enable(WDTO_1S);   /* FB_WATCHDOG_MS */
 }
 
 void loop()
 {
+    wdt_reset();
     int n = Serial.available();
     while (n-- > 0)
         fb_xbee_feed((uint8_t)Serial.read());
