@@ -22,6 +22,7 @@ Draws:
   which is most of the time of an SSA event otherwise.
 """
 
+import functools
 import math
 
 import numba
@@ -126,16 +127,27 @@ def draws_exponential(state, n, ke, we, fe):
 
 
 def replica_states(seed, first, count):
-    """Initial xoshiro256** states (``(count, 4) uint64``) of replicas ``first .. first+count-1``."""
+    """Initial xoshiro256** states (``(count, 4) uint64``) of replicas ``first .. first+count-1``.
+
+    A fresh writable array each call (the kernel advances it in place); the
+    seeding itself (about 20 us per replica) is cached, since callers such as
+    the beta designer rerun the same seed many times (common random numbers).
+    """
     seed = int(seed)
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
+    return _states(seed, int(first), int(count)).copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _states(seed, first, count):
     out = np.empty((count, 4), dtype=np.uint64)
     for k in range(count):
         words = np.random.SeedSequence(seed, spawn_key=(first + k,)).generate_state(4, np.uint64)
         if not words.any():  # the one forbidden xoshiro state; never seen in practice
             words[0] = 1
         out[k] = words
+    out.flags.writeable = False
     return out
 
 
