@@ -22,7 +22,11 @@ time-averaged mean, variance and relative variance (variance / mean) over
 is one independent sample), the switches per run and the speed (events/s).
 
 A seed replays bit for bit, whatever the number of threads; run r of a seed
-is the same whatever --runs is.
+is the same whatever --runs is. With `beta: auto` the betas are the beta
+designer's (as `flotilla design` reports them). --points sets the output
+grid (the dots of --plot); the statistics use the whole path, not the grid.
+--json prints tasks, mean, variance, relative_variance, their standard
+errors, switches {mean, per_run}, events_per_second, seed, runs, horizon, after.
 
 Examples:
   flotilla simulate config/missions/paper_example1.yaml
