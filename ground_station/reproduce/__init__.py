@@ -1,0 +1,1 @@
+"""`flotilla reproduce`: the paper's figures next to exact and simulated values."""
