@@ -247,3 +247,28 @@ def plot_sweep(path, sweep_data, names, title):
         fig.savefig(path, dpi=100)
     finally:
         plt.close(fig)
+
+
+def command_extras(mission, design=None, plot_path=None):
+    """What ``flotilla design`` adds about beta: (JSON keys, text lines).
+
+    With a design (``--beta auto`` or ``beta: auto``): key ``beta_design`` (the
+    designed betas, objective, predicted law, sweep, warnings) and, with
+    ``plot_path``, the sweep plot. Without: key ``beta_warnings`` for the
+    mission's own betas.
+    """
+    if design is None:
+        warnings = check_mission_betas(mission)
+        return {"beta_warnings": warnings}, warnings
+    data, lines = report(design, mission.task_names, mission.n_robots)
+    if plot_path:
+        try:
+            plot_sweep(plot_path, data["sweep"], mission.task_names,
+                       f"{mission.name}: stationary Var/mean against each edge's beta "
+                       f"(N={mission.n_robots}, others as designed)")
+        except OSError as err:
+            from ..errors import UsageError
+
+            raise UsageError(f"--plot-beta {plot_path}: cannot write: {err.strerror or err}") from None
+        lines.append(f"beta sweep plot written to {plot_path}")
+    return {"beta_design": data}, lines
