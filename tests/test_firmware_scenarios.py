@@ -18,7 +18,6 @@ Every run happens once per session (cached); firmware runs go two at a time
 (one simavr process each), so the whole file takes ~30 s on 2 idle cores.
 """
 
-import copy
 import math
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -35,12 +34,6 @@ import fwsim  # noqa: E402
 
 NAMES = harness.all_names()
 WRAP_NAMES = ("pose_loss", "heartbeat_loss")   # timeouts measured across the wrap
-
-# Measured limit of the hardware, not slack: with MAVLink signing each
-# SHA-256 block costs ~9.6 ms on the 8 MHz AVR, and a command that arrives
-# in the same 50 ms as the 1 Hz heartbeat, the pose relay and the boat's own
-# signed telemetry queues behind ~8 blocks and 240 bytes at 57,600 baud.
-SIGNED_ACK_S = 0.25
 
 # Agreement tolerances with the MicroPython boat (see test docstrings).
 STATE_CHANGE_S = 1.15       # one telemetry period + a step
@@ -83,16 +76,6 @@ def reference_run(name):
 
 def firmware(name):
     return firmware_runs()[(name, None)]
-
-
-def firmware_expectations(sc):
-    """The scenario's expectations; ACK deadlines of signed links widened to SIGNED_ACK_S."""
-    sc = copy.deepcopy(sc)
-    if sc.get("signing"):
-        for c in sc.get("expect", []):
-            if c["check"] == "ack":
-                c["within_s"] = max(c.get("within_s", 0.1), SIGNED_ACK_S)
-    return sc
 
 
 def fingerprint(trace):
@@ -138,18 +121,8 @@ def test_scenarios_found():
 def test_firmware_meets_scenario(name):
     sc, trace = firmware(name)
     assert trace.info["runtime"] == "simavr"
-    failures = harness.check(firmware_expectations(sc), trace)
+    failures = harness.check(sc, trace)
     assert not failures, "\n".join(failures)
-
-
-def test_signed_acks_are_bounded():
-    """With signing, every ACK still comes, within SIGNED_ACK_S; unsigned links keep the scenario's bound."""
-    sc, trace = firmware("signed_link")
-    for i, s in enumerate(trace.sent):
-        if s is None or s.seq is None or "raw_unsigned" in s.event:
-            continue
-        lat = [t - s.t for t, m in trace.acks if m.result_param2 == s.seq and t >= s.t - 1e-9]
-        assert lat and lat[0] <= SIGNED_ACK_S, f"event {i}: ACK latency {lat}"
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -177,9 +150,8 @@ def test_firmware_agrees_with_micropython(name):
     # the same ACKs, in the same order, at about the same time
     acks = lambda tr: [(m.command, m.result, m.result_param2, m.target_system) for _, m in tr.acks]
     assert acks(fw) == acks(py)
-    ack_tol = SIGNED_ACK_S if harness.load(name).get("signing") else ACK_TIME_S
     for (ta, _), (tb, _) in zip(fw.acks, py.acks):
-        assert abs(ta - tb) <= ack_tol, f"ACK at {ta:.2f} s (firmware) vs {tb:.2f} s"
+        assert abs(ta - tb) <= ACK_TIME_S, f"ACK at {ta:.2f} s (firmware) vs {tb:.2f} s"
 
     # the same counters at the end
     last = lambda tr, f: getattr(tr.statuses[-1][1], f)
@@ -205,7 +177,7 @@ def test_millis_wrap_changes_nothing(name):
     sc_w, wrapped = firmware_runs()[(name, wrap_ms)]
     assert wrapped.info["start"] == 2**32 - wrap_ms and plain.info["start"] == 0
     assert fingerprint(wrapped) == fingerprint(plain)
-    assert not harness.check(firmware_expectations(sc_w), wrapped)
+    assert not harness.check(sc_w, wrapped)
 
 
 def test_circle_radius_held_by_yaw_rate():

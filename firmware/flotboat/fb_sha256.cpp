@@ -64,32 +64,46 @@ static inline __attribute__((always_inline)) uint32_t s1(uint32_t x)   /* ROTR 1
     return r17 ^ r19 ^ ((x >> 8) >> 2);
 }
 
+static inline __attribute__((always_inline)) uint32_t ch(uint32_t e, uint32_t f, uint32_t g) { return g ^ (e & (f ^ g)); }
+static inline __attribute__((always_inline)) uint32_t maj(uint32_t a, uint32_t b, uint32_t c) { return (a & b) | (c & (a | b)); }
+
+/* State and message schedule in static memory, eight rounds unrolled with
+ * the roles of the eight state words rotating: every state access is one
+ * lds/sts at a constant address and the stack frame stays within ldd reach
+ * (on the stack the 96 bytes cost a pointer adjustment per access). */
+static uint32_t v[8];
+static uint32_t w[16];
+
+#define R(a, b, c, d, e, f, g, h)                                                  \
+    do {                                                                           \
+        uint8_t j = i & 15;                                                        \
+        if (i >= 16)                                                               \
+            w[j] += s1(w[(j + 14) & 15]) + w[(j + 9) & 15] + s0(w[(j + 1) & 15]);  \
+        uint32_t t1 = v[h] + S1(v[e]) + ch(v[e], v[f], v[g]) + pgm_read_dword(&K[i]) + w[j]; \
+        v[d] += t1;                                                                \
+        v[h] = t1 + S0(v[a]) + maj(v[a], v[b], v[c]);                              \
+        i++;                                                                       \
+    } while (0)
+
 static void compress(uint32_t *hs, const uint8_t *blk)
 {
-    uint32_t w[16];
-    for (uint8_t i = 0; i < 16; i++) {
-        const uint8_t *p = blk + 4 * i;
-        w[i] = ((uint32_t)p[0] << 24) | ((uint32_t)p[1] << 16) | ((uint16_t)p[2] << 8) | p[3];
+    for (uint8_t n = 0; n < 16; n++) {
+        const uint8_t *p = blk + 4 * n;
+        w[n] = ((uint32_t)p[0] << 24) | ((uint32_t)p[1] << 16) | ((uint16_t)p[2] << 8) | p[3];
     }
-    uint32_t a = hs[0], b = hs[1], c = hs[2], d = hs[3];
-    uint32_t e = hs[4], f = hs[5], g = hs[6], h = hs[7];
-    for (uint8_t i = 0; i < 64; i++) {
-        uint8_t j = i & 15;
-        if (i >= 16)
-            w[j] += s1(w[(i - 2) & 15]) + w[(i - 7) & 15] + s0(w[(i - 15) & 15]);
-        uint32_t t1 = h + S1(e) + ((e & f) ^ (~e & g)) + pgm_read_dword(&K[i]) + w[j];
-        uint32_t t2 = S0(a) + ((a & b) ^ (a & c) ^ (b & c));
-        h = g;
-        g = f;
-        f = e;
-        e = d + t1;
-        d = c;
-        c = b;
-        b = a;
-        a = t1 + t2;
+    memcpy(v, hs, sizeof(v));
+    for (uint8_t i = 0; i < 64;) {
+        R(0, 1, 2, 3, 4, 5, 6, 7);
+        R(7, 0, 1, 2, 3, 4, 5, 6);
+        R(6, 7, 0, 1, 2, 3, 4, 5);
+        R(5, 6, 7, 0, 1, 2, 3, 4);
+        R(4, 5, 6, 7, 0, 1, 2, 3);
+        R(3, 4, 5, 6, 7, 0, 1, 2);
+        R(2, 3, 4, 5, 6, 7, 0, 1);
+        R(1, 2, 3, 4, 5, 6, 7, 0);
     }
-    hs[0] += a; hs[1] += b; hs[2] += c; hs[3] += d;
-    hs[4] += e; hs[5] += f; hs[6] += g; hs[7] += h;
+    for (uint8_t n = 0; n < 8; n++)
+        hs[n] += v[n];
 }
 
 void mavlink_sha256_init(mavlink_sha256_ctx *m)
