@@ -29,6 +29,7 @@ venv: $(STAMP)
 run: venv $(RUN_DEPS)
 	$(BIN)/flotilla check $(MISSION)
 	$(BIN)/flotilla design $(MISSION)
+	$(BIN)/flotilla simulate $(MISSION) --runs 1000 --seed 1
 
 test: venv $(TEST_DEPS)
 	$(BIN)/python -m pytest -q

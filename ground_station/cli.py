@@ -1,6 +1,7 @@
 """The ``flotilla`` command line: discovers sub-commands, owns error output."""
 
 import argparse
+import os
 import importlib
 import pkgutil
 import sys
@@ -53,6 +54,13 @@ def main(argv=None):
     except FlotillaError as err:
         print(err.render(args.command), file=sys.stderr)
         return err.exit_status
+    except BrokenPipeError:
+        # `flotilla ... | head`: the reader left; say nothing more, as cat does.
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 141
     except KeyboardInterrupt:
         print(f"flotilla {args.command}: interrupted", file=sys.stderr)
         return 130
