@@ -38,6 +38,7 @@ from scipy.optimize import minimize, minimize_scalar
 from ..errors import ModelError
 from .beta_objective import ExactObjective, SimulatedObjective, beta_matrix, edge_values
 from .master import MAX_STATES, n_states
+from .rates import edge_rate_pair
 
 OBJECTIVE_TEXT = ("max over tasks with positive stationary mean of Var(X_k)/mean_k "
                   "(stationary, exact master equation); ties: lower expected switch rate")
@@ -104,8 +105,23 @@ def absorbing_betas(K, edges, target):
         if abs(f_ij - f_ji) > BALANCE_RTOL * scale:
             return None, (f"K does not balance edge {i}-{j} at the target "
                           f"(flux {f_ij:.4g} vs {f_ji:.4g} robots/s)")
-        values.append(K[j, i] / xd[j] if xd[i] > 0 and xd[j] > 0 else 0.0)
+        values.append(_exact_zero(K[j, i], K[i, j], xd[i], xd[j]) if xd[i] > 0 and xd[j] > 0 else 0.0)
     return tuple(float(v) for v in values), ""
+
+
+def _exact_zero(k_ji, k_ij, x_i, x_j):
+    """``K[j,i] / Xd_j``, nudged by a few ulps when that makes both rates exactly 0 at the target.
+
+    In floating point ``K[j,i] Xd_i - b Xd_i Xd_j`` can be 1e-17 instead of 0,
+    which would leave the target leaking at a rate of 1e-17 1/s; the leak is
+    harmless physically but hides the absorbing state from a class analysis.
+    """
+    b0 = k_ji / x_j
+    for k in (0, 1, -1, 2, -2, 3, -3, 4, -4):
+        b = b0 * (1.0 + k * np.finfo(float).eps)
+        if edge_rate_pair(k_ji, k_ij, b, float(x_i), float(x_j)) == (0.0, 0.0):
+            return float(b)
+    return float(b0)
 
 
 def _edge_names(names, edges):
@@ -203,6 +219,10 @@ def _absorption(obj, values, target):
     target_idx = int(me.index(np.asarray(target, dtype=np.int64)))
     classes = me.closed_classes()
     unique = len(classes) == 1 and classes[0].size == 1 and int(classes[0][0]) == target_idx
+    if not unique and len(classes) == 1 and target_idx in set(classes[0].tolist()):
+        # Rates at the target are zero only to rounding (~1e-17 1/s): one class, all of
+        # its long-run mass at the target.
+        unique = bool(me.stationary()[target_idx] >= 1.0 - 1e-9)
     out = {"unique_closed_class": bool(unique), "n_closed_classes": len(classes)}
     if unique:
         p0 = me.point_mass(obj.initial)
