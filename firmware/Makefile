@@ -52,9 +52,10 @@ MAV_STAMP := $(MAVGEN)/flotilla/mavlink.h
 ELF      := $(BUILD)/flotboat.elf
 HEX      := $(BUILD)/flotboat.hex
 SIM      := $(BUILD)/flotsim
+SHA_CHECK := $(BUILD)/sha256_check.elf
 
 .PHONY: all size check-size clean
-all: $(HEX) check-size $(SIM)
+all: $(HEX) check-size $(SIM) $(SHA_CHECK)
 
 # --- MAVLink C headers from the one dialect ------------------------------------
 $(MAV_STAMP): $(ROOT)/drivers/mavlink/flotilla.xml $(ROOT)/drivers/mavlink/codegen.py
@@ -102,6 +103,10 @@ check-size: $(ELF)
 	  > $(BUILD)/size.txt; status=$$?; cat $(BUILD)/size.txt; exit $$status
 
 size: check-size
+
+# SHA-256 check program (tests/test_firmware_build.py runs it in flotsim)
+$(SHA_CHECK): $(SIM_DIR)/sha256_check.cpp $(SKETCH)/fb_sha256.cpp $(SKETCH)/fb_sha256.h
+	$(CXX) -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -Wall -I$(SKETCH) -o $@ $(SIM_DIR)/sha256_check.cpp $(SKETCH)/fb_sha256.cpp
 
 # --- simavr harness (host C, linked against libsimavr) -------------------------
 $(SIM): $(SIM_DIR)/flotsim.c

@@ -180,3 +180,34 @@ def test_harness_flat_out_and_paced(paced):
     print(f"{'paced' if paced else 'flat out'}: {limit_ms / 1000 / wall:.2f}x real time")
     if paced:
         assert wall >= 0.95 * limit_ms / 1000
+
+
+def test_sha256_matches_hashlib():
+    """fb_sha256.cpp (the signing hash) on the AVR: every length 0..199 against hashlib."""
+    import hashlib
+
+    elf = fwsim.BUILD / "sha256_check.elf"
+    proc = subprocess.Popen([str(fwsim.FLOTSIM), "--lockstep", str(elf)], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    port = serial.Serial(proc.stdout.readline().split()[1], 57600, timeout=5)
+    want_n = 200 * 32 + 6
+    t_us = 0
+    while True:
+        t_us += 500_000
+        proc.stdin.write(f"run {t_us} 0\n")
+        proc.stdin.flush()
+        tx_total = int(proc.stdout.readline().split()[5])
+        if tx_total >= want_n or t_us > 60_000_000:
+            break
+    data = port.read(want_n)
+    proc.stdin.write("quit\n")
+    proc.stdin.flush()
+    proc.wait(timeout=5)
+    port.close()
+    buf = bytes((i * 7 + 3) & 0xFF for i in range(200))
+    want = b"".join(hashlib.sha256(buf[:n]).digest() for n in range(200))
+    want += hashlib.sha256(buf[:199]).digest()[:6]
+    assert len(data) == want_n
+    bad = [n for n in range(200) if data[32 * n:32 * n + 32] != want[32 * n:32 * n + 32]]
+    assert not bad, f"wrong digests for lengths {bad[:10]}"
+    assert data[-6:] == want[-6:]
