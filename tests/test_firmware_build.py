@@ -93,6 +93,9 @@ def test_config_header_matches_onboard_constants():
                  "POSE_EMPTY", "TASK_NONE", "CUSTOM_MODE_STATE_SHIFT", "CUSTOM_MODE_TASK_SHIFT",
                  "CUSTOM_MODE_FAILSAFE_SHIFT", "YAW_SCALE", "COMMAND_XY_SCALE"):
         assert CFG[name] == getattr(P, name), name
+    from drivers.xbee import frames as xf
+    assert (CFG["XBEE_START"], CFG["XBEE_ESC"], CFG["XBEE_XON"], CFG["XBEE_XOFF"]) == (0x7E, 0x7D, 0x11, 0x13)
+    assert CFG["XBEE_TX64"] == xf.TX64_REQUEST and CFG["XBEE_RX64"] == xf.RX64_PACKET
     assert CFG["TIMER1_TOP"] == CFG["F_CPU_HZ"] // CFG["TIMER1_PRESCALER"] // (2 * CFG["PWM_FREQ_HZ"])
 
 

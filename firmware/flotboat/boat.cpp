@@ -9,8 +9,8 @@
 #include "motors.h"
 #include "xbee.h"
 
-#define RX64 0x80
-#define RX64_HEADER 11   /* type, source64 (8), rssi, options */
+#define RX64 FB_XBEE_RX64
+#define RX64_HEADER FB_XBEE_RX64_HEADER
 
 static struct {
     uint8_t sysid;

@@ -5,7 +5,9 @@
  * tests/test_firmware_build.py checks that both agree with this file.
  * Units are in the names: MS milliseconds, MM millimetres, MMPS mm/s,
  * MRADPS mrad/s, PERMILLE per mille, US microseconds.
- * Every value is a plain integer literal (the tests read this file).
+ * Every value is a plain integer literal (the tests read this file). The
+ * only numbers elsewhere are mavgen's (message ids, enums, CRC_EXTRA), the
+ * SHA-256 constants (fb_sha256.cpp) and Timer1 register bits (motors.cpp).
  */
 #pragma once
 
@@ -60,6 +62,18 @@
 #define FB_XBEE_MAX_FRAME        128       /* bytes of XBee frame data buffered at most */
 #define FB_SIGNING_STREAMS       4         /* (sysid, compid, link id) replay records kept */
 #define FB_SIGN_NEW_STREAM_WINDOW 6000000  /* a new stream may be 1 min (10 us units) behind */
+
+/* --- wire framing (docs/xbee.md, MAVLink 2) --------------------------------- */
+#define FB_XBEE_START            0x7E      /* API frame delimiter */
+#define FB_XBEE_ESC              0x7D      /* API mode 2 escape; escaped byte ^ 0x20 */
+#define FB_XBEE_XON              0x11
+#define FB_XBEE_XOFF             0x13
+#define FB_XBEE_TX64             0x00      /* 802.15.4 TX request, 64-bit address */
+#define FB_XBEE_RX64             0x80      /* 802.15.4 RX packet, 64-bit address */
+#define FB_XBEE_RX64_HEADER      11        /* type, source64 (8), rssi, options */
+#define FB_XBEE_TX64_HEADER      11        /* type, frame id, dest64 (8), options */
+#define FB_MAV_HEADER_LEN        10        /* MAVLink 2 header including the start byte */
+#define FB_MAV_SIG_LEN           13        /* link id, 48-bit timestamp, 48-bit signature */
 
 /* --- protocol (docs/protocol.md, drivers/mavlink/messages.py) -------------- */
 #define FB_GCS_SYSTEM_ID         255

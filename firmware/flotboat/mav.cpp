@@ -5,8 +5,8 @@
 #include "fb_mavlink.h"
 #include "mav.h"
 
-#define MAV_HEADER_LEN 10   /* including the start byte */
-#define MAV_SIG_LEN 13
+#define MAV_HEADER_LEN FB_MAV_HEADER_LEN
+#define MAV_SIG_LEN FB_MAV_SIG_LEN
 
 mavlink_system_t mavlink_system = {FB_DEFAULT_SYSTEM_ID, FB_BOAT_COMPONENT_ID};
 mavlink_status_t fb_mav_status;

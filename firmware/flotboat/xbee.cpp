@@ -4,11 +4,11 @@
 #include "config.h"
 #include "xbee.h"
 
-#define XB_START 0x7E
-#define XB_ESC   0x7D
-#define XB_XON   0x11
-#define XB_XOFF  0x13
-#define XB_TX64  0x00
+#define XB_START FB_XBEE_START
+#define XB_ESC   FB_XBEE_ESC
+#define XB_XON   FB_XBEE_XON
+#define XB_XOFF  FB_XBEE_XOFF
+#define XB_TX64  FB_XBEE_TX64
 
 enum { S_WAIT, S_LEN_HI, S_LEN_LO, S_DATA, S_CSUM };
 
@@ -112,7 +112,7 @@ bool fb_xbee_has_dest(void)
 
 void fb_xbee_tx_begin(uint16_t payload_len)
 {
-    uint16_t n = payload_len + 11;   /* type, frame id, dest64, options */
+    uint16_t n = payload_len + FB_XBEE_TX64_HEADER;
     Serial.write((uint8_t)XB_START);
     put_escaped((uint8_t)(n >> 8));
     put_escaped((uint8_t)n);
