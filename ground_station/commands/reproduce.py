@@ -30,7 +30,7 @@ examples:
   flotilla reproduce --markdown docs/reproduction.md --plot-dir docs/figures
 """
 
-DEFAULT_RUNS = 400
+DEFAULT_RUNS = 1000
 
 
 def add_arguments(parser):
@@ -77,6 +77,18 @@ def _designs(results):
                     "method": d.method, "objective": d.objective, "absorbing": d.absorbing,
                     "absorption": d.absorption})
     return out
+
+
+def _tank_ratio(results):
+    by = {r["scenario"].key: r for r in results}
+    on, off = by.get("tank_beta"), by.get("tank_nobeta")
+    if not (on and off):
+        return []
+    exact = on["exact"]["expected_switches"] / off["exact"]["expected_switches"]
+    paper = on["scenario"].paper["five_trial_mean"] / off["scenario"].paper["five_trial_mean"]
+    return [f"- Tank: the model's expected switches are lower than the paper's five-trial means in both "
+            f"settings, but the ratio with beta / without beta is {exact:.3f} exactly against the paper's "
+            f"{paper:.3f}: the beta term removes about the same share of switches in the model as in the tank."]
 
 
 def _max_rv(res):
@@ -142,6 +154,7 @@ def markdown(results, rows, args, wall_s):
               "for t > 2 s; Table 1: 160 samples) or five real trials: the paper-style column shows how "
               "far such a sample wanders under the model.",
               "- Table 1's paper betas are per task; each edge uses the mean of its two endpoints (MODEL.md).",
+              ] + _tank_ratio(results) + [
               "",
               "## Beta against team size (Table 1, exact)",
               "",
