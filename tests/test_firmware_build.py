@@ -214,3 +214,28 @@ def test_sha256_matches_hashlib():
     bad = [n for n in range(200) if data[32 * n:32 * n + 32] != want[32 * n:32 * n + 32]]
     assert not bad, f"wrong digests for lengths {bad[:10]}"
     assert data[-6:] == want[-6:]
+
+
+def test_watchdog_and_timer1_configured():
+    """After boot: WDT on at 1 s (WDE, WDP2|WDP1), Timer1 in mode 10 at clk/8 with neutral pulses."""
+    proc = subprocess.Popen([str(fwsim.FLOTSIM), "--lockstep", str(ELF)], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    port = serial.Serial(proc.stdout.readline().split()[1], 57600, timeout=1)
+
+    def ask(cmd):
+        proc.stdin.write(cmd + "\n")
+        proc.stdin.flush()
+        return proc.stdout.readline().split()
+
+    ask("run 300000 0")
+    wdtcsr = int(ask("peek 0x60 1")[2], 16)
+    tccr1a, tccr1b = (int(v, 16) for v in ask("peek 0x80 2")[2:])
+    icr1 = [int(v, 16) for v in ask("peek 0x86 6")[2:]]
+    proc.stdin.write("quit\n")
+    proc.stdin.flush()
+    proc.wait(timeout=5)
+    port.close()
+    assert wdtcsr & 0x08 and wdtcsr & 0x27 == 0x06, f"WDTCSR {wdtcsr:#04x}"
+    assert tccr1a == 0xA2 and tccr1b == 0x12, f"TCCR1A {tccr1a:#04x} TCCR1B {tccr1b:#04x}"
+    assert icr1[0] | icr1[1] << 8 == CFG["TIMER1_TOP"]
+    assert icr1[2] | icr1[3] << 8 == icr1[4] | icr1[5] << 8 == 750

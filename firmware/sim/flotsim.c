@@ -26,6 +26,8 @@
  *                         "at T_US CYCLE OCR1A OCR1B TX_TOTAL"
  *                         (TX_TOTAL: UART bytes sent by the AVR so far; the
  *                         client reads the pty until it has them all)
+ *     peek ADDR N         replies "mem ADDR" and N data-space bytes in hex
+ *                         (registers, SRAM), e.g. to check WDTCSR
  *     quit
  * Everything else on stdout is one line per event; diagnostics go to stderr.
  * Exit status: 0 done, 1 usage/setup error, 2 client timeout, 3 AVR crashed.
@@ -396,6 +398,21 @@ int main(int argc, char **argv)
                 unsigned long long t_us = 0, want_rx = 0;
                 if (!strcmp(line, "quit"))
                     return 0;
+                unsigned addr = 0, count = 0;
+                if (sscanf(line, "peek %i %i", (int *)&addr, (int *)&count) == 2) {
+                    if (addr + count > (unsigned)avr->ramend + 1 || count > 64)
+                        die(1, "peek outside the data space: %s", line);
+                    printf("mem %u", addr);
+                    for (unsigned k = 0; k < count; k++)
+                        printf(" %02x", avr->data[addr + k]);
+                    printf("\n");
+                    fflush(stdout);
+                    size_t rest0 = have - (size_t)(nl + 1 - line);
+                    memmove(line, nl + 1, rest0);
+                    have = rest0;
+                    line[have] = 0;
+                    continue;
+                }
                 if (sscanf(line, "run %llu %llu", &t_us, &want_rx) != 2)
                     die(1, "bad command: %s", line);
                 uint64_t wait0 = wall_ns();
