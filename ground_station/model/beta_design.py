@@ -89,7 +89,7 @@ def reversal_onset(K, edges, point):
     return tuple(out)
 
 
-def absorbing_betas(K, edges, target):
+def absorbing_betas(K, edges, target, names=None):
     """Per-edge betas making ``target`` absorbing, or ``(None, reason)``.
 
     Needs a whole-number target and ``K[j,i] Xd_i = K[i,j] Xd_j`` on every edge.
@@ -103,7 +103,8 @@ def absorbing_betas(K, edges, target):
     for i, j in edges:
         f_ij, f_ji = K[j, i] * xd[i], K[i, j] * xd[j]
         if abs(f_ij - f_ji) > BALANCE_RTOL * scale:
-            return None, (f"K does not balance edge {i}-{j} at the target "
+            label = f"{names[i]}-{names[j]}" if names is not None else f"{i}-{j}"
+            return None, (f"K does not balance edge {label} at the target "
                           f"(flux {f_ij:.4g} vs {f_ji:.4g} robots/s)")
         values.append(_exact_zero(K[j, i], K[i, j], xd[i], xd[j]) if xd[i] > 0 and xd[j] > 0 else 0.0)
     return tuple(float(v) for v in values), ""
@@ -261,7 +262,7 @@ def design_beta_for(K, edges, n_robots, initial, target, names=None, given=None,
     notes = []
     absorbing, absorption = False, {}
 
-    values, why = absorbing_betas(K, edges, target)
+    values, why = absorbing_betas(K, edges, target, names)
     best = None
     if values is not None:
         at_target = obj.rates(values).rates(np.asarray(target, dtype=float))
