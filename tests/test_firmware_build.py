@@ -117,12 +117,14 @@ def _start(args, **kw):
 
 
 def _free_run(tmp_path, identity, limit_ms=2500):
+    """Paced free run (the station's heartbeat must land early in simulated time)."""
     ee = tmp_path / "ee.bin"
     ee.write_bytes(identity)
-    proc, pty = _start(["--eeprom", str(ee), "--limit-ms", str(limit_ms), "--log-ms", "250"])
-    port = serial.Serial(pty, 57600, timeout=0.05)
     gs = dialect().MAVLink(None, srcSystem=P.GCS_SYSTEM_ID, srcComponent=P.GCS_COMPONENT_ID)
-    port.write(XF.encode_frame(XF.rx64_packet(0x0013A20040000001, P.gcs_heartbeat().pack(gs)), escaped=True))
+    beat = XF.encode_frame(XF.rx64_packet(0x0013A20040000001, P.gcs_heartbeat().pack(gs)), escaped=True)
+    proc, pty = _start(["--eeprom", str(ee), "--limit-ms", str(limit_ms), "--log-ms", "250", "--paced"])
+    port = serial.Serial(pty, 57600, timeout=0.05)
+    port.write(beat)
     data = b""
     try:
         while proc.poll() is None:
@@ -150,7 +152,7 @@ def test_harness_free_run_bridges_uart_and_reads_pwm(tmp_path):
     assert lines[-1] == "done 2500000"
     beats = [m for m in msgs if m.get_type() == "HEARTBEAT"]
     # first report as soon as the station's heartbeat is in, then at 1 Hz
-    assert len(beats) >= 2 and all(m.get_srcSystem() == 7 for m in beats)
+    assert len(beats) == 3 and all(m.get_srcSystem() == 7 for m in beats)
     assert beats[0].type == dialect().MAV_TYPE_SURFACE_BOAT
 
 
