@@ -125,10 +125,6 @@ def _exact_zero(k_ji, k_ij, x_i, x_j):
     return float(b0)
 
 
-def _edge_names(names, edges):
-    return [f"{names[i]}-{names[j]}" for i, j in edges]
-
-
 def _fixed_edges(obj, onset_mean):
     """Edges whose beta is fixed at 0, and why."""
     fixed = {}
