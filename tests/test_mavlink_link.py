@@ -165,8 +165,11 @@ def test_fuzz_mutated_frames_then_a_good_frame_is_always_recovered(parts, last):
     assert rx.buffered < MAX_FRAME
     accepted = [bytes(m.get_msgbuf()) for m in got_after]
     # the final frame decodes unless the signing rule rejects it: its timestamp
-    # is not newer than one already accepted from the same stream (replay/reorder)
-    newest = max((_ts(bytes(m.get_msgbuf())) for m in got), default=-1)
+    # is not newer than one already accepted from the same stream (replay/reorder).
+    # Frames a damaged prefix held back are released by this last feed and are
+    # accepted before `last`, so they count too.
+    before = got + [m for m in got_after if bytes(m.get_msgbuf()) != last]
+    newest = max((_ts(bytes(m.get_msgbuf())) for m in before), default=-1)
     if _ts(last) > newest:
         assert last in accepted
     else:
