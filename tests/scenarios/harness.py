@@ -36,6 +36,7 @@ import numpy as np
 from drivers.mavlink import dialect
 from drivers.mavlink import messages as P
 from drivers.xbee import frames as XF
+from drivers.xbee.decoder import FrameDecoder
 
 HERE = Path(__file__).resolve().parent
 GCS64 = 0x0013A20040000001
@@ -93,7 +94,7 @@ class GroundStation:
                 m.signing.link_id = 1
             self.tx.signing.sign_outgoing = True
         self.plain = self.d.MAVLink(None, srcSystem=P.GCS_SYSTEM_ID, srcComponent=P.GCS_COMPONENT_ID)
-        self.pending = b""
+        self.xbee = FrameDecoder(escaped=True)
         self.bad = 0
 
     def frame_from(self, msg, system_id):
@@ -125,31 +126,28 @@ class GroundStation:
         return XF.encode_frame(XF.rx64_packet(GCS64, mav), escaped=True), seq, mav
 
     def decode(self, data):
-        """MAVLink messages in the boat's XBee output (whole frames per step)."""
+        """MAVLink messages in the boat's XBee output.
+
+        The reference stream decoder keeps a frame that straddles two steps
+        (at 57,600 baud a boat's frame often does), so nothing here assumes
+        whole frames per step.
+        """
         out = []
-        buf = self.pending + data
-        parts = buf.split(b"\x7e")
-        self.pending = b""
-        for part in parts[1:]:
-            raw = b"\x7e" + part
-            try:
-                fd = XF.decode_frame(raw, escaped=True)
-                fr = XF.parse_frame_data(fd)
-            except XF.FrameError:
-                self.bad += 1
-                continue
+        for fr in self.xbee.feed(data):
             if not isinstance(fr, XF.Tx64Request) or fr.dest64 != GCS64:
                 self.bad += 1
                 continue
-            msgs = self.rx.parse_buffer(fr.payload) or []
-            for m in msgs:
+            for m in self.rx.parse_buffer(fr.payload) or []:
                 if m.get_type() == "BAD_DATA":
                     self.bad += 1
                 else:
                     out.append(m)
-        if parts[0]:
-            self.bad += 1
         return out
+
+    @property
+    def bad_frames(self):
+        """Boat output rejected by the references (XBee framing or MAVLink)."""
+        return self.bad + self.xbee.stats.dropped()
 
 
 def _in_windows(t, windows):
@@ -284,7 +282,7 @@ def run_scenario(sc, runner):
                 trace.statuses.append((t1, m))
             elif name == "COMMAND_ACK":
                 trace.acks.append((t1, m))
-    trace.bad_boat_frames = gs.bad
+    trace.bad_boat_frames = gs.bad_frames
     return trace
 
 
