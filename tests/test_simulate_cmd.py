@@ -77,7 +77,7 @@ def test_bad_arguments_give_one_line_and_exit_2(capsys, argv, needle):
 def test_unwritable_plot_is_a_one_line_error(capsys, tmp_path):
     status = main(["simulate", EX1, "--runs", "2", "--plot", str(tmp_path / "no" / "dir" / "f.png")])
     err = capsys.readouterr().err
-    assert status == 1 and err.count("\n") == 1 and "--plot" in err
+    assert status == 2 and err.count("\n") == 1 and "--plot" in err
 
 
 def test_bad_mission_is_a_mission_error(capsys, tmp_path):

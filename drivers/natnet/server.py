@@ -24,7 +24,7 @@ from drivers.mocap.pose import tank_to_motive
 
 from .frame import RB_TRACKING_VALID, FrameOfData, LabeledMarker, RigidBodySample, pack_frame
 from .messages import (DEFAULT_MULTICAST_GROUP, NAT_CONNECT, NAT_KEEPALIVE, NAT_REQUEST_MODELDEF,
-                       NAT_SERVERINFO, NAT_UNRECOGNIZED_REQUEST, ServerInfo, pack_packet,
+                       NAT_UNRECOGNIZED_REQUEST, ServerInfo, pack_packet,
                        pack_server_info, split_packet)
 from .modeldef import (MarkerSetDescription, ModelDefs, RigidBodyDescription, RigidBodyMarkerDesc,
                        camera_body, pack_model_defs)

@@ -10,6 +10,7 @@ from ..model.gains import convergence_rate, residual
 from ..model.master import MAX_STATES, MasterEquation, n_states
 from ..model.moments import mean_ode, moment_ode, stationary_moments
 from ..model.rates import EdgeRates
+from ..plotting import pyplot, save_figure
 
 # Largest transient solve (multiply-adds, see MasterEquation.transient_cost)
 # the command does on its own: about a second on one core.
@@ -156,10 +157,7 @@ def _report(mission, K, beta, beta_rule, stat, args, extra=None):
 
 
 def _plot(path, mission, rates, K, stat):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     horizon = float(mission.duration_s)
     times = np.linspace(0.0, horizon, 121)
@@ -194,12 +192,7 @@ def _plot(path, mission, rates, K, stat):
     ax.set_title(f"{mission.name}: mean ODE from X0, +-2 sigma\n({source})", fontsize=9)
     ax.legend(fontsize=8, loc="best", framealpha=0.6)
     fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=100)
-    except OSError as err:
-        raise UsageError(f"--plot {path}: cannot write: {err.strerror or err}") from None
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, "--plot")
 
 
 def run(args):

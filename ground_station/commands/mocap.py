@@ -7,6 +7,8 @@ import time
 
 from ground_station.errors import FlotillaError, UsageError
 
+from ._args import positive
+
 NAME = "mocap"
 HELP = "watch the OptiTrack/Motive NatNet stream (server, rate, rigid bodies in tank frame)"
 DESCRIPTION = """\
@@ -36,20 +38,8 @@ command/data ports match (defaults 1510/1511).
 """
 
 
-def _positive(kind):
-    def parse(text):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__}") from None
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
-        return value
-    return parse
-
-
 def _port(text):
-    value = _positive(int)(text)
+    value = positive(int)(text)
     if value > 65535:
         raise argparse.ArgumentTypeError(f"{text!r} is not a port (1..65535)")
     return value
@@ -72,10 +62,10 @@ def add_arguments(parser):
     p.add_argument("--data-port", type=_port, metavar="PORT", help="NatNet data port (default 1511; 3.0+ servers say theirs)")
     p.add_argument("--multicast-group", metavar="ADDR", help="default 239.255.42.99 (3.0+ servers say theirs)")
     p.add_argument("--up-axis", choices=("y", "z"), help="Motive's up axis (default y)")
-    p.add_argument("--frames", type=_positive(int), metavar="N", help="stop after N frames")
-    p.add_argument("--seconds", type=_positive(float), metavar="S",
+    p.add_argument("--frames", type=positive(int), metavar="N", help="stop after N frames")
+    p.add_argument("--seconds", type=positive(float), metavar="S",
                    help="stop after S seconds (default 2, or none when --frames is given)")
-    p.add_argument("--timeout", type=_positive(float), default=2.0, metavar="S",
+    p.add_argument("--timeout", type=positive(float), default=2.0, metavar="S",
                    help="give up when the server is silent this long (default 2 s)")
     p.add_argument("--mission", metavar="MISSION", help="take defaults from this mission's mocap section")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")

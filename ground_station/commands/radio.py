@@ -7,6 +7,8 @@ import json
 
 from ground_station.errors import UsageError
 
+from ._args import positive
+
 NAME = "radio"
 HELP = "inspect the local XBee radio module (probe its identity and settings)"
 DESCRIPTION = """\
@@ -25,26 +27,6 @@ a different BD, is in transparent mode (AP=0), or in the other API mode.
 """
 
 
-def _positive_float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
-    return value
-
-
-def _positive_int(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
-    return value
-
-
 def add_arguments(parser):
     sub = parser.add_subparsers(dest="radio_command", metavar="ACTION")
     sub.required = True
@@ -55,13 +37,13 @@ def add_arguments(parser):
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0 or "
                    "/dev/serial/by-id/usb-FTDI_...")
-    p.add_argument("--baud", type=_positive_int, default=57600,
+    p.add_argument("--baud", type=positive(int), default=57600,
                    help="host serial speed; must equal the module's BD (default 57600)")
     p.add_argument("--api-mode", type=int, choices=(1, 2), default=2,
                    help="the module's AP setting: 1 plain, 2 escaped (default 2)")
     p.add_argument("--module", choices=("xbee-802.15.4", "xbee-zigbee"), default="xbee-802.15.4",
                    help="firmware family (default xbee-802.15.4)")
-    p.add_argument("--timeout", type=_positive_float, default=1.0,
+    p.add_argument("--timeout", type=positive(float), default=1.0,
                    help="seconds to wait for each AT answer (default 1.0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(_radio_run=_run_probe)

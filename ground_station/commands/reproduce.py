@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FlotillaError, UsageError
+from ..plotting import pyplot, save_figure
 
 NAME = "reproduce"
 HELP = "the paper's Example 1, Table 1 and tank experiment, side by side with exact and simulated values"
@@ -184,10 +185,7 @@ def markdown(results, rows, args, wall_s):
 
 
 def plots(results, directory):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -224,12 +222,7 @@ def plots(results, directory):
             ax.legend(fontsize=6)
         fig.tight_layout()
         path = directory / f"{group}.png"
-        try:
-            fig.savefig(path, dpi=100)
-        except OSError as err:
-            raise UsageError(f"--plot-dir {directory}: cannot write {path.name}: {err.strerror or err}") from None
-        finally:
-            plt.close(fig)
+        save_figure(fig, path, "--plot-dir")
         written.append(str(path))
     return written
 

@@ -9,6 +9,7 @@ import numpy as np
 from ..errors import FlotillaError, UsageError
 from ..mission.loader import load_mission
 from ..model.gains import convergence_rate
+from ..plotting import pyplot, save_figure
 
 NAME = "simulate"
 HELP = "exact stochastic simulation (Gillespie) of a mission's robot ensemble"
@@ -163,10 +164,7 @@ def _print_table(rep):
 
 def plot(mission, result, path):
     """One realization (run 0) as dots and the mean ODE as lines, per task."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from ..model.moments import mean_ode
 
@@ -182,12 +180,7 @@ def plot(mission, result, path):
     ax.set_title(f"{mission.name}: one SSA run (dots) and E[X] from dE[X]/dt = K E[X] (lines)")
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=120)
-    except OSError as err:
-        raise FlotillaError(f"--plot {path}: cannot write: {err.strerror}") from None
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, "--plot", dpi=120)
 
 
 def run(args):

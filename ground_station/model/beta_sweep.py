@@ -15,6 +15,7 @@ import numpy as np
 
 from .beta_objective import ExactObjective, edge_values
 from .master import MAX_STATES, n_states
+from ..plotting import pyplot, save_figure
 
 SWEEP_POINTS = 21
 PAST_OPTIMUM_STEP = 0.9     # a beta is "past its optimum" when 0.9 x beta scores lower
@@ -209,10 +210,7 @@ def check_mission_betas(mission, limit=MAX_STATES):
 
 def plot_sweep(path, sweep_data, names, title):
     """RV (max and per task) and switch rate against each edge's beta, onset marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     n = len(sweep_data)
     cols = min(2, n)
@@ -243,10 +241,7 @@ def plot_sweep(path, sweep_data, names, title):
         ax.axis("off")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=100)
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, "--plot-beta")
 
 
 def command_extras(mission, design=None, plot_path=None):

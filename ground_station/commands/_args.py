@@ -1,0 +1,20 @@
+"""argparse value types shared by the sub-commands."""
+
+import argparse
+
+
+def positive(kind):
+    """An argparse type: ``kind(text)`` (int or float) that must be > 0."""
+    noun = {"int": "an integer", "float": "a number"}.get(kind.__name__, f"a {kind.__name__}")
+
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {noun}") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+        return value
+
+    parse.__name__ = f"positive {kind.__name__}"
+    return parse
