@@ -31,6 +31,7 @@ import hashlib
 import numpy as np
 
 from drivers.xbee import frames as xf
+from drivers.xbee.link import RF_PAYLOAD_LIMIT
 from ground_station.errors import FlotillaError
 
 from . import messages as M
@@ -39,12 +40,6 @@ from .link import MavlinkEndpoint
 UART_BITS_PER_BYTE = 10
 LOAD_LIMIT = 0.70
 SAMPLE_FRAMES = 256
-# Largest RF payload (bytes) without fragmentation, encryption off (Digi docs:
-# XBee 802.15.4 100 B; Zigbee NP 84 B unicast, 92 B broadcast).
-RF_PAYLOAD_LIMIT = {
-    "xbee-802.15.4": {"unicast": 100, "broadcast": 100},
-    "xbee-zigbee": {"unicast": 84, "broadcast": 92},
-}
 _FIXED_UNIX_S = 1.8e9            # a fixed clock: the budget is reproducible
 _KEY = hashlib.sha256(b"flotilla link budget sample key").digest()
 _DIGI_OUI = 0x0013A200_00000000

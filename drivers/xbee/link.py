@@ -35,9 +35,13 @@ from . import frames as fr
 
 MODULES = ("xbee-802.15.4", "xbee-zigbee")
 
-# Largest RF payload per unicast frame (bytes): 802.15.4 firmware: 100;
-# Zigbee: NP without APS encryption or fragmentation is 84.
-MAX_PAYLOAD = {"xbee-802.15.4": 100, "xbee-zigbee": 84}
+# Largest RF payload of one frame (bytes), no fragmentation, encryption off
+# (Digi docs): 802.15.4 firmware 100 either way; Zigbee NP 84 unicast, 92
+# broadcast. The link budget (drivers.mavlink.budget) reads the same table.
+RF_PAYLOAD_LIMIT = {
+    "xbee-802.15.4": {"unicast": 100, "broadcast": 100},
+    "xbee-zigbee": {"unicast": 84, "broadcast": 92},
+}
 
 # Received frames kept when nobody reads them; the oldest are dropped first.
 DEFAULT_RX_QUEUE = 1024
@@ -118,7 +122,8 @@ class RadioLink(abc.ABC):
 
     @property
     def max_payload(self) -> int:
-        return MAX_PAYLOAD[self.module]
+        """Largest unicast payload in bytes (broadcasts may carry more on Zigbee)."""
+        return RF_PAYLOAD_LIMIT[self.module]["unicast"]
 
     def send(self, dest64, payload: bytes, ack: bool = True) -> int:
         """Unicast ``payload`` to ``dest64``; returns the frame id (0 if ``ack=False``)."""
@@ -136,9 +141,11 @@ class RadioLink(abc.ABC):
         if not isinstance(payload, (bytes, bytearray, memoryview)):
             raise RadioError(f"payload: expected bytes, got {type(payload).__name__}")
         payload = bytes(payload)
-        if len(payload) > self.max_payload:
-            raise RadioError(f"payload: {len(payload)} bytes exceeds the {self.max_payload}-byte "
-                             f"limit of one {self.module} frame")
+        cast = "broadcast" if dest64 == fr.BROADCAST64 else "unicast"
+        limit = RF_PAYLOAD_LIMIT[self.module][cast]
+        if len(payload) > limit:
+            raise RadioError(f"payload: {len(payload)} bytes exceeds the {limit}-byte "
+                             f"limit of one {self.module} {cast} frame")
         frame_id = self._allocate_id() if ack else 0
         self._transmit(frame_id, dest64, payload)
         return frame_id
