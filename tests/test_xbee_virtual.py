@@ -43,6 +43,20 @@ def test_zigbee_reports_use_0x8b_status():
     assert a.stats() == {"rx_overflow": 0}
 
 
+def test_payload_limits_per_module_and_cast():
+    z, zb, _ = virtual_pair(A, B, module="xbee-zigbee")
+    z.broadcast(bytes(92))                       # Zigbee broadcast: 92 B
+    assert zb.receive(timeout_s=1.0).payload == bytes(92)
+    with pytest.raises(RadioError, match="93 bytes exceeds the 92-byte"):
+        z.broadcast(bytes(93))
+    with pytest.raises(RadioError, match="85 bytes exceeds the 84-byte"):
+        z.send(B, bytes(85))                     # Zigbee unicast: 84 B
+    s, _, _ = virtual_pair(A, B, module="xbee-802.15.4")
+    s.send(B, bytes(100))
+    with pytest.raises(RadioError, match="101 bytes exceeds the 100-byte"):
+        s.broadcast(bytes(101))
+
+
 def test_seeded_loss_is_reproducible():
     def run(seed):
         air = VirtualAir(rng=np.random.default_rng(seed), loss=0.3)
