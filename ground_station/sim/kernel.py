@@ -12,10 +12,9 @@ then the direction), then one robot moves. Each replica is independent and
 owns its random stream, so ``prange`` over replicas uses every core without
 making results depend on the thread count.
 
-``cache=True`` keeps the compiled kernel on disk; numba checks only *this*
-file's time stamp, so after editing ``rates.py`` touch this file
-(``tests/test_sim_kernel.py`` checks the compiled rates against the Python
-function, which catches a stale cache).
+The compiled kernel is cached on disk by numba, keyed on the source of this
+file *and* of ``model/rates.py`` and ``sim/prng.py`` whose functions it
+compiles in (:mod:`.jit_cache`), so editing either recompiles it.
 """
 
 import math
@@ -23,19 +22,24 @@ import math
 import numba
 import numpy as np
 
+from ..model import rates
 from ..model.rates import edge_rate_pair
+from . import prng
+from .jit_cache import njit_cached
 from .prng import exponential, step, u01
+
+_DEPENDS_ON = (rates, prng)  # modules compiled into the kernels below
 
 _rate_pair = numba.njit(inline="always")(edge_rate_pair)
 
 
-@numba.njit(cache=True)
+@njit_cached(depends_on=_DEPENDS_ON)
 def compiled_rate_pair(k_ji, k_ij, b, x_i, x_j):
     """The compiled rate function as the kernel sees it (for tests)."""
     return _rate_pair(k_ji, k_ij, b, x_i, x_j)
 
 
-@numba.njit(cache=True)
+@njit_cached(depends_on=_DEPENDS_ON)
 def run_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, zwe, zfe,
                 grid, integ, integ_sq):
     """One exact SSA path from counts ``x0`` (int64[M]) over [0, horizon] seconds.
@@ -115,7 +119,7 @@ def run_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, 
     return events, events_after
 
 
-@numba.njit(parallel=True, cache=True)
+@njit_cached(depends_on=_DEPENDS_ON, parallel=True)
 def run_replicas(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, states, zke, zwe, zfe,
                  grid, integ, integ_sq, events, events_after):
     """Run ``states.shape[0]`` independent replicas in parallel, one row of every output each.
