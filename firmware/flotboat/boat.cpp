@@ -223,8 +223,8 @@ static uint8_t on_command(const mavlink_command_int_t *m)
          * x, y metres * 1e4 (tank frame), param1 task index, param2 speed
          * m/s (0 default), param3 radius m, positive clockwise from above. */
         float radius = m->param3;
-        if (B.estop || m->frame != MAV_FRAME_LOCAL_ENU || !(fabsf(radius) > 0.0f))
-            return MAV_RESULT_DENIED;   /* e-stopped, wrong frame, radius 0 or NaN */
+        if (B.estop || m->frame != MAV_FRAME_LOCAL_ENU || !(fabsf(radius) > 0.0f && isfinite(radius)))
+            return MAV_RESULT_DENIED;   /* e-stopped, wrong frame, radius 0, NaN or infinite */
         int8_t direction = radius > 0.0f ? -1 : 1;
         radius = fabsf(radius);
         float speed = m->param2;

@@ -22,6 +22,7 @@ from flotboat import guidance, mavlink, xbee
 
 _NO_TASK = const(255)
 _EMPTY_SLOT = const(-32768)
+_INF = float("inf")
 
 _HEARTBEAT = D.MESSAGES[D.MSG_ID_HEARTBEAT]
 _COMMAND_INT = D.MESSAGES[D.MSG_ID_COMMAND_INT]
@@ -188,8 +189,8 @@ class Boat:
             # x, y metres * 1e4 (tank frame), param1 task index, param2 speed
             # m/s (0 default), param3 radius m, positive clockwise from above.
             radius = m["param3"]
-            if self.estop or m["frame"] != D.MAV_FRAME_LOCAL_ENU or not abs(radius) > 0.0:
-                return D.MAV_RESULT_DENIED     # e-stopped, wrong frame, radius 0 or NaN
+            if self.estop or m["frame"] != D.MAV_FRAME_LOCAL_ENU or not 0.0 < abs(radius) < _INF:
+                return D.MAV_RESULT_DENIED     # e-stopped, wrong frame, radius 0, NaN or infinite
             direction = -1 if radius > 0 else 1
             radius = abs(radius)
             speed = m["param2"]

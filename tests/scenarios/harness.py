@@ -23,6 +23,9 @@ Scenario keys (see tests/scenarios/*.json)::
              takes override: {field: value} (set on the COMMAND_INT before
              packing) and from_system: N (sent by another system id)
              corrupt: xbee_checksum | xbee_truncated | mavlink_crc
+             split_reads: N: the boat reads this event's bytes in N steps
+             (its UART is behind: the first part ends what it reads this
+             step, the rest comes first in the following steps)
     expect: [{check: ..., ...}]  (see CHECKS)
 """
 
@@ -218,10 +221,13 @@ def run_scenario(sc, runner):
     frame_no = 0
     ev_i = 0
     left = right = 0
+    backlog = b""   # bytes the boat has not read yet (split_reads)
+    split = None    # (start in rx, bytes of the frame left, reads left)
     for k in range(steps):
         t0 = k * dt
         t1 = t0 + dt
-        rx = b""
+        rx = backlog
+        backlog = b""
         # everything due in (t0, t1] is delivered before the boat runs at t1
         while next_pose <= t1 + 1e-9:
             if _in_windows(next_pose, pose_on):
@@ -259,9 +265,16 @@ def run_scenario(sc, runner):
                 raw, seq, _ = gs.frame(msg)
                 if ev.get("corrupt"):
                     raw = _corrupt(raw, ev["corrupt"])
+                if ev.get("split_reads", 1) > 1:
+                    split = (len(rx), len(raw), int(ev["split_reads"]))
                 rx += raw
                 trace.sent[idx] = Sent(t1, ev, seq, msg.command)
             ev_i += 1
+        if split is not None:
+            start, length, reads = split
+            take = -(-length // reads)
+            backlog, rx = rx[start + take:], rx[:start + take]
+            split = (0, length - take, reads - 1) if reads > 2 else None
         # hull moves under the thrust held during (t0, t1]
         v = vmax * (left + right) / 2000.0
         w = wmax * (right - left) / 2000.0
@@ -361,6 +374,23 @@ def check_radius(trace, c):
         f"went {turned:.2f} rad around the centre (wanted {c.get('direction', 'ccw')})"
 
 
+def check_thrust_limits(trace, c):
+    """Thrusts within +-max_permille, none inside the dead band (0 < |t| < min_nonzero);
+    with saturates: some step in the window commands full thrust on one side."""
+    t, l, r, _ = _window(trace, c.get("from_s", 0.0), c.get("to_s", 1e9))
+    both = np.concatenate([l, r])
+    top = c.get("max_permille", 1000)
+    assert np.abs(both).max() <= top, f"thrust {np.abs(both).max()} over {top}"
+    lo = c["min_nonzero"]
+    inside = (both != 0) & (np.abs(both) < lo)
+    assert not inside.any(), f"thrust {both[inside][0]} inside the dead band (< {lo})"
+    if c.get("saturates"):
+        full = np.maximum(np.abs(l), np.abs(r)) == top
+        assert full.any(), f"never saturated (largest thrust {np.abs(both).max()})"
+        # yaw priority: while saturated the two sides differ (the turn is kept)
+        assert (l[full] != r[full]).all(), "saturated without a turn"
+
+
 def check_status(trace, c):
     t, m = _status_at(trace, c["at_s"])
     assert t <= c["at_s"] + c.get("within_s", 1.1), f"first status after {c['at_s']} s only at {t:.2f} s"
@@ -429,6 +459,7 @@ CHECKS = {
     "approaches": check_approaches,
     "radius": check_radius,
     "status": check_status,
+    "thrust_limits": check_thrust_limits,
     "ack": check_ack,
     "no_ack": check_no_ack,
     "heartbeats": check_heartbeats,
