@@ -38,6 +38,15 @@ def spawn_echo(endpoint, boat, count, ready_timeout_s=5):
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def stop(proc):
+    """Kill the child if it still runs, reap it and close its pipes (no leaked fds)."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(timeout=5)
+    for pipe in (proc.stdout, proc.stderr):
+        pipe.close()
+
+
 def readline(proc, timeout_s):
     """One line of the child's stdout, or '' if none comes within ``timeout_s`` seconds."""
     ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
@@ -74,9 +83,7 @@ def test_two_processes_commands_and_telemetry_both_ways(bus):
             got.append(reply)
         assert child.wait(timeout=5) == 0, child.stderr.read()
     finally:
-        if child.poll() is None:
-            child.kill()
-            child.wait(timeout=5)
+        stop(child)
     # Both directions arrive complete and in order.
     assert all(isinstance(r.message, Telemetry) for r in got)
     assert {r.key for r in got} == {keys.telemetry(SITE, "boat1")}
@@ -96,9 +103,7 @@ def test_echo_child_fails_cleanly_when_nobody_listens():
         try:
             out, err = child.communicate(timeout=15)
         finally:
-            if child.poll() is None:
-                child.kill()
-                child.wait(timeout=5)
+            stop(child)
     finally:
         b.close()
     # Nobody subscribes to its telemetry: readiness times out with one line, status 1.
