@@ -73,6 +73,12 @@ void fb_boat_init(const struct fb_identity *id, uint32_t now)
 static void update_failsafe(uint32_t now)
 {
     uint8_t fs = 0;
+    /* an age past the limit is held there, so that after 2**32 ms of
+     * silence the unsigned difference cannot wrap back to a fresh one */
+    if ((uint32_t)(now - B.pose_at) > FB_AGE_LIMIT_MS)
+        B.pose_at = now - FB_AGE_LIMIT_MS;
+    if ((uint32_t)(now - B.gcs_at) > FB_AGE_LIMIT_MS)
+        B.gcs_at = now - FB_AGE_LIMIT_MS;
     if (!B.have_pose || (uint32_t)(now - B.pose_at) > FB_POSE_TIMEOUT_MS)
         fs |= FLOTILLA_FAILSAFE_POSE_LOST;
     if (B.gcs_seen && (uint32_t)(now - B.gcs_at) > FB_GCS_TIMEOUT_MS)
@@ -150,11 +156,11 @@ static void telemetry(uint32_t now)
     mavlink_flotilla_boat_status_t s;
     memset(&s, 0, sizeof(s));
     s.time_boot_ms = B.uptime_ms;
-    uint32_t age = 65535;
+    uint32_t age = FB_AGE_LIMIT_MS;
     if (B.have_pose) {
-        age = now - B.pose_at;
-        if (age > 65535)
-            age = 65535;
+        age = now - B.pose_at;   /* held <= FB_AGE_LIMIT_MS by update_failsafe */
+        if (age > FB_AGE_LIMIT_MS)
+            age = FB_AGE_LIMIT_MS;
     }
     s.pose_age_ms = (uint16_t)age;
     s.rx_dropped_xbee = (uint16_t)(fb_xbee_dropped + fb_xbee_junk);

@@ -32,6 +32,9 @@
 #define FB_POSE_TIMEOUT_MS       1000      /* motors off after this long without an own pose */
 #define FB_GCS_TIMEOUT_MS        3000      /* failsafe after this long without a GCS heartbeat
                                               (armed only once a first heartbeat was seen) */
+#define FB_AGE_LIMIT_MS          65535     /* pose / heartbeat ages are held here: a long silence
+                                              never wraps millis() differences back to "fresh";
+                                              also pose_age_ms's cap */
 
 /* --- guidance --------------------------------------------------------------- */
 #define FB_CIRCLE_RADIUS_MM      250       /* the paper's circle (a go command must give its radius) */

@@ -28,6 +28,9 @@
  *                         client reads the pty until it has them all)
  *     peek ADDR N         replies "mem ADDR" and N data-space bytes in hex
  *                         (registers, SRAM), e.g. to check WDTCSR
+ *     poke ADDR B0 B1 ..  writes up to 8 bytes (hex) at data address ADDR
+ *                         between two runs, replies "ok ADDR" (e.g. to move
+ *                         timer0_millis: a long silence across the wrap)
  *     quit
  * Everything else on stdout is one line per event; diagnostics go to stderr.
  * Exit status: 0 done, 1 usage/setup error, 2 client timeout, 3 AVR crashed.
@@ -410,6 +413,30 @@ int main(int argc, char **argv)
                     size_t rest0 = have - (size_t)(nl + 1 - line);
                     memmove(line, nl + 1, rest0);
                     have = rest0;
+                    line[have] = 0;
+                    continue;
+                }
+                if (!strncmp(line, "poke ", 5)) {
+                    char *p = line + 5, *endp;
+                    unsigned long a = strtoul(p, &endp, 0);
+                    unsigned nb = 0;
+                    uint8_t bytes[8];
+                    for (p = endp; nb < 8; p = endp) {
+                        unsigned long v = strtoul(p, &endp, 16);
+                        if (endp == p)
+                            break;
+                        if (v > 0xFF)
+                            die(1, "poke: byte out of range: %s", line);
+                        bytes[nb++] = (uint8_t)v;
+                    }
+                    if (!nb || a + nb > (unsigned long)avr->ramend + 1)
+                        die(1, "bad poke: %s", line);
+                    memcpy(avr->data + a, bytes, nb);
+                    printf("ok %lu\n", a);
+                    fflush(stdout);
+                    size_t rest1 = have - (size_t)(nl + 1 - line);
+                    memmove(line, nl + 1, rest1);
+                    have = rest1;
                     line[have] = 0;
                     continue;
                 }

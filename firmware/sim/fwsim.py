@@ -236,6 +236,20 @@ class FirmwareRunner:
         tx, self.pending = split_whole_frames(self.pending + tx)
         return Observation(tx, ocr_to_permille(a), ocr_to_permille(b), ocr=(a, b), sim_us=sim_us)
 
+    def jump_ms(self, ms):
+        """Move millis() on by ms between two steps (peek + poke timer0_millis)."""
+        addr = symbol_addresses(self.elf)["timer0_millis"]
+        now = int.from_bytes(bytes.fromhex("".join(self._ask(f"peek {addr} 4")[2:])), "little")
+        new = ((now + int(ms)) % TICKS_PERIOD).to_bytes(4, "little")
+        self._ask(f"poke {addr} " + " ".join(f"{b:02x}" for b in new))
+
+    def _ask(self, line):
+        try:
+            self.proc.stdin.write(line.encode() + b"\n")
+        except BrokenPipeError:
+            self._died("harness gone")
+        return self._line().split()
+
     def close(self):
         if self.proc and self.proc.poll() is None:
             try:

@@ -102,6 +102,12 @@ class Boat:
     def _update_failsafe(self, now):
         fs = 0
         diff = self.clock.ticks_diff
+        # an age past the limit is held there, so that after 2**29 ms of
+        # silence ticks_diff cannot wrap it back to a fresh-looking one
+        if diff(now, self.pose_at) > C.AGE_LIMIT_MS:
+            self.pose_at = self.clock.ticks_add(now, -C.AGE_LIMIT_MS)
+        if diff(now, self.gcs_at) > C.AGE_LIMIT_MS:
+            self.gcs_at = self.clock.ticks_add(now, -C.AGE_LIMIT_MS)
         if self.pose is None or diff(now, self.pose_at) > C.POSE_TIMEOUT_MS:
             fs |= D.FLOTILLA_FAILSAFE_POSE_LOST
         if self.gcs_seen and diff(now, self.gcs_at) > C.GCS_TIMEOUT_MS:
@@ -261,11 +267,11 @@ class Boat:
             "custom_mode": custom, "type": D.MAV_TYPE_SURFACE_BOAT,
             "autopilot": D.MAV_AUTOPILOT_GENERIC, "base_mode": base,
             "system_status": status, "mavlink_version": 3})
-        age = 65535
+        age = C.AGE_LIMIT_MS
         if self.pose is not None:
-            age = self.clock.ticks_diff(now, self.pose_at)
-            if age > 65535:
-                age = 65535
+            age = self.clock.ticks_diff(now, self.pose_at)   # held <= AGE_LIMIT_MS
+            if age > C.AGE_LIMIT_MS:
+                age = C.AGE_LIMIT_MS
         drops = self.parser.drops
         self._send(D.MSG_ID_FLOTILLA_BOAT_STATUS, _BOAT_STATUS, {
             "time_boot_ms": self.uptime_ms & 0xFFFFFFFF,

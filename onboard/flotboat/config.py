@@ -13,6 +13,9 @@ TELEMETRY_PERIOD_MS = const(1000)    # HEARTBEAT + FLOTILLA_BOAT_STATUS at 1 Hz
 POSE_TIMEOUT_MS = const(1000)        # motors off after this long without an own pose
 GCS_TIMEOUT_MS = const(3000)         # failsafe after this long without a GCS heartbeat
                                      # (armed only once a first heartbeat was seen)
+AGE_LIMIT_MS = const(65535)          # pose / heartbeat ages are held here: a long silence
+                                     # never wraps back to "fresh" (ticks_diff's range is
+                                     # +-2**29 ms on 32-bit boards); also pose_age_ms's cap
 
 # --- guidance ----------------------------------------------------------------
 CIRCLE_RADIUS_MM = const(250)        # used when a go command gives radius 0

@@ -11,6 +11,8 @@ Harness -> driver:
      -> replies R with JSON {"runtime", "start", "period"}
   U  bytes arriving at the boat's UART (from the XBee)
   T  u32 milliseconds: advance the clock, then Boat.step()
+  J  u32 milliseconds (< 2**29): advance the clock only (the boat was not
+     stepped for that long; tests of long silences across the tick wrap)
      -> replies U (bytes the boat wrote, when any) then
         M = int16 left, int16 right (per mille), u8 state, u8 failsafe, u32 ticks
   Q  stop
@@ -75,6 +77,8 @@ def main():
                                          boat.failsafe, clock.now & 0xFFFFFFFF))
             if flush:
                 flush()
+        elif tag == b"J":
+            clock.advance(struct.unpack("<I", payload)[0])
         elif tag == b"I":
             cfg = json.loads(payload)
             period = ticks_add(0, -1) + 1

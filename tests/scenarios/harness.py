@@ -18,7 +18,10 @@ Scenario keys (see tests/scenarios/*.json)::
     pose_hz (20), heartbeat_hz (1), pose_noise_m (0), seed (0), signing (false)
     streams: {"poses": [[on_s, off_s], ...], "heartbeat": [[on_s, off_s], ...]}
     events: [{at_s, send: go|estop|resume|hold|continue, ...args, corrupt?}
-             | {at_s, raw_hex} | {at_s, raw_unsigned: {send: ...}}]
+             | {at_s, raw_hex} | {at_s, raw_unsigned: {send: ...}}
+             | {at_s, clock_jump_ms: N}]  (the boat's tick counter jumps
+             N ms < 2**29 before the step: a long silence, e.g. across
+             the tick wrap, without simulating it)
              send: command takes {command: MAV_CMD number, param1}; any command
              takes override: {field: value} (set on the COMMAND_INT before
              packing) and from_system: N (sent by another system id)
@@ -245,9 +248,13 @@ def run_scenario(sc, runner):
             if _in_windows(next_hb, hb_on):
                 rx += gs.frame(P.gcs_heartbeat())[0]
             next_hb += hb_period
+        jump = 0
         while ev_i < len(events) and events[ev_i][1]["at_s"] <= t1 + 1e-9:
             idx, ev = events[ev_i]
-            if "raw_hex" in ev:
+            if "clock_jump_ms" in ev:
+                jump += int(ev["clock_jump_ms"])
+                trace.sent[idx] = Sent(t1, ev, None, None)
+            elif "raw_hex" in ev:
                 rx += bytes.fromhex(ev["raw_hex"])
                 trace.sent[idx] = Sent(t1, ev, None, None)
             elif "raw_unsigned" in ev:
@@ -281,6 +288,8 @@ def run_scenario(sc, runner):
         x += v * math.cos(yaw) * dt
         y += v * math.sin(yaw) * dt
         yaw = math.atan2(math.sin(yaw + w * dt), math.cos(yaw + w * dt))
+        if jump:
+            runner.jump_ms(jump)
         obs = runner.step(step_ms, rx)
         left, right = obs.left, obs.right
         trace.t.append(t1)

@@ -120,6 +120,10 @@ class Runner:
     def step(self, dt_ms, rx):
         raise NotImplementedError
 
+    def jump_ms(self, ms):
+        """Advance the boat's tick counter by ms (< 2**29) without running it."""
+        raise NotImplementedError
+
     def close(self):
         raise NotImplementedError
 
@@ -196,6 +200,9 @@ class ProcessRunner(Runner):
                 return Observation(tx, left, right, state, failsafe)
             else:
                 self._died(tag + payload)
+
+    def jump_ms(self, ms):
+        self._put(b"J", struct.pack("<I", ms))
 
     def close(self):
         if self.proc.poll() is None:
