@@ -96,3 +96,18 @@ def test_absorbing_target_closure_gives_the_exact_zero_covariance():
     pi = me.stationary(me.point_mass([4, 0, 0, 0]))
     np.testing.assert_allclose(C, me.covariance(pi), atol=1e-9)
     np.testing.assert_allclose(mu, [1, 1, 1, 1], atol=1e-12)
+
+
+@pytest.mark.parametrize("runs", [10, 1000, 100000])
+def test_burn_in_leaves_less_than_a_tenth_of_a_robot_of_transient_over_all_runs(runs):
+    from ground_station.model.gains import convergence_rate
+    from ground_station.model.moments import burn_in_s
+
+    x0 = [0, 0, 0, 30]
+    t0 = burn_in_s(EX1, x0, runs)
+    rate = convergence_rate(EX1)
+    assert t0 >= 5.0 / rate
+    far, at_t0, earlier = mean_ode(EX1, x0, [400.0 / rate, t0, t0 - 0.5 / rate])
+    assert runs * np.abs(at_t0 - far).max() <= 0.1
+    if t0 > 5.0 / rate:  # and no earlier step would have done
+        assert runs * np.abs(earlier - far).max() > 0.1

@@ -118,3 +118,19 @@ def test_committed_doc_was_generated_by_the_command():
 def test_bad_runs_is_a_usage_error(capsys):
     assert main(["reproduce", "--runs", "1"]) == 2
     assert "--runs must be >= 2" in capsys.readouterr().err
+
+
+def test_simulation_interval_is_not_biased_by_the_burn_in():
+    # Table 1, N=52, beta=0 from X0 = [13, 13, 0, 26]: 26 robots drain out of t4.
+    # After only 5 time constants ~0.17 robot is left per run, enough to push
+    # the exact variance 13 and the exact t4 mean 0 out of a 1,000-run interval.
+    from ground_station.reproduce.compute import exact_stationary, run_stationary
+
+    m = load_mission(MISSIONS / "paper_table1_n52.yaml")
+    beta = np.zeros((4, 4))
+    exact = exact_stationary(m, beta)
+    est = run_stationary(m, beta, runs=1000, seed=0)["estimates"]
+    for q in ("mean", "variance"):
+        for k in range(4):
+            lo, hi = est[q][k][1], est[q][k][2]
+            assert lo - 1e-12 <= exact[q][k] <= hi + 1e-12, (q, k, exact[q][k], est[q][k])

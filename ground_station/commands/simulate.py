@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import FlotillaError, UsageError
 from ..mission.loader import load_mission
-from ..model.gains import convergence_rate
+from ..model.moments import burn_in_s
 from ..plotting import pyplot, save_figure
 
 NAME = "simulate"
@@ -38,7 +38,6 @@ Examples:
 
 DEFAULT_RUNS = 1000
 DEFAULT_POINTS = 101
-SETTLE_TIME_CONSTANTS = 5.0   # default burn-in: 5 / (slowest rate of the mean), at most half the horizon
 PROGRESS_CHUNKS = 40
 
 
@@ -48,8 +47,9 @@ def add_arguments(parser):
     parser.add_argument("--horizon", type=float, default=None, metavar="T",
                         help="simulated time per run, s (default: the mission's duration_s)")
     parser.add_argument("--after", type=float, default=None, metavar="T0",
-                        help="burn-in, s: statistics are time averages over [T0, T] (default: "
-                             f"{SETTLE_TIME_CONSTANTS:g} time constants of the mean, at most T/2)")
+                        help="burn-in, s: statistics are time averages over [T0, T] (default: at least "
+                             "5 time constants of the mean, until its leftover transient is below "
+                             "0.1 robot over all runs; at most T/2)")
     parser.add_argument("--seed", type=int, default=0, help="random seed, >= 0 (default 0)")
     parser.add_argument("--points", type=int, default=DEFAULT_POINTS, metavar="P",
                         help=f"output time grid points from 0 to T inclusive (default {DEFAULT_POINTS})")
@@ -88,9 +88,9 @@ def _check_args(args, horizon, after):
         raise UsageError(f"--after must be in [0, horizon) = [0, {horizon:g}) s, got {after:g}")
 
 
-def _default_after(K, horizon):
-    rate = convergence_rate(K)
-    settle = SETTLE_TIME_CONSTANTS / rate if rate > 0 else math.inf
+def _default_after(mission, runs, horizon):
+    """(default burn-in, settling time) in s; the default is at most half the horizon."""
+    settle = burn_in_s(mission.K, mission.initial, max(runs, 1))
     return min(settle, horizon / 2), settle
 
 
@@ -186,7 +186,7 @@ def plot(mission, result, path):
 def run(args):
     mission = load_mission(args.mission)
     horizon = float(args.horizon) if args.horizon is not None else float(mission.duration_s)
-    default_after, settle = _default_after(mission.K, horizon)
+    default_after, settle = _default_after(mission, args.runs, horizon)
     after = float(args.after) if args.after is not None else default_after
     _check_args(args, horizon, after)
     beta = _beta(mission)
@@ -209,8 +209,8 @@ def run(args):
     else:
         _print_table(rep)
         if not rep["settled"]:
-            print(f"note: the mean settles in about {settle:.3g} s ({SETTLE_TIME_CONSTANTS:g} time constants); "
-                  f"statistics after {after:g} s still include the transient", file=sys.stderr)
+            print(f"note: the mean settles in about {settle:.3g} s; statistics after {after:g} s "
+                  "still include the transient (give a longer --horizon)", file=sys.stderr)
         if args.plot:
             print(f"plot: {args.plot}")
     return 0

@@ -27,6 +27,7 @@ import numpy as np
 
 from .gains import convergence_rate, stationary_mean
 from .master import MAX_STATES, MasterEquation
+from .moments import burn_in_s
 from .rates import EdgeRates
 
 TIE_WEIGHT = 1e-6
@@ -129,8 +130,9 @@ class SimulatedObjective(_Objective):
 
     Every evaluation runs the same ``runs`` replicas (same ``seed``) from the
     initial allocation; statistics are time averages over
-    ``[after_s, after_s + window_s]``, with ``after_s`` five time constants of
-    the mean (``5 / convergence_rate(K)``) and ``window_s`` fifty. Each
+    ``[after_s, after_s + window_s]``, with ``after_s`` the burn-in of
+    :func:`.moments.burn_in_s` (at least five time constants of the mean) and
+    ``window_s`` fifty time constants (``50 / convergence_rate(K)``). Each
     replica's time average is one independent sample. The variance is the
     pooled time-and-replica variance; the relative variance divides it by the
     exact stationary mean ``mu`` (beta-free), which removes the noise of the
@@ -142,7 +144,7 @@ class SimulatedObjective(_Objective):
     def __init__(self, K, edges, n_robots, initial, runs=200, seed=0, after_s=None, window_s=None,
                  threads=None):
         rate = convergence_rate(K)
-        self.after_s = float(after_s) if after_s is not None else 5.0 / rate
+        self.after_s = float(after_s) if after_s is not None else burn_in_s(K, initial, runs)
         self.window_s = float(window_s) if window_s is not None else 50.0 / rate
         self.runs = int(runs)
         self.seed = int(seed)

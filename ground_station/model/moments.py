@@ -30,7 +30,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..errors import ModelError
-from .gains import GainError, stationary_mean
+from .gains import GainError, convergence_rate, stationary_mean
 
 Z_SIGMA = 4.0
 
@@ -50,6 +50,33 @@ def mean_ode(K, x0, times):
     K = np.asarray(K, dtype=float)
     x0 = np.asarray(x0, dtype=float)
     return np.array([expm(K * float(t)) @ x0 for t in np.atleast_1d(times)])
+
+
+def burn_in_s(K, x0, runs, min_time_constants=5.0):
+    """Burn-in (s) before time-averaged statistics of ``runs`` simulated replicas from ``x0``.
+
+    The earliest time, at least ``min_time_constants / rate`` (``rate``: the
+    slowest decay of the mean, 1/s) and stepped by half a time constant, at
+    which the mean ODE from ``x0`` is within ``0.1 / runs`` robots of its
+    long-run value at every task, so that all replicas together carry on
+    average less than a tenth of a robot of leftover transient into the
+    statistics. A fixed count of time constants is not enough: the leftover
+    is ``N e^(-rate t)``, so a large team (Table 1, N = 52: 26 robots leave
+    t4) biases a 1,000-run estimate visibly after 5 time constants. ``inf``
+    when the mean does not converge (rate 0).
+    """
+    K = np.asarray(K, dtype=float)
+    x0 = np.asarray(x0, dtype=float)
+    rate = convergence_rate(K)
+    if not rate > 0:
+        return float("inf")
+    tol = 0.1 / max(int(runs), 1)
+    limit = 200.0  # time constants: e^-200 is below any rounding
+    far = expm(K * (limit / rate)) @ x0
+    n = float(min_time_constants)
+    while n < limit and np.abs(expm(K * (n / rate)) @ x0 - far).max() > tol:
+        n += 0.5
+    return n / rate
 
 
 def _moment_generator(rates):

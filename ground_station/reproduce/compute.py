@@ -5,8 +5,10 @@
   mission's X0, or the expected number of switches over [0, duration] from X0.
 * **simulation**: exact SSA (:func:`ground_station.sim.simulate`), ``runs``
   independent replicas. Stationary figures are time averages over
-  [T0, T0 + 30 / rate] with T0 = 5 / rate (``rate``: slowest decay of the
-  mean, 1/s); each replica's time average is one independent sample, and the
+  [T0, T0 + 30 / rate] (``rate``: slowest decay of the mean, 1/s) after the
+  burn-in T0 of :func:`~ground_station.model.moments.burn_in_s` (at least
+  5 / rate, longer until the mean's leftover transient is negligible for
+  ``runs`` replicas); each replica's time average is one independent sample, and the
   95% interval is estimate +- 1.96 standard errors across replicas (delta
   method for the variance and the RV). Switch counts (10 x ``runs``
   replicas, each tiny): mean of the per-run counts +- 1.96 sample standard
@@ -26,11 +28,11 @@ import numpy as np
 from ..mission.loader import load_mission
 from ..model.gains import convergence_rate
 from ..model.master import MasterEquation
+from ..model.moments import burn_in_s
 from ..model.rates import EdgeRates
 from .scenarios import PAPER_WINDOW_S
 
 Z95 = 1.959963984540054
-BURN_IN_TIME_CONSTANTS = 5.0
 WINDOW_TIME_CONSTANTS = 30.0
 TRIALS_PER_PAPER_MEAN = 5
 SWITCH_RUNS_FACTOR = 10        # switch-count scenarios (N = 4) run 10 x the replicas: each is tiny
@@ -120,7 +122,7 @@ def run_stationary(mission, beta, runs, seed):
     from ..sim import simulate
 
     rate = convergence_rate(mission.K)
-    after = BURN_IN_TIME_CONSTANTS / rate
+    after = burn_in_s(mission.K, mission.initial, runs)
     horizon = after + WINDOW_TIME_CONSTANTS / rate
     long = simulate(mission.K, beta, mission.edges, mission.initial, horizon, runs, seed, points=2,
                     after_s=after, threads=None)
