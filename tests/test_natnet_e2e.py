@@ -177,3 +177,28 @@ def test_changed_models_are_fetched_again():
                 c.poll(0.05)
     assert c.rigid_body_names == {1: "renamed", 7: "new"}
     assert srv.requests["request_modeldef"] == 2
+
+
+def test_shell_server_busy_port_is_one_line_not_a_traceback(capsys):
+    from drivers.natnet.__main__ import main
+    held = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        held.bind(("127.0.0.1", 0))
+        busy = held.getsockname()[1]
+        assert main(["--command-port", str(busy), "--seconds", "0.1"]) == 1
+    finally:
+        held.close()
+    err = capsys.readouterr().err
+    assert f"cannot open UDP port 127.0.0.1:{busy}" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("argv", [["--rate", "-3"], ["--rate", "0"], ["--bodies", "0"],
+                                  ["--command-port", "70000"], ["--seconds", "-1"],
+                                  ["--command-port", "1600", "--data-port", "1600"]])
+def test_shell_server_rejects_bad_arguments(argv, capsys):
+    from drivers.natnet.__main__ import main
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and "Traceback" not in err

@@ -12,6 +12,8 @@ import math
 import sys
 import time
 
+from ground_station.commands._args import port, positive
+
 from .server import VERSIONS, BodyState, VirtualNatNetServer
 
 
@@ -29,18 +31,32 @@ def circling(n_bodies, radius_m=0.5, period_s=20.0, up_axis="y"):
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m drivers.natnet", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--version", choices=sorted(VERSIONS), default="4.1")
-    p.add_argument("--rate", type=float, default=120.0, help="frames per second")
-    p.add_argument("--bodies", type=int, default=2)
-    p.add_argument("--transport", choices=("unicast", "multicast"), default="unicast")
-    p.add_argument("--command-port", type=int, default=1510)
-    p.add_argument("--data-port", type=int, default=1511)
-    p.add_argument("--seconds", type=float, default=None)
+    p.add_argument("--version", choices=sorted(VERSIONS), default="4.1",
+                   help="NatNet bitstream version to stream (default 4.1)")
+    p.add_argument("--rate", type=positive(float), default=120.0, metavar="HZ",
+                   help="frames per second (default 120)")
+    p.add_argument("--bodies", type=positive(int), default=2, metavar="N",
+                   help="rigid bodies boat1..boatN, ids 1..N (default 2)")
+    p.add_argument("--transport", choices=("unicast", "multicast"), default="unicast",
+                   help="how frames are sent (default unicast)")
+    p.add_argument("--command-port", type=port, default=1510, metavar="PORT",
+                   help="UDP command port on 127.0.0.1 (default 1510)")
+    p.add_argument("--data-port", type=port, default=1511, metavar="PORT",
+                   help="UDP data port (default 1511)")
+    p.add_argument("--seconds", type=positive(float), default=None, metavar="S",
+                   help="stop after S seconds (default: run until Ctrl-C)")
     args = p.parse_args(argv)
+    if args.command_port == args.data_port:
+        p.error(f"--command-port and --data-port must differ (both {args.data_port})")
     names = {i + 1: f"boat{i + 1}" for i in range(args.bodies)}
-    srv = VirtualNatNetServer(names, circling(args.bodies), version=args.version, rate_hz=args.rate,
-                              command_port=args.command_port, data_port=args.data_port,
-                              transport=args.transport)
+    try:
+        srv = VirtualNatNetServer(names, circling(args.bodies), version=args.version, rate_hz=args.rate,
+                                  command_port=args.command_port, data_port=args.data_port,
+                                  transport=args.transport)
+    except OSError as err:
+        print(f"{p.prog}: cannot open UDP port 127.0.0.1:{args.command_port}: {err.strerror} "
+              f"(another server running? choose --command-port)", file=sys.stderr)
+        return 1
     print(f"virtual NatNet {args.version} server on 127.0.0.1:{srv.command_port} "
           f"({args.transport}, data port {srv.data_port}, {args.rate:g} Hz)", flush=True)
     srv.start()

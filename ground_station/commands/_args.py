@@ -18,3 +18,11 @@ def positive(kind):
 
     parse.__name__ = f"positive {kind.__name__}"
     return parse
+
+
+def port(text):
+    """An argparse type: a TCP/UDP port number 1..65535."""
+    value = positive(int)(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port (1..65535)")
+    return value

@@ -7,7 +7,7 @@ import time
 
 from ground_station.errors import FlotillaError, UsageError
 
-from ._args import positive
+from ._args import port, positive
 
 NAME = "mocap"
 HELP = "watch the OptiTrack/Motive NatNet stream (server, rate, rigid bodies in tank frame)"
@@ -38,13 +38,6 @@ command/data ports match (defaults 1510/1511).
 """
 
 
-def _port(text):
-    value = positive(int)(text)
-    if value > 65535:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a port (1..65535)")
-    return value
-
-
 def add_arguments(parser):
     sub = parser.add_subparsers(dest="mocap_command", metavar="ACTION")
     sub.required = True
@@ -58,8 +51,8 @@ def add_arguments(parser):
                        help="expect Motive to stream unicast")
     group.add_argument("--multicast", dest="transport", action="store_const", const="multicast",
                        help="expect Motive to stream multicast")
-    p.add_argument("--command-port", type=_port, metavar="PORT", help="NatNet command port (default 1510)")
-    p.add_argument("--data-port", type=_port, metavar="PORT", help="NatNet data port (default 1511; 3.0+ servers say theirs)")
+    p.add_argument("--command-port", type=port, metavar="PORT", help="NatNet command port (default 1510)")
+    p.add_argument("--data-port", type=port, metavar="PORT", help="NatNet data port (default 1511; 3.0+ servers say theirs)")
     p.add_argument("--multicast-group", metavar="ADDR", help="default 239.255.42.99 (3.0+ servers say theirs)")
     p.add_argument("--up-axis", choices=("y", "z"), help="Motive's up axis (default y)")
     p.add_argument("--frames", type=positive(int), metavar="N", help="stop after N frames")
