@@ -122,6 +122,15 @@ def test_plot_writes_a_png_with_exact_and_moment_bands(tmp_path, capsys):
     assert err.startswith("flotilla design: --plot") and "\n" not in err
 
 
+@pytest.mark.parametrize("option", ["--plot", "--plot-beta"])
+def test_plot_with_an_unknown_image_format_is_a_one_line_error(tmp_path, capsys, option):
+    status = main(["design", str(MISSIONS / "tank_experiment.yaml"), "--beta", "auto", option,
+                   str(tmp_path / "x.txt")])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and err.startswith(f"flotilla design: {option}") and "image format" in err
+    assert "\n" not in err
+
+
 def test_beta_auto_without_the_beta_designer_is_a_one_line_error(monkeypatch, capsys):
     monkeypatch.setattr(design_cmd.importlib.util, "find_spec", lambda name: None)
     status = main(["design", str(MISSIONS / "paper_table1_n16_auto.yaml")])

@@ -134,3 +134,20 @@ def test_simulation_interval_is_not_biased_by_the_burn_in():
         for k in range(4):
             lo, hi = est[q][k][1], est[q][k][2]
             assert lo - 1e-12 <= exact[q][k] <= hi + 1e-12, (q, k, exact[q][k], est[q][k])
+
+
+def test_unusable_output_paths_are_refused_before_computing(tmp_path, capsys, monkeypatch):
+    import ground_station.commands.reproduce as reproduce_cmd
+
+    def no_compute(*a, **k):
+        raise AssertionError("computed before checking the output paths")
+
+    monkeypatch.setattr(reproduce_cmd, "compute_all", no_compute)
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["reproduce", "--plot-dir", str(blocker / "plots")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("flotilla reproduce: --plot-dir")
+    assert main(["reproduce", "--markdown", str(tmp_path / "missing" / "r.md")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("flotilla reproduce: --markdown")

@@ -67,6 +67,7 @@ def test_plot_writes_a_png(tmp_path, capsys):
     (["--horizon", "-1"], "--horizon"),
     (["--seed", "-3"], "--seed"),
     (["--points", "0"], "--points"),
+    (["--runs", "100000000"], "GiB"),  # would allocate 151 GiB of output grid
 ])
 def test_bad_arguments_give_one_line_and_exit_2(capsys, argv, needle):
     assert main(["simulate", EX1, *argv]) == 2
@@ -78,6 +79,17 @@ def test_unwritable_plot_is_a_one_line_error(capsys, tmp_path):
     status = main(["simulate", EX1, "--runs", "2", "--plot", str(tmp_path / "no" / "dir" / "f.png")])
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and "--plot" in err
+
+
+@pytest.mark.parametrize("name", ["fig.txt", "fig", "."])
+def test_plot_path_is_checked_before_simulating(capsys, tmp_path, monkeypatch, name):
+    def no_run(*a, **k):
+        raise AssertionError("simulated before checking --plot")
+
+    monkeypatch.setattr("ground_station.sim.simulate", no_run)
+    status = main(["simulate", EX1, "--plot", str(tmp_path / name)])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and err.startswith("flotilla simulate: --plot")
 
 
 def test_bad_mission_is_a_mission_error(capsys, tmp_path):

@@ -10,7 +10,7 @@ from ..model.gains import convergence_rate, residual
 from ..model.master import MAX_STATES, MasterEquation, n_states
 from ..model.moments import mean_ode, moment_ode, stationary_moments
 from ..model.rates import EdgeRates
-from ..plotting import pyplot, save_figure
+from ..plotting import check_plot_path, pyplot, save_figure
 
 # Largest transient solve (multiply-adds, see MasterEquation.transient_cost)
 # the command does on its own: about a second on one core.
@@ -198,6 +198,9 @@ def _plot(path, mission, rates, K, stat):
 def run(args):
     from ..mission.loader import load_mission
 
+    for option, path in (("--plot", args.plot), ("--plot-beta", args.plot_beta)):
+        if path:
+            check_plot_path(path, option)
     mission = load_mission(args.mission)
     K = np.asarray(mission.K, dtype=float)
     designed = None

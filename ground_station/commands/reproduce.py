@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FlotillaError, UsageError
-from ..plotting import pyplot, save_figure
+from ..plotting import check_plot_dir, pyplot, save_figure
 
 NAME = "reproduce"
 HELP = "the paper's Example 1, Table 1 and tank experiment, side by side with exact and simulated values"
@@ -188,7 +188,7 @@ def plots(results, directory):
     plt = pyplot()
 
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
+    check_plot_dir(directory, "--plot-dir")
     written = []
     for group, kind in (("example1", "stationary"), ("table1", "stationary"), ("tank", "switches")):
         chosen = [r for r in results if r["scenario"].key.startswith(group)]
@@ -232,6 +232,11 @@ def run(args):
         raise UsageError(f"--runs must be >= 2 (the 95% intervals need two replicas), got {args.runs}")
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.markdown and not Path(args.markdown).resolve().parent.is_dir():
+        raise UsageError(f"--markdown {args.markdown}: cannot write: no directory "
+                         f"{str(Path(args.markdown).parent)!r}")
+    if args.plot_dir:
+        check_plot_dir(args.plot_dir, "--plot-dir")
     from ..reproduce.table import json_rows, text_table
 
     start = time.perf_counter()

@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import FlotillaError, UsageError
 from ..mission.loader import load_mission
 from ..model.moments import burn_in_s
-from ..plotting import pyplot, save_figure
+from ..plotting import check_plot_path, pyplot, save_figure
 
 NAME = "simulate"
 HELP = "exact stochastic simulation (Gillespie) of a mission's robot ensemble"
@@ -39,6 +39,7 @@ Examples:
 DEFAULT_RUNS = 1000
 DEFAULT_POINTS = 101
 PROGRESS_CHUNKS = 40
+MAX_GRID_BYTES = 2 * 1024 ** 3  # the (runs, points, tasks) int32 output grid is held in memory
 
 
 def add_arguments(parser):
@@ -73,11 +74,16 @@ def _beta(mission):
     return np.asarray(getattr(designed, "beta", designed), dtype=float)
 
 
-def _check_args(args, horizon, after):
+def _check_args(args, horizon, after, n_tasks):
     if args.runs < 1:
         raise UsageError(f"--runs must be >= 1, got {args.runs}")
     if args.points < 1:
         raise UsageError(f"--points must be >= 1, got {args.points}")
+    grid = 4 * args.runs * args.points * n_tasks
+    if grid > MAX_GRID_BYTES:
+        raise UsageError(f"--runs {args.runs} x --points {args.points} x {n_tasks} tasks would hold "
+                         f"{grid / 1024 ** 3:.3g} GiB of counts in memory (limit "
+                         f"{MAX_GRID_BYTES / 1024 ** 3:g} GiB): lower --runs or --points")
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     if args.threads is not None and args.threads < 1:
@@ -184,11 +190,13 @@ def plot(mission, result, path):
 
 
 def run(args):
+    if args.plot:
+        check_plot_path(args.plot, "--plot")
     mission = load_mission(args.mission)
     horizon = float(args.horizon) if args.horizon is not None else float(mission.duration_s)
     default_after, settle = _default_after(mission, args.runs, horizon)
     after = float(args.after) if args.after is not None else default_after
-    _check_args(args, horizon, after)
+    _check_args(args, horizon, after, mission.n_tasks)
     beta = _beta(mission)
 
     from ..sim import simulate
