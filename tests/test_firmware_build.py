@@ -97,6 +97,9 @@ def test_config_header_matches_onboard_constants():
     assert (CFG["XBEE_START"], CFG["XBEE_ESC"], CFG["XBEE_XON"], CFG["XBEE_XOFF"]) == (0x7E, 0x7D, 0x11, 0x13)
     assert CFG["XBEE_TX64"] == xf.TX64_REQUEST and CFG["XBEE_RX64"] == xf.RX64_PACKET
     assert CFG["TIMER1_TOP"] == CFG["F_CPU_HZ"] // CFG["TIMER1_PRESCALER"] // (2 * CFG["PWM_FREQ_HZ"])
+    from drivers.mavlink import link
+    assert CFG["SIGN_NEW_STREAM_WINDOW"] == link.NEW_STREAM_WINDOW   # the station's rule
+    assert CFG["AGE_LIMIT_MS"] == 65535   # the cap of FLOTILLA_BOAT_STATUS.pose_age_ms (uint16)
 
 
 def test_pwm_mapping():

@@ -82,9 +82,8 @@ static bool signature_ok(const uint8_t *f, uint8_t sig_at)
     for (uint8_t i = 0; i < FB_SIGNING_STREAMS; i++) {
         stream_t *s = &streams[i];
         if (!s->used) {
-            if (ts48(sig + 1) + FB_SIGN_NEW_STREAM_WINDOW < rx_clock)
-        return false;   /* a new stream more than a minute behind our clock */
-    if (!free_slot) free_slot = s;
+            if (!free_slot)
+                free_slot = s;
             continue;
         }
         if (s->sysid == sysid && s->compid == compid && s->link_id == link_id) {
@@ -95,6 +94,8 @@ static bool signature_ok(const uint8_t *f, uint8_t sig_at)
             return true;
         }
     }
+    if (ts48(sig + 1) + FB_SIGN_NEW_STREAM_WINDOW < rx_clock)
+        return false;   /* a new stream more than a minute behind our clock */
     if (!free_slot)
         return false;   /* more streams than FB_SIGNING_STREAMS: refuse, never forget one */
     free_slot->used = 1;

@@ -14,14 +14,11 @@ back the boat resumes its go command in GO, or idles if it had none), ESTOP
 """
 
 
-from micropython import const
 
 import mavlink_table as D
 from flotboat import config as C
 from flotboat import guidance, mavlink, xbee
 
-_NO_TASK = const(255)
-_EMPTY_SLOT = const(-32768)
 _INF = float("inf")
 
 _HEARTBEAT = D.MESSAGES[D.MSG_ID_HEARTBEAT]
@@ -58,7 +55,7 @@ class Boat:
         # command state
         self.mode = D.FLOTILLA_BOAT_STATE_IDLE   # IDLE, GO or CIRCLE
         self.estop = False
-        self.task = _NO_TASK
+        self.task = D.TASK_NONE
         self.target = None   # (cx m, cy m, radius m, direction +1 ccw / -1 cw, speed m/s or 0)
         self.last_seq = 0
         self.failsafe = 0
@@ -161,7 +158,7 @@ class Boat:
         if msgid == D.MSG_ID_FLOTILLA_POSE_RELAY:
             m = mavlink.unpack(_POSE_RELAY, payload)
             slot = self.sysid - m["sysid_base"]
-            if 0 <= slot < D.POSE_SLOTS and m["x"][slot] != _EMPTY_SLOT:
+            if 0 <= slot < D.POSE_SLOTS and m["x"][slot] != D.POSE_EMPTY:
                 self.pose = (m["x"][slot] / 1000.0, m["y"][slot] / 1000.0,
                              m["yaw"][slot] / D.YAW_SCALE)
                 self.pose_at = now
@@ -204,7 +201,7 @@ class Boat:
                 speed = 0.0
             elif speed > C.FULL_SPEED_MMPS / 1000.0:
                 speed = C.FULL_SPEED_MMPS / 1000.0
-            task = int(p1) if p1 == p1 and 0 <= p1 < _NO_TASK else _NO_TASK
+            task = int(p1) if p1 == p1 and 0 <= p1 < D.TASK_NONE else D.TASK_NONE
             self.task = task
             self.target = (m["x"] / D.COMMAND_XY_SCALE, m["y"] / D.COMMAND_XY_SCALE,
                            radius, direction, speed)

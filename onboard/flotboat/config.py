@@ -46,4 +46,6 @@ WATCHDOG_MS = const(1000)            # machine.WDT: a hung loop resets the board
 
 # --- radio -------------------------------------------------------------------
 XBEE_MAX_FRAME = const(128)          # bytes of frame data buffered at most
+SIGN_NEW_STREAM_WINDOW = const(6000000)  # a new signing stream may be 1 min (10 us units)
+                                         # behind the boat's clock (docs/protocol.md)
 UART_BAUD = const(57600)

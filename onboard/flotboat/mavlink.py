@@ -25,6 +25,8 @@ import struct
 
 from micropython import const
 
+from flotboat import config as C
+
 STX = const(0xFD)
 HEADER_LEN = const(10)   # including STX
 SIGNED = const(0x01)
@@ -38,7 +40,6 @@ DROP_UNKNOWN = const(3)    # message id not in the table (CRC cannot be checked)
 DROP_INCOMPAT = const(4)   # unknown incompatibility flags
 DROP_SIGNATURE = const(5)  # unsigned when a key is set, bad signature or replay
 
-SIGN_NEW_STREAM_WINDOW = const(6000000)  # 1 minute in 10 us units
 
 
 def crc16(data, crc=0xFFFF):
@@ -221,7 +222,7 @@ class Parser:
         stream = (sysid, compid, link_id)
         last = self.last_ts.get(stream)
         if last is None:
-            if ts + SIGN_NEW_STREAM_WINDOW < self.timestamp:
+            if ts + C.SIGN_NEW_STREAM_WINDOW < self.timestamp:
                 return False   # a new stream more than a minute behind our clock
         elif ts <= last:
             return False       # replayed or reordered
