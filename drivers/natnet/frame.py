@@ -31,14 +31,21 @@ are skipped.
 """
 
 import math
+import struct
 from dataclasses import dataclass
 
 from .messages import NAT_FRAMEOFDATA, pack_packet
 from .wire import ParseError, Reader, Writer, has_list_sizes
 
 RB_TRACKING_VALID = 0x01
-RIGID_BODY_BYTES = 4 + 12 + 16 + 4 + 2
-LABELED_MARKER_BYTES = 4 + 12 + 4 + 2 + 4
+# Fixed-layout records, read with one bounds check each (the per-frame hot path).
+_RIGID_BODY = struct.Struct("<i3f4ffh")      # id, pos (m), quat x y z w, mean error (m), params
+_LABELED_MARKER = struct.Struct("<i3ffhf")   # id, pos (m), size (m), params, residual
+_COUNT_AND_SIZE = struct.Struct("<ii")       # 4.1+: list count, list byte size
+_SUFFIX_3 = struct.Struct("<IIdQQQ")         # timecode, subframe, timestamp (s), 3 host stamps
+_SUFFIX_41 = struct.Struct("<IIdQQQII")      # ... + precision timestamp s, fraction (4.1+)
+RIGID_BODY_BYTES = _RIGID_BODY.size          # 38
+LABELED_MARKER_BYTES = _LABELED_MARKER.size  # 26
 
 
 @dataclass(frozen=True)
@@ -108,34 +115,27 @@ class FrameOfData:
 
 # ---------------------------------------------------------------- parsing
 
-def _list(r, version, min_item_bytes, what):
-    """(count, reader for the items): the window of the declared size in 4.1+."""
-    n = r.count(min_item_bytes, f"{what} count")
-    if has_list_sizes(version):
-        size = r.i32(f"{what} byte size")
-        sub = r.window(size, what)
-        if n * min_item_bytes > size:
-            raise ParseError("bad_count", f"{n} {what} cannot fit in {size} bytes")
-        return n, sub
-    return n, r
+def _list(r, sized, min_item_bytes, what):
+    """(count, reader for the items): in 4.1+ (``sized``) the window of the declared size."""
+    if not sized:
+        return r.count(min_item_bytes, f"{what} count"), r
+    n, size = r.record(_COUNT_AND_SIZE, f"{what} count and byte size")
+    if n < 0:
+        raise ParseError("malformed", f"negative {what} count {n}")
+    sub = r.window(size, what)
+    if n * min_item_bytes > size:
+        raise ParseError("bad_count", f"{n} {what} cannot fit in {size} bytes")
+    return n, sub
 
 
 def _rigid_body(r):
-    rb_id = r.i32("rigid body id")
-    pos = r.vec3("rigid body position")
-    quat = r.quat("rigid body orientation")
-    err = r.f32("mean marker error")
-    params = r.i16("rigid body params")
-    return RigidBodySample(rb_id, pos, quat, err, params)
+    rb_id, x, y, z, qx, qy, qz, qw, err, params = r.record(_RIGID_BODY, "rigid body")
+    return RigidBodySample(rb_id, (x, y, z), (qx, qy, qz, qw), err, params)
 
 
 def _labeled_marker(r):
-    m_id = r.i32("marker id")
-    pos = r.vec3("marker position")
-    size = r.f32("marker size")
-    params = r.i16("marker params")
-    residual = r.f32("marker residual")
-    return LabeledMarker(m_id, pos, size, params, residual)
+    m_id, x, y, z, size, params, residual = r.record(_LABELED_MARKER, "labeled marker")
+    return LabeledMarker(m_id, (x, y, z), size, params, residual)
 
 
 def _analog(r, what):
@@ -151,21 +151,22 @@ def parse_frame(payload, version):
     if version[0] < 3:
         raise ParseError("unsupported_version", f"NatNet {version[0]}.{version[1]} frames")
     r = Reader(payload)
+    sized = has_list_sizes(version)
     frame_number = r.i32("frame number")
 
-    n, sub = _list(r, version, 5, "marker sets")
+    n, sub = _list(r, sized, 5, "marker sets")
     marker_sets = []
     for _ in range(n):
         name = sub.cstring("marker set name")
         marker_sets.append((name, tuple(sub.vec3("marker") for _ in range(sub.count(12, "markers")))))
 
-    n, sub = _list(r, version, 12, "legacy markers")
+    n, sub = _list(r, sized, 12, "legacy markers")
     legacy = tuple(sub.vec3("legacy marker") for _ in range(n))
 
-    n, sub = _list(r, version, RIGID_BODY_BYTES, "rigid bodies")
+    n, sub = _list(r, sized, RIGID_BODY_BYTES, "rigid bodies")
     rigid = tuple(_rigid_body(sub) for _ in range(n))
 
-    n, sub = _list(r, version, 8, "skeletons")
+    n, sub = _list(r, sized, 8, "skeletons")
     skeletons = []
     for _ in range(n):
         sk_id = sub.i32("skeleton id")
@@ -173,33 +174,30 @@ def parse_frame(payload, version):
         skeletons.append((sk_id, bones))
 
     assets = []
-    if has_list_sizes(version):
-        n, sub = _list(r, version, 12, "assets")
+    if sized:
+        n, sub = _list(r, sized, 12, "assets")
         for _ in range(n):
             a_id = sub.i32("asset id")
             bodies = tuple(_rigid_body(sub) for _ in range(sub.count(RIGID_BODY_BYTES, "asset bodies")))
             markers = tuple(_labeled_marker(sub) for _ in range(sub.count(LABELED_MARKER_BYTES, "asset markers")))
             assets.append(Asset(a_id, bodies, markers))
 
-    n, sub = _list(r, version, LABELED_MARKER_BYTES, "labeled markers")
+    n, sub = _list(r, sized, LABELED_MARKER_BYTES, "labeled markers")
     labeled = tuple(_labeled_marker(sub) for _ in range(n))
 
-    n, sub = _list(r, version, 8, "force plates")
+    n, sub = _list(r, sized, 8, "force plates")
     plates = tuple(_analog(sub, "force plate") for _ in range(n))
 
-    n, sub = _list(r, version, 8, "devices")
+    n, sub = _list(r, sized, 8, "devices")
     devices = tuple(_analog(sub, "device") for _ in range(n))
 
-    timecode = r.u32("timecode")
-    timecode_sub = r.u32("timecode subframe")
-    timestamp = r.f64("timestamp")
-    mid = r.u64("camera mid-exposure timestamp")
-    received = r.u64("camera data received timestamp")
-    transmit = r.u64("transmit timestamp")
     prec_s = prec_frac = None
-    if has_list_sizes(version):
-        prec_s = r.u32("precision timestamp")
-        prec_frac = r.u32("precision timestamp fraction")
+    if sized:
+        timecode, timecode_sub, timestamp, mid, received, transmit, prec_s, prec_frac = \
+            r.record(_SUFFIX_41, "frame suffix (timecode, timestamps)")
+    else:
+        timecode, timecode_sub, timestamp, mid, received, transmit = \
+            r.record(_SUFFIX_3, "frame suffix (timecode, timestamps)")
     params = r.i16("frame params")
     # The end-of-data tag (int32 0) follows in Motive's packets; not required.
     if not math.isfinite(timestamp):

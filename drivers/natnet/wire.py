@@ -92,6 +92,10 @@ class Reader:
     def quat(self, what="quaternion"):
         return self._unpack(_QUAT, what)
 
+    def record(self, st, what="record"):
+        """All fields of a fixed-layout record (a ``struct.Struct``), one bounds check."""
+        return self._unpack(st, what)
+
     def floats(self, n, what="floats"):
         self._need(4 * n, what)
         values = struct.unpack_from(f"<{n}f", self.data, self.pos)
@@ -138,7 +142,8 @@ class Reader:
         """A sub-reader over the next ``size`` bytes; this reader skips past them."""
         if size < 0:
             raise ParseError("malformed", f"negative byte size of {what}")
-        self._need(size, f"{what} of declared size {size}")
+        if self.pos + size > self.end:   # message built only on failure (hot path)
+            self._need(size, f"{what} of declared size {size}")
         sub = Reader(self.data, self.pos, self.pos + size)
         self.pos += size
         return sub
