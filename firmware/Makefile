@@ -20,10 +20,12 @@ SIM_DIR  := $(ROOT)/firmware/sim
 MAVGEN   := $(BUILD)/mavlink
 
 MCU      := atmega328p
-F_CPU    := 8000000L
-FLASH_LIMIT := 30720
-SRAM_BYTES  := 2048
-MIN_STACK   := 512
+# the limits are config.h's (one place for every constant)
+fb_config = $(shell sed -n 's/^\#define FB_$(1)  *\([0-9][0-9]*\).*/\1/p' $(SKETCH)/config.h)
+F_CPU    := $(call fb_config,F_CPU_HZ)L
+FLASH_LIMIT := $(call fb_config,FLASH_LIMIT_BYTES)
+SRAM_BYTES  := $(call fb_config,SRAM_BYTES)
+MIN_STACK   := $(call fb_config,MIN_STACK_BYTES)
 
 CC       := avr-gcc
 CXX      := avr-g++

@@ -51,7 +51,7 @@ def test_elf_fits_the_fio():
     sram = sec.get(".data", 0) + sec.get(".bss", 0)
     print(f"flash {flash} B of {CFG['FLASH_LIMIT_BYTES']}, SRAM {sram} B of {CFG['SRAM_BYTES']}")
     assert flash <= CFG["FLASH_LIMIT_BYTES"] == 30720
-    assert CFG["SRAM_BYTES"] - sram >= CFG["MIN_STACK_BYTES"] == 512
+    assert CFG["SRAM_BYTES"] - sram >= CFG["MIN_STACK_BYTES"] >= 512
 
 
 def test_size_check_fails_over_the_limits():

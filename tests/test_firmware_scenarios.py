@@ -46,9 +46,11 @@ def _firmware_run(name, wrap_in_ms=None):
     sc = harness.load(name)
     if wrap_in_ms is not None:
         sc["boat"]["wrap_in_ms"] = wrap_in_ms
-    runner = fwsim.FirmwareRunner()
+    runner = fwsim.FirmwareRunner(paint_stack=True)
     try:
-        return sc, harness.run_scenario(sc, runner)
+        trace = harness.run_scenario(sc, runner)
+        trace.info["stack_high_water"] = runner.stack_high_water()
+        return sc, trace
     finally:
         runner.close()
 
@@ -115,6 +117,21 @@ def captures(trace):
 def test_scenarios_found():
     assert {"go_and_circle", "pose_loss", "heartbeat_loss", "estop_latch",
             "malformed_frames", "retask_mid_transit", "signed_link"} <= set(NAMES)
+
+
+ISR_FRAME_B = 64   # an interrupt (USART, Timer0) landing at the deepest point: ~30 B, doubled
+
+
+def test_stack_fits_the_reserve_the_build_keeps():
+    """The free SRAM was painted before boot: the deepest stack use over every
+    scenario (signed SHA-256 inside the receive path is the deepest), plus an
+    interrupt frame, stays within the FB_MIN_STACK_BYTES the size check keeps."""
+    depth = {job: tr.info["stack_high_water"] for job, (_, tr) in firmware_runs().items()}
+    deepest = max(depth.values())
+    print(f"stack high water {deepest} B ({max(depth, key=depth.get)[0]}), reserve "
+          f"{fwsim.config_constants()['MIN_STACK_BYTES']} B")
+    assert 200 < deepest   # the paint was read (the boat does use its stack)
+    assert deepest + ISR_FRAME_B <= fwsim.config_constants()["MIN_STACK_BYTES"]
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -15,7 +15,10 @@
 #define FB_F_CPU_HZ              8000000   /* Arduino Fio: ATmega328P at 8 MHz, 3.3 V */
 #define FB_FLASH_LIMIT_BYTES     30720     /* 32 KiB minus the 2 KiB bootloader */
 #define FB_SRAM_BYTES            2048
-#define FB_MIN_STACK_BYTES       512       /* SRAM that data+bss must leave free */
+#define FB_MIN_STACK_BYTES       768       /* SRAM that data+bss must leave free: the
+                                              stack's measured high water (553 B, signed
+                                              link, tests/test_firmware_scenarios.py) + an
+                                              interrupt frame + room; never below 512 */
 
 #define FB_WATCHDOG_MS           1000      /* WDT: a hung loop resets the board (ESCs to neutral) */
 

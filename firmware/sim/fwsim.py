@@ -32,6 +32,9 @@ CONFIG_H = ROOT / "firmware" / "flotboat" / "config.h"
 UART_BAUD = 57600
 IDENTITY_LEN = 39
 TICKS_PERIOD = 1 << 32          # millis() is a uint32_t
+RAM_START = 0x100               # ATmega328P: SRAM after the 256 register/IO addresses
+STACK_PAINT = 0xA5              # FirmwareRunner(paint_stack=True) fills the free SRAM with it
+STACK_PAINT_SKIP = 64           # ... except the top bytes (the reset stack)
 FLOTSIM_PREFIX = []            # e.g. ["perf", "record", "--"] to profile the harness
 
 
@@ -171,13 +174,14 @@ def symbol_addresses(elf=ELF):
 class FirmwareRunner:
     """Hosts the firmware ELF in flotsim (lock-step) for the scenario harness."""
 
-    def __init__(self, elf=ELF, flotsim=FLOTSIM, timeout_s=10.0):
+    def __init__(self, elf=ELF, flotsim=FLOTSIM, timeout_s=10.0, paint_stack=False):
         for p in (elf, flotsim):
             if not Path(p).is_file():
                 raise FirmwareError(f"{p} missing: run `make -C firmware` (or `make test`)")
         self.elf = Path(elf)
         self.flotsim = Path(flotsim)
         self.timeout_s = timeout_s
+        self.paint_stack = paint_stack
         self.proc = None
         self.ser = None
         self._tmp = None
@@ -208,6 +212,9 @@ class FirmwareRunner:
         self.rx_total = 0
         self.tx_total = 0
         self.pending = b""
+        if self.paint_stack:   # before the CPU's first instruction
+            for addr in range(self._free_ram()[0], self._free_ram()[1] - STACK_PAINT_SKIP, 8):
+                self._ask(f"poke {addr} " + " ".join([f"{STACK_PAINT:02x}"] * 8))
         return {"runtime": "simavr", "start": start, "period": TICKS_PERIOD,
                 "pty": self.pty, "elf": str(self.elf)}
 
@@ -235,6 +242,21 @@ class FirmwareRunner:
         self.tx_total = tx_total
         tx, self.pending = split_whole_frames(self.pending + tx)
         return Observation(tx, ocr_to_permille(a), ocr_to_permille(b), ocr=(a, b), sim_us=sim_us)
+
+    def _free_ram(self):
+        """(first byte after .bss, RAMEND + 1): the stack's region."""
+        syms = symbol_addresses(self.elf)
+        return syms["__bss_end"], _CFG["SRAM_BYTES"] + RAM_START
+
+    def stack_high_water(self):
+        """Deepest stack use so far (bytes below RAMEND), from the paint (paint_stack=True)."""
+        lo, top = self._free_ram()
+        for addr in range(lo, top, 64):
+            vals = self._ask(f"peek {addr} {min(64, top - addr)}")[2:]
+            for i, v in enumerate(vals):
+                if int(v, 16) != STACK_PAINT:
+                    return top - (addr + i)
+        return 0
 
     def jump_ms(self, ms):
         """Move millis() on by ms between two steps (peek + poke timer0_millis)."""
