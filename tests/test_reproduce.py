@@ -151,3 +151,27 @@ def test_unusable_output_paths_are_refused_before_computing(tmp_path, capsys, mo
     assert main(["reproduce", "--markdown", str(tmp_path / "missing" / "r.md")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("flotilla reproduce: --markdown")
+
+
+def test_table1_plot_is_a_grid_without_points_where_rv_is_undefined(produced):
+    import matplotlib.image
+
+    import ground_station.commands.reproduce as reproduce_cmd
+    from ground_station.plotting import pyplot
+    from ground_station.reproduce.compute import compute_scenario
+
+    _, _, d = produced
+    h, w = matplotlib.image.imread(d / "plots" / "table1.png").shape[:2]
+    assert w < 2 * h  # 9 panels as 3 x 3, not one unreadable row
+    plt = pyplot()
+    for sc in SCENARIOS:
+        if sc.key not in ("example1_nobeta", "table1_n16_zero", "table1_n16_designed"):
+            continue
+        res = compute_scenario(sc, 4, 0)
+        fig, ax = plt.subplots()
+        reproduce_cmd._stationary_panel(ax, res)
+        q = sc.quantities[-1]
+        assert ax.get_ylabel().endswith("(robots^2)" if q == "variance" else "(robots)")
+        ssa = np.asarray(ax.lines[0].get_ydata(), dtype=float)  # the SSA interval markers
+        assert [bool(np.isfinite(v)) for v in ssa] == [v is not None for v in res["exact"][q]]
+        plt.close(fig)

@@ -134,8 +134,9 @@ def markdown(results, rows, args, wall_s):
              "over [0, 240] s from X0.",
              f"- **simulation [95% CI]**: exact SSA, {args.runs} independent replicas per scenario "
              f"({compute.SWITCH_RUNS_FACTOR * args.runs} for switch counts), seed {args.seed} + 10 x scenario "
-             f"index. Stationary figures are time averages over [5/r, 35/r] s (r = slowest decay rate of the "
-             "mean); each replica's average is one sample; interval = estimate +- 1.96 standard errors "
+             f"index. Stationary figures are time averages over [T0, T0 + 30/r] s (r = slowest decay rate of "
+             "the mean; burn-in T0 at least 5/r, longer until the mean's leftover transient is below 0.1 robot "
+             "over all replicas); each replica's average is one sample; interval = estimate +- 1.96 standard errors "
              "across replicas (delta method for variance and RV). Switch counts: mean +- 1.96 sd / sqrt(replicas).",
              "- **paper-style sample 95%**: the central 95% range, across replicas, of the statistic the paper "
              "computed: one run's own mean / variance / RV over t in [2, 10] s (the paper samples t > 2 s and "
@@ -184,41 +185,66 @@ def markdown(results, rows, args, wall_s):
     return "\n".join(lines)
 
 
+UNIT = {"mean": "robots", "variance": "robots^2", "relative_variance": "robots"}
+PLOT_COLUMNS = 3
+
+
+def _stationary_panel(ax, res):
+    """Exact bars, SSA 95% intervals and the paper's bars for the scenario's spread quantity."""
+    sc = res["scenario"]
+    q = sc.quantities[-1]  # variance (Example 1) or RV (Table 1); the mean is in the table
+    names = res["mission"].task_names
+    x = np.arange(len(names))
+    exact = res["exact"][q]
+    ex = [v if v is not None else np.nan for v in exact]
+    # No SSA point where the exact value is undefined (RV of a task that is empty in the long run).
+    est = [e if (e is not None and v is not None) else None for e, v in zip(res["sim"]["estimates"][q], exact)]
+    mid = [e[0] if e else np.nan for e in est]
+    err = [[e[0] - e[1] if e else 0 for e in est], [e[2] - e[0] if e else 0 for e in est]]
+    ax.bar(x - 0.2, ex, 0.4, label="exact")
+    ax.errorbar(x - 0.2, mid, yerr=err, fmt="k.", ms=3, label="SSA 95%")
+    if sc.paper.get(q):
+        ax.bar(x + 0.2, sc.paper[q], 0.4, label="paper")
+    ax.set_xticks(x, names)
+    ax.set_ylim(bottom=0.0)
+    ax.set_ylabel(f"{q.replace('_', ' ')} ({UNIT[q]})")
+
+
+def _switch_panel(ax, res):
+    """Histogram of the simulated switch counts with the exact and the paper's figures."""
+    sc = res["scenario"]
+    sw = res["sim"]["per_run"]
+    ax.hist(sw, bins=np.arange(sw.max() + 2) - 0.5, color="0.7", density=True, label="SSA runs")
+    ax.axvline(res["exact"]["expected_switches"], color="b", label="exact mean")
+    for name, v in sc.paper.items():
+        ax.axvline(v, color="r", ls="--" if name == "single_trial" else "-",
+                   label=f"paper {name.replace('_', ' ')}")
+    ax.set_xlabel(f"switches in {res['mission'].duration_s:g} s")
+    ax.set_ylabel("fraction of runs")
+
+
 def plots(results, directory):
+    """One PNG per group of scenarios (Example 1, Table 1, tank), at most 3 panels a row."""
     plt = pyplot()
 
     directory = Path(directory)
     check_plot_dir(directory, "--plot-dir")
     written = []
-    for group, kind in (("example1", "stationary"), ("table1", "stationary"), ("tank", "switches")):
+    for group in ("example1", "table1", "tank"):
         chosen = [r for r in results if r["scenario"].key.startswith(group)]
         if not chosen:
             continue
-        fig, axes = plt.subplots(1, len(chosen), figsize=(3.2 * len(chosen), 3.4), squeeze=False)
-        for ax, res in zip(axes[0], chosen):
-            sc = res["scenario"]
-            if kind == "stationary":
-                q = "variance" if "variance" in sc.paper else "relative_variance"
-                names = res["mission"].task_names
-                x = np.arange(len(names))
-                ex = [v if v is not None else np.nan for v in res["exact"][q]]
-                est = res["sim"]["estimates"][q]
-                mid = [e[0] if e else np.nan for e in est]
-                err = [[e[0] - e[1] if e else 0 for e in est], [e[2] - e[0] if e else 0 for e in est]]
-                ax.bar(x - 0.2, ex, 0.4, label="exact")
-                ax.errorbar(x - 0.2, mid, yerr=err, fmt="k.", ms=3, label="SSA 95%")
-                if sc.paper.get(q):
-                    ax.bar(x + 0.2, sc.paper[q], 0.4, label="paper")
-                ax.set_xticks(x, names)
-                ax.set_ylabel(q.replace("_", " "))
+        cols = min(PLOT_COLUMNS, len(chosen))
+        rows = -(-len(chosen) // cols)
+        fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.0 * rows), squeeze=False)
+        for ax in axes.flat[len(chosen):]:
+            ax.set_visible(False)
+        for ax, res in zip(axes.flat, chosen):
+            if res["scenario"].kind == "stationary":
+                _stationary_panel(ax, res)
             else:
-                sw = res["sim"]["per_run"]
-                ax.hist(sw, bins=np.arange(sw.max() + 2) - 0.5, color="0.7", density=True)
-                ax.axvline(res["exact"]["expected_switches"], color="b", label="exact mean")
-                for name, v in sc.paper.items():
-                    ax.axvline(v, color="r", ls="--" if name == "single_trial" else "-", label=f"paper {name}")
-                ax.set_xlabel("switches in 240 s")
-            ax.set_title(sc.label, fontsize=7)
+                _switch_panel(ax, res)
+            ax.set_title(res["scenario"].label, fontsize=8)
             ax.legend(fontsize=6)
         fig.tight_layout()
         path = directory / f"{group}.png"

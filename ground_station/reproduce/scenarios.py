@@ -25,6 +25,15 @@ class Scenario:
     sample: str = ""        # how the paper got its figure
     reasons: tuple = ()     # known structural reasons our numbers differ
 
+    @property
+    def quantities(self):
+        """What the rows show: the paper's quantities, else Example 1's (mean, variance) or Table 1's (mean, RV)."""
+        if self.paper:
+            return list(self.paper)
+        if self.kind == "switches":
+            return ["expected_switches"]
+        return ["mean", "variance"] if self.key.startswith("example1") else ["mean", "relative_variance"]
+
 
 EX1_REASONS = ("Example 1's gains are printed to one decimal, so K's exact stationary mean is "
                "[13.59, 9.16, 5.47, 1.78], not the target [13, 9, 6, 2]",)

@@ -26,10 +26,8 @@ def _stationary_rows(res):
     sc, mission = res["scenario"], res["mission"]
     names = mission.task_names
     exact, sim = res["exact"], res["sim"]
-    quantities = list(sc.paper) or (["mean", "variance"] if sc.key.startswith("example1")
-                                    else ["mean", "relative_variance"])
     rows = []
-    for q in quantities:
+    for q in sc.quantities:
         paper = sc.paper.get(q)
         for k, task in enumerate(names):
             p = paper[k] if paper is not None else None
