@@ -152,3 +152,20 @@ def test_at_status_low_nibble():
     resp = fr.parse_frame_data(fr.at_response(1, "SH", 0x40, b"\x00\x13\xa2\x00"))
     assert resp.ok and resp.status_text == "OK"
     assert not fr.parse_frame_data(fr.at_response(1, "SH", 0x42)).ok
+
+
+def test_frame_types_per_module():
+    """One place picks the frame type of each module (serial link, virtual module, budget)."""
+    from drivers.xbee.link import rx_frame_data, tx_frame_data, tx_status_frame_data
+    dest = 0x0013A20040A1B2C1
+    for module, tx, rx, status in (("xbee-802.15.4", 0x00, 0x80, 0x89), ("xbee-zigbee", 0x10, 0x90, 0x8B)):
+        t = fr.parse_frame_data(tx_frame_data(module, 7, dest, b"abc"))
+        r = fr.parse_frame_data(rx_frame_data(module, dest, b"xyz", rssi_dbm=-55))
+        ok = fr.parse_frame_data(tx_status_frame_data(module, 7, True, False))
+        bad = fr.parse_frame_data(tx_status_frame_data(module, 7, False, False))
+        assert [bytes(tx_frame_data(module, 7, dest, b"abc"))[0], bytes(rx_frame_data(module, dest, b"x"))[0],
+                bytes(tx_status_frame_data(module, 7, True, True))[0]] == [tx, rx, status]
+        assert (t.frame_id, t.dest64, t.payload) == (7, dest, b"abc")
+        assert (r.source64, r.payload) == (dest, b"xyz")
+        assert ok.frame_id == bad.frame_id == 7
+        assert ok.delivered and not bad.delivered

@@ -31,7 +31,7 @@ import hashlib
 import numpy as np
 
 from drivers.xbee import frames as xf
-from drivers.xbee.link import RF_PAYLOAD_LIMIT
+from drivers.xbee.link import RF_PAYLOAD_LIMIT, rx_frame_data, tx_frame_data, tx_status_frame_data
 from ground_station.errors import FlotillaError
 
 from . import messages as M
@@ -74,25 +74,13 @@ class _Framer:
         self.escaped = api_mode == 2
 
     def tx(self, frame_id, dest64, payload):
-        if self.module == "xbee-802.15.4":
-            data = xf.tx64_request(frame_id, dest64, payload)
-        else:
-            data = xf.tx_request(frame_id, dest64, payload)
-        return xf.encode_frame(data, self.escaped)
+        return xf.encode_frame(tx_frame_data(self.module, frame_id, dest64, payload), self.escaped)
 
     def rx(self, src64, payload, rssi_dbm):
-        if self.module == "xbee-802.15.4":
-            data = xf.rx64_packet(src64, payload, rssi_dbm=rssi_dbm)
-        else:
-            data = xf.rx_packet(src64, payload)
-        return xf.encode_frame(data, self.escaped)
+        return xf.encode_frame(rx_frame_data(self.module, src64, payload, rssi_dbm), self.escaped)
 
     def tx_status(self, frame_id):
-        if self.module == "xbee-802.15.4":
-            data = xf.tx_status_802(frame_id)
-        else:
-            data = xf.tx_status(frame_id, dest16=0x1234)
-        return xf.encode_frame(data, self.escaped)
+        return xf.encode_frame(tx_status_frame_data(self.module, frame_id, True, False), self.escaped)
 
 
 class _Sampler:

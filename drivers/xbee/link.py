@@ -77,6 +77,31 @@ def check_module(module: str) -> str:
     return module
 
 
+def tx_frame_data(module: str, frame_id: int, dest64, payload: bytes) -> bytes:
+    """The transmit request ``module`` takes: 0x00 TX64 (802.15.4) or 0x10 TX (Zigbee)."""
+    if module == "xbee-802.15.4":
+        return fr.tx64_request(frame_id, dest64, payload)
+    return fr.tx_request(frame_id, dest64, payload)
+
+
+def rx_frame_data(module: str, source64, payload: bytes, rssi_dbm: int = -40,
+                  source16: int = fr.UNKNOWN16) -> bytes:
+    """What ``module`` hands its host for a received packet: 0x80 RX64 (802.15.4,
+    with RSSI in dBm) or 0x90 RX (Zigbee, with the 16-bit source)."""
+    if module == "xbee-802.15.4":
+        return fr.rx64_packet(source64, payload, rssi_dbm=rssi_dbm)
+    return fr.rx_packet(source64, payload, source16=source16)
+
+
+def tx_status_frame_data(module: str, frame_id: int, delivered: bool, broadcast: bool) -> bytes:
+    """The TX status ``module`` reports for one transmission: 0x89 (802.15.4) or 0x8B
+    (Zigbee; a failure as 2 retries and network ACK failure 0x21)."""
+    if module == "xbee-802.15.4":
+        return fr.tx_status_802(frame_id, 0 if delivered else 0x01)
+    return fr.tx_status(frame_id, fr.UNKNOWN16 if broadcast else 0x0000,
+                        retries=0 if delivered else 2, delivery=0 if delivered else 0x21)
+
+
 def report_from_frame(frame) -> DeliveryReport | None:
     """DeliveryReport for a 0x89 / 0x8B frame object, None for other frames."""
     if isinstance(frame, fr.TxStatus802):

@@ -31,7 +31,7 @@ import serial
 from . import frames as fr
 from .decoder import DEFAULT_MAX_FRAME_DATA, FrameDecoder
 from .link import (DEFAULT_RX_QUEUE, RadioError, RadioLink, Received, check_module,
-                   report_from_frame)
+                   report_from_frame, tx_frame_data)
 
 READ_TIMEOUT_S = 0.1
 # A partial frame older than this is abandoned (the line went quiet mid-frame).
@@ -124,11 +124,8 @@ class XBeeSerialLink(RadioLink):
         return self._address64
 
     def _transmit(self, frame_id, dest64, payload):
-        if self.module == "xbee-802.15.4":
-            data = fr.tx64_request(frame_id, dest64, payload)
-        else:
-            data = fr.tx_request(frame_id, dest64, payload)
-        self._write(fr.encode_frame(data, self.api_mode == 2))
+        self._write(fr.encode_frame(tx_frame_data(self.module, frame_id, dest64, payload),
+                                    self.api_mode == 2))
 
     def receive(self, timeout_s: float = 0.0) -> Received | None:
         deadline = self._clock() + max(0.0, timeout_s)

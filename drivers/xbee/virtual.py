@@ -21,7 +21,7 @@ from collections import deque
 
 from . import frames as fr
 from .link import (DEFAULT_RX_QUEUE, RadioError, RadioLink, Received, check_module,
-                   report_from_frame)
+                   report_from_frame, tx_status_frame_data)
 
 DEFAULT_RSSI_DBM = -40
 
@@ -83,14 +83,6 @@ class VirtualAir:
         return dest64 == fr.BROADCAST64 or bool(heard)
 
 
-def status_frame(module: str, frame_id: int, delivered: bool, broadcast: bool):
-    """The TX status frame data a module sends for one transmission."""
-    if module == "xbee-802.15.4":
-        return fr.tx_status_802(frame_id, 0 if delivered else 0x01)
-    return fr.tx_status(frame_id, fr.UNKNOWN16 if broadcast else 0x0000,
-                        retries=0 if delivered else 2, delivery=0 if delivered else 0x21)
-
-
 class VirtualRadioLink(RadioLink):
     """A RadioLink on a VirtualAir at ``address64``."""
 
@@ -127,8 +119,8 @@ class VirtualRadioLink(RadioLink):
             raise RadioError(f"virtual radio {fr.format64(self._address64)}: link is closed")
         delivered = self.air.transmit(self._address64, dest64, payload)
         if frame_id:
-            frame = fr.parse_frame_data(status_frame(self.module, frame_id, delivered,
-                                                     dest64 == fr.BROADCAST64))
+            frame = fr.parse_frame_data(tx_status_frame_data(self.module, frame_id, delivered,
+                                                             dest64 == fr.BROADCAST64))
             self._record_report(report_from_frame(frame))
 
     def receive(self, timeout_s: float = 0.0) -> Received | None:

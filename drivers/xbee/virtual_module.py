@@ -32,7 +32,8 @@ from collections import deque
 from . import frames as fr
 from .decoder import FrameDecoder
 from .probe import BD_RATES
-from .virtual import VirtualAir, status_frame
+from .link import rx_frame_data, tx_status_frame_data
+from .virtual import VirtualAir
 
 
 HOST_FRAMES_KEPT = 4096
@@ -153,11 +154,7 @@ class VirtualXBeeModule:
 
     def inject(self, source64, payload: bytes, rssi_dbm: int = -40, source16: int = fr.UNKNOWN16):
         """Hand the host a received packet, as if heard over the air."""
-        if self.module == "xbee-zigbee":
-            data = fr.rx_packet(source64, payload, source16=source16)
-        else:
-            data = fr.rx64_packet(source64, payload, rssi_dbm=rssi_dbm)
-        self._send(data)
+        self._send(rx_frame_data(self.module, source64, payload, rssi_dbm, source16))
 
     def inject_raw(self, data: bytes):
         """Write raw bytes to the host (garbage, hand-made frames)."""
@@ -215,7 +212,7 @@ class VirtualXBeeModule:
                 delivered = self.air.transmit(self.address64, frame.dest64, frame.payload)
             if frame.frame_id:
                 module = "xbee-802.15.4" if isinstance(frame, fr.Tx64Request) else "xbee-zigbee"
-                self._send(status_frame(module, frame.frame_id, delivered, broadcast))
+                self._send(tx_status_frame_data(module, frame.frame_id, delivered, broadcast))
 
     def _answer_at(self, frame: fr.AtCommand):
         cmd = frame.command.upper()
