@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from ground_station.cli import main
-from ground_station.commands import design as design_cmd
 from ground_station.mission.loader import load_mission
 from ground_station.model.gains import stationary_mean
 
@@ -129,15 +128,6 @@ def test_plot_with_an_unknown_image_format_is_a_one_line_error(tmp_path, capsys,
     err = capsys.readouterr().err.strip()
     assert status == 2 and err.startswith(f"flotilla design: {option}") and "image format" in err
     assert "\n" not in err
-
-
-def test_beta_auto_without_the_beta_designer_is_a_one_line_error(monkeypatch, capsys):
-    monkeypatch.setattr(design_cmd.importlib.util, "find_spec", lambda name: None)
-    status = main(["design", str(MISSIONS / "paper_table1_n16_auto.yaml")])
-    assert status == 1
-    err = capsys.readouterr().err.strip()
-    assert "beta design" in err and "not available" in err and "\n" not in err
-    assert main(["design", str(MISSIONS / "tank_experiment.yaml"), "--beta", "auto"]) == 1
 
 
 def test_malformed_mission_is_exit_2_with_file_line(tmp_path, capsys):

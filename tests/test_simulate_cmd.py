@@ -1,6 +1,5 @@
 """``flotilla simulate``: JSON report, reproducibility, plot, and one-line errors."""
 
-import importlib.util
 import json
 
 import numpy as np
@@ -100,15 +99,16 @@ def test_bad_mission_is_a_mission_error(capsys, tmp_path):
     assert err.count("\n") == 1 and str(bad) in err
 
 
-def test_auto_beta_uses_the_designer_or_says_it_is_missing(capsys):
+def test_auto_beta_uses_the_designers_betas(capsys):
+    from ground_station.mission.loader import load_mission
+    from ground_station.model.beta_design import design_beta
+
     mission = "config/missions/paper_table1_n16_auto.yaml"
-    if importlib.util.find_spec("ground_station.model.beta_design") is None:
-        assert main(["simulate", mission, "--runs", "5"]) == 1
-        err = capsys.readouterr().err
-        assert err.count("\n") == 1 and "beta: auto" in err and "designer" in err
-    else:
-        rep = run_json(capsys, mission, "--runs", "5")
-        assert all(b >= 0 for b in rep["beta_per_edge"].values())
+    rep = run_json(capsys, mission, "--runs", "5")
+    designed = design_beta(load_mission(mission)).beta
+    assert rep["beta_per_edge"] == {"t1-t2": designed[0, 1], "t1-t4": designed[0, 3],
+                                    "t2-t3": designed[1, 2], "t3-t4": designed[2, 3]}
+    assert rep["beta_per_edge"]["t1-t2"] > 0
 
 
 class _Tty:

@@ -1,11 +1,10 @@
 """``flotilla design MISSION``: gains, betas and the predicted stationary law."""
 
-import importlib.util
 import json
 
 import numpy as np
 
-from ..errors import FlotillaError, ModelError, UsageError
+from ..errors import ModelError, UsageError
 from ..model.gains import convergence_rate, residual
 from ..model.master import MAX_STATES, MasterEquation, n_states
 from ..model.moments import mean_ode, moment_ode, stationary_moments
@@ -42,20 +41,17 @@ def add_arguments(parser):
     parser.add_argument("--plot", metavar="FILE.png",
                         help="draw the mean ODE from X0 with a +-2 sigma band into FILE.png")
     parser.add_argument("--beta", choices=["auto"],
-                        help="'auto': design the betas (issue 3) instead of using the mission's")
+                        help="'auto': design the betas (minimum stationary Var/mean) instead of using the mission's")
     parser.add_argument("--plot-beta", metavar="FILE.png",
                         help="with --beta auto (or beta: auto): draw Var/mean against each edge's beta")
 
 
 def _design_beta(mission):
-    """Betas from ``model.beta_design`` (issue 3) when it is installed."""
-    if importlib.util.find_spec("ground_station.model.beta_design") is None:
-        raise FlotillaError("beta design (beta: auto) is not available yet in this version")
-    from ..model import beta_design
+    """(betas, rule text, BetaDesign) from the beta designer (``model.beta_design``)."""
+    from ..model.beta_design import design_beta
 
-    result = beta_design.design_beta(mission)
-    beta = np.asarray(getattr(result, "beta", result), dtype=float)
-    return beta, f"auto ({getattr(result, 'method', 'designed')})", result
+    result = design_beta(mission)
+    return result.beta, f"auto ({result.method})", result
 
 
 def _stationary(rates, mission):

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from ..errors import FlotillaError, UsageError
+from ..errors import UsageError
 from ..mission.loader import load_mission
 from ..model.moments import burn_in_s
 from ..plotting import check_plot_path, pyplot, save_figure
@@ -62,16 +62,12 @@ def add_arguments(parser):
 
 
 def _beta(mission):
+    """The mission's per-edge betas, designed ones for ``beta: auto``."""
     if not mission.beta_auto:
         return np.asarray(mission.beta, dtype=float)
-    try:
-        from ..model.beta_design import design_beta
-    except ImportError:
-        raise FlotillaError(f"{mission.source}: beta: auto needs the beta designer "
-                            "(ground_station.model.beta_design), which this installation lacks; "
-                            "give beta as a number, per_task or per_edge") from None
-    designed = design_beta(mission)
-    return np.asarray(getattr(designed, "beta", designed), dtype=float)
+    from ..model.beta_design import design_beta
+
+    return design_beta(mission).beta
 
 
 def _check_args(args, horizon, after, n_tasks):
