@@ -135,3 +135,13 @@ def test_help_teaches():
     bad = subprocess.run([FLOTILLA, "radio", "probe", "--port", "x", "--api-mode", "3"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2
+
+
+def test_probe_warns_when_module_family_contradicts_hardware(capsys):
+    # An XBee Series 1 (HV 0x17xx) only runs 802.15.4 firmware: --module xbee-zigbee is wrong.
+    with VirtualXBeeModule(hardware=0x1746) as vm:
+        assert probe("--port", vm.port, "--module", "xbee-zigbee") == 0
+        assert probe("--port", vm.port, "--module", "xbee-802.15.4") == 0
+    first, second = capsys.readouterr().out.split("XBee on ")[1:]
+    assert "warning: HV says XBee Series 1" in first and "use --module xbee-802.15.4" in first
+    assert "warning" not in second

@@ -44,6 +44,10 @@ HV_FAMILY = {
     0x42: "XBee 3 TH",
 }
 
+# Hardware families that run only one firmware family (S2C, XBee 3 run either).
+HV_ONLY_MODULE = {0x17: "xbee-802.15.4", 0x18: "xbee-802.15.4",
+                  0x19: "xbee-zigbee", 0x1A: "xbee-zigbee", 0x1E: "xbee-zigbee"}
+
 MM_TEXT = {0: "Digi mode (with ACKs)", 1: "802.15.4 no ACKs", 2: "802.15.4 with ACKs",
            3: "Digi mode, no ACKs"}
 CE_TEXT = {0: "end device", 1: "coordinator"}
@@ -131,6 +135,12 @@ def probe_module(link, timeout_s: float = 1.0) -> dict:
     bd = settings.get("BD", {}).get("value")
     if bd is not None and bd != link.baud:
         warnings.append(f"module BD says {bd} baud but it answered at {link.baud}")
+    hv = settings.get("HV", {}).get("raw")
+    only = HV_ONLY_MODULE.get(int(hv, 16) >> 8) if hv else None
+    module = getattr(link, "module", None)
+    if only is not None and module is not None and only != module:
+        warnings.append(f"HV says {HV_FAMILY[int(hv, 16) >> 8]}, which runs {only} firmware, "
+                        f"but --module is {module}: use --module {only}")
     my = settings.get("MY", {}).get("value")
     if my is not None and my < 0xFFFE:
         warnings.append(f"MY=0x{my:04X}: receivers get 0x81 frames with only this 16-bit "
