@@ -34,7 +34,8 @@ OBJCOPY  := avr-objcopy
 SIZE     := avr-size
 
 DEFS     := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_FIO -DARDUINO_ARCH_AVR \
-            -DSERIAL_RX_BUFFER_SIZE=256 -DSERIAL_TX_BUFFER_SIZE=128
+            -DSERIAL_RX_BUFFER_SIZE=$(call fb_config,UART_RX_BUFFER_BYTES) \
+            -DSERIAL_TX_BUFFER_SIZE=$(call fb_config,UART_TX_BUFFER_BYTES)
 COMMON   := $(DEFS) -Os -g -Wall -ffunction-sections -fdata-sections -I$(CORE_DIR) -I$(VARIANT)
 CFLAGS   := $(COMMON) -std=gnu11
 # avr-gcc 5.4's <float.h> lacks DECIMAL_DIG in C++ (the core's WString.cpp needs it)
@@ -65,14 +66,15 @@ $(MAV_STAMP): $(ROOT)/drivers/mavlink/flotilla.xml $(ROOT)/drivers/mavlink/codeg
 	cd $(ROOT) && $(PYTHON) -m drivers.mavlink.codegen --lang C --out $(MAVGEN).tmp
 	rm -rf $(MAVGEN) && mv $(MAVGEN).tmp $(MAVGEN)
 
-# --- Arduino core as an archive (only what is used gets linked) ----------------
-$(BUILD)/core/%.c.o: $(CORE_DIR)/%.c
+# --- Arduino core as an archive (only what is used gets linked; rebuilt when
+# config.h changes: its F_CPU and UART buffer sizes are passed to the core) ---
+$(BUILD)/core/%.c.o: $(CORE_DIR)/%.c $(SKETCH)/config.h
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS) -c $< -o $@
-$(BUILD)/core/%.cpp.o: $(CORE_DIR)/%.cpp
+$(BUILD)/core/%.cpp.o: $(CORE_DIR)/%.cpp $(SKETCH)/config.h
 	@mkdir -p $(@D)
 	$(CXX) $(CXXFLAGS) -c $< -o $@
-$(BUILD)/core/%.S.o: $(CORE_DIR)/%.S
+$(BUILD)/core/%.S.o: $(CORE_DIR)/%.S $(SKETCH)/config.h
 	@mkdir -p $(@D)
 	$(CC) $(COMMON) -x assembler-with-cpp -c $< -o $@
 $(BUILD)/core.a: $(CORE_OBJ)

@@ -65,6 +65,8 @@
 
 /* --- radio ------------------------------------------------------------------ */
 #define FB_UART_BAUD             57600
+#define FB_UART_RX_BUFFER_BYTES  256       /* HardwareSerial buffers (the Makefile passes them to the */
+#define FB_UART_TX_BUFFER_BYTES  128       /* core): a signed relay takes ~20 ms to check, ~115 B more arrive */
 #define FB_XBEE_MAX_FRAME        128       /* bytes of XBee frame data buffered at most */
 #define FB_SIGNING_STREAMS       4         /* (sysid, compid, link id) replay records kept */
 #define FB_SIGN_NEW_STREAM_WINDOW 6000000  /* a new stream may be 1 min (10 us units) behind */

@@ -49,3 +49,4 @@ XBEE_MAX_FRAME = const(128)          # bytes of frame data buffered at most
 SIGN_NEW_STREAM_WINDOW = const(6000000)  # a new signing stream may be 1 min (10 us units)
                                          # behind the boat's clock (docs/protocol.md)
 UART_BAUD = const(57600)
+UART_RXBUF_BYTES = const(512)        # machine.UART receive buffer (a signed pose relay is ~91 B on the wire)

@@ -13,7 +13,7 @@ from flotboat import config as C
 
 class Uart:
     def __init__(self, uart_id, tx_pin=None, rx_pin=None, baud=C.UART_BAUD):
-        kw = {"baudrate": baud, "bits": 8, "parity": None, "stop": 1, "rxbuf": 512}
+        kw = {"baudrate": baud, "bits": 8, "parity": None, "stop": 1, "rxbuf": C.UART_RXBUF_BYTES}
         if tx_pin is not None:
             kw["tx"] = machine.Pin(tx_pin)
             kw["rx"] = machine.Pin(rx_pin)
