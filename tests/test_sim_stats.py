@@ -100,3 +100,20 @@ def test_pooled_variance_and_its_standard_error():
     jack = np.sqrt((n - 1) / n * ((loo - loo.mean(0)) ** 2).sum(0))
     assert np.allclose(st.variance_stderr, jack, rtol=0.05)
     assert np.allclose(st.mean_stderr, m.std(axis=0, ddof=1) / np.sqrt(n))
+
+
+def test_relative_variance_stderr_matches_a_jackknife():
+    from ground_station.sim import stationary_stats
+
+    rng = np.random.default_rng(11)
+    n = 400
+    m = rng.gamma(20.0, 0.25, (n, 3))
+    s = m**2 + rng.gamma(4.0, 0.5, (n, 3))
+    st = stationary_stats(m, s)
+    rv = lambda mm, ss: (ss.mean(0) - mm.mean(0) ** 2) / mm.mean(0)
+    loo = np.array([rv(np.delete(m, r, 0), np.delete(s, r, 0)) for r in range(n)])
+    jack = np.sqrt((n - 1) / n * ((loo - loo.mean(0)) ** 2).sum(0))
+    assert np.allclose(st.relative_variance, rv(m, s))
+    assert np.allclose(st.relative_variance_stderr, jack, rtol=0.05)
+    zero = stationary_stats(np.zeros((5, 1)), np.zeros((5, 1)))
+    assert np.isnan(zero.relative_variance_stderr[0])

@@ -75,34 +75,23 @@ def exact_switches(mission, beta):
     return me.expected_switches(me.point_mass(mission.initial), mission.duration_s)
 
 
-def _ci(est, grad_m, grad_s, cov_mm, cov_ms, cov_ss, runs):
-    var = grad_m ** 2 * cov_mm + 2 * grad_m * grad_s * cov_ms + grad_s ** 2 * cov_ss
-    half = Z95 * math.sqrt(max(var, 0.0) / runs) if runs > 1 else math.nan
-    return [float(est), float(est - half), float(est + half)]
-
-
 def stationary_estimates(time_mean, time_sq):
-    """Per task [estimate, lo, hi] of mean, variance and RV from per-run time averages."""
-    m = np.asarray(time_mean, dtype=float)
-    s = np.asarray(time_sq, dtype=float)
-    runs = m.shape[0]
-    out = {"mean": [], "variance": [], "relative_variance": []}
-    for k in range(m.shape[1]):
-        mk, sk = m[:, k], s[:, k]
-        mb, sb = mk.mean(), sk.mean()
-        if runs > 1:
-            c = np.cov(np.vstack([mk, sk]), ddof=1)
-            cmm, cms, css = c[0, 0], c[0, 1], c[1, 1]
-        else:
-            cmm = cms = css = math.nan
-        var = max(sb - mb * mb, 0.0)
-        out["mean"].append(_ci(mb, 1.0, 0.0, cmm, cms, css, runs))
-        out["variance"].append(_ci(var, -2 * mb, 1.0, cmm, cms, css, runs))
-        if mb > 1e-9:
-            out["relative_variance"].append(_ci(var / mb, -(sb + mb * mb) / mb ** 2, 1 / mb, cmm, cms, css, runs))
-        else:
-            out["relative_variance"].append(None)
-    return out
+    """Per task [estimate, lo, hi] (95%) of mean, variance and RV from per-run time averages.
+
+    RV is None where the estimated mean is 0. Standard errors: :func:`ground_station.sim.stationary_stats`.
+    """
+    from ..sim import stationary_stats
+
+    st = stationary_stats(time_mean, time_sq)
+
+    def ci(est, se):
+        return [float(est), float(est - Z95 * se), float(est + Z95 * se)]
+
+    rv = st.relative_variance
+    return {"mean": [ci(v, se) for v, se in zip(st.mean, st.mean_stderr)],
+            "variance": [ci(v, se) for v, se in zip(st.variance, st.variance_stderr)],
+            "relative_variance": [ci(v, se) if mean > 0 else None
+                                  for v, se, mean in zip(rv, st.relative_variance_stderr, st.mean)]}
 
 
 def single_run_ranges(time_mean, time_sq):

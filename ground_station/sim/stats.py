@@ -10,8 +10,10 @@ For per-run averages ``m_r = avg_t X`` and ``s_r = avg_t X**2``:
 * variance  ``var = mean_r s_r - mu**2`` (pooled over time and runs; this is
   the stationary variance when the burn-in has passed, not the within-run
   variance, which is biased low by the spread of the run means)
+* relative variance ``rv = var / mu`` (robots)
 * standard errors from the sample covariance of ``(m_r, s_r)`` over runs,
-  the variance's by the delta method: ``grad = (-2 mu, 1)``.
+  by the delta method for the variance (``grad = (-2 mu, 1)``) and the
+  relative variance (``grad = (-(s + mu**2) / mu**2, 1 / mu)``, ``s = mean_r s_r``).
 """
 
 from dataclasses import dataclass
@@ -25,6 +27,7 @@ class StationaryStats:
     variance: np.ndarray           # (M,) robots**2
     mean_stderr: np.ndarray        # (M,) standard error of mean
     variance_stderr: np.ndarray    # (M,) standard error of variance
+    relative_variance_stderr: np.ndarray  # (M,) standard error of variance / mean (NaN where the mean is 0)
     runs: int
 
     @property
@@ -40,15 +43,22 @@ def stationary_stats(time_mean, time_sq):
     s = np.asarray(time_sq, dtype=float)
     runs = m.shape[0]
     mu = m.mean(axis=0)
-    var = s.mean(axis=0) - mu**2
+    sq = s.mean(axis=0)
+    var = sq - mu**2
     if runs > 1:
         var_m = m.var(axis=0, ddof=1)
         var_s = s.var(axis=0, ddof=1)
-        cov_ms = ((m - mu) * (s - s.mean(axis=0))).sum(axis=0) / (runs - 1)
-        se_mu = np.sqrt(var_m / runs)
-        se_var = np.sqrt(np.maximum(4 * mu**2 * var_m - 4 * mu * cov_ms + var_s, 0.0) / runs)
+        cov_ms = ((m - mu) * (s - sq)).sum(axis=0) / (runs - 1)
     else:
-        se_mu = np.full_like(mu, np.nan)
-        se_var = np.full_like(mu, np.nan)
-    return StationaryStats(mean=mu, variance=np.maximum(var, 0.0), mean_stderr=se_mu,
-                           variance_stderr=se_var, runs=runs)
+        var_m = var_s = cov_ms = np.full_like(mu, np.nan)
+
+    def stderr(grad_m, grad_s):  # delta method over the runs' (m_r, s_r)
+        v = grad_m**2 * var_m + 2 * grad_m * grad_s * cov_ms + grad_s**2 * var_s
+        return np.sqrt(np.maximum(v, 0.0) / runs)
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pos = mu > 0
+        safe = np.where(pos, mu, 1.0)
+        se_rv = np.where(pos, stderr(-(sq + mu**2) / safe**2, 1.0 / safe), np.nan)
+    return StationaryStats(mean=mu, variance=np.maximum(var, 0.0), mean_stderr=stderr(1.0, 0.0),
+                           variance_stderr=stderr(-2 * mu, 1.0), relative_variance_stderr=se_rv, runs=runs)
