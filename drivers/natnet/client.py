@@ -82,7 +82,6 @@ class NatNetClient:
         self._data = None
         self._server_addr = None
         self._next_keepalive = 0.0
-        self._last_frame_number = None
 
     # ------------------------------------------------------------ setup
 
@@ -246,7 +245,6 @@ class NatNetClient:
                 self._drop(err.reason)
                 return None
             self.stats["frames"] += 1
-            self._last_frame_number = frame.frame_number
             if frame.tracked_models_changed:
                 self._send(pack_packet(NAT_REQUEST_MODELDEF))
             return frame
