@@ -159,6 +159,7 @@ def test_simulation_search_beyond_the_state_limit():
     target = np.round(stationary_mean(EX1_K, n)).astype(int)
     d = design_beta_for(EX1_K, RING, n, x0, target, limit=100, sim_runs=100, seed=3)
     assert "simulation search" in d.method and d.evaluation.method == "simulation"
+    assert "100 SSA runs" in d.objective_text and "exact" not in d.objective_text
     mean_d, var_d, _, _ = exact_law(EX1_K, d.beta, RING, n, x0)
     mean_0, var_0, _, _ = exact_law(EX1_K, np.zeros((4, 4)), RING, n, x0)
     assert max_rv(mean_d, var_d) < max_rv(mean_0, var_0)          # judged by the exact solver

@@ -41,7 +41,7 @@ from .master import MAX_STATES, n_states
 from .rates import edge_rate_pair
 
 OBJECTIVE_TEXT = ("max over tasks with positive stationary mean of Var(X_k)/mean_k "
-                  "(stationary, exact master equation); ties: lower expected switch rate")
+                  "(stationary, {how}); ties: lower expected switch rate")
 SEARCH_SPAN = 3.0            # search each edge on [0, SEARCH_SPAN x reversal onset at the mean]
 SIM_GRID = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0)  # multiples of the onset (simulation search)
 BALANCE_RTOL = 1e-9
@@ -61,7 +61,7 @@ class BetaDesign:
     bounds: tuple               # per edge: searched interval upper end (0 where fixed)
     fixed: dict                 # {edge index: why it is fixed at 0}
     evaluations: int            # objective evaluations spent
-    objective_text: str = OBJECTIVE_TEXT
+    objective_text: str = OBJECTIVE_TEXT.format(how="exact master equation")
     notes: tuple = ()           # plain-language remarks for the report
     absorption: dict = field(default_factory=dict)  # absorbing target: time to reach it etc.
     objective_fn: object = field(default=None, repr=False)  # the evaluator (for sweeps)
@@ -301,7 +301,10 @@ def design_beta_for(K, edges, n_robots, initial, target, names=None, given=None,
         notes.append("no beta improved on beta = 0")
     given_ev = obj(given_v) if given_v is not None else None
     values_out = tuple(float(v) for v in np.asarray(x, dtype=float))
+    how = ("exact master equation" if exact else
+           f"estimated from time averages of {sim_runs} SSA runs after a burn-in")
     return BetaDesign(beta=beta_matrix(m, edges, values_out), values=values_out, method=method,
+                      objective_text=OBJECTIVE_TEXT.format(how=how),
                       evaluation=best, zero=zero, given=given_ev, absorbing=absorbing,
                       onset_target=onset_t, onset_mean=onset_m, bounds=tuple(bounds), fixed=fixed,
                       evaluations=obj.evaluations, notes=tuple(notes), absorption=absorption,
