@@ -18,7 +18,7 @@ Scenario keys (see tests/scenarios/*.json)::
     pose_hz (20), heartbeat_hz (1), pose_noise_m (0), seed (0), signing (false)
     streams: {"poses": [[on_s, off_s], ...], "heartbeat": [[on_s, off_s], ...]}
     events: [{at_s, send: go|estop|resume|hold|continue, ...args, corrupt?}
-             | {at_s, raw_hex} | {at_s, raw_unsigned: {send: ...}}
+             | {at_s, raw_hex} | {at_s, raw_unsigned: {send: ...}, xbee_source: hex}
              | {at_s, clock_jump_ms: N}]  (the boat's tick counter jumps
              N ms < 2**29 before the step: a long silence, e.g. across
              the tick wrap, without simulating it)
@@ -116,13 +116,14 @@ class GroundStation:
         self.tx.seq = (self.tx.seq + 1) % 256
         return XF.encode_frame(XF.rx64_packet(GCS64 + 1, mav), escaped=True), seq, mav
 
-    def frame_unsigned(self, msg):
-        """Like frame() but never signed (what an intruder or a misconfigured GCS sends)."""
+    def frame_unsigned(self, msg, src64=GCS64):
+        """Like frame() but never signed (what an intruder or a misconfigured GCS
+        sends), from XBee address src64."""
         seq = self.tx.seq
         self.plain.seq = seq
         mav = msg.pack(self.plain)
         self.tx.seq = (self.tx.seq + 1) % 256
-        return XF.encode_frame(XF.rx64_packet(GCS64, mav), escaped=True), seq, mav
+        return XF.encode_frame(XF.rx64_packet(src64, mav), escaped=True), seq, mav
 
     def frame(self, msg):
         """(XBee API-2 bytes of an RX64 frame carrying msg, MAVLink seq used)."""
@@ -132,7 +133,8 @@ class GroundStation:
         return XF.encode_frame(XF.rx64_packet(GCS64, mav), escaped=True), seq, mav
 
     def decode(self, data):
-        """MAVLink messages in the boat's XBee output.
+        """MAVLink messages in the boat's XBee output (frames to any address but
+    the station's count as bad: e.g. telemetry redirected by a spoofed frame).
 
         The reference stream decoder keeps a frame that straddles two steps
         (at 57,600 baud a boat's frame often does), so nothing here assumes
@@ -259,7 +261,7 @@ def run_scenario(sc, runner):
                 trace.sent[idx] = Sent(t1, ev, None, None)
             elif "raw_unsigned" in ev:
                 msg = _command_msg(ev["raw_unsigned"], sysid)
-                raw, seq, _ = gs.frame_unsigned(msg)
+                raw, seq, _ = gs.frame_unsigned(msg, int(ev.get("xbee_source", hex(GCS64)), 16))
                 rx += raw
                 trace.sent[idx] = Sent(t1, ev, seq, msg.command)
             elif "from_system" in ev:    # a command from someone else than the station
