@@ -15,10 +15,11 @@ from ground_station.model.gains import gain_matrix, stationary_mean
 from ground_station.model.master import MasterEquation
 from ground_station.model.rates import EdgeRates
 
+from paper_cases import EXAMPLE1_K
+
 MISSIONS = Path(__file__).resolve().parents[1] / "config" / "missions"
 RING = ((0, 1), (0, 3), (1, 2), (2, 3))
-EX1_K = gain_matrix(4, {(1, 0): 2.1, (3, 0): 1.4, (0, 1): 1.5, (2, 1): 1.3,
-                        (1, 2): 0.9, (3, 2): 1.2, (0, 3): 0.1, (2, 3): 0.6})
+EX1_K = EXAMPLE1_K  # the printed Example 1 gains
 
 
 def exact_law(K, beta, edges, n, x0):

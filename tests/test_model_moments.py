@@ -10,9 +10,10 @@ from ground_station.model.moments import (mean_ode, moment_ode, reversal_impossi
                                           stationary_moments)
 from ground_station.model.rates import EdgeRates
 
+from paper_cases import EXAMPLE1_K
+
 RING = [(0, 1), (1, 2), (2, 3), (0, 3)]
-EX1 = gain_matrix(4, {(1, 0): 2.1, (3, 0): 1.4, (0, 1): 1.5, (2, 1): 1.3,
-                      (1, 2): 0.9, (3, 2): 1.2, (0, 3): 0.1, (2, 3): 0.6})
+EX1 = EXAMPLE1_K  # the printed Example 1 gains
 
 
 def edge_beta(b):

@@ -8,7 +8,7 @@ from ground_station.sim import simulate
 from ground_station.sim.kernel import compiled_rate_pair, run_replica
 from ground_station.sim.prng import ZIG_FE, ZIG_KE, ZIG_WE, exponential, replica_states, step, u01
 
-from test_sim_cases import EXAMPLE1_BETA, EXAMPLE1_K, RING, X0, per_edge_beta
+from paper_cases import EXAMPLE1_BETA, EXAMPLE1_K, RING, X0, per_edge_beta
 
 
 def test_compiled_rates_are_the_python_rate_function():

@@ -14,7 +14,7 @@ from ground_station.model.moments import mean_ode
 from ground_station.model.rates import EdgeRates
 from ground_station.sim import simulate, stationary_stats
 
-from test_sim_cases import EXAMPLE1_BETA, EXAMPLE1_K, N, RING, X0
+from paper_cases import EXAMPLE1_BETA, EXAMPLE1_K, N, RING, X0
 
 
 def z99(n_comparisons):
