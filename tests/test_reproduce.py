@@ -175,3 +175,15 @@ def test_table1_plot_is_a_grid_without_points_where_rv_is_undefined(produced):
         ssa = np.asarray(ax.lines[0].get_ydata(), dtype=float)  # the SSA interval markers
         assert [bool(np.isfinite(v)) for v in ssa] == [v is not None for v in res["exact"][q]]
         plt.close(fig)
+
+
+def test_intervals_of_nonnegative_quantities_do_not_go_below_zero():
+    from ground_station.reproduce.compute import stationary_estimates
+
+    m = np.zeros((1000, 2))
+    m[0] = [0.05, 3.0]  # one run of a thousand kept a robot for a while at task 0
+    m[:, 1] = 3.0
+    est = stationary_estimates(m, m**2 + 0.01)
+    for q in ("mean", "variance", "relative_variance"):
+        for e in est[q]:
+            assert e[1] >= 0.0 and e[1] <= e[0] <= e[2]

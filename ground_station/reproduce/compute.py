@@ -78,14 +78,15 @@ def exact_switches(mission, beta):
 def stationary_estimates(time_mean, time_sq):
     """Per task [estimate, lo, hi] (95%) of mean, variance and RV from per-run time averages.
 
-    RV is None where the estimated mean is 0. Standard errors: :func:`ground_station.sim.stationary_stats`.
+    RV is None where the estimated mean is 0. Standard errors: :func:`ground_station.sim.stationary_stats`;
+    the lower ends are clipped at 0 (counts, variances and their ratio cannot be negative).
     """
     from ..sim import stationary_stats
 
     st = stationary_stats(time_mean, time_sq)
 
-    def ci(est, se):
-        return [float(est), float(est - Z95 * se), float(est + Z95 * se)]
+    def ci(est, se):  # all three are >= 0, so the interval is clipped at 0
+        return [float(est), max(float(est - Z95 * se), 0.0), float(est + Z95 * se)]
 
     rv = st.relative_variance
     return {"mean": [ci(v, se) for v, se in zip(st.mean, st.mean_stderr)],
