@@ -162,6 +162,18 @@ def test_port_absent_busy_and_bad_arguments(raw_pty):
         XBeeSerialLink(path, -5)
 
 
+def test_directory_regular_file_and_empty_path_are_named(tmp_path):
+    plain = tmp_path / "not-a-tty"
+    plain.write_bytes(b"")
+    for port in (str(tmp_path), str(plain)):
+        with pytest.raises(RadioError) as err:
+            XBeeSerialLink(port, 57600)
+        text = str(err.value)
+        assert text.startswith(f"serial port {port}: not a serial port (") and "Errno" not in text
+    with pytest.raises(PortAbsentError, match="no path given"):
+        XBeeSerialLink("", 57600)
+
+
 def test_far_end_vanishing_is_reported():
     vm = VirtualXBeeModule()
     link = open_radio("xbee", port=vm.port, baud=57600, api_mode=2)

@@ -22,6 +22,7 @@ processes (or XCTU-like tools that also lock) cannot share one module.
 from __future__ import annotations
 
 import errno
+import os
 import threading
 import time
 from collections import deque
@@ -48,6 +49,8 @@ class PortBusyError(RadioError):
 
 def open_serial(port: str, baud: int, read_timeout_s: float = READ_TIMEOUT_S) -> serial.Serial:
     """pyserial port opened exclusively; one-line RadioError on every failure."""
+    if not port:
+        raise PortAbsentError("serial port: no path given (e.g. --port /dev/ttyUSB0)")
     if isinstance(baud, bool) or not isinstance(baud, int) or baud <= 0:
         raise RadioError(f"baud: expected a positive integer, got {baud!r}")
     try:
@@ -62,6 +65,9 @@ def open_serial(port: str, baud: int, read_timeout_s: float = READ_TIMEOUT_S) ->
             raise PortAbsentError(
                 f"serial port {port}: no such device (is the XBee plugged in? "
                 f"try ls /dev/ttyUSB* /dev/serial/by-id/)") from None
+        if code in (errno.EISDIR, errno.ENOTTY):
+            raise RadioError(f"serial port {port}: not a serial port "
+                             f"({os.strerror(code)})") from None
         if code in (errno.EACCES, errno.EPERM):
             raise RadioError(f"serial port {port}: permission denied "
                              f"(add your user to the dialout group)") from None
