@@ -172,9 +172,35 @@ def test_staged_tree_runs_on_micropython(tmp_path, runtime):
 def test_system_id_from_the_mission(tmp_path, capsys):
     mission = str(cmd.ROOT / "config" / "missions" / "tank_experiment.yaml")
     out = tmp_path / "b2"
-    assert cli.main(["onboard", "stage", "--out", str(out), "--mission", mission, "--boat", "boat2"]) == 0
+    key = tmp_path / "link.key"
+    key.write_text("ab" * 32)
+    assert cli.main(["onboard", "stage", "--out", str(out), "--mission", mission, "--boat", "boat2",
+                     "--key-file", str(key)]) == 0
     assert "SYSTEM_ID = 2\n" in (out / "boat_id.py").read_text()
     assert cli.main(["onboard", "stage", "--out", str(tmp_path / "x"), "--mission", mission,
                      "--boat", "nope"]) == 2
     err = capsys.readouterr().err
     assert "--boat nope" in err and "boat1" in err
+
+
+def test_mission_radio_must_suit_the_boat(tmp_path, capsys):
+    """A boat staged from a mission can talk to its station: signing key present exactly
+    when the mission signs, and an 802.15.4 module (the only framing the boat speaks)."""
+    src = (cmd.ROOT / "config" / "missions" / "tank_experiment.yaml").read_text()
+    assert "signing: true" in src and "module: xbee-802.15.4" in src
+    key = tmp_path / "link.key"
+    key.write_text("ab" * 32)
+    def stage(text, *extra):
+        m = tmp_path / f"m{len(list(tmp_path.iterdir()))}.yaml"
+        m.write_text(text)
+        rc = cli.main(["onboard", "stage", "--out", str(tmp_path / (m.stem + "-out")),
+                       "--mission", str(m), "--boat", "boat1", *extra])
+        return rc, capsys.readouterr().err.strip().splitlines()
+    rc, err = stage(src)
+    assert rc == 2 and len(err) == 1 and "radio.signing is on" in err[0] and "--key-file" in err[0]
+    rc, err = stage(src.replace("signing: true", "signing: false"), "--key-file", str(key))
+    assert rc == 2 and "radio.signing is off" in err[0]
+    rc, err = stage(src.replace("module: xbee-802.15.4", "module: xbee-zigbee"), "--key-file", str(key))
+    assert rc == 2 and "xbee-zigbee" in err[0] and "802.15.4" in err[0]
+    assert stage(src, "--key-file", str(key))[0] == 0
+    assert stage(src.replace("signing: true", "signing: false"))[0] == 0

@@ -25,6 +25,8 @@ Put the MicroPython code of one boat (onboard/) on its board with mpremote.
   flotilla onboard deploy --port /dev/ttyACM0 --mission config/missions/tank_experiment.yaml \\
           --boat boat1 --key-file ~/.flotilla/link.key
       takes the system id from the mission's team; signs with the 32-byte key.
+      With --mission the key must be given exactly when radio.signing is on
+      (the default), and radio.module must be xbee-802.15.4 (the boat's framing).
       (The boat answers the XBee address the ground station sends from.)
   flotilla onboard stage --out /tmp/boat3 --system-id 3
       writes the same files into a folder instead (inspect, or copy by hand).
@@ -86,7 +88,8 @@ def add_arguments(parser):
     _identity_arguments(s)
 
 
-def _system_id(args):
+def _identity(args):
+    """(system id, mission or None) from --system-id or --mission/--boat."""
     if args.mission or args.boat:
         if not (args.mission and args.boat):
             raise UsageError("--mission and --boat go together")
@@ -97,14 +100,28 @@ def _system_id(args):
         mission = load_mission(args.mission)
         for b in mission.boats:
             if b.name == args.boat:
-                return b.system_id
+                return b.system_id, mission
         names = ", ".join(b.name for b in mission.boats) or "none (team given as N)"
         raise UsageError(f"--boat {args.boat}: not in {args.mission} (boats: {names})")
     if args.system_id is None:
         raise UsageError("--system-id N (or --mission FILE --boat NAME) is required")
     if not 1 <= args.system_id <= 254:
         raise UsageError(f"--system-id {args.system_id}: a boat's system id is 1..254")
-    return args.system_id
+    return args.system_id, None
+
+
+def _check_against_mission(args, mission, key):
+    """A boat staged from a mission must be able to talk to that mission's station."""
+    radio = mission.radio
+    if radio.get("signing", True) and key is None:
+        raise UsageError(f"--mission {args.mission}: radio.signing is on, give --key-file (the "
+                         "station's key): an unsigned boat's replies would be dropped by the station")
+    if not radio.get("signing", True) and key is not None:
+        raise UsageError(f"--mission {args.mission}: radio.signing is off, drop --key-file: a "
+                         "signing boat would drop every unsigned station frame")
+    if radio.get("module", "xbee-802.15.4") != "xbee-802.15.4":
+        raise UsageError(f"--mission {args.mission}: radio.module is {radio['module']}; the "
+                         "MicroPython boat speaks XBee 802.15.4 (RX64/TX64 frames) only")
 
 
 def _key(path):
@@ -173,7 +190,11 @@ def mpremote_command(port):
 
 
 def _stage_from_args(args, out):
-    return stage(out, _system_id(args), _key(args.key_file), args.uart_id,
+    system_id, mission = _identity(args)
+    key = _key(args.key_file)
+    if mission is not None:
+        _check_against_mission(args, mission, key)
+    return stage(out, system_id, key, args.uart_id,
                  args.tx_pin, args.rx_pin, args.left_pin, args.right_pin)
 
 
