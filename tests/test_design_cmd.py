@@ -136,3 +136,13 @@ def test_malformed_mission_is_exit_2_with_file_line(tmp_path, capsys):
     assert main(["design", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(str(bad) + ":") and "\n" not in err
+
+
+def test_help_teaches_beta_design_and_the_json_keys(capsys):
+    with pytest.raises(SystemExit):
+        main(["design", "--help"])
+    text = capsys.readouterr().out
+    assert "--beta auto --plot-beta" in text  # an example of the beta designer
+    for key in ("tasks", "K (K[i][j] = rate from task j to task i", "residual", "convergence_rate",
+                "stationary {method"):
+        assert key in text

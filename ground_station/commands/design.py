@@ -28,10 +28,23 @@ in {MAX_STATES:,} states (C(N+M-1, M-1)); otherwise from the closed second-momen
 equations if no rate reverses near the stationary law; otherwise the command
 says that only `flotilla simulate` can answer.
 
+With --beta auto (or `beta: auto` in the mission) the per-edge betas are
+designed to minimise the largest stationary Var/mean over the tasks (the
+mean cannot change); the report compares them with beta = 0 and the
+mission's own betas, and --plot-beta draws Var/mean against each edge's beta.
+A mission's betas that reverse rates or raise the variance get a warning.
+
+--json prints one object: tasks, K (K[i][j] = rate from task j to task i,
+1/s), beta (symmetric, zero off the graph), target, residual,
+convergence_rate, stationary {{method: exact | moments | null, mean,
+variance, covariance, relative_variance, expected_switch_rate, ...}}, and
+beta_design / beta_warnings when betas are designed or questionable.
+
 examples:
   flotilla design config/missions/tank_experiment.yaml
   flotilla design config/missions/paper_table1_n52.yaml --json
   flotilla design config/missions/paper_example1.yaml --plot example1.png
+  flotilla design config/missions/paper_table1_n52.yaml --beta auto --plot-beta beta52.png
 """
 
 
