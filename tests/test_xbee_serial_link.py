@@ -160,6 +160,8 @@ def test_port_absent_busy_and_bad_arguments(raw_pty):
         XBeeSerialLink(path, 57600, module="lora")
     with pytest.raises(RadioError, match="baud"):
         XBeeSerialLink(path, -5)
+    with pytest.raises(RadioError, match="2147483648 baud is not a rate"):
+        XBeeSerialLink(path, 2**31)     # pyserial raised OverflowError here
 
 
 def test_directory_regular_file_and_empty_path_are_named(tmp_path):

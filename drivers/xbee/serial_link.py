@@ -58,6 +58,9 @@ def open_serial(port: str, baud: int, read_timeout_s: float = READ_TIMEOUT_S) ->
                              write_timeout=2.0, exclusive=True)
     except ValueError as err:
         raise RadioError(f"serial port {port}: {err}") from None
+    except OverflowError:    # pyserial's custom-rate ioctl takes a C int
+        raise RadioError(f"serial port {port}: {baud} baud is not a rate a serial port can "
+                         f"use (XBee modules run 1200..230400)") from None
     except serial.SerialException as err:
         code = getattr(err, "errno", None)
         text = str(err)
