@@ -137,3 +137,13 @@ def test_progress_bar_on_a_terminal_and_not_with_quiet(monkeypatch, capsys):
     tty.parts.clear()
     assert main(["simulate", EX1, "--runs", "200", "--horizon", "2", "--quiet"]) == 0
     assert "/200 [" not in "".join(tty.parts)
+
+
+def test_auto_beta_says_it_is_designing_on_a_terminal(monkeypatch, capsys):
+    tty = _Tty()
+    monkeypatch.setattr("sys.stderr", tty)
+    assert main(["simulate", "config/missions/paper_table1_n16_auto.yaml", "--runs", "5"]) == 0
+    assert "simulate: designing the betas" in "".join(tty.parts)
+    tty.parts.clear()
+    assert main(["design", "config/missions/paper_table1_n16_auto.yaml"]) == 0
+    assert "design: designing the betas" in "".join(tty.parts)

@@ -1,6 +1,7 @@
 """``flotilla design MISSION``: gains, betas and the predicted stationary law."""
 
 import json
+import sys
 
 import numpy as np
 
@@ -62,6 +63,9 @@ def add_arguments(parser):
 def _design_beta(mission):
     """(betas, rule text, BetaDesign) from the beta designer (``model.beta_design``)."""
     from ..model.beta_design import design_beta
+
+    if sys.stderr.isatty():
+        print("design: designing the betas, a few seconds ...", file=sys.stderr, flush=True)
 
     result = design_beta(mission)
     return result.beta, f"auto ({result.method})", result

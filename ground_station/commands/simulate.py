@@ -61,11 +61,14 @@ def add_arguments(parser):
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _beta(mission):
+def _beta(mission, quiet=False):
     """The mission's per-edge betas, designed ones for ``beta: auto``."""
     if not mission.beta_auto:
         return np.asarray(mission.beta, dtype=float)
     from ..model.beta_design import design_beta
+
+    if not quiet and sys.stderr.isatty():
+        print("simulate: designing the betas (beta: auto), a few seconds ...", file=sys.stderr, flush=True)
 
     return design_beta(mission).beta
 
@@ -193,7 +196,7 @@ def run(args):
     default_after, settle = _default_after(mission, args.runs, horizon)
     after = float(args.after) if args.after is not None else default_after
     _check_args(args, horizon, after, mission.n_tasks)
-    beta = _beta(mission)
+    beta = _beta(mission, args.quiet)
 
     from ..sim import simulate
 
