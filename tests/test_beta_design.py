@@ -181,7 +181,7 @@ def test_design_command_json_and_plot(tmp_path, capsys):
     assert png.stat().st_size > 1000
     assert main(["design", str(MISSIONS / "paper_table1_n52.yaml")]) == 0
     text = capsys.readouterr().out
-    assert "warning: beta 0.125 on edge t1-t2 reverses rates at the target" in text
+    assert "warning: the mission's beta 0.125 on edge t1-t2 reverses rates at the target" in text
 
 
 def test_plot_beta_needs_designed_betas(capsys):

@@ -72,35 +72,41 @@ def sweep(design, names, points=SWEEP_POINTS):
     return out
 
 
+def _warnings(obj, given, zero, onset, edge_names, n_robots, designed_objective=None):
+    """Warning lines about a mission's own betas ``given`` (an evaluation of ``obj``).
+
+    Rates reversing at the target, betas past the optimum (a small cut on
+    one edge lowers the objective), and a variance above beta = 0 (``zero``).
+    """
+    lines = [f"warning: the mission's beta {given.beta[e]:.4g} on edge {name} reverses rates at the "
+             f"target (onset {onset[e]:.4g} 1/(s*robot) for N={n_robots})"
+             for e, name in enumerate(edge_names) if given.beta[e] > onset[e]]
+    past = []
+    for e, name in enumerate(edge_names):
+        if given.beta[e] > 0:
+            x = list(given.beta)
+            x[e] *= PAST_OPTIMUM_STEP
+            if obj(x).score < given.score - 1e-12:
+                past.append(name)
+    if past:
+        lines.append(f"warning: the mission's betas are past the optimum on {', '.join(past)}: "
+                     f"lowering them lowers the objective (max RV {given.objective:.4g})")
+    if given.objective > zero.objective + 1e-12:
+        versus = (f" and {designed_objective:.4g} with designed betas" if designed_objective is not None
+                  else "")
+        lines.append(f"warning: the mission's betas raise the variance above beta = 0: max RV "
+                     f"{given.objective:.4g} vs {zero.objective:.4g} without beta{versus}; "
+                     f"they are too large for N={n_robots}" + ("" if versus else " (try --beta auto)"))
+    return lines
+
+
 def given_warnings(design, names, n_robots):
     """Warning lines for the mission's own betas (empty when there are none or all is well)."""
     if design.given is None:
         return []
     obj = design.objective_fn
-    g = design.given
-    edge_names = _edge_names(names, obj.edges)
-    lines = []
-    for e, name in enumerate(edge_names):
-        onset = design.onset_target[e]
-        if g.beta[e] > onset:
-            lines.append(f"warning: beta {g.beta[e]:.4g} on edge {name} reverses rates at the target "
-                         f"(onset {onset:.4g} 1/(s*robot) for N={n_robots})")
-    past = []
-    for e, name in enumerate(edge_names):
-        if g.beta[e] <= 0:
-            continue
-        x = list(g.beta)
-        x[e] *= PAST_OPTIMUM_STEP
-        if obj(x).score < g.score - 1e-12:
-            past.append(name)
-    if past:
-        lines.append(f"warning: the mission's betas are past the optimum on {', '.join(past)}: "
-                     f"lowering them lowers the objective (max RV {g.objective:.4g})")
-    if g.objective > design.zero.objective + 1e-12:
-        lines.append(f"warning: the mission's betas raise the variance above beta = 0: max RV "
-                     f"{g.objective:.4g} vs {design.zero.objective:.4g} without beta and "
-                     f"{design.objective:.4g} with designed betas; they are too large for N={n_robots}")
-    return lines
+    return _warnings(obj, design.given, design.zero, design.onset_target, _edge_names(names, obj.edges),
+                     n_robots, design.objective)
 
 
 def _evaluation_json(ev, names):
@@ -184,28 +190,9 @@ def check_mission_betas(mission, limit=MAX_STATES):
     from .beta_design import reversal_onset
 
     obj = ExactObjective(mission.K, mission.edges, mission.n_robots, mission.initial, limit=limit)
-    given = obj(edge_values(mission.beta, mission.edges))
-    names = _edge_names(mission.task_names, mission.edges)
-    onset = reversal_onset(mission.K, mission.edges, mission.target)
-    lines = [f"warning: beta {given.beta[e]:.4g} on edge {names[e]} reverses rates at the target "
-             f"(onset {onset[e]:.4g} 1/(s*robot) for N={mission.n_robots})"
-             for e in range(len(names)) if given.beta[e] > onset[e]]
-    past = []
-    for e in range(len(names)):
-        if given.beta[e] > 0:
-            x = list(given.beta)
-            x[e] *= PAST_OPTIMUM_STEP
-            if obj(x).score < given.score - 1e-12:
-                past.append(names[e])
-    if past:
-        lines.append(f"warning: the mission's betas are past the optimum on {', '.join(past)}: "
-                     f"lowering them lowers the objective (max RV {given.objective:.4g})")
-    zero = obj([0.0] * len(names))
-    if given.objective > zero.objective + 1e-12:
-        lines.append(f"warning: the mission's betas raise the variance above beta = 0: max RV "
-                     f"{given.objective:.4g} vs {zero.objective:.4g} without beta; "
-                     f"they are too large for N={mission.n_robots} (try --beta auto)")
-    return lines
+    return _warnings(obj, obj(edge_values(mission.beta, mission.edges)), obj([0.0] * len(mission.edges)),
+                     reversal_onset(mission.K, mission.edges, mission.target),
+                     _edge_names(mission.task_names, mission.edges), mission.n_robots)
 
 
 def plot_sweep(path, sweep_data, names, title):
@@ -256,14 +243,9 @@ def command_extras(mission, design=None, plot_path=None):
         warnings = check_mission_betas(mission)
         return {"beta_warnings": warnings}, warnings
     data, lines = report(design, mission.task_names, mission.n_robots)
-    if plot_path:
-        try:
-            plot_sweep(plot_path, data["sweep"], mission.task_names,
-                       f"{mission.name}: stationary Var/mean against each edge's beta "
-                       f"(N={mission.n_robots}, others as designed)")
-        except OSError as err:
-            from ..errors import UsageError
-
-            raise UsageError(f"--plot-beta {plot_path}: cannot write: {err.strerror or err}") from None
+    if plot_path:  # an unwritable path is save_figure's one-line UsageError
+        plot_sweep(plot_path, data["sweep"], mission.task_names,
+                   f"{mission.name}: stationary Var/mean against each edge's beta "
+                   f"(N={mission.n_robots}, others as designed)")
         lines.append(f"beta sweep plot written to {plot_path}")
     return {"beta_design": data}, lines
