@@ -89,6 +89,19 @@ def test_tick_wrap_changes_nothing(name, runtime):
     assert not harness.check(sc_w, wrapped)
 
 
+def test_uart_any_reporting_one_changes_nothing():
+    """machine.UART.any() may say 1 however many bytes wait (MicroPython docs):
+    the boat must still drain its UART every pass (here: signed, 20 Hz poses)."""
+    sc = harness.load("signed_link")
+    runner = runtimes.ProcessRunner("micropython-unix", uart_any_one=True)
+    try:
+        trace = harness.run_scenario(sc, runner)
+    finally:
+        runner.close()
+    assert not harness.check(sc, trace)
+    assert fingerprint(trace) == fingerprint(play("signed_link", "micropython-unix")[1])
+
+
 @pytest.mark.parametrize("name", ["signed_link", "estop_latch"])
 def test_runs_in_a_32k_heap_on_the_32_bit_port(name):
     """A small board's heap: the whole boat (signing included) runs in 32 KiB."""

@@ -65,11 +65,16 @@ class Boat:
 
     # --- loop ------------------------------------------------------------------
     def step(self):
-        n = self.uart.any()
-        if n:
+        # drain the UART: any() may say 1 however many bytes wait (on some
+        # ports), so read again until it is empty, at most UART_MAX_READS times
+        for _ in range(C.UART_MAX_READS):
+            n = self.uart.any()
+            if not n:
+                break
             data = self.uart.read(n)
-            if data:
-                self.decoder.feed(data)
+            if not data:
+                break
+            self.decoder.feed(data)
         now = self.clock.ticks_ms()
         diff = self.clock.ticks_diff
         self.uptime_ms += diff(now, self.last_now)

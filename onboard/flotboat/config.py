@@ -50,3 +50,5 @@ SIGN_NEW_STREAM_WINDOW = const(6000000)  # a new signing stream may be 1 min (10
                                          # behind the boat's clock (docs/protocol.md)
 UART_BAUD = const(57600)
 UART_RXBUF_BYTES = const(512)        # machine.UART receive buffer (a signed pose relay is ~91 B on the wire)
+UART_MAX_READS = const(256)          # reads per Boat.step() at most (any() may report 1 byte
+                                     # at a time; 256 B per 2 ms pass >> 5.8 kB/s at 57,600 baud)

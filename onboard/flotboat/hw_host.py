@@ -8,11 +8,17 @@ wrap-around behaves as on the runtime under test.
 
 
 class HostUart:
-    def __init__(self):
+    """``any_one=True``: ``any()`` says 1 whenever bytes wait, as machine.UART
+    may on some ports ("may return 1 even if there is more")."""
+
+    def __init__(self, any_one=False):
         self.rx = bytearray()
         self.tx = bytearray()
+        self.any_one = any_one
 
     def any(self):
+        if self.any_one and self.rx:
+            return 1
         return len(self.rx)
 
     def read(self, n):

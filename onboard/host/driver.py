@@ -7,7 +7,8 @@ Record = tag (1 byte) | length (u16 little-endian) | payload.
 
 Harness -> driver:
   I  JSON {"system_id": int, "key": hex or null,
-           "start_ticks": int or null, "wrap_in_ms": int or null}
+           "start_ticks": int or null, "wrap_in_ms": int or null,
+           "uart_any_one": bool (optional: UART.any() reports 1, not the count)}
      -> replies R with JSON {"runtime", "start", "period"}
   U  bytes arriving at the boat's UART (from the XBee)
   T  u32 milliseconds: advance the clock, then Boat.step()
@@ -86,7 +87,7 @@ def main():
                 start = ticks_add(0, cfg["start_ticks"])
             else:
                 start = ticks_add(0, -int(cfg.get("wrap_in_ms") or 0))
-            uart = hw_host.HostUart()
+            uart = hw_host.HostUart(bool(cfg.get("uart_any_one")))
             left = hw_host.HostMotor()
             right = hw_host.HostMotor()
             clock = hw_host.HostClock(ticks_add, ticks_diff, start)

@@ -129,12 +129,13 @@ class Runner:
 
 
 class ProcessRunner(Runner):
-    def __init__(self, runtime, heapsize=HEAPSIZE):
+    def __init__(self, runtime, heapsize=HEAPSIZE, uart_any_one=False):
         reason = tool_missing(runtime)
         if reason:
             raise RunnerError(reason)
         ensure_table()
         self.runtime = runtime
+        self.uart_any_one = uart_any_one
         cmd, env = command_for(runtime, HOST / "driver.py", heapsize)
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, env=env, bufsize=0)
@@ -177,7 +178,7 @@ class ProcessRunner(Runner):
 
     def start(self, system_id, key=None, wrap_in_ms=None):
         cfg = {"system_id": system_id, "key": key.hex() if key else None,
-               "wrap_in_ms": wrap_in_ms}
+               "wrap_in_ms": wrap_in_ms, "uart_any_one": self.uart_any_one}
         self._put(b"I", json.dumps(cfg).encode())
         tag, payload = self._get()
         if tag != b"R":
