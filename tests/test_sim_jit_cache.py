@@ -14,8 +14,9 @@ _PROBE = (
 )
 
 
-def _probe(root):
+def _probe(root, **numba_env):
     env = {key: val for key, val in os.environ.items() if not key.startswith("NUMBA_")}
+    env.update(numba_env)
     env["PYTHONPATH"] = str(root)
     out = subprocess.run([sys.executable, "-c", _PROBE], cwd=root, env=env,
                          capture_output=True, text=True, check=True).stdout.split()
@@ -40,3 +41,10 @@ def test_editing_rates_py_recompiles_the_cached_kernel(tmp_path):
 
     _, rate_after_edit = _probe(tmp_path)
     assert rate_after_edit == 10.0
+
+
+def test_kernel_imports_and_runs_with_the_jit_disabled(tmp_path):
+    # NUMBA_DISABLE_JIT=1 (for debugging) makes njit return plain functions: nothing to cache.
+    package = Path(ground_station.__file__).parent
+    kernel_file, rate = _probe(package.parent, NUMBA_DISABLE_JIT="1")
+    assert kernel_file == package / "sim" / "kernel.py" and rate == 3.0

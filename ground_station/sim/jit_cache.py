@@ -75,6 +75,8 @@ def njit_cached(*, depends_on, **options):
 
     def wrap(fn):
         dispatcher = numba.njit(**options)(fn)
+        if not hasattr(dispatcher, "py_func"):  # NUMBA_DISABLE_JIT=1: plain Python, nothing to cache
+            return dispatcher
         # What Dispatcher.enable_caching() does, with our cache class.
         dispatcher._cache = cache_class(dispatcher.py_func)
         return dispatcher
