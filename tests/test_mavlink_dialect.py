@@ -171,3 +171,12 @@ def test_trailing_zero_truncation_is_what_goes_on_the_wire():
     # failsafe (the last wire byte) zero: 19 payload bytes instead of 20
     assert len(tx.encode(M.boat_status(1, 2, 1, 3, 0))) == 10 + 19 + 2
     assert len(tx.encode(M.boat_status(1, 2, 1, 3, 1))) == 10 + 20 + 2
+
+
+@pytest.mark.parametrize("pose", [(math.nan, 0.0, 0.0), (0.0, math.inf, 0.0), (0.0, 0.0, math.nan),
+                                  (0.0, 0.0, -math.inf)])
+def test_pose_relay_refuses_non_finite_poses_with_a_protocol_error(pose):
+    # A lost rigid body (zero quaternion -> NaN yaw) must be left out by the caller; if it
+    # is not, the error names the boat instead of int()'s "cannot convert float NaN".
+    with pytest.raises(M.ProtocolError, match="not finite"):
+        M.pose_relay_messages({3: pose}, 1)

@@ -45,6 +45,8 @@ def _d():
 # ---------------------------------------------------------------- pose relay
 
 def _mm(name, metres):
+    if not math.isfinite(float(metres)):
+        raise ProtocolError(f"{name}: {metres} m is not finite (leave an untracked boat out)")
     v = int(round(float(metres) * 1000.0))
     if not -POSITION_LIMIT_MM <= v <= POSITION_LIMIT_MM:
         raise ProtocolError(f"{name}: {metres} m is outside the pose relay range +-32.767 m")
@@ -52,7 +54,9 @@ def _mm(name, metres):
 
 
 def yaw_to_wire(yaw_rad):
-    """Yaw (radians, any value) -> int16 in 1e-4 rad, wrapped to [-pi, pi]."""
+    """Yaw (radians, any finite value) -> int16 in 1e-4 rad, wrapped to [-pi, pi]."""
+    if not math.isfinite(float(yaw_rad)):
+        raise ProtocolError(f"yaw: {yaw_rad} rad is not finite (leave an untracked boat out)")
     wrapped = math.atan2(math.sin(yaw_rad), math.cos(yaw_rad))
     return int(round(wrapped * YAW_SCALE))
 
