@@ -119,6 +119,31 @@ def test_scenarios_found():
             "malformed_frames", "retask_mid_transit", "signed_link"} <= set(NAMES)
 
 
+def test_damaged_identity_never_drives():
+    """A boat whose EEPROM identity is damaged falls back to the default system id
+    (another boat's): it must not take that boat's pose and commands and drive.
+    The go_and_circle scenario played to it: e-stopped from boot, go and resume
+    denied, motors off throughout."""
+    sc = harness.load("go_and_circle")
+    cfg = fwsim.config_constants()
+    sc["boat"]["system_id"] = cfg["DEFAULT_SYSTEM_ID"]
+    sc["duration_s"] = 4
+    sc["events"].append({"at_s": 2.0, "send": "resume"})
+    rec = bytearray(fwsim.identity_image(cfg["DEFAULT_SYSTEM_ID"]))
+    rec[37] ^= 0xFF   # CRC broken
+    runner = fwsim.FirmwareRunner(eeprom=bytes(rec))
+    try:
+        trace = harness.run_scenario(sc, runner)
+    finally:
+        runner.close()
+    failures = harness.check({"expect": [
+        {"check": "motors_off", "from_s": 0.0, "to_s": 4.0},
+        {"check": "ack", "of_event": 0, "result": "DENIED"},
+        {"check": "ack", "of_event": 1, "result": "DENIED"},
+        {"check": "status", "at_s": 3.0, "state": "estop"}]}, trace)
+    assert not failures, "\n".join(failures)
+
+
 ISR_FRAME_B = 64   # an interrupt (USART, Timer0) landing at the deepest point: ~30 B, doubled
 
 

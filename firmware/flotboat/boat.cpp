@@ -21,6 +21,7 @@ static struct {
     bool gcs_seen;
     uint8_t mode;                /* IDLE, GO or CIRCLE */
     bool estop;
+    bool no_identity;            /* no valid EEPROM identity: e-stopped, resume denied */
     uint8_t task;
     bool have_target;
     float cx, cy, radius, speed; /* m, m, m, m/s (0: default speed) */
@@ -65,6 +66,10 @@ void fb_boat_init(const struct fb_identity *id, uint32_t now)
     B.gcs_at = now;
     B.mode = FLOTILLA_BOAT_STATE_IDLE;
     B.task = FB_TASK_NONE;
+    /* without its own identity the boat would take the default system id's
+     * pose slot and commands (another boat's): latch it e-stopped for good */
+    B.no_identity = !id->valid;
+    B.estop = B.no_identity;
     set_motors(0, 0);
 }
 
@@ -250,6 +255,8 @@ static uint8_t on_command(const mavlink_command_int_t *m)
         return MAV_RESULT_ACCEPTED;
     }
     if (cmd == MAV_CMD_COMPONENT_ARM_DISARM && p1 == 1.0f) {
+        if (B.no_identity)
+            return MAV_RESULT_DENIED;        /* write the EEPROM identity first */
         if (B.estop) {                       /* resume: clears the latch, boat idles */
             B.estop = false;
             B.mode = FLOTILLA_BOAT_STATE_IDLE;

@@ -20,6 +20,7 @@ struct fb_identity {
     uint8_t system_id;
     uint8_t signing;       /* 1: sign and check MAVLink 2 frames with key */
     uint8_t key[32];
+    uint8_t valid;         /* 0: no valid EEPROM record (system_id is the default) */
 };
 
 void fb_boat_init(const struct fb_identity *id, uint32_t now);

@@ -19,5 +19,6 @@ bool fb_identity_load(struct fb_identity *id)
     id->system_id = rec[3];
     id->signing = rec[4] & 1;
     memcpy(id->key, rec + 5, 32);
+    id->valid = 1;
     return true;
 }

@@ -11,7 +11,9 @@
  * The ground station's XBee address is not stored: the boat replies to the
  * RX64 source of the station's last valid frame (and is silent before it).
  * A missing or damaged record gives system id FB_DEFAULT_SYSTEM_ID and no
- * signing (fb_identity_load returns false).
+ * signing (fb_identity_load returns false, valid 0): the boat then reports
+ * itself e-stopped for good (no resume), so it can never drive on another
+ * boat's pose or commands.
  */
 #pragma once
 #include "boat.h"

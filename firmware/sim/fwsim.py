@@ -174,7 +174,8 @@ def symbol_addresses(elf=ELF):
 class FirmwareRunner:
     """Hosts the firmware ELF in flotsim (lock-step) for the scenario harness."""
 
-    def __init__(self, elf=ELF, flotsim=FLOTSIM, timeout_s=10.0, paint_stack=False):
+    def __init__(self, elf=ELF, flotsim=FLOTSIM, timeout_s=10.0, paint_stack=False,
+                 eeprom=None):
         for p in (elf, flotsim):
             if not Path(p).is_file():
                 raise FirmwareError(f"{p} missing: run `make -C firmware` (or `make test`)")
@@ -182,6 +183,7 @@ class FirmwareRunner:
         self.flotsim = Path(flotsim)
         self.timeout_s = timeout_s
         self.paint_stack = paint_stack
+        self.eeprom = eeprom   # bytes: this EEPROM image instead of the scenario boat's identity
         self.proc = None
         self.ser = None
         self._tmp = None
@@ -192,7 +194,7 @@ class FirmwareRunner:
 
         self._tmp = tempfile.TemporaryDirectory(prefix="flotsim-")
         ee = Path(self._tmp.name) / "eeprom.bin"
-        ee.write_bytes(identity_image(system_id, key))
+        ee.write_bytes(self.eeprom if self.eeprom is not None else identity_image(system_id, key))
         cmd = [*FLOTSIM_PREFIX, str(self.flotsim), "--lockstep", "--eeprom", str(ee)]
         start = 0
         if wrap_in_ms:
