@@ -156,7 +156,7 @@ def test_unusable_output_paths_are_refused_before_computing(tmp_path, capsys, mo
 def test_table1_plot_is_a_grid_without_points_where_rv_is_undefined(produced):
     import matplotlib.image
 
-    import ground_station.commands.reproduce as reproduce_cmd
+    import ground_station.reproduce.plots as plots_mod
     from ground_station.plotting import pyplot
     from ground_station.reproduce.compute import compute_scenario
 
@@ -169,7 +169,7 @@ def test_table1_plot_is_a_grid_without_points_where_rv_is_undefined(produced):
             continue
         res = compute_scenario(sc, 4, 0)
         fig, ax = plt.subplots()
-        reproduce_cmd._stationary_panel(ax, res)
+        plots_mod._stationary_panel(ax, res)
         q = sc.quantities[-1]
         assert ax.get_ylabel().endswith("(robots^2)" if q == "variance" else "(robots)")
         ssa = np.asarray(ax.lines[0].get_ydata(), dtype=float)  # the SSA interval markers
