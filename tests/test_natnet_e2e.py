@@ -192,7 +192,7 @@ def test_shell_server_busy_port_is_one_line_not_a_traceback(capsys):
     assert f"cannot open UDP port 127.0.0.1:{busy}" in err and err.count("\n") == 1
 
 
-@pytest.mark.parametrize("argv", [["--rate", "-3"], ["--rate", "0"], ["--bodies", "0"],
+@pytest.mark.parametrize("argv", [["--rate", "-3"], ["--rate", "0"], ["--bodies", "-1"],
                                   ["--command-port", "70000"], ["--seconds", "-1"],
                                   ["--command-port", "1600", "--data-port", "1600"]])
 def test_shell_server_rejects_bad_arguments(argv, capsys):
@@ -202,3 +202,13 @@ def test_shell_server_rejects_bad_arguments(argv, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "error:" in err and "Traceback" not in err
+
+
+def test_shell_server_streams_an_empty_scene(capsys):
+    from drivers.natnet.__main__ import main
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    free = probe.getsockname()[1]
+    probe.close()
+    assert main(["--bodies", "0", "--command-port", str(free), "--seconds", "0.1"]) == 0
+    assert "virtual NatNet 4.1 server" in capsys.readouterr().out

@@ -28,6 +28,17 @@ def circling(n_bodies, radius_m=0.5, period_s=20.0, up_axis="y"):
     return poses
 
 
+def _count(text):
+    """An argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m drivers.natnet", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -35,8 +46,9 @@ def main(argv=None):
                    help="NatNet bitstream version to stream (default 4.1)")
     p.add_argument("--rate", type=positive(float), default=120.0, metavar="HZ",
                    help="frames per second (default 120)")
-    p.add_argument("--bodies", type=positive(int), default=2, metavar="N",
-                   help="rigid bodies boat1..boatN, ids 1..N (default 2)")
+    p.add_argument("--bodies", type=_count, default=2, metavar="N",
+                   help="rigid bodies boat1..boatN, ids 1..N (default 2; 0 streams frames "
+                   "with no rigid body, as Motive does before any is defined)")
     p.add_argument("--transport", choices=("unicast", "multicast"), default="unicast",
                    help="how frames are sent (default unicast)")
     p.add_argument("--command-port", type=port, default=1510, metavar="PORT",
