@@ -164,9 +164,6 @@ class Parser:
         self.last_ts = {}  # (sysid, compid, link id) -> last accepted timestamp
         self.timestamp = 0  # own signing clock: the newest valid timestamp seen (10 us)
 
-    def dropped(self):
-        return sum(self.drops)
-
     def parse(self, buf):
         out = []
         i = 0
