@@ -279,8 +279,8 @@ static uint8_t on_command(const mavlink_command_int_t *m)
             set_motors(0, 0);
             return MAV_RESULT_ACCEPTED;
         }
-        if (!B.have_target)
-            return MAV_RESULT_DENIED;
+        if (p1 != 1.0f || !B.have_target)
+            return MAV_RESULT_DENIED;        /* not "continue" (0.5, NaN...), or no task kept */
         B.mode = FLOTILLA_BOAT_STATE_GO;     /* continue the last go command */
         B.next_control = millis();
         return MAV_RESULT_ACCEPTED;

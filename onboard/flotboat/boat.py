@@ -232,8 +232,8 @@ class Boat:
                 self.mode = D.FLOTILLA_BOAT_STATE_IDLE
                 self._set_motors(0, 0)
                 return D.MAV_RESULT_ACCEPTED
-            if self.target is None:
-                return D.MAV_RESULT_DENIED
+            if p1 != 1.0 or self.target is None:
+                return D.MAV_RESULT_DENIED     # not "continue" (0.5, NaN...), or no task kept
             self.mode = D.FLOTILLA_BOAT_STATE_GO   # continue the last go command
             self.next_control = self.clock.ticks_ms()
             return D.MAV_RESULT_ACCEPTED
