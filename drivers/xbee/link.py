@@ -26,7 +26,7 @@ from __future__ import annotations
 import abc
 import threading
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from typing import NamedTuple
 
 from ground_station.errors import FlotillaError
@@ -117,12 +117,16 @@ class RadioLink(abc.ABC):
 
     module: str = "xbee-802.15.4"
 
-    def __init__(self, clock=time.monotonic):
+    def __init__(self, clock=time.monotonic, rx_queue: int = DEFAULT_RX_QUEUE):
         self._clock = clock
         self._id_lock = threading.Lock()
         self._next_id = 1
         self._reports: OrderedDict[int, DeliveryReport] = OrderedDict()
         self._reports_cv = threading.Condition()
+        self._rx: deque[Received] = deque()
+        self._rx_limit = int(rx_queue)
+        self._rx_cv = threading.Condition()
+        self.rx_overflow = 0       # received packets dropped because nobody read them
 
     # -- to implement -----------------------------------------------------
 
@@ -131,8 +135,8 @@ class RadioLink(abc.ABC):
         """Hand one packet to the radio (frame id 0: no delivery report)."""
 
     @abc.abstractmethod
-    def receive(self, timeout_s: float = 0.0) -> Received | None:
-        """Next received packet, waiting up to ``timeout_s`` seconds; None if none."""
+    def _is_closed(self) -> bool:
+        """True once close() ran (receive then stops waiting)."""
 
     @abc.abstractmethod
     def close(self) -> None:
@@ -144,6 +148,31 @@ class RadioLink(abc.ABC):
         """This radio's own 64-bit address (None when not known)."""
 
     # -- shared -----------------------------------------------------------
+
+    def receive(self, timeout_s: float = 0.0) -> Received | None:
+        """Next received packet, waiting up to ``timeout_s`` seconds; None if none."""
+        deadline = self._clock() + max(0.0, timeout_s)
+        with self._rx_cv:
+            while True:
+                if self._rx:
+                    return self._rx.popleft()
+                self._raise_if_failed()
+                left = deadline - self._clock()
+                if left <= 0 or self._is_closed():
+                    return None
+                self._rx_cv.wait(min(left, 0.1))
+
+    def _raise_if_failed(self) -> None:
+        """Raise the RadioError that ended the link, if any (none by default)."""
+
+    def _push_received(self, item: Received) -> None:
+        """Queue one received packet; the oldest is dropped (and counted) when full."""
+        with self._rx_cv:
+            if len(self._rx) >= self._rx_limit:
+                self._rx.popleft()
+                self.rx_overflow += 1
+            self._rx.append(item)
+            self._rx_cv.notify_all()
 
     @property
     def max_payload(self) -> int:
@@ -213,7 +242,7 @@ class RadioLink(abc.ABC):
 
     def stats(self) -> dict:
         """Counters of what the link dropped (names stable; implementations add keys)."""
-        return {"rx_overflow": getattr(self, "rx_overflow", 0)}
+        return {"rx_overflow": self.rx_overflow}
 
     def __enter__(self):
         return self

@@ -25,7 +25,6 @@ import errno
 import os
 import threading
 import time
-from collections import deque
 
 import serial
 
@@ -88,7 +87,7 @@ class XBeeSerialLink(RadioLink):
     def __init__(self, port: str, baud: int = 57600, api_mode: int = 2,
                  module: str = "xbee-802.15.4", rx_queue: int = DEFAULT_RX_QUEUE,
                  max_frame_data: int = DEFAULT_MAX_FRAME_DATA, clock=time.monotonic):
-        super().__init__(clock=clock)
+        super().__init__(clock=clock, rx_queue=rx_queue)
         if api_mode not in (1, 2):
             raise RadioError(f"api_mode: {api_mode!r} must be 1 or 2 "
                              f"(AP=0 transparent mode cannot carry addressed frames)")
@@ -97,16 +96,12 @@ class XBeeSerialLink(RadioLink):
         self.baud = baud
         self.api_mode = api_mode
         self.decoder = FrameDecoder(escaped=(api_mode == 2), max_frame_data=max_frame_data)
-        self._rx: deque[Received] = deque()
-        self._rx_limit = int(rx_queue)
-        self._rx_cv = threading.Condition()
         self._at_cv = threading.Condition()
         self._at_replies: dict[int, fr.AtResponse] = {}
         self._write_lock = threading.Lock()
         self._closed = threading.Event()
         self._error: RadioError | None = None
         self._address64: int | None = None
-        self.rx_overflow = 0       # received packets dropped because nobody read them
         self.other_frames = 0      # frames of types the link does not use
         self.last_modem_status: int | None = None
         self._serial = open_serial(port, baud)
@@ -136,17 +131,8 @@ class XBeeSerialLink(RadioLink):
         self._write(fr.encode_frame(tx_frame_data(self.module, frame_id, dest64, payload),
                                     self.api_mode == 2))
 
-    def receive(self, timeout_s: float = 0.0) -> Received | None:
-        deadline = self._clock() + max(0.0, timeout_s)
-        with self._rx_cv:
-            while True:
-                if self._rx:
-                    return self._rx.popleft()
-                self._raise_if_failed()
-                left = deadline - self._clock()
-                if left <= 0 or self._closed.is_set():
-                    return None
-                self._rx_cv.wait(min(left, 0.1))
+    def _is_closed(self) -> bool:
+        return self._closed.is_set()
 
     def close(self) -> None:
         if self._closed.is_set():
@@ -238,11 +224,11 @@ class XBeeSerialLink(RadioLink):
 
     def _dispatch(self, frame):
         if isinstance(frame, fr.Rx64Packet):
-            self._push(Received(frame.source64, frame.payload, frame.rssi_dbm))
+            self._push_received(Received(frame.source64, frame.payload, frame.rssi_dbm))
         elif isinstance(frame, fr.RxPacket):
-            self._push(Received(frame.source64, frame.payload, None))
+            self._push_received(Received(frame.source64, frame.payload, None))
         elif isinstance(frame, fr.Rx16Packet):
-            self._push(Received(None, frame.payload, frame.rssi_dbm))
+            self._push_received(Received(None, frame.payload, frame.rssi_dbm))
         elif isinstance(frame, fr.AtResponse):
             with self._at_cv:
                 self._at_replies[frame.frame_id] = frame
@@ -258,10 +244,3 @@ class XBeeSerialLink(RadioLink):
             else:
                 self.other_frames += 1
 
-    def _push(self, item: Received):
-        with self._rx_cv:
-            if len(self._rx) >= self._rx_limit:
-                self._rx.popleft()
-                self.rx_overflow += 1
-            self._rx.append(item)
-            self._rx_cv.notify_all()

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import deque
 
 from . import frames as fr
 from .link import (DEFAULT_RX_QUEUE, RadioError, RadioLink, Received, check_module,
@@ -88,17 +87,13 @@ class VirtualRadioLink(RadioLink):
 
     def __init__(self, air: VirtualAir, address64, module: str = "xbee-802.15.4",
                  rx_queue: int = DEFAULT_RX_QUEUE, clock=time.monotonic):
-        super().__init__(clock=clock)
+        super().__init__(clock=clock, rx_queue=rx_queue)
         if not isinstance(air, VirtualAir):
             raise RadioError("virtual radio: air= must be a VirtualAir")
         self.module = check_module(module)
         self.air = air
         self._address64 = fr.address64(address64)
-        self._rx: deque[Received] = deque()
-        self._rx_limit = int(rx_queue)
-        self._rx_cv = threading.Condition()
         self._closed = False
-        self.rx_overflow = 0
         air.attach(self._address64, self._deliver)
 
     @property
@@ -106,13 +101,8 @@ class VirtualRadioLink(RadioLink):
         return self._address64
 
     def _deliver(self, source64, payload, rssi_dbm):
-        with self._rx_cv:
-            if len(self._rx) >= self._rx_limit:
-                self._rx.popleft()
-                self.rx_overflow += 1
-            self._rx.append(Received(source64, payload,
+        self._push_received(Received(source64, payload,
                                      rssi_dbm if self.module == "xbee-802.15.4" else None))
-            self._rx_cv.notify_all()
 
     def _transmit(self, frame_id, dest64, payload):
         if self._closed:
@@ -123,16 +113,8 @@ class VirtualRadioLink(RadioLink):
                                                              dest64 == fr.BROADCAST64))
             self._record_report(report_from_frame(frame))
 
-    def receive(self, timeout_s: float = 0.0) -> Received | None:
-        deadline = self._clock() + max(0.0, timeout_s)
-        with self._rx_cv:
-            while True:
-                if self._rx:
-                    return self._rx.popleft()
-                left = deadline - self._clock()
-                if left <= 0 or self._closed:
-                    return None
-                self._rx_cv.wait(min(left, 0.1))
+    def _is_closed(self) -> bool:
+        return self._closed
 
     def close(self) -> None:
         if self._closed:
