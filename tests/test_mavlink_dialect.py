@@ -180,3 +180,15 @@ def test_pose_relay_refuses_non_finite_poses_with_a_protocol_error(pose):
     # is not, the error names the boat instead of int()'s "cannot convert float NaN".
     with pytest.raises(M.ProtocolError, match="not finite"):
         M.pose_relay_messages({3: pose}, 1)
+
+
+@pytest.mark.parametrize("kw", [dict(x_m=math.nan), dict(y_m=math.inf), dict(x_m=3e5),
+                                dict(radius_m=math.inf), dict(radius_m=math.nan), dict(radius_m=0.0),
+                                dict(speed_m_s=math.nan), dict(speed_m_s=-0.1)])
+def test_go_command_refuses_what_a_boat_would_deny(kw):
+    # The boats deny an infinite radius; the station must not build one (nor NaN/inf positions,
+    # which int() turned into a ValueError/OverflowError).
+    args = dict(target_system=1, task_index=2, x_m=1.0, y_m=0.5, radius_m=0.3, speed_m_s=0.0)
+    args.update(kw)
+    with pytest.raises(M.ProtocolError):
+        M.go_command(**args)

@@ -134,8 +134,13 @@ def go_command(target_system, task_index, x_m, y_m, radius_m, clockwise=False, s
     """
     if not 0 <= int(task_index) < TASK_NONE:
         raise ProtocolError(f"task_index: {task_index} not in 0..254")
-    if not radius_m > 0:
-        raise ProtocolError(f"radius_m: {radius_m} must be > 0")
+    if not (radius_m > 0 and math.isfinite(radius_m)):
+        raise ProtocolError(f"radius_m: {radius_m} must be finite and > 0 (boats deny others)")
+    for name, v in (("x_m", x_m), ("y_m", y_m)):
+        if not math.isfinite(v) or abs(v * COMMAND_XY_SCALE) > 2**31 - 1:
+            raise ProtocolError(f"{name}: {v} m is not a finite local position within +-214 km")
+    if not (math.isfinite(speed_m_s) and speed_m_s >= 0):
+        raise ProtocolError(f"speed_m_s: {speed_m_s} must be finite and >= 0 (0: the boat's default)")
     xs, ys = int(round(x_m * COMMAND_XY_SCALE)), int(round(y_m * COMMAND_XY_SCALE))
     r = float(radius_m) if clockwise else -float(radius_m)
     return _command(target_system, _d().MAV_CMD_NAV_LOITER_UNLIM,
