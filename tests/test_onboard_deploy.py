@@ -62,10 +62,11 @@ class Pin:
         self.n = n
 class PWM:
     made = []
-    def __init__(self, pin, freq):
+    def __init__(self, pin, freq, duty_ns=None):
         self.pin = pin.n
         self.freq = freq
-        self.ns = None
+        self.ns = duty_ns
+        self.born_ns = duty_ns     # the pulse before any duty_ns() call
         PWM.made.append(self)
     def duty_ns(self, ns):
         self.ns = ns
@@ -103,7 +104,7 @@ out = []
 for v in (0, 1000, -1000, 500, 2000, -5000):
     m.set(v)
     out.append(m.pwm.ns)
-print(out, machine.PWM.made[0].pin, machine.PWM.made[0].freq)
+print(out, machine.PWM.made[0].pin, machine.PWM.made[0].freq, machine.PWM.made[0].born_ns)
 compile(open("main.py").read(), "main.py", "exec")
 u = HW.Uart(2, 17, 16)
 b = Boat(u, m, HW.Motor(26), HW.Clock(), boat_id.SYSTEM_ID, boat_id.KEY)
@@ -150,7 +151,8 @@ def test_staged_tree_runs_on_micropython(tmp_path, runtime):
     proc = subprocess.run(cmdline, capture_output=True, text=True, env=env, timeout=60)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     lines = proc.stdout.strip().splitlines()
-    assert lines[0] == "[1500000, 1900000, 1100000, 1700000, 1900000, 1100000] 25 50"
+    # born at neutral (1.5 ms), not at the port's default duty until the first set()
+    assert lines[0] == "[1500000, 1900000, 1100000, 1700000, 1900000, 1100000] 25 50 1500000"
     assert lines[1] == "state 3 57600"   # FAILSAFE: no pose yet
     # what the boat wrote at boot: signed HEARTBEAT + FLOTILLA_BOAT_STATUS, TX64 to the GCS
     from drivers.xbee import decoder as XD

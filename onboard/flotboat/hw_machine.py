@@ -33,8 +33,10 @@ class Motor:
     """One bidirectional ESC on an RC PWM pin: -1000..1000 per mille -> pulse width."""
 
     def __init__(self, pin):
-        self.pwm = machine.PWM(machine.Pin(pin), freq=C.PWM_FREQ_HZ)
-        self.set(0)
+        # born at neutral: a PWM made without a duty starts at the port's
+        # default (half duty on some: a 10 ms pulse) until the first set()
+        self.pwm = machine.PWM(machine.Pin(pin), freq=C.PWM_FREQ_HZ,
+                               duty_ns=C.PWM_NEUTRAL_US * 1000)
 
     def set(self, permille):
         if permille > C.MAX_THRUST_PERMILLE:
