@@ -1,7 +1,7 @@
 """Run a Boat on a scripted byte stream: stdin in, stdout out (binary-safe records).
 
 The same file runs under CPython, the unix MicroPython port and the
-WebAssembly port; the harness (tests/onboard_harness.py) speaks to it.
+WebAssembly port; tests/scenarios/runtimes.py (ProcessRunner) speaks to it.
 
 Record = tag (1 byte) | length (u16 little-endian) | payload.
 
