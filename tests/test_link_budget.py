@@ -214,3 +214,20 @@ def test_cli_exit_status_when_the_link_is_overloaded_and_on_bad_input(tmp_path, 
     err = capsys.readouterr().err
     assert err.startswith("flotilla link-budget: --boats") and len(err.strip().splitlines()) == 1
     assert main(["link-budget", str(tmp_path / "missing.yaml")]) == 2
+
+
+@pytest.mark.parametrize("api_mode", [1, 2])
+def test_worst_case_escapes_the_unescaped_frame_once(tmp_path, api_mode):
+    # Worst case in API mode 2: every byte after 0x7E of the *unescaped* frame doubled
+    # (it was computed from the already escaped frame, so escapes were counted twice);
+    # API mode 1 never escapes, so its worst case is the frame itself.
+    b = link_budget(_mission(tmp_path, n=16, radio={"api_mode": api_mode}), sample_frames=SAMPLE)
+    for s in b["streams"]:
+        plain = [len(xf.encode_frame(xf.decode_frame(raw, escaped=(api_mode == 2)), False))
+                 for raw in s["sample"]]
+        expect = max(plain) if api_mode == 1 else max(1 + 2 * (n - 1) for n in plain)
+        assert s["bytes_per_frame_worst"] == expect, s["name"]
+    pose = next(s for s in b["streams"] if s["name"] == "pose_relay")
+    assert pose["mavlink_bytes_per_frame"] == 76
+    if api_mode == 2:
+        assert pose["bytes_per_frame_worst"] == 1 + 2 * (76 + 15 - 1)   # TX64: 15 bytes of framing

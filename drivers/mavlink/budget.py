@@ -162,11 +162,23 @@ class _Sampler:
         return self._from_boat(lambda: M.command_ack(16, 0, int(self.rng.integers(256))), n)
 
 
-def _stream(name, direction, per_s, frames, mav, cast):
+def _worst_length(frame, escaped):
+    """Bytes of ``frame`` if every byte after the 0x7E had to be escaped (API mode 2).
+
+    ``frame`` is already escaped: each escape pair holds one 0x7D marker (an
+    escaped 0x7D data byte is 7D 5D), so its unescaped length is
+    ``len - count(0x7D)``. API mode 1 never escapes: the length is the worst.
+    """
+    if not escaped:
+        return len(frame)
+    return 1 + 2 * (len(frame) - frame.count(xf.ESCAPE) - 1)
+
+
+def _stream(name, direction, per_s, frames, mav, cast, escaped):
     lengths = np.array([len(f) for f in frames], dtype=float)
     mav_len = np.array([len(b) for b in mav], dtype=float)
     mean = float(lengths.mean())
-    worst = float(max(1 + 2 * (len(f) - 1) for f in frames)) if frames else 0.0
+    worst = float(max(_worst_length(f, escaped) for f in frames)) if frames else 0.0
     return {
         "name": name, "direction": direction, "cast": cast,
         "frames_per_s": float(per_s),
@@ -248,7 +260,7 @@ def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=S
     streams = []
     for name, direction, cast in _STREAMS:
         frames, mav = getattr(sampler, name)(sample_frames)
-        streams.append(_stream(name, direction, rates[name], frames, mav, cast))
+        streams.append(_stream(name, direction, rates[name], frames, mav, cast, framer.escaped))
     loads = _loads(streams, baud)
     per_frame = {s["name"]: s["bytes_per_frame"] for s in streams}
 
