@@ -113,52 +113,6 @@ def intel_hex(data, base=0):
     return "\n".join(lines) + "\n"
 
 
-def split_whole_frames(buf):
-    """``(whole, rest)``: the XBee API-2 bytes of ``buf`` up to the end of its
-    last complete frame, and the incomplete frame after it.
-
-    The UART sends at 57,600 baud, so a frame the boat starts late in a step
-    ends in the next one; the scenario harness decodes whole frames per step.
-    """
-    end = 0
-    i = 0
-    n = len(buf)
-    while True:
-        start = buf.find(b"\x7e", i)
-        if start < 0:
-            return buf, b""          # no frame start: junk, hand it over
-        j = start + 1
-        vals = []
-        esc = False
-        need = None
-        complete = False
-        while j < n:
-            b = buf[j]
-            j += 1
-            if b == 0x7E:            # a new frame starts: this one was cut short
-                j -= 1
-                complete = True
-                break
-            if esc:
-                b ^= 0x20
-                esc = False
-            elif b == 0x7D:
-                esc = True
-                continue
-            vals.append(b)
-            if len(vals) == 2:
-                need = (vals[0] << 8 | vals[1]) + 3   # length bytes + data + checksum
-            if need is not None and len(vals) == need:
-                complete = True
-                break
-        if not complete:
-            return buf[:start], buf[start:]
-        end = j
-        i = j
-        if i >= n:
-            return buf[:end], b""
-
-
 def symbol_addresses(elf=ELF):
     """``{name: address}`` from avr-nm (flash byte addresses, data addresses minus 0x800000)."""
     out = subprocess.run(["avr-nm", str(elf)], capture_output=True, text=True, check=True).stdout
@@ -213,7 +167,6 @@ class FirmwareRunner:
         self.t_us = 0
         self.rx_total = 0
         self.tx_total = 0
-        self.pending = b""
         if self.paint_stack:   # before the CPU's first instruction
             for addr in range(self._free_ram()[0], self._free_ram()[1] - STACK_PAINT_SKIP, 8):
                 self._ask(f"poke {addr} " + " ".join([f"{STACK_PAINT:02x}"] * 8))
@@ -242,7 +195,6 @@ class FirmwareRunner:
                 self._died(f"pty gave {len(tx)} of {need} bytes")
             tx += chunk
         self.tx_total = tx_total
-        tx, self.pending = split_whole_frames(self.pending + tx)
         return Observation(tx, ocr_to_permille(a), ocr_to_permille(b), ocr=(a, b), sim_us=sim_us)
 
     def _free_ram(self):
