@@ -38,7 +38,7 @@ from scipy.optimize import minimize, minimize_scalar
 from ..errors import ModelError
 from .beta_objective import ExactObjective, SimulatedObjective, beta_matrix, edge_values
 from .master import MAX_STATES, n_states
-from .rates import edge_rate_pair
+from .rates import edge_rate_pair, reversal_beta
 
 OBJECTIVE_TEXT = ("max over tasks with positive stationary mean of Var(X_k)/mean_k "
                   "(stationary, {how}); ties: lower expected switch rate")
@@ -80,13 +80,7 @@ def reversal_onset(K, edges, point):
     """
     K = np.asarray(K, dtype=float)
     x = np.asarray(point, dtype=float)
-    out = []
-    for i, j in edges:
-        if x[i] <= 0 or x[j] <= 0:
-            out.append(np.inf)
-        else:
-            out.append(float(min(K[j, i] / x[j], K[i, j] / x[i])))
-    return tuple(out)
+    return tuple(reversal_beta(K[j, i], K[i, j], x[i], x[j]) for i, j in edges)
 
 
 def absorbing_betas(K, edges, target, names=None):

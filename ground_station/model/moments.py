@@ -110,29 +110,23 @@ def check_closure(rates, mean, cov, n_robots, target=None, names=None, when="", 
     sigma = np.sqrt(np.maximum(np.diag(np.asarray(cov, dtype=float)), 0.0))
     centre = mean if target is None else np.maximum(mean, np.asarray(target, dtype=float))
     names = list(names) if names is not None else [f"task{k}" for k in range(rates.n_tasks)]
-    for e in range(len(rates.edges)):
-        b = rates.b[e]
-        if b <= 0:
+    counts = rates.reversal_counts()
+    n_edges = len(rates.edges)
+    for t in (t for e in range(n_edges) for t in (e, e + n_edges)):  # per edge, i->j then j->i
+        src, dst, q = int(rates.src[t]), int(rates.dst[t]), counts[t]
+        if q > n_robots - 1:
             continue
-        i, j = int(rates.i[e]), int(rates.j[e])
-        for src, dst, k in ((i, j, rates.k_ji[e]), (j, i, rates.k_ij[e])):
-            q = int(np.floor(k / b)) + 1  # count at dst from which src->dst reverses
-            if q > n_robots - 1:
-                continue
-            if q <= centre[dst] + z * sigma[dst]:
-                raise ModelError(
-                    f"moment closure invalid{when}: the {names[src]}->{names[dst]} rate reverses once "
-                    f"{names[dst]} holds {q} robots, within {z:g} sigma of its mean "
-                    f"({mean[dst]:.2f} +- {sigma[dst]:.2f}); use the exact solver or `flotilla simulate`")
+        q = int(q)
+        if q <= centre[dst] + z * sigma[dst]:
+            raise ModelError(
+                f"moment closure invalid{when}: the {names[src]}->{names[dst]} rate reverses once "
+                f"{names[dst]} holds {q} robots, within {z:g} sigma of its mean "
+                f"({mean[dst]:.2f} +- {sigma[dst]:.2f}); use the exact solver or `flotilla simulate`")
 
 
 def reversal_impossible(rates, n_robots):
     """True when no state of ``n_robots`` robots has a reversed rate (closure exact)."""
-    for e in range(len(rates.edges)):
-        b = rates.b[e]
-        if b > 0 and min(np.floor(rates.k_ji[e] / b), np.floor(rates.k_ij[e] / b)) + 1 <= n_robots - 1:
-            return False
-    return True
+    return bool(np.all(rates.reversal_counts() > n_robots - 1))
 
 
 def moment_ode(rates, x0, times, names=None, check=True):

@@ -41,6 +41,27 @@ def any_reversed(k_ji, k_ij, b, x_i, x_j):
     return (k_ji * x_i - both < 0) | (k_ij * x_j - both < 0)
 
 
+def reversal_count(k, b):
+    """Smallest count at the far end from which a raw rate ``x (k - b y)`` is negative.
+
+    ``k`` is the gain (1/s) of one direction, ``b`` the edge's beta; the raw
+    rate turns negative once the destination holds more than ``k / b``
+    robots, i.e. from ``floor(k / b) + 1``. Infinite when ``b == 0``.
+    """
+    return np.inf if b <= 0 else float(np.floor(k / b) + 1)
+
+
+def reversal_beta(k_ji, k_ij, x_i, x_j):
+    """Smallest beta (1/(s*robot)) at which a raw rate of the edge is negative at ``(x_i, x_j)``.
+
+    ``a_ij < 0`` iff ``x_i > 0`` and ``b > K[j,i] / x_j`` (and symmetrically);
+    infinite when an end is empty, since no beta reverses anything there.
+    """
+    if x_i <= 0 or x_j <= 0:
+        return np.inf
+    return float(min(k_ji / x_j, k_ij / x_i))
+
+
 class EdgeRates:
     """The directed transitions of a task graph and their rates.
 
@@ -86,6 +107,12 @@ class EdgeRates:
         xj = x[..., self.j]
         r_ij, r_ji = edge_rate_pair(self.k_ji, self.k_ij, self.b, xi, xj)
         return np.concatenate([r_ij, r_ji], axis=-1)
+
+    def reversal_counts(self):
+        """Per transition (2E,), the count at its destination from which its raw rate is negative."""
+        k = np.concatenate([self.k_ji, self.k_ij])
+        b = np.concatenate([self.b, self.b])
+        return np.array([reversal_count(k[t], b[t]) for t in range(self.n_transitions)])
 
     def reversed_anywhere(self, x):
         """True (per leading index) where Remark 1 reversal acts on some edge."""
