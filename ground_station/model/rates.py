@@ -118,15 +118,3 @@ class EdgeRates:
         """True (per leading index) where Remark 1 reversal acts on some edge."""
         x = np.asarray(x, dtype=float)
         return np.any(any_reversed(self.k_ji, self.k_ij, self.b, x[..., self.i], x[..., self.j]), axis=-1)
-
-    def per_robot_rates(self, x):
-        """Rate (1/s) at which one given robot at each transition's source takes it.
-
-        Zero where the source task is empty. This is what the live allocator
-        draws exponential switching times from.
-        """
-        x = np.asarray(x, dtype=float)
-        total = self.rates(x)
-        at_src = x[..., self.src]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(at_src > 0, total / np.where(at_src > 0, at_src, 1.0), 0.0)
