@@ -171,14 +171,6 @@ def report(design, names, n_robots, sweep_points=SWEEP_POINTS):
     return data, lines
 
 
-def mission_report(mission, sweep_points=SWEEP_POINTS, limit=MAX_STATES):
-    """Design for a mission and report it (the mission's own betas are compared)."""
-    from .beta_design import design_beta
-
-    design = design_beta(mission, limit=limit)
-    return design, report(design, mission.task_names, mission.n_robots, sweep_points)
-
-
 def check_mission_betas(mission, limit=MAX_STATES):
     """Warning lines for a mission's given betas, without a full design (exact solver only).
 
