@@ -25,18 +25,118 @@ arm (T_R - T_L)``, ``tau_Y = 0`` (plus whatever external force is passed in).
 
 The parameter values and where each comes from are in
 :mod:`hil_tests.hull_params`; the ESC (pulse width -> ``n`` command, dead
-band, saturation, lost signal) is :mod:`hil_tests.esc`.
+band, saturation, lost signal) is :mod:`hil_tests.esc`; current fields are
+:mod:`hil_tests.current`.
 
 Integration: classical RK4 at ``dt_s`` (10 ms by default), which is exact
 enough for time constants of 0.1 s and up; the motor lag is integrated in
-closed form within the step.
+closed form within the step and the thrust is taken at the step's mean
+propeller speed. The step is compiled (numba) and loops over boats; a
+current field from :mod:`hil_tests.current` is evaluated inside it at every
+RK4 stage, any other callable is evaluated from Python at every stage (same
+equations, slower).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ground_station.sim.jit_cache import njit_cached
+
+from . import current as _current
 from .hull_params import HullParams
+
+# columns of the (n, 13) parameter matrix the compiled step reads
+_COLUMNS = ("m11", "m22", "m33", "xu", "xuu", "yv", "yvv", "nr", "nrr",
+            "k_fwd", "k_rev", "arm", "motor_tau")
+_njit = njit_cached(depends_on=(_current,), cache=True)
+_njit_inline = njit_cached(depends_on=(_current,), cache=True, inline="always")
+
+
+@_njit_inline
+def _forces(pm, i, p0l, p0r, cl, cr, dt):
+    """Motor lag over ``dt`` s and the mean thrust: (tau_X N, tau_N N m, new left, new right)."""
+    cl = min(max(cl, -1.0), 1.0)
+    cr = min(max(cr, -1.0), 1.0)
+    decay = math.exp(-dt / pm[i, 12])
+    p1l = cl + (p0l - cl) * decay
+    p1r = cr + (p0r - cr) * decay
+    ml = 0.5 * (p0l + p1l)
+    mr = 0.5 * (p0r + p1r)
+    tl = (pm[i, 9] if ml >= 0.0 else pm[i, 10]) * ml * abs(ml)
+    tr = (pm[i, 9] if mr >= 0.0 else pm[i, 10]) * mr * abs(mr)
+    return tl + tr, pm[i, 11] * (tr - tl), p1l, p1r
+
+
+@_njit_inline
+def _rates(pm, i, psi, u, v, r, tx, ty, tn, vcx, vcy):
+    """d/dt of (x, y, psi, u, v, r) for boat ``i``; (vcx, vcy) the water's velocity m/s."""
+    m11, m22, m33 = pm[i, 0], pm[i, 1], pm[i, 2]
+    du = (m22 * v * r + pm[i, 3] * u + pm[i, 4] * abs(u) * u + tx) / m11
+    dv = (-m11 * u * r + pm[i, 5] * v + pm[i, 6] * abs(v) * v + ty) / m22
+    dr = (-(m22 - m11) * u * v + pm[i, 7] * r + pm[i, 8] * abs(r) * r + tn) / m33
+    c, s = math.cos(psi), math.sin(psi)
+    return u * c - v * s + vcx, u * s + v * c + vcy, r, du, dv, dr
+
+
+@_njit_inline
+def _wrap(psi):
+    return (psi + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@_njit
+def _step_compiled(eta, nu, prop, pm, cmd, ext, dt, kind, cp):
+    """One RK4 step of every boat in place, current field ``kind``/``cp`` evaluated per stage."""
+    h = 0.5 * dt
+    for i in range(eta.shape[0]):
+        tx, tn, p1l, p1r = _forces(pm, i, prop[i, 0], prop[i, 1], cmd[i, 0], cmd[i, 1], dt)
+        tx += ext[i, 0]
+        ty = ext[i, 1]
+        tn += ext[i, 2]
+        x0, y0, q0 = eta[i, 0], eta[i, 1], eta[i, 2]
+        u0, v0, r0 = nu[i, 0], nu[i, 1], nu[i, 2]
+        cx, cy = _current.velocity_at(kind, cp, x0, y0)
+        a1, b1, c1, d1, e1, f1 = _rates(pm, i, q0, u0, v0, r0, tx, ty, tn, cx, cy)
+        cx, cy = _current.velocity_at(kind, cp, x0 + h * a1, y0 + h * b1)
+        a2, b2, c2, d2, e2, f2 = _rates(pm, i, q0 + h * c1, u0 + h * d1, v0 + h * e1,
+                                        r0 + h * f1, tx, ty, tn, cx, cy)
+        cx, cy = _current.velocity_at(kind, cp, x0 + h * a2, y0 + h * b2)
+        a3, b3, c3, d3, e3, f3 = _rates(pm, i, q0 + h * c2, u0 + h * d2, v0 + h * e2,
+                                        r0 + h * f2, tx, ty, tn, cx, cy)
+        cx, cy = _current.velocity_at(kind, cp, x0 + dt * a3, y0 + dt * b3)
+        a4, b4, c4, d4, e4, f4 = _rates(pm, i, q0 + dt * c3, u0 + dt * d3, v0 + dt * e3,
+                                        r0 + dt * f3, tx, ty, tn, cx, cy)
+        w = dt / 6.0
+        eta[i, 0] = x0 + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        eta[i, 1] = y0 + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        eta[i, 2] = _wrap(q0 + w * (c1 + 2.0 * c2 + 2.0 * c3 + c4))
+        nu[i, 0] = u0 + w * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+        nu[i, 1] = v0 + w * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
+        nu[i, 2] = r0 + w * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
+        prop[i, 0] = p1l
+        prop[i, 1] = p1r
+
+
+@_njit
+def _forces_all(pm, prop, cmd, ext, dt, tau, prop_out):
+    for i in range(prop.shape[0]):
+        tx, tn, p1l, p1r = _forces(pm, i, prop[i, 0], prop[i, 1], cmd[i, 0], cmd[i, 1], dt)
+        tau[i, 0] = tx + ext[i, 0]
+        tau[i, 1] = ext[i, 1]
+        tau[i, 2] = tn + ext[i, 2]
+        prop_out[i, 0] = p1l
+        prop_out[i, 1] = p1r
+
+
+@_njit
+def _rates_all(pm, eta, nu, tau, vc, deta, dnu):
+    for i in range(eta.shape[0]):
+        a, b, c, d, e, f = _rates(pm, i, eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2],
+                                  tau[i, 0], tau[i, 1], tau[i, 2], vc[i, 0], vc[i, 1])
+        deta[i, 0], deta[i, 1], deta[i, 2] = a, b, c
+        dnu[i, 0], dnu[i, 1], dnu[i, 2] = d, e, f
 
 
 class Hulls:
@@ -44,7 +144,7 @@ class Hulls:
 
     State: ``eta`` (n, 3) = x m, y m, yaw rad; ``nu`` (n, 3) = u, v m/s
     (relative to the water), r rad/s; ``prop`` (n, 2) = left, right
-    normalised propeller speed.
+    normalised propeller speed. The arrays are updated in place.
     """
 
     def __init__(self, params, n=None):
@@ -61,19 +161,21 @@ class Hulls:
         self.n = len(params)
         a = lambda name: np.array([getattr(p, name) for p in params], dtype=float)  # noqa: E731
         m, iz = a("mass_kg"), a("inertia_z_kgm2")
-        self.m11 = m - a("x_udot_kg")
-        self.m22 = m - a("y_vdot_kg")
-        self.m33 = iz - a("n_rdot_kgm2")
-        self.xu, self.xuu = a("x_u"), a("x_uu")
-        self.yv, self.yvv = a("y_v"), a("y_vv")
-        self.nr, self.nrr = a("n_r"), a("n_rr")
-        self.k_fwd, self.k_rev = a("thrust_fwd_n"), a("thrust_rev_n")
-        self.arm = a("thruster_arm_m")
-        self.motor_tau = a("motor_tau_s")
+        cols = {
+            "m11": m - a("x_udot_kg"), "m22": m - a("y_vdot_kg"), "m33": iz - a("n_rdot_kgm2"),
+            "xu": a("x_u"), "xuu": a("x_uu"), "yv": a("y_v"), "yvv": a("y_vv"),
+            "nr": a("n_r"), "nrr": a("n_rr"), "k_fwd": a("thrust_fwd_n"),
+            "k_rev": a("thrust_rev_n"), "arm": a("thruster_arm_m"), "motor_tau": a("motor_tau_s"),
+        }
+        self._pm = np.ascontiguousarray(np.stack([cols[c] for c in _COLUMNS], axis=1))
+        for j, c in enumerate(_COLUMNS):
+            setattr(self, c, self._pm[:, j])        # read-only views by convention
+        self.mass = m
         self.radius = a("hull_radius_m")
         self.eta = np.zeros((self.n, 3))
         self.nu = np.zeros((self.n, 3))
         self.prop = np.zeros((self.n, 2))
+        self._no_external = np.zeros((self.n, 3))
 
     # --- state ---------------------------------------------------------------
     def place(self, i, x_m, y_m, yaw_rad):
@@ -98,46 +200,57 @@ class Hulls:
         return vel
 
     # --- dynamics --------------------------------------------------------------
-    def _deriv(self, eta, nu, tau, current):
-        u, v, r = nu[:, 0], nu[:, 1], nu[:, 2]
-        du = (self.m22 * v * r + self.xu * u + self.xuu * np.abs(u) * u + tau[:, 0]) / self.m11
-        dv = (-self.m11 * u * r + self.yv * v + self.yvv * np.abs(v) * v + tau[:, 1]) / self.m22
-        dr = (-(self.m22 - self.m11) * u * v + self.nr * r + self.nrr * np.abs(r) * r
-              + tau[:, 2]) / self.m33
-        c, s = np.cos(eta[:, 2]), np.sin(eta[:, 2])
-        dx = u * c - v * s
-        dy = u * s + v * c
-        if current is not None:
-            vc = current(eta[:, 0], eta[:, 1])
-            dx = dx + vc[:, 0]
-            dy = dy + vc[:, 1]
-        return np.stack([dx, dy, r], axis=1), np.stack([du, dv, dr], axis=1)
+    def _checked(self, name, value, cols):
+        a = np.ascontiguousarray(value, dtype=float)
+        if a.shape != (self.n, cols):
+            raise ValueError(f"Hulls.step: {name} has shape {a.shape}, expected ({self.n}, {cols})")
+        if not np.isfinite(a).all():
+            raise ValueError(f"Hulls.step: {name} has a NaN or infinite entry")
+        return a
 
     def step(self, dt_s, prop_cmd, external=None, current=None):
         """Advance every boat by ``dt_s`` seconds.
 
-        ``prop_cmd`` (n, 2): the ESCs' normalised propeller commands (-1..1),
-        held over the step. ``external`` (n, 3): extra body-frame force X N,
-        Y N and moment N m (disturbances, contact), held over the step.
-        ``current(x, y) -> (n, 2)`` m/s: the water's velocity, tank frame.
+        ``prop_cmd`` (n, 2): the ESCs' normalised propeller commands (-1..1,
+        clipped), held over the step. ``external`` (n, 3): extra body-frame
+        force X N, Y N and moment N m (disturbances, contact), held over the
+        step. ``current(x, y) -> (n, 2)`` m/s: the water's velocity, tank frame.
         """
-        prop_cmd = np.clip(np.asarray(prop_cmd, dtype=float).reshape(self.n, 2), -1.0, 1.0)
-        # first-order motor lag, exact over the step; thrust from the step's mean speed
-        decay = np.exp(-dt_s / self.motor_tau)[:, None]
-        p0 = self.prop
-        p1 = prop_cmd + (p0 - prop_cmd) * decay
-        thrust = self.thrust_n(0.5 * (p0 + p1))
-        tau = np.zeros((self.n, 3))
-        tau[:, 0] = thrust[:, 0] + thrust[:, 1]
-        tau[:, 2] = self.arm * (thrust[:, 1] - thrust[:, 0])
-        if external is not None:
-            tau = tau + external
-        eta, nu = self.eta, self.nu
-        k1e, k1n = self._deriv(eta, nu, tau, current)
-        k2e, k2n = self._deriv(eta + 0.5 * dt_s * k1e, nu + 0.5 * dt_s * k1n, tau, current)
-        k3e, k3n = self._deriv(eta + 0.5 * dt_s * k2e, nu + 0.5 * dt_s * k2n, tau, current)
-        k4e, k4n = self._deriv(eta + dt_s * k3e, nu + dt_s * k3n, tau, current)
-        self.eta = eta + dt_s / 6.0 * (k1e + 2 * k2e + 2 * k3e + k4e)
-        self.nu = nu + dt_s / 6.0 * (k1n + 2 * k2n + 2 * k3n + k4n)
+        dt_s = float(dt_s)
+        if not (math.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"Hulls.step: dt_s = {dt_s} s must be > 0")
+        cmd = self._checked("prop_cmd", prop_cmd, 2)
+        ext = self._no_external if external is None else self._checked("external", external, 3)
+        if current is None:
+            _step_compiled(self.eta, self.nu, self.prop, self._pm, cmd, ext, dt_s,
+                           _current.NONE, np.zeros(3))
+        elif isinstance(current, _current._Field):
+            _step_compiled(self.eta, self.nu, self.prop, self._pm, cmd, ext, dt_s,
+                           current.kind, current.params)
+        else:
+            self._step_callable(dt_s, cmd, ext, current)
+
+    def advance(self, dt_s, cmd, ext, kind, cp):
+        """The compiled step without argument checks (for :mod:`hil_tests.physics`)."""
+        _step_compiled(self.eta, self.nu, self.prop, self._pm, cmd, ext, dt_s, kind, cp)
+
+    def _step_callable(self, dt_s, cmd, ext, current):
+        tau = np.empty((self.n, 3))
+        p1 = np.empty((self.n, 2))
+        _forces_all(self._pm, self.prop, cmd, ext, dt_s, tau, p1)
+
+        def rates(eta, nu):
+            vc = np.ascontiguousarray(current(eta[:, 0], eta[:, 1]), dtype=float).reshape(self.n, 2)
+            de, dn = np.empty((self.n, 3)), np.empty((self.n, 3))
+            _rates_all(self._pm, eta, nu, tau, vc, de, dn)
+            return de, dn
+
+        eta, nu = self.eta.copy(), self.nu.copy()
+        k1e, k1n = rates(eta, nu)
+        k2e, k2n = rates(eta + 0.5 * dt_s * k1e, nu + 0.5 * dt_s * k1n)
+        k3e, k3n = rates(eta + 0.5 * dt_s * k2e, nu + 0.5 * dt_s * k2n)
+        k4e, k4n = rates(eta + dt_s * k3e, nu + dt_s * k3n)
+        self.eta[:] = eta + dt_s / 6.0 * (k1e + 2 * k2e + 2 * k3e + k4e)
+        self.nu[:] = nu + dt_s / 6.0 * (k1n + 2 * k2n + 2 * k3n + k4n)
         self.eta[:, 2] = (self.eta[:, 2] + np.pi) % (2 * np.pi) - np.pi
-        self.prop = p1
+        self.prop[:] = p1
