@@ -55,6 +55,7 @@ class Mission:
     bus: dict
     raw: dict = field(default_factory=dict, repr=False)  # the parsed YAML, for later sections
     target_tolerance: float = 1.0  # robots; K's stationary mean is within this of target per task
+    simulation: dict = field(default_factory=dict)  # the HIL's settings (mission.simulation)
 
     @property
     def task_names(self):
