@@ -30,8 +30,8 @@ band, saturation, lost signal) is :mod:`hil_tests.esc`; current fields are
 
 Integration: classical RK4 at ``dt_s`` (10 ms by default), which is exact
 enough for time constants of 0.1 s and up; the motor lag is integrated in
-closed form within the step and the thrust is taken at the step's mean
-propeller speed. The step is compiled (numba) and loops over boats; a
+closed form within the step (the ESC command is held over it) and the thrust
+is evaluated at each RK4 stage's time, so the scheme stays fourth order. The step is compiled (numba) and loops over boats; a
 current field from :mod:`hil_tests.current` is evaluated inside it at every
 RK4 stage, any other callable is evaluated from Python at every stage (same
 equations, slower).
@@ -56,18 +56,29 @@ _njit_inline = njit_cached(depends_on=(_current,), cache=True, inline="always")
 
 
 @_njit_inline
+def _thrust(pm, i, pl, pr):
+    """(tau_X N, tau_N N m) of boat ``i`` at propeller speeds ``pl``, ``pr``."""
+    tl = (pm[i, 9] if pl >= 0.0 else pm[i, 10]) * pl * abs(pl)
+    tr = (pm[i, 9] if pr >= 0.0 else pm[i, 10]) * pr * abs(pr)
+    return tl + tr, pm[i, 11] * (tr - tl)
+
+
+@_njit_inline
 def _forces(pm, i, p0l, p0r, cl, cr, dt):
-    """Motor lag over ``dt`` s and the mean thrust: (tau_X N, tau_N N m, new left, new right)."""
+    """Motor lag over ``dt`` s in closed form and the thrust at the RK4 stage times.
+
+    Returns (tau_X, tau_N) at the start, the middle and the end of the step,
+    then the propeller speeds at the end.
+    """
     cl = min(max(cl, -1.0), 1.0)
     cr = min(max(cr, -1.0), 1.0)
-    decay = math.exp(-dt / pm[i, 12])
-    p1l = cl + (p0l - cl) * decay
-    p1r = cr + (p0r - cr) * decay
-    ml = 0.5 * (p0l + p1l)
-    mr = 0.5 * (p0r + p1r)
-    tl = (pm[i, 9] if ml >= 0.0 else pm[i, 10]) * ml * abs(ml)
-    tr = (pm[i, 9] if mr >= 0.0 else pm[i, 10]) * mr * abs(mr)
-    return tl + tr, pm[i, 11] * (tr - tl), p1l, p1r
+    half = math.exp(-0.5 * dt / pm[i, 12])
+    phl, phr = cl + (p0l - cl) * half, cr + (p0r - cr) * half
+    p1l, p1r = cl + (p0l - cl) * half * half, cr + (p0r - cr) * half * half
+    x0, n0 = _thrust(pm, i, p0l, p0r)
+    xh, nh = _thrust(pm, i, phl, phr)
+    x1, n1 = _thrust(pm, i, p1l, p1r)
+    return x0, n0, xh, nh, x1, n1, p1l, p1r
 
 
 @_njit_inline
@@ -91,23 +102,22 @@ def _step_compiled(eta, nu, prop, pm, cmd, ext, dt, kind, cp):
     """One RK4 step of every boat in place, current field ``kind``/``cp`` evaluated per stage."""
     h = 0.5 * dt
     for i in range(eta.shape[0]):
-        tx, tn, p1l, p1r = _forces(pm, i, prop[i, 0], prop[i, 1], cmd[i, 0], cmd[i, 1], dt)
-        tx += ext[i, 0]
-        ty = ext[i, 1]
-        tn += ext[i, 2]
+        x0t, n0t, xht, nht, x1t, n1t, p1l, p1r = _forces(pm, i, prop[i, 0], prop[i, 1],
+                                                         cmd[i, 0], cmd[i, 1], dt)
+        ex, ey, en = ext[i, 0], ext[i, 1], ext[i, 2]
         x0, y0, q0 = eta[i, 0], eta[i, 1], eta[i, 2]
         u0, v0, r0 = nu[i, 0], nu[i, 1], nu[i, 2]
         cx, cy = _current.velocity_at(kind, cp, x0, y0)
-        a1, b1, c1, d1, e1, f1 = _rates(pm, i, q0, u0, v0, r0, tx, ty, tn, cx, cy)
+        a1, b1, c1, d1, e1, f1 = _rates(pm, i, q0, u0, v0, r0, x0t + ex, ey, n0t + en, cx, cy)
         cx, cy = _current.velocity_at(kind, cp, x0 + h * a1, y0 + h * b1)
         a2, b2, c2, d2, e2, f2 = _rates(pm, i, q0 + h * c1, u0 + h * d1, v0 + h * e1,
-                                        r0 + h * f1, tx, ty, tn, cx, cy)
+                                        r0 + h * f1, xht + ex, ey, nht + en, cx, cy)
         cx, cy = _current.velocity_at(kind, cp, x0 + h * a2, y0 + h * b2)
         a3, b3, c3, d3, e3, f3 = _rates(pm, i, q0 + h * c2, u0 + h * d2, v0 + h * e2,
-                                        r0 + h * f2, tx, ty, tn, cx, cy)
+                                        r0 + h * f2, xht + ex, ey, nht + en, cx, cy)
         cx, cy = _current.velocity_at(kind, cp, x0 + dt * a3, y0 + dt * b3)
         a4, b4, c4, d4, e4, f4 = _rates(pm, i, q0 + dt * c3, u0 + dt * d3, v0 + dt * e3,
-                                        r0 + dt * f3, tx, ty, tn, cx, cy)
+                                        r0 + dt * f3, x1t + ex, ey, n1t + en, cx, cy)
         w = dt / 6.0
         eta[i, 0] = x0 + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         eta[i, 1] = y0 + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
@@ -121,11 +131,13 @@ def _step_compiled(eta, nu, prop, pm, cmd, ext, dt, kind, cp):
 
 @_njit
 def _forces_all(pm, prop, cmd, ext, dt, tau, prop_out):
+    """tau (3, n, 3): body forces at the start, middle and end of the step."""
     for i in range(prop.shape[0]):
-        tx, tn, p1l, p1r = _forces(pm, i, prop[i, 0], prop[i, 1], cmd[i, 0], cmd[i, 1], dt)
-        tau[i, 0] = tx + ext[i, 0]
-        tau[i, 1] = ext[i, 1]
-        tau[i, 2] = tn + ext[i, 2]
+        x0, n0, xh, nh, x1, n1, p1l, p1r = _forces(pm, i, prop[i, 0], prop[i, 1],
+                                                   cmd[i, 0], cmd[i, 1], dt)
+        tau[0, i, 0], tau[1, i, 0], tau[2, i, 0] = x0 + ext[i, 0], xh + ext[i, 0], x1 + ext[i, 0]
+        tau[0, i, 1], tau[1, i, 1], tau[2, i, 1] = ext[i, 1], ext[i, 1], ext[i, 1]
+        tau[0, i, 2], tau[1, i, 2], tau[2, i, 2] = n0 + ext[i, 2], nh + ext[i, 2], n1 + ext[i, 2]
         prop_out[i, 0] = p1l
         prop_out[i, 1] = p1r
 
@@ -235,21 +247,21 @@ class Hulls:
         _step_compiled(self.eta, self.nu, self.prop, self._pm, cmd, ext, dt_s, kind, cp)
 
     def _step_callable(self, dt_s, cmd, ext, current):
-        tau = np.empty((self.n, 3))
+        tau = np.empty((3, self.n, 3))
         p1 = np.empty((self.n, 2))
         _forces_all(self._pm, self.prop, cmd, ext, dt_s, tau, p1)
 
-        def rates(eta, nu):
+        def rates(eta, nu, stage):
             vc = np.ascontiguousarray(current(eta[:, 0], eta[:, 1]), dtype=float).reshape(self.n, 2)
             de, dn = np.empty((self.n, 3)), np.empty((self.n, 3))
-            _rates_all(self._pm, eta, nu, tau, vc, de, dn)
+            _rates_all(self._pm, eta, nu, tau[stage], vc, de, dn)
             return de, dn
 
         eta, nu = self.eta.copy(), self.nu.copy()
-        k1e, k1n = rates(eta, nu)
-        k2e, k2n = rates(eta + 0.5 * dt_s * k1e, nu + 0.5 * dt_s * k1n)
-        k3e, k3n = rates(eta + 0.5 * dt_s * k2e, nu + 0.5 * dt_s * k2n)
-        k4e, k4n = rates(eta + dt_s * k3e, nu + dt_s * k3n)
+        k1e, k1n = rates(eta, nu, 0)
+        k2e, k2n = rates(eta + 0.5 * dt_s * k1e, nu + 0.5 * dt_s * k1n, 1)
+        k3e, k3n = rates(eta + 0.5 * dt_s * k2e, nu + 0.5 * dt_s * k2n, 1)
+        k4e, k4n = rates(eta + dt_s * k3e, nu + dt_s * k3n, 2)
         self.eta[:] = eta + dt_s / 6.0 * (k1e + 2 * k2e + 2 * k3e + k4e)
         self.nu[:] = nu + dt_s / 6.0 * (k1n + 2 * k2n + 2 * k3n + k4n)
         self.eta[:, 2] = (self.eta[:, 2] + np.pi) % (2 * np.pi) - np.pi
