@@ -35,7 +35,7 @@ class FaultScriptError(FlotillaError):
 KINDS = {
     # virtual motion capture (hil_tests.mocap)
     "mocap_dropout": ("mocap", True, {"body": "body"}),
-    "lost_body": ("mocap", True, {"body": "body"}),
+    "lost_body": ("mocap", True, {"body": "body", "mode": "mode"}),
     "rate": ("mocap", False, {"rate_hz": "number"}),
     "glitch": ("mocap", False, {"body": "body", "dx_m": "number", "dy_m": "number",
                                 "dyaw_rad": "number", "frames": "int"}),
@@ -52,11 +52,7 @@ KINDS = {
     "poses_off": ("station", True, {}),
     # boats
     "boat_off": ("boat", True, {"boat": "boat"}),
-    # physics
-    "push": ("physics", True, {"boat": "boat", "fx_n": "number", "fy_n": "number",
-                               "mz_nm": "number"}),
 }
-REQUIRED = {"glitch": ()}
 
 
 @dataclass(frozen=True)
@@ -139,6 +135,10 @@ def _value(where, kind, value, bodies, nodes, boats):
         return _number(where, value)
     if kind == "prob":
         return _number(where, value, 0.0, 1.0)
+    if kind == "mode":
+        if value not in ("invalid", "absent"):
+            raise FaultScriptError(f"{where}: must be invalid (tracked false) or absent, got {value!r}")
+        return value
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise FaultScriptError(f"{where}: must be a whole number >= 1, got {value!r}")

@@ -44,9 +44,18 @@ DEFAULTS = {
 
 
 def _hull(node):
+    """Hull overrides, checked against the hull model's own rules (signs, > 0)."""
+    from hil_tests.hull_params import NOMINAL
+
     out = {}
-    for key, child in f.mapping(node, HULL_FIELDS, what="hull parameters").items():
+    m = f.mapping(node, HULL_FIELDS, what="hull parameters")
+    for key, child in m.items():
         out[key] = f.number(child)
+    try:
+        NOMINAL.with_(**out).validate()
+    except ValueError as err:
+        bad = next((k for k in m if k in str(err)), None)
+        raise (m[bad] if bad else node).error(str(err).replace("hull parameters: ", "")) from None
     return out
 
 
