@@ -14,8 +14,8 @@ def circle(t_s):
     return {3: (math.cos(t_s), math.sin(t_s), t_s + math.pi / 2), 4: (0.0, 0.0, 0.0, False)}
 
 
-def test_factory_knows_both_backends_and_rejects_others():
-    assert set(BACKENDS) == {"natnet", "mock"}
+def test_factory_knows_its_backends_and_rejects_others():
+    assert set(BACKENDS) == {"natnet", "mock", "hil"}
     assert isinstance(open_mocap("mock", pose_fn=circle), MockSource)
     assert isinstance(open_mocap("natnet", server="127.0.0.1"), NatNetSource)
     with pytest.raises(MocapBackendError, match="unknown mocap backend 'vicon'"):

@@ -1,7 +1,8 @@
 """Motion capture behind one seam: ``open_mocap(kind, **kw) -> MocapSource``.
 
-Backends: ``natnet`` (OptiTrack Motive, drivers.mocap.natnet) and ``mock``
-(deterministic poses from a function, drivers.mocap.mock). Poses are in the
+Backends: ``natnet`` (OptiTrack Motive, drivers.mocap.natnet), ``mock``
+(deterministic poses from a function, drivers.mocap.mock) and ``hil`` (the
+lockstep HIL's virtual mocap, drivers.mocap.hil). Poses are in the
 mission's tank frame; see drivers.mocap.pose for the axis convention.
 """
 
@@ -12,7 +13,8 @@ from ground_station.errors import FlotillaError
 from .base import Frame, MocapSource, Pose
 
 BACKENDS = {"natnet": ("drivers.mocap.natnet", "NatNetSource"),
-            "mock": ("drivers.mocap.mock", "MockSource")}
+            "mock": ("drivers.mocap.mock", "MockSource"),
+            "hil": ("drivers.mocap.hil", "HilSource")}
 
 
 class MocapBackendError(FlotillaError):

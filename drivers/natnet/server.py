@@ -127,8 +127,9 @@ class VirtualNatNetServer:
             self.rigid_bodies = dict(rigid_bodies)
             self._models_changed = True
 
-    def make_frame(self, t_s):
-        states = self.poses(t_s)
+    def make_frame(self, t_s, states=None, frame_number=None):
+        """The FrameOfData stamped ``t_s``: the poses callback's bodies unless ``states`` is given."""
+        states = self.poses(t_s) if states is None else states
         bodies = []
         for rb_id in sorted(states):
             st = states[rb_id]
@@ -150,7 +151,8 @@ class VirtualNatNetServer:
             if self._models_changed:
                 extras["params"] = 0x02
                 self._models_changed = False
-        return FrameOfData(self.frame_number, tuple(bodies), timestamp_s=t_s,
+        number = self.frame_number if frame_number is None else int(frame_number)
+        return FrameOfData(number, tuple(bodies), timestamp_s=t_s,
                            stamp_camera_mid_exposure=ticks, stamp_data_received=ticks + 20_000,
                            stamp_transmit=ticks + 30_000, **extras)
 
@@ -203,10 +205,17 @@ class VirtualNatNetServer:
         except OSError:
             pass    # the client went away; UDP has no one to tell
 
-    def send_frame(self):
-        """Build and send one frame now to every destination; returns the FrameOfData."""
+    def send_frame(self, t_s=None, states=None, frame_number=None):
+        """Build and send one frame now to every destination; returns the FrameOfData.
+
+        By default the next frame number, stamped now on the clock, with the
+        poses callback's bodies. A simulator that makes its own frames (the
+        HIL's virtual mocap: gaps, rate changes, lost bodies) gives the
+        timestamp ``t_s`` (seconds), ``states`` ({id: BodyState}, absent ids
+        are not in the frame) and ``frame_number``; numbering goes on from it.
+        """
         now = self.clock()
-        frame = self.make_frame(now - self._t0)
+        frame = self.make_frame(now - self._t0 if t_s is None else t_s, states, frame_number)
         packet = pack_frame(frame, self.version)
         if self.transport == "multicast":
             self._out.sendto(packet, (self.multicast_group, self.data_port))
@@ -218,7 +227,7 @@ class VirtualNatNetServer:
                 targets = list(self.clients)
             for addr in targets:
                 self._reply(packet, addr)
-        self.frame_number += 1
+        self.frame_number = frame.frame_number + 1
         self.frames_sent += 1
         return frame
 
