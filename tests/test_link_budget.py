@@ -231,3 +231,56 @@ def test_worst_case_escapes_the_unescaped_frame_once(tmp_path, api_mode):
     assert pose["mavlink_bytes_per_frame"] == 76
     if api_mode == 2:
         assert pose["bytes_per_frame_worst"] == 1 + 2 * (76 + 15 - 1)   # TX64: 15 bytes of framing
+
+
+# -- the air (802.15.4 channel) ---------------------------------------------------
+
+def test_air_figures_equal_independent_802154_arithmetic(tmp_path):
+    b = link_budget(_mission(tmp_path, n=8), sample_frames=SAMPLE)
+    for s in b["streams"]:
+        if s["cast"] == "local":
+            assert s["air_busy_us_per_frame"] == 0 and s["air_time_per_s"] == 0
+            continue
+        mac = 2 + 1 + 2 + (2 if s["cast"] == "broadcast" else 8) + 8 + 2   # FCF seq PAN dst src FCS
+        assert s["air_psdu_bytes"] == pytest.approx(s["mavlink_bytes_per_frame"] + mac)
+        frame_us = (6 + s["air_psdu_bytes"]) * 32                          # PHY header, 250 kbit/s
+        ack_us = (6 + 5) * 32 if s["cast"] == "unicast" else 0
+        assert s["air_busy_us_per_frame"] == pytest.approx(frame_us + ack_us)
+        # RN = 0 (Digi default): no mean backoff; CCA 128 us + turnaround 192 us (+ 192 before the ACK)
+        extra = 128 + 192 + (192 if s["cast"] == "unicast" else 0)
+        assert s["air_time_us_per_frame"] == pytest.approx(frame_us + ack_us + extra)
+        assert s["air_time_per_s"] == pytest.approx(s["frames_per_s"] * s["air_time_us_per_frame"] * 1e-6)
+    assert b["air"]["busy_per_s"] == pytest.approx(sum(s["air_busy_per_s"] for s in b["streams"]))
+    assert b["air"]["time_per_s"] == pytest.approx(sum(s["air_time_per_s"] for s in b["streams"]))
+    slow = link_budget(_mission(tmp_path, n=8), sample_frames=SAMPLE, rn=3)
+    pose = _stream(slow, "pose_relay")
+    assert pose["air_time_us_per_frame"] - _stream(b, "pose_relay")["air_time_us_per_frame"] == 3.5 * 320
+
+
+@pytest.mark.parametrize("module", ["xbee-zigbee", "xbee-802.15.4"])
+def test_a_fleet_the_uart_carries_but_the_channel_cannot_does_not_fit(tmp_path, module, capsys):
+    path = write_mission(tmp_path, n=24, radio={"module": module, "baud": 230400, "pose_rate_hz": 40})
+    b = link_budget(load_mission(path), sample_frames=SAMPLE)
+    assert b["uart_fits"] and b["load"] <= LOAD_LIMIT
+    assert b["air"]["time_per_s"] > b["air"]["limit"] and not b["air"]["fits"] and not b["fits"]
+    assert b["largest_fleet"] < 24 and b["largest_fleet_air_load"] <= b["air"]["limit"]
+    assert main(["link-budget", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "air (802.15.4" in out and "DOES NOT FIT" in out
+    assert main(["link-budget", str(path), "--air-limit", "0.9"]) == 0
+    assert main(["link-budget", str(path), "--air-limit", "0"]) == 2
+
+
+def test_boat_line_counts_rx64_frames_of_the_broadcasts(tmp_path):
+    b = link_budget(_mission(tmp_path, n=4, radio={"api_mode": 1}), sample_frames=SAMPLE)
+    pose, hb = _stream(b, "pose_relay"), _stream(b, "gcs_heartbeat")
+    cmd = _stream(b, "command")
+    # RX64 framing (start, length, type, source64, RSSI, options, checksum) is 15 bytes,
+    # like TX64's; API mode 1 never escapes
+    rx = (pose["frames_per_s"] * (pose["mavlink_bytes_per_frame"] + 15)
+          + hb["frames_per_s"] * (hb["mavlink_bytes_per_frame"] + 15)
+          + cmd["frames_per_s"] / 4 * (cmd["mavlink_bytes_per_frame"] + 15))
+    assert b["boat_line"]["rx_bytes_per_s"] == pytest.approx(rx)
+    tx = sum(_stream(b, n)["frames_per_s"] / 4 * (_stream(b, n)["mavlink_bytes_per_frame"] + 15)
+             for n in ("boat_heartbeat", "boat_status", "command_ack"))
+    assert b["boat_line"]["tx_bytes_per_s"] == pytest.approx(tx)

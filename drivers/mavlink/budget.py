@@ -20,7 +20,24 @@ direction is its own budget against the baud rate:
   FLOTILLA_BOAT_STATUS, COMMAND_ACKs, and the module's TX status for every
   unicast command (broadcasts use frame id 0: no status).
 
-The load is the larger direction's fraction of the baud rate. Commands: the
+The load is the larger direction's fraction of the baud rate. Each boat's own
+UART is budgeted too (``boat_line``): its RX carries the broadcasts and its
+share of the commands as RX64/0x90 frames, its TX its telemetry as TX
+requests with frame id 0 (the boats ask for no TX status).
+
+The air (``drivers.xbee.airtime``): every RF stream also occupies the one
+shared 802.15.4 channel at 250 kbit/s. Per frame: PHY header 6 bytes, MAC
+header and FCS (64-bit addresses, PAN id compression; broadcasts to 0xFFFF),
+the MAVLink bytes; a unicast adds its 11-byte MAC ACK. ``air_busy`` is the
+time with energy on the channel (what the HIL measures as occupancy);
+``air_time`` adds what each exchange holds the channel for besides: the mean
+first CSMA backoff (XBee RN, default 0), CCA, the turnarounds, at zero loss
+(no retries). The air fits when ``air_time`` stays under ``AIR_LIMIT`` of
+each second: unslotted CSMA-CA's collisions grow steeply beyond about half
+of the channel time (Digi's RN = 0 makes every first CCA simultaneous), so
+50 % is the ceiling, like the 70 % UART ceiling with its margin.
+
+Commands: the
 switch rate is bounded by ``N * max_i(-K[i, i])`` (every robot at the task with
 the largest outflow), which holds while no beta reverses both directions of an
 edge; each switch is one COMMAND_INT, one COMMAND_ACK and one TX status.
@@ -30,6 +47,7 @@ import hashlib
 
 import numpy as np
 
+from drivers.xbee import airtime as air
 from drivers.xbee import frames as xf
 from drivers.xbee.link import RF_PAYLOAD_LIMIT, rx_frame_data, tx_frame_data, tx_status_frame_data
 from ground_station.errors import FlotillaError
@@ -39,6 +57,7 @@ from .link import MavlinkEndpoint
 
 UART_BITS_PER_BYTE = 10
 LOAD_LIMIT = 0.70
+AIR_LIMIT = 0.50
 SAMPLE_FRAMES = 256
 _FIXED_UNIX_S = 1.8e9            # a fixed clock: the budget is reproducible
 _KEY = hashlib.sha256(b"flotilla link budget sample key").digest()
@@ -174,12 +193,25 @@ def _worst_length(frame, escaped):
     return 1 + 2 * (len(frame) - frame.count(xf.ESCAPE) - 1)
 
 
-def _stream(name, direction, per_s, frames, mav, cast, escaped):
+def _air(module, cast, mav_len, rn):
+    """Per-frame channel figures of a stream (zeros for the module-local TX status)."""
+    if cast == "local":
+        return {"air_psdu_bytes": 0.0, "air_busy_us_per_frame": 0.0, "air_time_us_per_frame": 0.0}
+    psdu = mav_len + air.mac_overhead(module, cast == "broadcast")
+    ex = air.exchange_us(psdu, unicast=cast == "unicast", min_be=rn)
+    return {"air_psdu_bytes": psdu, "air_busy_us_per_frame": ex["busy_us"],
+            "air_time_us_per_frame": ex["time_us"]}
+
+
+def _stream(name, direction, per_s, frames, mav, cast, escaped, module, rn):
     lengths = np.array([len(f) for f in frames], dtype=float)
     mav_len = np.array([len(b) for b in mav], dtype=float)
     mean = float(lengths.mean())
     worst = float(max(_worst_length(f, escaped) for f in frames)) if frames else 0.0
-    return {
+    on_air = _air(module, cast, float(mav_len.mean()), rn)
+    return {**on_air,
+        "air_busy_per_s": per_s * on_air["air_busy_us_per_frame"] * 1e-6,
+        "air_time_per_s": per_s * on_air["air_time_us_per_frame"] * 1e-6,
         "name": name, "direction": direction, "cast": cast,
         "frames_per_s": float(per_s),
         "mavlink_bytes_per_frame": float(mav_len.mean()),
@@ -240,13 +272,40 @@ def _loads(streams, baud):
     return out
 
 
-def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=SAMPLE_FRAMES):
+def _air_totals(streams, limit):
+    busy = sum(s["air_busy_per_s"] for s in streams)
+    time_s = sum(s["air_time_per_s"] for s in streams)
+    return {"busy_per_s": busy, "occupancy": busy, "time_per_s": time_s, "load": time_s,
+            "limit": limit, "fits": time_s <= limit}
+
+
+def _boat_line(streams, framer, n):
+    """Bytes per second on one boat's UART (RX: broadcasts + 1/n of the commands)."""
+    rx = tx = 0.0
+    gs64 = _DIGI_OUI | 0x40A1B200
+    for s in streams:
+        if s["cast"] == "local":
+            continue
+        if s["direction"] == "uplink":
+            share = 1.0 if s["cast"] == "broadcast" else 1.0 / n
+            per = float(np.mean([len(framer.rx(gs64, b, -40)) for b in s["mavlink_sample"]]))
+            rx += s["frames_per_s"] * share * per
+        else:
+            per = float(np.mean([len(framer.tx(0, gs64, b)) for b in s["mavlink_sample"]]))
+            tx += s["frames_per_s"] / n * per
+    return {"rx_bytes_per_s": rx, "tx_bytes_per_s": tx,
+            "load": max(rx, tx) * UART_BITS_PER_BYTE / framer.baud}
+
+
+def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=SAMPLE_FRAMES,
+                air_limit=AIR_LIMIT, rn=air.XBEE_RN_DEFAULT):
     """The budget as a dict (see ``ground_station/commands/link_budget.py`` for the printout).
 
     ``n_boats`` evaluates another fleet size than the mission's (ids 1..n).
     """
     baud, pose_hz, hb_hz, signing, module, api_mode = _radio(mission)
     framer = _Framer(module, api_mode)
+    framer.baud = baud
     rng = np.random.default_rng(seed)
     sampler = _Sampler(mission, signing, framer, rng)
     if n_boats is None:
@@ -260,9 +319,11 @@ def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=S
     streams = []
     for name, direction, cast in _STREAMS:
         frames, mav = getattr(sampler, name)(sample_frames)
-        streams.append(_stream(name, direction, rates[name], frames, mav, cast, framer.escaped))
+        streams.append(_stream(name, direction, rates[name], frames, mav, cast, framer.escaped,
+                               module, rn))
     loads = _loads(streams, baud)
     per_frame = {s["name"]: s["bytes_per_frame"] for s in streams}
+    air_per_frame = {s["name"]: s["air_time_us_per_frame"] * 1e-6 for s in streams}
 
     def load_for(k):
         r = _rates(k, range(1, k + 1), pose_hz, hb_hz, outflow)
@@ -270,12 +331,17 @@ def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=S
         down = sum(r[s] * per_frame[s] for s, d, _ in _STREAMS if d == "downlink")
         return max(up, down) * UART_BITS_PER_BYTE / baud
 
+    def air_for(k):
+        r = _rates(k, range(1, k + 1), pose_hz, hb_hz, outflow)
+        return sum(r[s] * air_per_frame[s] for s, _, _ in _STREAMS)
+
     largest = 0
     for k in range(1, 255):
-        if load_for(k) <= limit:
+        if load_for(k) <= limit and air_for(k) <= air_limit:
             largest = k
         else:
             break
+    air_totals = _air_totals(streams, air_limit)
     rf_limit = RF_PAYLOAD_LIMIT[module]
     too_big = [s["name"] for s in streams if s["cast"] != "local"
                and max(len(b) for b in s["mavlink_sample"]) > rf_limit[s["cast"]]]
@@ -287,8 +353,12 @@ def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=S
         "pose_messages_per_cycle": len(M.pose_windows(sysids)), "boats_per_pose_message": M.POSE_SLOTS,
         "max_outflow_per_s": outflow, "commands_per_s": rates["command"],
         "streams": streams, "directions": loads, "load": load, "limit": limit,
-        "fits": load <= limit and not too_big,
+        "fits": load <= limit and not too_big and air_totals["fits"],
+        "uart_fits": load <= limit,
+        "air": air_totals, "rn": rn, "air_bit_rate": 250_000,
+        "boat_line": _boat_line(streams, framer, n),
         "largest_fleet": largest, "largest_fleet_load": load_for(largest) if largest else None,
+        "largest_fleet_air_load": air_for(largest) if largest else None,
         "rf_payload_limit": rf_limit, "frames_over_rf_limit": too_big,
         "escaping": "expected: mean over encoded sample frames" if api_mode == 2 else "none (API mode 1)",
         "sample_frames": sample_frames, "seed": seed,
