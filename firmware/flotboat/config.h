@@ -39,20 +39,43 @@
                                               never wraps millis() differences back to "fresh";
                                               also pose_age_ms's cap */
 
-/* --- guidance --------------------------------------------------------------- */
-#define FB_CIRCLE_RADIUS_MM      250       /* the paper's circle (a go command must give its radius) */
-#define FB_CIRCLE_SPEED_MMPS     150       /* speed along the circle */
-#define FB_GO_SPEED_MMPS         250       /* transit speed towards the circle */
-#define FB_CAPTURE_BAND_MM       80        /* GO -> CIRCLE once |distance - radius| < this */
-#define FB_ORBIT_GAIN_PERMILLE   2500      /* course = tangent + atan(k (d - R) / R) */
-#define FB_HEADING_GAIN_PERMILLE 3000      /* yaw-rate command per rad of course error (1/s) */
-#define FB_MAX_YAW_RATE_MRADPS   1500      /* yaw-rate command limit */
+/* --- guidance (laws in guidance.cpp = onboard guidance.py; docs/onboard.md) --- */
+#define FB_CIRCLE_RADIUS_MM            250       /* used when a go command gives radius 0 */
+#define FB_CIRCLE_SPEED_MMPS           40        /* speed along the circle at most */
+#define FB_CIRCLE_RATE_PER_M           800       /* ... and at most this * R**2 (mm/s per m**2): yaw rate ~ R */
+#define FB_GO_SPEED_MMPS               100       /* transit speed towards the circle */
+#define FB_GO_SLOWDOWN_PER_S           100       /* transit speed: circle speed + this * |d - R| (mm/s per m) */
+#define FB_CAPTURE_BAND_MM             80        /* GO -> CIRCLE once |distance - radius| < this */
+#define FB_ORBIT_GAIN_PERMILLE         1500      /* vector-field gain k: course = tangent + atan(k e / R) */
+#define FB_INTEGRAL_GAIN_PERMILLE      200       /* course offset += Ki * k (d - R) / R * dt (1/s) */
+#define FB_INTEGRAL_LIMIT_MRAD         900       /* |course offset| of the integral at most: anti-windup */
+#define FB_HEADING_GAIN_PERMILLE       900       /* yaw-rate wanted per rad of heading error (1/s) */
+#define FB_MAX_YAW_RATE_MRADPS         500       /* yaw-rate wanted at most (mrad/s) */
+#define FB_RATE_GAIN_PERMILLE          3000      /* differential force per rad/s of yaw-rate error (s) */
+#define FB_SPEED_GAIN_PERMILLE         8000      /* surge force per m/s of speed error (s/m) */
+#define FB_RATE_FILTER_MS              150       /* yaw-rate estimate: low-pass of differenced yaw */
+#define FB_VELOCITY_FILTER_MS          300       /* velocity over ground: low-passed position, differenced, low-passed */
+#define FB_SWAY_COUPLING_PERMILLE      440       /* sway model (nominal hull): m11 / m22 */
+#define FB_SWAY_DRAG_LINEAR_MILLI      34        /* -Y_v / m22 (1/s, * 1000) */
+#define FB_SWAY_DRAG_QUAD_MILLI        3078      /* -Y_vv / m22 (1/m, * 1000) */
+#define FB_SWAY_CORRECTION_MILLI       300       /* pull of the measured sway on the model (1/s, * 1000) */
+#define FB_DRIFT_LIMIT_MRAD            700       /* drift angle atan2(sway, max(surge, circle speed)) used at most */
+#define FB_POSE_GAP_RESET_MS           500       /* poses further apart restart the estimates */
 
-/* --- thrust model and mixing ------------------------------------------------ */
-#define FB_FULL_SPEED_MMPS       400       /* both thrusters at +1000 */
-#define FB_FULL_YAW_RATE_MRADPS  2000      /* thrusters at -1000 / +1000 */
-#define FB_DEAD_BAND_PERMILLE    40        /* smaller thrust commands are sent as 0 */
-#define FB_MAX_THRUST_PERMILLE   1000
+/* --- thrust model and mixing ----------------------------------------------- */
+/* Steady-state calibration of the hull (the nominal hull of hil_tests/hull_params.py):
+ * both thrusters at +1000 give FULL_SPEED_MMPS, of whose drag SURGE_DRAG_LINEAR_PERMILLE
+ * is linear (the rest quadratic); -1000/+1000 spins on the spot at SPIN_RATE_MRADPS,
+ * YAW_DRAG_LINEAR_PERMILLE of that yaw drag linear; thrust ~ n|n|, reverse
+ * REVERSE_THRUST_PERMILLE of forward; the ESC ignores |command| < ESC_DEAD_BAND_PERMILLE. */
+#define FB_FULL_SPEED_MMPS             446
+#define FB_SURGE_DRAG_LINEAR_PERMILLE  352
+#define FB_SPIN_RATE_MRADPS            533
+#define FB_YAW_DRAG_LINEAR_PERMILLE    914
+#define FB_REVERSE_THRUST_PERMILLE     600
+#define FB_ESC_DEAD_BAND_PERMILLE      50        /* 20 us of the 400 us span */
+#define FB_DEAD_BAND_PERMILLE          40        /* thrust commands smaller than this are sent as 0 */
+#define FB_MAX_THRUST_PERMILLE         1000
 
 /* --- PWM outputs: Timer1, phase-correct PWM, TOP = ICR1 (mode 10) ----------- */
 #define FB_PWM_FREQ_HZ           50        /* RC-style bidirectional ESCs */

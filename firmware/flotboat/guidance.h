@@ -1,24 +1,36 @@
 /* Circle guidance and thrust mixing for a differential-drive boat (float, SI
- * units): the same laws as onboard/flotboat/guidance.py.
+ * units): the same laws and constants as onboard/flotboat/guidance.py (see
+ * its docstring and docs/onboard.md "Guidance").
  *
- * Course for a circle of radius R around (cx, cy), turning `direction` +1
- * counter-clockwise / -1 clockwise seen from above (z up):
- *     course = bearing_from_centre + direction * (pi/2 + atan(k (d - R) / R))
- * yaw rate = heading gain * wrapped course error (+ direction * v / R on the
- * circle), limited; speed cut by cos(course error), never negative.
+ * The boat knows only its pose: fb_guidance_observe() takes each new pose
+ * and keeps filtered estimates (yaw rate, velocity over ground, sway from the
+ * nominal hull's sway model corrected by the poses); fb_guidance_command()
+ * gives the thrusts: vector field with a bounded integral of the radial
+ * error, heading minus the drift angle, speed schedule by radius, PD on the
+ * heading through the steady-state hull map, surge-priority mixer with square
+ * root thrust, reverse-thrust and ESC dead-band compensation.
  */
 #pragma once
 #include <stdint.h>
 
-struct fb_guidance_out {
-    float speed_mps;
-    float yaw_rate_rps;
-    float dist_m;          /* distance to the centre */
+struct fb_guidance {
+    bool have;
+    float px, py, pyaw;    /* last pose: m, m, rad */
+    float fx, fy;          /* low-passed position, m */
+    float vx, vy;          /* velocity over ground, m/s */
+    float rate;            /* yaw rate, rad/s */
+    float integ;           /* course offset integrated from the radial error, rad */
+    float sway;            /* sway speed, m/s */
 };
 
 float fb_wrap_pi(float a);
-void fb_circle_command(float x, float y, float yaw, float cx, float cy, float radius,
-                       int8_t direction, float speed, bool feed_forward,
-                       struct fb_guidance_out *out);
-/* (left, right) thrust in per mille for a speed (m/s) and yaw rate (rad/s). */
-void fb_mix(float speed, float yaw_rate, int16_t *left, int16_t *right);
+void fb_guidance_reset(struct fb_guidance *g);
+void fb_guidance_new_task(struct fb_guidance *g);
+void fb_guidance_observe(struct fb_guidance *g, float x, float y, float yaw, float dt);
+/* (left, right) per mille; returns the distance to the centre (m). */
+float fb_guidance_command(struct fb_guidance *g, float cx, float cy, float radius,
+                          int8_t direction, float speed, bool circling, float dt,
+                          int16_t *left, int16_t *right);
+/* (left, right) per mille for a surge and a differential force (units of one
+ * thruster's full forward thrust), surge first. */
+void fb_mix_forces(float fwd, float turn, int16_t *left, int16_t *right);

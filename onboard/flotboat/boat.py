@@ -60,6 +60,10 @@ class Boat:
         self.last_seq = 0
         self.failsafe = 0
         self.thrust = (0, 0)
+        self.guide = guidance.Guidance()
+        self.pose_seq = 0       # own poses received (the guidance differences new ones)
+        self._guide_seq = 0
+        self._guide_at = now
         self.ignored = 0     # well-formed messages that are not for this boat
         self._set_motors(0, 0)
 
@@ -127,16 +131,18 @@ class Boat:
         if st != D.FLOTILLA_BOAT_STATE_GO and st != D.FLOTILLA_BOAT_STATE_CIRCLE:
             self._set_motors(0, 0)
             return
-        x, y, yaw = self.pose
+        if self.pose_seq != self._guide_seq:   # a new own pose since the last tick
+            dt = self.clock.ticks_diff(self.pose_at, self._guide_at) / 1000.0
+            x, y, yaw = self.pose
+            self.guide.observe(x, y, yaw, dt)
+            self._guide_seq = self.pose_seq
+            self._guide_at = self.pose_at
         cx, cy, radius, direction, speed = self.target
         circling = st == D.FLOTILLA_BOAT_STATE_CIRCLE
-        if not speed:
-            speed = (C.CIRCLE_SPEED_MMPS if circling else C.GO_SPEED_MMPS) / 1000.0
-        v, rate, dist = guidance.circle_command(x, y, yaw, cx, cy, radius, direction,
-                                                speed, circling)
+        l, r, dist = self.guide.command(cx, cy, radius, direction, speed, circling,
+                                        C.CONTROL_PERIOD_MS / 1000.0)
         if not circling and abs(dist - radius) < C.CAPTURE_BAND_MM / 1000.0:
             self.mode = D.FLOTILLA_BOAT_STATE_CIRCLE
-        l, r = guidance.mix(v, rate)
         self._set_motors(l, r)
 
     def _set_motors(self, l, r):
@@ -167,6 +173,7 @@ class Boat:
                 self.pose = (m["x"][slot] / 1000.0, m["y"][slot] / 1000.0,
                              m["yaw"][slot] / D.YAW_SCALE)
                 self.pose_at = now
+                self.pose_seq = (self.pose_seq + 1) & 0xFFFF
             return
         if msgid == D.MSG_ID_HEARTBEAT:
             m = mavlink.unpack(_HEARTBEAT, payload)
@@ -210,6 +217,7 @@ class Boat:
             self.task = task
             self.target = (m["x"] / D.COMMAND_XY_SCALE, m["y"] / D.COMMAND_XY_SCALE,
                            radius, direction, speed)
+            self.guide.new_task()
             self.mode = D.FLOTILLA_BOAT_STATE_GO
             self.next_control = self.clock.ticks_ms()   # act at once
             return D.MAV_RESULT_ACCEPTED

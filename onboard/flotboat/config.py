@@ -17,21 +17,41 @@ AGE_LIMIT_MS = const(65535)          # pose / heartbeat ages are held here: a lo
                                      # never wraps back to "fresh" (ticks_diff's range is
                                      # +-2**29 ms on 32-bit boards); also pose_age_ms's cap
 
-# --- guidance ----------------------------------------------------------------
+# --- guidance (laws in guidance.py; tuned on the 3-DOF hull, docs/onboard.md) --
 CIRCLE_RADIUS_MM = const(250)        # used when a go command gives radius 0
-CIRCLE_SPEED_MMPS = const(150)       # speed along the circle
-GO_SPEED_MMPS = const(250)           # transit speed towards the circle
+CIRCLE_SPEED_MMPS = const(40)        # speed along the circle at most
+CIRCLE_RATE_PER_M = const(800)       # ... and at most this * R**2 (mm/s per m**2): yaw rate ~ R
+GO_SPEED_MMPS = const(100)           # transit speed towards the circle
+GO_SLOWDOWN_PER_S = const(100)       # transit speed: circle speed + this * |d - R| (mm/s per m)
 CAPTURE_BAND_MM = const(80)          # GO -> CIRCLE once |distance - radius| < this
-ORBIT_GAIN_PERMILLE = const(2500)    # vector-field gain k: course = tangent + atan(k (d - R) / R)
-HEADING_GAIN_PERMILLE = const(3000)  # yaw-rate command per rad of course error (1/s)
-MAX_YAW_RATE_MRADPS = const(1500)    # yaw-rate command limit (mrad/s)
+ORBIT_GAIN_PERMILLE = const(1500)    # vector-field gain k: course = tangent + atan(k e / R)
+INTEGRAL_GAIN_PERMILLE = const(200)  # course offset += Ki * k (d - R) / R * dt (1/s)
+INTEGRAL_LIMIT_MRAD = const(900)     # |course offset| of the integral at most: anti-windup
+HEADING_GAIN_PERMILLE = const(900)   # yaw-rate wanted per rad of heading error (1/s)
+MAX_YAW_RATE_MRADPS = const(500)     # yaw-rate wanted at most (mrad/s)
+RATE_GAIN_PERMILLE = const(3000)     # differential force per rad/s of yaw-rate error (s)
+SPEED_GAIN_PERMILLE = const(8000)    # surge force per m/s of speed error (s/m)
+RATE_FILTER_MS = const(150)          # yaw-rate estimate: low-pass of differenced yaw
+VELOCITY_FILTER_MS = const(300)      # velocity over ground: low-passed position, differenced, low-passed
+SWAY_COUPLING_PERMILLE = const(440)  # sway model (nominal hull): m11 / m22
+SWAY_DRAG_LINEAR_MILLI = const(34)   # -Y_v / m22 (1/s, * 1000)
+SWAY_DRAG_QUAD_MILLI = const(3078)   # -Y_vv / m22 (1/m, * 1000)
+SWAY_CORRECTION_MILLI = const(300)   # pull of the measured sway on the model (1/s, * 1000)
+DRIFT_LIMIT_MRAD = const(700)        # drift angle atan2(sway, max(surge, circle speed)) used at most
+POSE_GAP_RESET_MS = const(500)       # poses further apart restart the estimates
 
 # --- thrust model and mixing -------------------------------------------------
-# Calibration of the hull: full forward thrust on both sides gives
-# FULL_SPEED_MMPS; full differential thrust (one +1, one -1) gives
-# FULL_YAW_RATE_MRADPS.
-FULL_SPEED_MMPS = const(400)
-FULL_YAW_RATE_MRADPS = const(2000)
+# Steady-state calibration of the hull (the nominal hull of hil_tests/hull_params.py):
+# both thrusters at +1000 give FULL_SPEED_MMPS, of whose drag SURGE_DRAG_LINEAR_PERMILLE
+# is linear (the rest quadratic); -1000/+1000 spins on the spot at SPIN_RATE_MRADPS,
+# YAW_DRAG_LINEAR_PERMILLE of that yaw drag linear; thrust ~ n|n|, reverse
+# REVERSE_THRUST_PERMILLE of forward; the ESC ignores |command| < ESC_DEAD_BAND_PERMILLE.
+FULL_SPEED_MMPS = const(446)
+SURGE_DRAG_LINEAR_PERMILLE = const(352)
+SPIN_RATE_MRADPS = const(533)
+YAW_DRAG_LINEAR_PERMILLE = const(914)
+REVERSE_THRUST_PERMILLE = const(600)
+ESC_DEAD_BAND_PERMILLE = const(50)   # 20 us of the 400 us span
 DEAD_BAND_PERMILLE = const(40)       # thrust commands smaller than this are sent as 0
 MAX_THRUST_PERMILLE = const(1000)
 

@@ -1,18 +1,42 @@
 """Circle guidance and thrust mixing for a differential-drive boat (floats, SI units).
 
-Course law (vector field for a circle of radius R around (cx, cy), turning
-``direction`` +1 counter-clockwise / -1 clockwise seen from above, z up):
+The boat knows only its own pose (x, y m, yaw rad) from the pose relay; a
+``Guidance`` object keeps the little state the laws need (estimates of the
+yaw rate and of the velocity over ground by filtered differencing of poses,
+and a bounded integral of the radial error).
 
-    course = bearing_from_centre + direction * (pi/2 + atan(k (d - R) / R))
+Course law (vector field for a circle of radius R around (cx, cy), turning
+``direction`` +1 counter-clockwise / -1 clockwise seen from above, z up)::
+
+    e = d - R + Ki * integral(d - R) dt      (integral bounded, frozen outside
+                                              the capture band: anti-windup)
+    course = bearing_from_centre + direction * (pi/2 + atan(k e / R))
 
 Far from the circle it points at the centre (GO), on it along the tangent
-(CIRCLE).  Yaw-rate command = feed-forward direction * v / R (on the circle)
-+ heading gain * wrapped course error, limited.  Speed is cut by
-cos(course error) so the boat turns before it runs.
+(CIRCLE).  The heading wanted is that course minus the drift angle (sway
+makes the hull slide outward on a circle; estimated from the velocity over
+ground, heavily filtered, only when the boat moves).
+
+Speed schedule: on small circles the yaw rate v/R needed outruns the hull's
+yaw authority (and sway drift with the Munk moment makes a fast turn
+unstable), so the speed along the circle is at most
+``CIRCLE_RATE_PER_M * R**2`` (a yaw rate proportional to R) and at most
+``CIRCLE_SPEED_MMPS``; in transit the speed ramps down to it approaching the
+circle (``GO_SLOWDOWN_PER_S``) so the boat arrives slow enough to brake.
+
+Yaw: wanted rate = feed-forward direction * v / R (near the circle) + heading
+gain * heading error, limited; the moment asked is the steady-state hull map
+of that rate plus rate damping on the estimated yaw rate (a PD on the heading).
+Surge: the steady-state map of the speed wanted plus a proportional term on
+the estimated surge speed (so that it brakes).
+
+Mixer: forces are in units of one thruster's full forward thrust.  Thrust is
+k n|n| (n the propeller command), so the command for a force is a square
+root; reverse thrust is REVERSE_THRUST_PERMILLE of forward; the ESC's own
+dead band is skipped (ESC_DEAD_BAND_PERMILLE).  Surge has priority (see mix_forces).
 """
 
 import math
-
 
 from flotboat import config as C
 
@@ -25,53 +49,165 @@ def wrap_pi(a):
     return (a + _PI) % _TWO_PI - _PI
 
 
-def circle_command(x, y, yaw, cx, cy, radius, direction, speed, feed_forward):
-    """(speed m/s, yaw rate rad/s, distance to centre m) towards / along the circle."""
-    dx = x - cx
-    dy = y - cy
-    dist = math.sqrt(dx * dx + dy * dy)
-    bearing = math.atan2(dy, dx)
-    k = C.ORBIT_GAIN_PERMILLE / 1000.0
-    course = bearing + direction * (_PI / 2 + math.atan(k * (dist - radius) / radius))
-    err = wrap_pi(course - yaw)
-    v = speed * math.cos(err)
-    if v < 0.0:
-        v = 0.0
-    rate = C.HEADING_GAIN_PERMILLE / 1000.0 * err
-    if feed_forward:
-        rate += direction * v / radius
-    lim = C.MAX_YAW_RATE_MRADPS / 1000.0
-    if rate > lim:
-        rate = lim
-    elif rate < -lim:
-        rate = -lim
-    return v, rate, dist
+def _clamp(v, lo, hi):
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
 
 
-def _dead_band(t):
-    if -C.DEAD_BAND_PERMILLE < t < C.DEAD_BAND_PERMILLE:
+def circle_speed(radius, speed):
+    """Speed along a circle of ``radius`` m (m/s): the command's ``speed`` (0:
+    default) limited by the schedule."""
+    top = C.CIRCLE_SPEED_MMPS / 1000.0
+    if speed > 0.0 and speed < top:
+        top = speed
+    sched = C.CIRCLE_RATE_PER_M / 1000.0 * radius * radius
+    return sched if sched < top else top
+
+
+def surge_force(v):
+    """Both thrusters' force (units of one full forward thrust) holding speed v m/s."""
+    s = v * 1000.0 / C.FULL_SPEED_MMPS
+    lin = C.SURGE_DRAG_LINEAR_PERMILLE / 1000.0
+    return 2.0 * (lin * s + (1.0 - lin) * s * abs(s))
+
+
+def yaw_force(r):
+    """Differential force (right - left, units of one full forward thrust) holding yaw rate r rad/s."""
+    s = r * 1000.0 / C.SPIN_RATE_MRADPS
+    lin = C.YAW_DRAG_LINEAR_PERMILLE / 1000.0
+    return (1.0 + C.REVERSE_THRUST_PERMILLE / 1000.0) * (lin * s + (1.0 - lin) * s * abs(s))
+
+
+def _permille(f):
+    """Per-mille command for a force f (units of one full forward thrust)."""
+    if f >= 0.0:
+        n = math.sqrt(f)
+    else:
+        n = -math.sqrt(-f * 1000.0 / C.REVERSE_THRUST_PERMILLE)
+    if n == 0.0:
         return 0
-    return t
+    db = C.ESC_DEAD_BAND_PERMILLE
+    m = C.MAX_THRUST_PERMILLE
+    t = db + abs(n) * (m - db)
+    if t > m:
+        t = m
+    t = int(t + 0.5)
+    if t < C.DEAD_BAND_PERMILLE:
+        return 0
+    return t if n > 0.0 else -t
 
 
 def mix(speed, yaw_rate):
-    """(left, right) thrust in per mille for a speed (m/s) and yaw rate (rad/s).
+    """(left, right) per mille holding a speed (m/s) and a yaw rate (rad/s) on
+    the nominal hull (the steady-state map alone, no feedback)."""
+    return mix_forces(surge_force(speed), yaw_force(yaw_rate))
 
-    Yaw has priority: when |forward| + |turn| exceeds full thrust the forward
-    part is cut, so the turn is kept.  Results within the dead band become 0.
-    """
-    fwd = speed * 1000.0 / C.FULL_SPEED_MMPS
-    turn = yaw_rate * 1000.0 / C.FULL_YAW_RATE_MRADPS
-    if turn > 1.0:
-        turn = 1.0
-    elif turn < -1.0:
-        turn = -1.0
-    room = 1.0 - abs(turn)
-    if fwd > room:
-        fwd = room
-    elif fwd < -room:
-        fwd = -room
-    m = C.MAX_THRUST_PERMILLE
-    left = int(round((fwd - turn) * m))
-    right = int(round((fwd + turn) * m))
-    return _dead_band(left), _dead_band(right)
+
+def mix_forces(fwd, turn):
+    """(left, right) per mille for a surge force and a differential force
+    (units of one full forward thrust).  The surge force has priority (a hull
+    turning at full differential thrust still surges forward, since reverse
+    thrust is weaker, and must not be driven onto or past the circle): the
+    turn is cut to what both thrusters can add to it within [-reverse, 1]."""
+    rev = C.REVERSE_THRUST_PERMILLE / 1000.0
+    fwd = _clamp(fwd, -2.0 * rev, 2.0)
+    # each side gets fwd/2 -+ turn/2 and must stay within [-rev, 1]
+    room = 2.0 - fwd
+    if fwd + 2.0 * rev < room:
+        room = fwd + 2.0 * rev
+    turn = _clamp(turn, -room, room)
+    return _permille(0.5 * (fwd - turn)), _permille(0.5 * (fwd + turn))
+
+
+class Guidance:
+    """State of the circle controller of one boat (estimates and the integral)."""
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self):
+        """Forget the pose history (after a pose loss) and the integral."""
+        self.have = False
+        self.px = self.py = self.pyaw = 0.0
+        self.fx = self.fy = 0.0      # low-passed position, m
+        self.vx = self.vy = 0.0      # velocity over ground, m/s
+        self.rate = 0.0              # yaw rate, rad/s
+        self.integ = 0.0             # course offset integrated from the radial error, rad
+        self.sway = 0.0              # sway speed (body y, m/s): hull model corrected by the poses
+
+    def new_task(self):
+        """A new go command: the integral starts from zero."""
+        self.integ = 0.0
+
+    def observe(self, x, y, yaw, dt):
+        """A new pose ``dt`` seconds after the previous one."""
+        if not self.have or not 0.0 < dt <= C.POSE_GAP_RESET_MS / 1000.0:
+            self.have = True
+            self.px, self.py, self.pyaw = x, y, yaw
+            self.fx, self.fy = x, y
+            self.vx = self.vy = self.rate = self.sway = 0.0
+            return
+        a = dt / (C.RATE_FILTER_MS / 1000.0 + dt)
+        self.rate += a * (wrap_pi(yaw - self.pyaw) / dt - self.rate)
+        b = dt / (C.VELOCITY_FILTER_MS / 1000.0 + dt)
+        fx = self.fx + b * (x - self.fx)
+        fy = self.fy + b * (y - self.fy)
+        self.vx += b * ((fx - self.fx) / dt - self.vx)
+        self.vy += b * ((fy - self.fy) / dt - self.vy)
+        self.fx, self.fy = fx, fy
+        self.px, self.py, self.pyaw = x, y, yaw
+        # sway: m22 dv/dt = -m11 u r + Y_v v + Y_vv |v| v (the nominal hull), pulled
+        # towards the measured sway (velocity over ground in body axes) slowly
+        c, s = math.cos(yaw), math.sin(yaw)
+        u = self.vx * c + self.vy * s
+        v = self.sway
+        dv = -(C.SWAY_COUPLING_PERMILLE * u * self.rate + C.SWAY_DRAG_LINEAR_MILLI * v
+               + C.SWAY_DRAG_QUAD_MILLI * abs(v) * v) / 1000.0
+        meas = self.vy * c - self.vx * s
+        self.sway = v + dt * (dv + C.SWAY_CORRECTION_MILLI / 1000.0 * (meas - v))
+
+    def command(self, cx, cy, radius, direction, speed, circling, dt):
+        """(left, right) per mille and the distance to the centre (m) for the
+        last observed pose; ``dt`` s since the previous command."""
+        x, y, yaw = self.px, self.py, self.pyaw
+        dx = x - cx
+        dy = y - cy
+        dist = math.sqrt(dx * dx + dy * dy)
+        err_r = dist - radius
+        band = C.CAPTURE_BAND_MM / 1000.0
+        k = C.ORBIT_GAIN_PERMILLE / 1000.0
+        if circling and -band < err_r < band:
+            lim = C.INTEGRAL_LIMIT_MRAD / 1000.0
+            self.integ = _clamp(self.integ + C.INTEGRAL_GAIN_PERMILLE / 1000.0 * k * err_r / radius * dt,
+                                -lim, lim)
+        course = math.atan2(dy, dx) + direction * (_PI / 2 + math.atan(k * err_r / radius) + self.integ)
+        u = self.vx * math.cos(yaw) + self.vy * math.sin(yaw)
+        vc = circle_speed(radius, speed)
+        drift = math.atan2(self.sway, u if u > vc else vc)
+        dlim = C.DRIFT_LIMIT_MRAD / 1000.0
+        herr = wrap_pi(course - _clamp(drift, -dlim, dlim) - yaw)
+        if circling:
+            v = vc
+        else:
+            top = C.GO_SPEED_MMPS / 1000.0
+            if speed > 0.0 and speed < top:
+                top = speed
+            v = vc + C.GO_SLOWDOWN_PER_S / 1000.0 * abs(err_r)
+            if v > top:
+                v = top
+            if v < vc:
+                v = vc
+        cos_e = math.cos(herr)
+        v = v * cos_e * cos_e * cos_e if cos_e > 0.0 else 0.0   # turn first, then run
+        rate = C.HEADING_GAIN_PERMILLE / 1000.0 * herr
+        if abs(err_r) < 2.0 * band:
+            rate += direction * v / radius
+        rlim = C.MAX_YAW_RATE_MRADPS / 1000.0
+        rate = _clamp(rate, -rlim, rlim)
+        turn = yaw_force(rate) + C.RATE_GAIN_PERMILLE / 1000.0 * (rate - self.rate)
+        fwd = surge_force(v) + C.SPEED_GAIN_PERMILLE / 1000.0 * (v - u)
+        left, right = mix_forces(fwd, turn)
+        return left, right, dist
