@@ -29,6 +29,9 @@ static struct {
     uint8_t last_seq;
     uint8_t failsafe;
     int16_t thr_l, thr_r;
+    struct fb_guidance guide;    /* estimates and integral of the circle controller */
+    uint8_t pose_seq, guide_seq; /* own poses received / used by the guidance */
+    uint32_t guide_at;           /* when the pose the guidance used last came */
     uint16_t ignored;            /* well-formed messages not for this boat */
     uint8_t rx_src[8];           /* RX64 source of the frame being parsed */
 } B;
@@ -63,6 +66,7 @@ void fb_boat_init(const struct fb_identity *id, uint32_t now)
     B.next_control = now;
     B.next_telemetry = now;
     B.pose_at = now;
+    B.guide_at = now;
     B.gcs_at = now;
     B.mode = FLOTILLA_BOAT_STATE_IDLE;
     B.task = FB_TASK_NONE;
@@ -105,16 +109,17 @@ static void control(void)
         set_motors(0, 0);
         return;
     }
+    if (B.pose_seq != B.guide_seq) {   /* a new own pose since the last tick */
+        fb_guidance_observe(&B.guide, B.px, B.py, B.pyaw, (int32_t)(B.pose_at - B.guide_at) / 1000.0f);
+        B.guide_seq = B.pose_seq;
+        B.guide_at = B.pose_at;
+    }
     bool circling = st == FLOTILLA_BOAT_STATE_CIRCLE;
-    float speed = B.speed;
-    if (!(speed != 0.0f))
-        speed = (circling ? FB_CIRCLE_SPEED_MMPS : FB_GO_SPEED_MMPS) / 1000.0f;
-    struct fb_guidance_out g;
-    fb_circle_command(B.px, B.py, B.pyaw, B.cx, B.cy, B.radius, B.direction, speed, circling, &g);
-    if (!circling && fabsf(g.dist_m - B.radius) < FB_CAPTURE_BAND_MM / 1000.0f)
-        B.mode = FLOTILLA_BOAT_STATE_CIRCLE;
     int16_t l, r;
-    fb_mix(g.speed_mps, g.yaw_rate_rps, &l, &r);
+    float dist = fb_guidance_command(&B.guide, B.cx, B.cy, B.radius, B.direction, B.speed, circling,
+                                     FB_CONTROL_PERIOD_MS / 1000.0f, &l, &r);
+    if (!circling && fabsf(dist - B.radius) < FB_CAPTURE_BAND_MM / 1000.0f)
+        B.mode = FLOTILLA_BOAT_STATE_CIRCLE;
     set_motors(l, r);
 }
 
@@ -250,6 +255,7 @@ static uint8_t on_command(const mavlink_command_int_t *m)
         B.direction = direction;
         B.speed = speed;
         B.have_target = true;
+        fb_guidance_new_task(&B.guide);
         B.mode = FLOTILLA_BOAT_STATE_GO;
         B.next_control = millis();   /* act at once */
         return MAV_RESULT_ACCEPTED;
@@ -307,6 +313,7 @@ void boat_on_message(uint32_t msgid, uint8_t sysid, uint8_t compid, uint8_t seq,
             B.pyaw = m.yaw[slot] / (float)FB_YAW_SCALE;
             B.have_pose = true;
             B.pose_at = now;
+            B.pose_seq++;
         }
         return;
     }
