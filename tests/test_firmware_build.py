@@ -153,7 +153,8 @@ def test_harness_free_run_bridges_uart_and_reads_pwm(tmp_path):
     lines = out.splitlines()
     motors = [line.split() for line in lines if line.startswith("motors ")]
     assert [int(m[1]) for m in motors] == list(range(0, 2_500_001, 250_000))
-    assert motors[-1][2:] == ["750", "750", "icr1", "10000"]   # neutral pulses, 50 Hz
+    # neutral pulses, 50 Hz, on the pins (1.5 ms high on D9 and D10), no reset
+    assert motors[-1][2:] == ["750", "750", "icr1", "10000", "pins", "1500000", "1500000", "resets", "0"]
     assert lines[-1] == "done 2500000"
     beats = [m for m in msgs if m.get_type() == "HEARTBEAT"]
     # first report as soon as the station's heartbeat is in, then at 1 Hz

@@ -10,28 +10,50 @@
  *    says it can take them (UART_IRQ_OUT_XON / UART_IRQ_OUT_XOFF);
  *  - runs flat out (default) or paced to the wall clock (--paced);
  *  - stops at a simulated-time limit (--limit-ms);
- *  - reads the motor outputs from the Timer1 compare registers OCR1A/OCR1B
- *    (simavr 1.6 raises no PWM pin events in phase-correct mode).
+ *  - reads the motors AT THE PINS: D9 = PB1/OC1A (left), D10 = PB2/OC1B
+ *    (right) carry a pulse train only when, as on the ATmega328P, the pin's
+ *    DDRB bit makes it an output, the COM1x bits connect the compare output
+ *    to it, and Timer1 runs (CS1x != 0, PRR's PRTIM1 clear); the pulse width
+ *    and period follow the waveform mode (WGM13:0, TOP, OCR1x, prescaler).
+ *    Otherwise the pin holds a level (a plain output driven by PORTB, an
+ *    input, a stopped timer): no pulse, printed -1.  simavr 1.6 raises no
+ *    PWM pin events in phase-correct mode, so this is derived from the
+ *    registers the way the datasheet's waveform generator does;
+ *  - counts resets (the program counter back at the reset vector: a
+ *    watchdog reset, a jump to 0) and keeps MCUSR as it was at the last one
+ *    (WDRF = 0x08 for the watchdog), before the firmware clears it.
  *
- * Free-running mode: prints "motors T_US OCR1A OCR1B" every --log-ms of
- * simulated time, ends with "done T_US" at the limit or "closed T_US" when
- * the client closes the pty.
+ * Free-running mode: prints "motors T_US OCR1A OCR1B icr1 ICR1 pins HIGH9_NS
+ * HIGH10_NS resets N" every --log-ms of simulated time, ends with "done T_US"
+ * at the limit or "closed T_US" when the client closes the pty.
  *
  * Lock-step mode (--lockstep), for tests that must tie scenario time to
  * simulated time: commands, one per line, on stdin:
  *     run T_US RX_TOTAL   wait until RX_TOTAL bytes in all have come from the
  *                         pty (so nothing the client wrote is still in the
  *                         kernel), then simulate up to T_US microseconds of
- *                         simulated time; replies
- *                         "at T_US CYCLE OCR1A OCR1B TX_TOTAL"
+ *                         simulated time; replies one line of 12 fields
+ *                         "at T_US CYCLE OCR1A OCR1B TX_TOTAL
+ *                          HIGH9_NS PERIOD9_NS HIGH10_NS PERIOD10_NS
+ *                          RESETS MCUSR_AT_LAST_RESET(hex)"
  *                         (TX_TOTAL: UART bytes sent by the AVR so far; the
- *                         client reads the pty until it has them all)
+ *                         client reads the pty until it has them all; a pin
+ *                         without a pulse train says -1 -1)
+ *                         With --uart-stdio a 13th field follows: the UART
+ *                         bytes sent since the last reply, in hex ("-": none)
+ *     rx HEX              (--uart-stdio only) bytes arriving at the UART, as
+ *                         if read from the pty; no reply.  RX_TOTAL of the
+ *                         next run counts them
  *     peek ADDR N         replies "mem ADDR" and N data-space bytes in hex
  *                         (registers, SRAM), e.g. to check WDTCSR
  *     poke ADDR B0 B1 ..  writes up to 8 bytes (hex) at data address ADDR
  *                         between two runs, replies "ok ADDR" (e.g. to move
  *                         timer0_millis: a long silence across the wrap)
  *     quit
+ * --uart-stdio (with --lockstep) replaces the pty: no pty is opened, nobody
+ * is waited for, the first line is "uart stdio", and the UART's bytes travel
+ * in the rx command and the run reply (fewer system calls per step; the
+ * bytes enter the UART at the same simulated times as through the pty).
  * Everything else on stdout is one line per event; diagnostics go to stderr.
  * Exit status: 0 done, 1 usage/setup error, 2 client timeout, 3 AVR crashed.
  */
@@ -55,10 +77,18 @@
 #include <avr_uart.h>
 #include <avr_eeprom.h>
 
-/* ATmega328P data-space addresses of the Timer1 registers */
+/* ATmega328P data-space addresses (datasheet, register summary) */
+#define ADDR_DDRB   0x24
+#define ADDR_MCUSR  0x54
+#define ADDR_PRR    0x64
+#define ADDR_TCCR1A 0x80
+#define ADDR_TCCR1B 0x81
 #define ADDR_ICR1L  0x86
 #define ADDR_OCR1AL 0x88
 #define ADDR_OCR1BL 0x8A
+#define PRR_PRTIM1  3
+#define DDB_OC1A    1   /* PB1 = Arduino D9 */
+#define DDB_OC1B    2   /* PB2 = Arduino D10 */
 
 #define QCAP 65536
 
@@ -75,6 +105,8 @@ static int uart_off = 1;   /* XOFF: the UART cannot take input now */
 static avr_irq_t *irq_input;
 static int master = -1;
 static avr_t *avr;
+static uint64_t resets;          /* times the PC came back to the reset vector */
+static uint8_t reset_mcusr;      /* MCUSR right then (before .init3 clears it) */
 
 static void die(int code, const char *fmt, ...)
 {
@@ -150,6 +182,81 @@ static uint16_t reg16(unsigned lo_addr)
     return (uint16_t)(avr->data[lo_addr] | (avr->data[lo_addr + 1] << 8));
 }
 
+/* What the waveform generator puts on OC1A (ch 0, D9) or OC1B (ch 1, D10):
+ * a periodic pulse (high and period in ns), or no pulse (-1, -1: the pin
+ * holds a level or is not driven).  ATmega328P datasheet, 16-bit
+ * Timer/Counter1: compare output modes (tables 15-1..15-4), waveform
+ * generation modes (table 15-5), phase-correct high time 2 * OCR1x ticks. */
+struct wave {
+    long long high_ns, period_ns;
+};
+
+static struct wave oc1_wave(int ch)
+{
+    static const unsigned prescale[8] = {0, 1, 8, 64, 256, 1024, 0, 0};  /* 6, 7: T1 pin clock */
+    struct wave none = {-1, -1};
+    uint8_t tccr1a = avr->data[ADDR_TCCR1A], tccr1b = avr->data[ADDR_TCCR1B];
+    if (!(avr->data[ADDR_DDRB] & (1u << (ch ? DDB_OC1B : DDB_OC1A))))
+        return none;                              /* an input: nothing driven */
+    if (avr->data[ADDR_PRR] & (1u << PRR_PRTIM1))
+        return none;                              /* Timer1 powered down */
+    unsigned ps = prescale[tccr1b & 7];
+    if (!ps)
+        return none;                              /* stopped (or external clock, not modelled) */
+    unsigned com = (tccr1a >> (ch ? 4 : 6)) & 3;
+    if (!com)
+        return none;                              /* normal port operation: PORTB's level */
+    unsigned wgm = (unsigned)((tccr1b >> 3) & 3) << 2 | (tccr1a & 3);
+    uint32_t ocr = reg16(ch ? ADDR_OCR1BL : ADDR_OCR1AL);
+    uint32_t top;
+    switch (wgm) {
+    case 0: top = 0xFFFF; break;
+    case 1: case 5: top = 0xFF; break;
+    case 2: case 6: top = 0x1FF; break;
+    case 3: case 7: top = 0x3FF; break;
+    case 4: case 9: case 11: case 15: top = reg16(ADDR_OCR1AL); break;
+    case 8: case 10: case 12: case 14: top = reg16(ADDR_ICR1L); break;
+    default: return none;                         /* 13: reserved */
+    }
+    if (!top)
+        return none;
+    uint64_t high, period;                        /* in timer ticks */
+    if (wgm == 0 || wgm == 4 || wgm == 12) {      /* normal, CTC: only toggle makes a wave */
+        if (com != 1 || ocr > top)
+            return none;                          /* set/clear on match: a level */
+        high = top + 1;
+        period = 2 * (uint64_t)(top + 1);
+    } else if (wgm == 5 || wgm == 6 || wgm == 7 || wgm == 14 || wgm == 15) {   /* fast PWM */
+        if (com == 1) {
+            if (ch || wgm < 14)
+                return none;                      /* disconnected */
+            high = top + 1;                       /* OC1A toggles at TOP */
+            period = 2 * (uint64_t)(top + 1);
+        } else {
+            if (ocr >= top)
+                return none;                      /* constant high (or low, inverted) */
+            high = com == 2 ? ocr + 1 : top - ocr;
+            period = top + 1;
+        }
+    } else {                                      /* phase correct, phase and frequency correct */
+        if (com == 1) {
+            if (ch || !(wgm == 9 || wgm == 11))
+                return none;                      /* disconnected */
+            high = 2 * (uint64_t)top;             /* OC1A toggles once per up-down cycle */
+            period = 4 * (uint64_t)top;
+        } else {
+            if (ocr == 0 || ocr >= top)
+                return none;                      /* constant low / high */
+            high = com == 2 ? 2 * (uint64_t)ocr : 2 * (uint64_t)(top - ocr);
+            period = 2 * (uint64_t)top;
+        }
+    }
+    struct wave w;
+    w.high_ns = (long long)(high * ps * 1000000000ULL / avr->frequency);
+    w.period_ns = (long long)(period * ps * 1000000000ULL / avr->frequency);
+    return w;
+}
+
 static uint64_t sim_us(void)
 {
     return (uint64_t)avr->cycle * 1000000ULL / avr->frequency;
@@ -169,7 +276,9 @@ static int service(int timeout_ms, int watch_stdin)
 {
     struct pollfd p[2];
     int n = 0, in_i = -1;
-    p[n].fd = master;
+    if (master < 0 && !watch_stdin)
+        return 0;   /* --uart-stdio: no pty to serve */
+    p[n].fd = master;   /* -1 (no pty): poll ignores it */
     p[n].events = POLLIN | (txq.len ? POLLOUT : 0);
     p[n].revents = 0;
     n++;
@@ -229,6 +338,10 @@ static void run_until(avr_cycle_count_t until, int paced, uint64_t wall0, avr_cy
             if (st == cpu_Done || st == cpu_Crashed)
                 die(3, "AVR stopped (%s) at %llu us, pc 0x%x", st == cpu_Done ? "done" : "crashed",
                     (unsigned long long)sim_us(), avr->pc);
+            if (avr->pc == 0) {   /* back at the reset vector (watchdog reset, jump to 0) */
+                resets++;
+                reset_mcusr = avr->data[ADDR_MCUSR];
+            }
         }
         service(0, 0);
         feed_uart();
@@ -241,6 +354,144 @@ static void run_until(avr_cycle_count_t until, int paced, uint64_t wall0, avr_cy
                 nanosleep(&ts, NULL);
             }
         }
+    }
+}
+
+static int hexval(int c)
+{
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+/* One lock-step reply line (see the header); with --uart-stdio the bytes
+ * the AVR sent since the last reply follow in hex. */
+static void reply_at(void)
+{
+    struct wave a = oc1_wave(0), b = oc1_wave(1);
+    printf("at %llu %llu %u %u %llu %lld %lld %lld %lld %llu %02x", (unsigned long long)sim_us(),
+           (unsigned long long)avr->cycle, reg16(ADDR_OCR1AL), reg16(ADDR_OCR1BL),
+           (unsigned long long)tx_total, a.high_ns, a.period_ns, b.high_ns, b.period_ns,
+           (unsigned long long)resets, reset_mcusr);
+    if (master < 0) {
+        static const char digits[] = "0123456789abcdef";
+        putchar(' ');
+        if (!txq.len)
+            putchar('-');
+        while (txq.len) {
+            uint8_t c = txq.buf[txq.head];
+            txq.head = (txq.head + 1) % QCAP;
+            txq.len--;
+            putchar(digits[c >> 4]);
+            putchar(digits[c & 15]);
+        }
+    }
+    putchar('\n');
+    fflush(stdout);
+}
+
+/* Handle one lock-step command line (NUL-terminated, no newline). */
+static void lockstep_command(char *line, avr_cycle_count_t limit, int paced, uint64_t wall0,
+                             avr_cycle_count_t cyc0)
+{
+    unsigned long long t_us = 0, want_rx = 0;
+    unsigned addr = 0, count = 0;
+    if (!strncmp(line, "rx ", 3)) {
+        if (master >= 0)
+            die(1, "rx: only with --uart-stdio (bytes come from the pty)");
+        for (char *p = line + 3; p[0] && p[1]; p += 2) {
+            int hi = hexval(p[0]), lo = hexval(p[1]);
+            if (hi < 0 || lo < 0)
+                die(1, "rx: not hex at offset %ld", (long)(p - line));
+            if (!q_push(&rxq, (uint8_t)(hi << 4 | lo)))
+                die(1, "rx: %d bytes already wait for the UART", QCAP);
+            rx_total++;
+        }
+        return;
+    }
+    if (sscanf(line, "peek %i %i", (int *)&addr, (int *)&count) == 2) {
+        if (addr + count > (unsigned)avr->ramend + 1 || count > 64)
+            die(1, "peek outside the data space: %s", line);
+        printf("mem %u", addr);
+        for (unsigned k = 0; k < count; k++)
+            printf(" %02x", avr->data[addr + k]);
+        printf("\n");
+        fflush(stdout);
+        return;
+    }
+    if (!strncmp(line, "poke ", 5)) {
+        char *p = line + 5, *endp;
+        unsigned long a = strtoul(p, &endp, 0);
+        unsigned nb = 0;
+        uint8_t bytes[8];
+        for (p = endp; nb < 8; p = endp) {
+            unsigned long v = strtoul(p, &endp, 16);
+            if (endp == p)
+                break;
+            if (v > 0xFF)
+                die(1, "poke: byte out of range: %s", line);
+            bytes[nb++] = (uint8_t)v;
+        }
+        if (!nb || a + nb > (unsigned long)avr->ramend + 1)
+            die(1, "bad poke: %s", line);
+        memcpy(avr->data + a, bytes, nb);
+        printf("ok %lu\n", a);
+        fflush(stdout);
+        return;
+    }
+    if (sscanf(line, "run %llu %llu", &t_us, &want_rx) != 2)
+        die(1, "bad command: %.60s", line);
+    uint64_t wait0 = wall_ns();
+    while (rx_total < want_rx) {
+        if (master < 0)
+            die(1, "run: %llu bytes announced, %llu came in rx commands", want_rx,
+                (unsigned long long)rx_total);
+        if (service(100, 0) < 0)
+            die(2, "client closed the pty");
+        if (wall_ns() - wait0 > 10000000000ULL)
+            die(2, "waited 10 s for %llu bytes from the pty, have %llu",
+                want_rx, (unsigned long long)rx_total);
+    }
+    feed_uart();
+    avr_cycle_count_t until = (avr_cycle_count_t)t_us * avr->frequency / 1000000ULL;
+    if (limit && until > limit)
+        until = limit;
+    run_until(until, paced, wall0, cyc0);
+    reply_at();
+}
+
+#define LINE_CAP (1u << 20)   /* an rx line of up to ~512 KB of bytes */
+
+static int lockstep_loop(avr_cycle_count_t limit, int paced, uint64_t wall0, avr_cycle_count_t cyc0)
+{
+    static char line[LINE_CAP + 1];
+    size_t have = 0, scanned = 0;
+    for (;;) {
+        int rev = service(-1, 1);
+        if (rev < 0)
+            return 0;
+        if (!(rev & (POLLIN | POLLHUP)))
+            continue;
+        if (have == LINE_CAP)
+            die(1, "command line longer than %u bytes", LINE_CAP);
+        ssize_t k = read(0, line + have, LINE_CAP - have);
+        if (k <= 0)
+            return 0;   /* stdin closed */
+        have += (size_t)k;
+        size_t start = 0;
+        for (size_t i = scanned; i < have; i++) {
+            if (line[i] != '\n')
+                continue;
+            line[i] = 0;
+            if (!strcmp(line + start, "quit"))
+                return 0;
+            lockstep_command(line + start, limit, paced, wall0, cyc0);
+            start = i + 1;
+        }
+        memmove(line, line + start, have - start);
+        have -= start;
+        scanned = have;
     }
 }
 
@@ -258,6 +509,7 @@ static void usage(void)
             "  --paced              run at wall-clock speed (default: flat out)\n"
             "  --log-ms MS          free-running: print motors every MS of simulated time (default 100)\n"
             "  --lockstep           take run/quit commands on stdin (see the source header)\n"
+            "  --uart-stdio         with --lockstep: UART bytes in rx commands and run replies, no pty\n"
             "  --wait-client-ms MS  give up when nobody opens the pty within MS (default 10000)\n");
     exit(1);
 }
@@ -269,7 +521,7 @@ int main(int argc, char **argv)
     unsigned long long limit_ms = 0, log_ms = 100, wait_ms = 10000;
     long poke_pc = -1, poke_addr = -1;
     unsigned long poke_val = 0;
-    int paced = 0, lockstep = 0;
+    int paced = 0, lockstep = 0, uart_stdio = 0;
 
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -290,10 +542,12 @@ int main(int argc, char **argv)
         else if (!strcmp(a, "--wait-client-ms") && v) wait_ms = strtoull(v, NULL, 0), i++;
         else if (!strcmp(a, "--paced")) paced = 1;
         else if (!strcmp(a, "--lockstep")) lockstep = 1;
+        else if (!strcmp(a, "--uart-stdio")) uart_stdio = 1;
         else if (a[0] == '-') usage();
         else elf = a;
     }
-    if (!elf || (poke_pc >= 0) != (poke_addr >= 0) || (!lockstep && log_ms == 0))
+    if (!elf || (poke_pc >= 0) != (poke_addr >= 0) || (!lockstep && log_ms == 0)
+        || (uart_stdio && !lockstep))
         usage();
 
     avr_global_logger_set(logger);
@@ -340,30 +594,35 @@ int main(int argc, char **argv)
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF),
                             on_xoff, NULL);
 
-    /* our own pty, raw; the slave is closed so that POLLHUP on the master
-     * tells whether a client holds it open */
-    int slave;
-    char path[256];
-    if (openpty(&master, &slave, path, NULL, NULL) != 0)
-        die(1, "openpty: %s", strerror(errno));
-    struct termios tio;
-    if (tcgetattr(slave, &tio) == 0) {
-        cfmakeraw(&tio);
-        tcsetattr(slave, TCSANOW, &tio);
-    }
-    close(slave);
-    fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
-    printf("pty %s\n", path);
-    fflush(stdout);
+    if (uart_stdio) {
+        printf("uart stdio\n");
+        fflush(stdout);
+    } else {
+        /* our own pty, raw; the slave is closed so that POLLHUP on the master
+         * tells whether a client holds it open */
+        int slave;
+        char path[256];
+        if (openpty(&master, &slave, path, NULL, NULL) != 0)
+            die(1, "openpty: %s", strerror(errno));
+        struct termios tio;
+        if (tcgetattr(slave, &tio) == 0) {
+            cfmakeraw(&tio);
+            tcsetattr(slave, TCSANOW, &tio);
+        }
+        close(slave);
+        fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
+        printf("pty %s\n", path);
+        fflush(stdout);
 
-    uint64_t t0 = wall_ns();
-    for (;;) {
-        struct pollfd p = {master, POLLIN, 0};
-        poll(&p, 1, 10);
-        if (!(p.revents & POLLHUP))
-            break;
-        if (wall_ns() - t0 > wait_ms * 1000000ULL)
-            die(2, "nobody opened %s within %llu ms", path, wait_ms);
+        uint64_t t0 = wall_ns();
+        for (;;) {
+            struct pollfd p = {master, POLLIN, 0};
+            poll(&p, 1, 10);
+            if (!(p.revents & POLLHUP))
+                break;
+            if (wall_ns() - t0 > wait_ms * 1000000ULL)
+                die(2, "nobody opened %s within %llu ms", path, wait_ms);
+        }
     }
 
     if (poke_pc >= 0) {
@@ -381,98 +640,17 @@ int main(int argc, char **argv)
     uint64_t wall0 = wall_ns();
     avr_cycle_count_t cyc0 = avr->cycle;
 
-    if (lockstep) {
-        char line[256];
-        size_t have = 0;
-        for (;;) {
-            int rev = service(-1, 1);
-            if (rev < 0)
-                return 0;
-            if (!(rev & (POLLIN | POLLHUP)))
-                continue;
-            ssize_t k = read(0, line + have, sizeof(line) - 1 - have);
-            if (k <= 0)
-                return 0;   /* stdin closed */
-            have += (size_t)k;
-            line[have] = 0;
-            char *nl;
-            while ((nl = strchr(line, '\n'))) {
-                *nl = 0;
-                unsigned long long t_us = 0, want_rx = 0;
-                if (!strcmp(line, "quit"))
-                    return 0;
-                unsigned addr = 0, count = 0;
-                if (sscanf(line, "peek %i %i", (int *)&addr, (int *)&count) == 2) {
-                    if (addr + count > (unsigned)avr->ramend + 1 || count > 64)
-                        die(1, "peek outside the data space: %s", line);
-                    printf("mem %u", addr);
-                    for (unsigned k = 0; k < count; k++)
-                        printf(" %02x", avr->data[addr + k]);
-                    printf("\n");
-                    fflush(stdout);
-                    size_t rest0 = have - (size_t)(nl + 1 - line);
-                    memmove(line, nl + 1, rest0);
-                    have = rest0;
-                    line[have] = 0;
-                    continue;
-                }
-                if (!strncmp(line, "poke ", 5)) {
-                    char *p = line + 5, *endp;
-                    unsigned long a = strtoul(p, &endp, 0);
-                    unsigned nb = 0;
-                    uint8_t bytes[8];
-                    for (p = endp; nb < 8; p = endp) {
-                        unsigned long v = strtoul(p, &endp, 16);
-                        if (endp == p)
-                            break;
-                        if (v > 0xFF)
-                            die(1, "poke: byte out of range: %s", line);
-                        bytes[nb++] = (uint8_t)v;
-                    }
-                    if (!nb || a + nb > (unsigned long)avr->ramend + 1)
-                        die(1, "bad poke: %s", line);
-                    memcpy(avr->data + a, bytes, nb);
-                    printf("ok %lu\n", a);
-                    fflush(stdout);
-                    size_t rest1 = have - (size_t)(nl + 1 - line);
-                    memmove(line, nl + 1, rest1);
-                    have = rest1;
-                    line[have] = 0;
-                    continue;
-                }
-                if (sscanf(line, "run %llu %llu", &t_us, &want_rx) != 2)
-                    die(1, "bad command: %s", line);
-                uint64_t wait0 = wall_ns();
-                while (rx_total < want_rx) {
-                    if (service(100, 0) < 0)
-                        die(2, "client closed the pty");
-                    if (wall_ns() - wait0 > 10000000000ULL)
-                        die(2, "waited 10 s for %llu bytes from the pty, have %llu",
-                            want_rx, (unsigned long long)rx_total);
-                }
-                feed_uart();
-                avr_cycle_count_t until = (avr_cycle_count_t)t_us * freq / 1000000ULL;
-                if (limit && until > limit)
-                    until = limit;
-                run_until(until, paced, wall0, cyc0);
-                printf("at %llu %llu %u %u %llu\n", (unsigned long long)sim_us(),
-                       (unsigned long long)avr->cycle, reg16(ADDR_OCR1AL), reg16(ADDR_OCR1BL),
-                       (unsigned long long)tx_total);
-                fflush(stdout);
-                size_t rest = have - (size_t)(nl + 1 - line);
-                memmove(line, nl + 1, rest);
-                have = rest;
-                line[have] = 0;
-            }
-        }
-    }
+    if (lockstep)
+        return lockstep_loop(limit, paced, wall0, cyc0);
 
     const avr_cycle_count_t log_every = (avr_cycle_count_t)log_ms * freq / 1000;
     avr_cycle_count_t next_log = avr->cycle;
     for (;;) {
         if (avr->cycle >= next_log) {
-            printf("motors %llu %u %u icr1 %u\n", (unsigned long long)sim_us(),
-                   reg16(ADDR_OCR1AL), reg16(ADDR_OCR1BL), reg16(ADDR_ICR1L));
+            printf("motors %llu %u %u icr1 %u pins %lld %lld resets %llu\n",
+                   (unsigned long long)sim_us(), reg16(ADDR_OCR1AL), reg16(ADDR_OCR1BL),
+                   reg16(ADDR_ICR1L), oc1_wave(0).high_ns, oc1_wave(1).high_ns,
+                   (unsigned long long)resets);
             fflush(stdout);
             next_log += log_every;
         }

@@ -4,10 +4,17 @@
 tests/scenarios/runtimes.py (``start`` / ``step`` / ``close``) on the real
 ELF: the harness runs in lock-step mode, the ground station's bytes go in
 and the boat's bytes come out through the harness's pseudo-terminal opened
-with pyserial like a real XBee port, and the motor commands are read from
-the Timer1 compare registers (OCR1A left, OCR1B right).  Scenario time is
-simulated time: step k delivers its bytes at (k * dt) and returns the state
-at ((k + 1) * dt) of simulated time (8 MHz cycles).
+with pyserial like a real XBee port (``uart="pty"``, the default), or in the
+lock-step lines themselves (``uart="stdio"``: no pty, fewer system calls; the
+bytes reach the UART at the same simulated times).  The motors are read at
+the pins: flotsim derives the pulse train on D9 (OC1A, left) and D10 (OC1B,
+right) from DDRB, the COM1x bits, the clock select, PRR and the waveform
+mode, as the ATmega328P's waveform generator does (``Observation.pulse_us``,
+NaN when a pin carries no pulse); ``left`` / ``right`` are the per-mille
+commands those pulses stand for (0 without a pulse).  Resets (watchdog, jump
+to 0) are counted (``Observation.resets``, ``reset_mcusr``).  Scenario time
+is simulated time: step k delivers its bytes at (k * dt) and returns the
+state at ((k + 1) * dt) of simulated time (8 MHz cycles).
 
 ``identity_image`` builds the EEPROM identity record the firmware reads at
 boot (layout in firmware/flotboat/identity.h); ``python fwsim.py identity
@@ -15,6 +22,8 @@ boot (layout in firmware/flotboat/identity.h); ``python fwsim.py identity
 """
 
 import argparse
+import io
+import math
 import os
 import re
 import subprocess
@@ -42,15 +51,50 @@ class FirmwareError(RuntimeError):
     """The harness could not start, died, or broke the lock-step protocol."""
 
 
+NAN = float("nan")
+REPLY_FIELDS = 12               # "at ..." line of flotsim's lock-step mode (13 with --uart-stdio)
+WDRF = 0x08                     # MCUSR: watchdog reset flag
+
+
 @dataclass
 class Observation:
     tx: bytes            # bytes the boat wrote to its UART during the step
-    left: int            # thrust command decoded from OCR1A, per mille
-    right: int           # from OCR1B
+    left: int            # thrust command of the pulse on D9 (OC1A), per mille; 0: no pulse
+    right: int           # of the pulse on D10 (OC1B)
     state: int | None = None
     failsafe: int | None = None
     ocr: tuple = (0, 0)  # raw (OCR1A, OCR1B)
     sim_us: int = 0
+    pulse_us: tuple = (NAN, NAN)    # high time on (D9, D10), microseconds; NaN: no pulse
+    period_us: tuple = (NAN, NAN)   # pulse period on (D9, D10), microseconds; NaN: no pulse
+    resets: int = 0                 # resets since the start (watchdog, jump to 0)
+    reset_mcusr: int = 0            # MCUSR at the last reset (WDRF = 0x08: the watchdog)
+
+
+def parse_reply(line):
+    """Fields of a lock-step ``at ...`` reply: dict (``tx_hex`` only with --uart-stdio)."""
+    f = line.split()
+    if len(f) not in (REPLY_FIELDS, REPLY_FIELDS + 1) or f[0] != "at":
+        raise ValueError(f"bad reply {line!r}")
+    n = [int(v) for v in f[1:10]]
+
+    def us(ns):
+        return NAN if ns < 0 else ns / 1000.0
+
+    out = {"sim_us": n[0], "cycle": n[1], "ocr": (n[2], n[3]), "tx_total": n[4],
+           "pulse_us": (us(n[5]), us(n[7])), "period_us": (us(n[6]), us(n[8])),
+           "resets": int(f[10]), "reset_mcusr": int(f[11], 16)}
+    if len(f) == REPLY_FIELDS + 1:
+        out["tx_hex"] = "" if f[12] == "-" else f[12]
+    return out
+
+
+def pulse_to_permille(pulse_us, cfg=None):
+    """The per-mille command a pulse width stands for (0 for no pulse, NaN)."""
+    if not math.isfinite(pulse_us):
+        return 0
+    c = cfg or _CFG
+    return round((pulse_us - c["PWM_NEUTRAL_US"]) * c["MAX_THRUST_PERMILLE"] / c["PWM_SPAN_US"])
 
 
 def config_constants(path=CONFIG_H):
@@ -129,10 +173,13 @@ class FirmwareRunner:
     """Hosts the firmware ELF in flotsim (lock-step) for the scenario harness."""
 
     def __init__(self, elf=ELF, flotsim=FLOTSIM, timeout_s=10.0, paint_stack=False,
-                 eeprom=None):
+                 eeprom=None, uart="pty"):
         for p in (elf, flotsim):
             if not Path(p).is_file():
                 raise FirmwareError(f"{p} missing: run `make -C firmware` (or `make test`)")
+        if uart not in ("pty", "stdio"):
+            raise FirmwareError(f"uart: {uart!r}, expected 'pty' or 'stdio'")
+        self.uart = uart
         self.elf = Path(elf)
         self.flotsim = Path(flotsim)
         self.timeout_s = timeout_s
@@ -150,6 +197,8 @@ class FirmwareRunner:
         ee = Path(self._tmp.name) / "eeprom.bin"
         ee.write_bytes(self.eeprom if self.eeprom is not None else identity_image(system_id, key))
         cmd = [*FLOTSIM_PREFIX, str(self.flotsim), "--lockstep", "--eeprom", str(ee)]
+        if self.uart == "stdio":
+            cmd.append("--uart-stdio")
         start = 0
         if wrap_in_ms:
             syms = symbol_addresses(self.elf)
@@ -159,11 +208,17 @@ class FirmwareRunner:
         cmd.append(str(self.elf))
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, bufsize=0)
+        self.proc.stdout = io.BufferedReader(self.proc.stdout)   # a line is one read, not one per byte
         first = self._line()
-        if not first.startswith("pty "):
-            self._died(f"expected 'pty PATH', got {first!r}")
-        self.pty = first.split(None, 1)[1]
-        self.ser = serial.Serial(self.pty, UART_BAUD, timeout=self.timeout_s)
+        if self.uart == "stdio":
+            if first != "uart stdio":
+                self._died(f"expected 'uart stdio', got {first!r}")
+            self.pty = None
+        else:
+            if not first.startswith("pty "):
+                self._died(f"expected 'pty PATH', got {first!r}")
+            self.pty = first.split(None, 1)[1]
+            self.ser = serial.Serial(self.pty, UART_BAUD, timeout=self.timeout_s)
         self.t_us = 0
         self.rx_total = 0
         self.tx_total = 0
@@ -171,31 +226,53 @@ class FirmwareRunner:
             for addr in range(self._free_ram()[0], self._free_ram()[1] - STACK_PAINT_SKIP, 8):
                 self._ask(f"poke {addr} " + " ".join([f"{STACK_PAINT:02x}"] * 8))
         return {"runtime": "simavr", "start": start, "period": TICKS_PERIOD,
-                "pty": self.pty, "elf": str(self.elf)}
+                "pty": self.pty, "elf": str(self.elf), "uart": self.uart}
 
     def step(self, dt_ms, rx):
+        self.send_step(dt_ms, rx)
+        return self.finish_step()
+
+    def send_step(self, dt_ms, rx):
+        """First half of step(): hand over the bytes and the run command (no wait)."""
+        cmd = b""
         if rx:
-            self.ser.write(rx)
-            self.ser.flush()
             self.rx_total += len(rx)
+            if self.uart == "stdio":
+                for i in range(0, len(rx), 1 << 18):
+                    cmd += b"rx " + bytes(rx[i:i + (1 << 18)]).hex().encode() + b"\n"
+            else:
+                self.ser.write(rx)
+                self.ser.flush()
         self.t_us += int(dt_ms) * 1000
         try:
-            self.proc.stdin.write(f"run {self.t_us} {self.rx_total}\n".encode())
+            self.proc.stdin.write(cmd + f"run {self.t_us} {self.rx_total}\n".encode())
         except BrokenPipeError:
             self._died("harness gone")
-        reply = self._line().split()
-        if len(reply) != 6 or reply[0] != "at":
-            self._died(f"bad reply {reply!r}")
-        sim_us, _cycle, a, b, tx_total = (int(v) for v in reply[1:])
-        need = tx_total - self.tx_total
-        tx = b""
-        while len(tx) < need:
-            chunk = self.ser.read(need - len(tx))
-            if not chunk:
-                self._died(f"pty gave {len(tx)} of {need} bytes")
-            tx += chunk
-        self.tx_total = tx_total
-        return Observation(tx, ocr_to_permille(a), ocr_to_permille(b), ocr=(a, b), sim_us=sim_us)
+
+    def finish_step(self):
+        """Second half of step(): read the reply (and the pty's bytes)."""
+        line = self._line()
+        try:
+            r = parse_reply(line)
+        except ValueError as err:
+            self._died(str(err))
+        need = r["tx_total"] - self.tx_total
+        if self.uart == "stdio":
+            tx = bytes.fromhex(r["tx_hex"])
+            if len(tx) != need:
+                self._died(f"reply carried {len(tx)} of {need} bytes")
+        else:
+            tx = b""
+            while len(tx) < need:
+                chunk = self.ser.read(need - len(tx))
+                if not chunk:
+                    self._died(f"pty gave {len(tx)} of {need} bytes")
+                tx += chunk
+        self.tx_total = r["tx_total"]
+        pa, pb = r["pulse_us"]
+        return Observation(tx, pulse_to_permille(pa), pulse_to_permille(pb), ocr=r["ocr"],
+                           sim_us=r["sim_us"], pulse_us=r["pulse_us"], period_us=r["period_us"],
+                           resets=r["resets"], reset_mcusr=r["reset_mcusr"])
 
     def _free_ram(self):
         """(first byte after .bss, RAMEND + 1): the stack's region."""

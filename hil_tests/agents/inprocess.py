@@ -1,0 +1,109 @@
+"""The "host" agent: the MicroPython boat code imported into this CPython process.
+
+No child process and no pipe: ``onboard/flotboat`` is imported directly with
+the CPython stand-ins of ``onboard/host/cpython_shim.py`` (``micropython.const``,
+MicroPython's ticks arithmetic with the 32-bit boards' 2**30 ms period), on
+the host hardware of ``flotboat/hw_host.py`` (a UART the agent fills and
+drains, motors that remember their command, a clock the agent advances).
+It runs exactly what ``onboard/host/driver.py`` runs for the "cpython" kind,
+so the two give the same bytes and motors; it is the fastest kind.
+
+Importing puts the onboard modules on ``sys.path`` under their own names
+(``flotboat``, ``mavlink_table``, ``cpython_shim``) and a ``micropython``
+module with ``const`` into ``sys.modules``, as the onboard code expects.
+Several boats share the modules (which hold no state) but nothing else.
+"""
+
+import sys
+
+from .base import BUILD, HOST, NAN, ONBOARD, Agent, AgentError, Observation, check_step_args
+from .base import ensure_table
+
+_loaded = {}
+
+
+def _onboard():
+    """(Boat class, hw_host module, ticks_add, ticks_diff), imported once."""
+    if not _loaded:
+        ensure_table()
+        for p in (str(BUILD), str(ONBOARD), str(HOST)):
+            if p not in sys.path:
+                sys.path.insert(0, p)
+        import cpython_shim
+        import pin_stand_in
+
+        cpython_shim.install()
+        from flotboat import hw_host
+        from flotboat.boat import Boat
+
+        if not str(sys.modules["flotboat"].__file__).startswith(str(ONBOARD)):
+            raise AgentError(f"host agent: 'flotboat' imported from {sys.modules['flotboat'].__file__}, "
+                             f"not {ONBOARD}")
+        _loaded.update(Boat=Boat, hw=hw_host, add=cpython_shim.ticks_add,
+                       diff=cpython_shim.ticks_diff, pins=pin_stand_in,
+                       motor=pin_stand_in.motor_class(cpython_shim.ticks_add, cpython_shim.ticks_diff))
+    return _loaded
+
+
+class HostAgent(Agent):
+    """The boat code on CPython in this process.
+
+    Options: ``wrap_in_ms`` (start the tick counter that many ms before it
+    wraps), ``start_ticks`` (start it there), ``uart_any_one`` (UART.any()
+    says 1, not the count, as some ports do).
+    """
+
+    kind = "host"
+
+    def __init__(self, system_id=3, key=None, wrap_in_ms=None, start_ticks=None, uart_any_one=False):
+        if key is not None and len(key) != 32:
+            raise AgentError(f"host agent: key has {len(key)} bytes, a MAVLink signing key has 32")
+        self.system_id = system_id
+        self.key = key
+        self.wrap_in_ms = wrap_in_ms
+        self.start_ticks = start_ticks
+        self.uart_any_one = uart_any_one
+        self.boat = None
+        self._pending = None
+
+    def start(self):
+        m = _onboard()
+        add = m["add"]
+        period = add(0, -1) + 1
+        if self.start_ticks is not None:
+            start = add(0, int(self.start_ticks))
+        else:
+            start = add(0, -int(self.wrap_in_ms or 0))
+        hw = m["hw"]
+        self.uart = hw.HostUart(bool(self.uart_any_one))
+        self.left = m["pins"].PinMotor(m["motor"], "left")
+        self.right = m["pins"].PinMotor(m["motor"], "right")
+        self.clock = hw.HostClock(add, m["diff"], start)
+        self.boat = m["Boat"](self.uart, self.left, self.right, self.clock, self.system_id, self.key)
+        return {"runtime": sys.implementation.name, "kind": self.kind, "start": start,
+                "period": period, "maxsize_bits": 64 if sys.maxsize > (1 << 32) else 32}
+
+    def send_step(self, dt_ms, rx):
+        if self.boat is None:
+            raise AgentError("host agent: step before start()")
+        check_step_args(self.kind, dt_ms, rx)
+        if rx:
+            self.uart.inject(rx)
+        self.clock.advance(dt_ms)
+        self.boat.step()
+        pl, pr = self.left.pulse_ns(), self.right.pulse_ns()
+        self._pending = Observation(self.uart.take_tx(), self.left.value, self.right.value,
+                                    self.boat.state(), self.boat.failsafe,
+                                    (NAN if pl < 0 else pl / 1000.0, NAN if pr < 0 else pr / 1000.0))
+
+    def finish_step(self):
+        out, self._pending = self._pending, None
+        if out is None:
+            raise AgentError("host agent: finish_step without send_step")
+        return out
+
+    def jump_ms(self, ms):
+        self.clock.advance(int(ms))
+
+    def close(self):
+        self.boat = None
