@@ -116,7 +116,7 @@ def test_rk4_converges_at_fourth_order():
 
 
 def test_vectorised_equals_boat_by_boat():
-    hulls = corners()[:8]
+    hulls = corners()[::2]              # light and heavy, weak and strong, fast and slow motors
     rng = np.random.default_rng(5)
     cmds = rng.uniform(-1, 1, (400, len(hulls), 2))
     fleet = Hulls(hulls)

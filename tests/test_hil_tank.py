@@ -79,7 +79,7 @@ def test_bounce_reverses_the_normal_velocity_times_restitution():
     assert ph.wall_contacts.tolist() == [1]
 
 
-def test_boat_boat_contact_counted_once_and_no_passing_through():
+def test_boat_boat_contact_counted_once_per_touch_and_no_passing_through():
     ph = physics(2)
     ph.place(0, 1.5, 1.5, 0.0)
     ph.place(1, 3.0, 1.5, math.pi)
@@ -87,11 +87,17 @@ def test_boat_boat_contact_counted_once_and_no_passing_through():
     gaps = []
     for k in range(1000):                                   # 10 s head-on, both full ahead
         ph.step(DT, t + k * DT, np.full((2, 2), 1900.0))
-        gaps.append(ph.x[1] - ph.x[0])
-    assert min(gaps) > 2 * R - 0.01                        # overlap resolved every step
+        gaps.append(math.dist(ph.poses()[0, :2], ph.poses()[1, :2]))
+    t += 10.0
+    assert min(gaps) >= 2 * R - 1e-9                       # overlap resolved every step
     assert ph.x[0] < ph.x[1]
     assert ph.boat_contacts.tolist() == [1, 1]
     assert ph.tank.boat_contact_pairs == 1
+    t = run(ph, np.full((2, 2), 1100.0), 4.0, t)            # both back off
+    assert math.dist(ph.poses()[0, :2], ph.poses()[1, :2]) > 2 * R + 0.1
+    run(ph, np.full((2, 2), 1900.0), 8.0, t)                # and meet again
+    assert ph.boat_contacts.tolist() == [2, 2]
+    assert ph.tank.boat_contact_pairs == 2
 
 
 def test_boat_boat_momentum_conserved_in_a_collision():
