@@ -105,7 +105,8 @@ static void update_failsafe(uint32_t now)
 static void control(void)
 {
     uint8_t st = state();
-    if (st != FLOTILLA_BOAT_STATE_GO && st != FLOTILLA_BOAT_STATE_CIRCLE) {
+    if ((st != FLOTILLA_BOAT_STATE_GO && st != FLOTILLA_BOAT_STATE_CIRCLE)
+        || B.uptime_ms < FB_ESC_ARM_MS) {   /* the ESCs arm on neutral after power-up */
         set_motors(0, 0);
         return;
     }

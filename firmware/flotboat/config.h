@@ -81,6 +81,8 @@
 #define FB_PWM_FREQ_HZ           50        /* RC-style bidirectional ESCs */
 #define FB_PWM_NEUTRAL_US        1500
 #define FB_PWM_SPAN_US           400       /* +-1000 per mille -> 1100..1900 us */
+#define FB_ESC_ARM_MS            600       /* neutral only this long after boot: an RC ESC arms
+                                              after 0.5 s of neutral and ignores thrust before */
 #define FB_TIMER1_PRESCALER      8         /* 1 MHz timer clock: pulse = 2 * OCR1x us */
 #define FB_TIMER1_TOP            10000     /* F_CPU / prescaler / (2 * PWM_FREQ_HZ) */
 #define FB_LEFT_MOTOR_PIN        9         /* OC1A (PB1) */

@@ -128,7 +128,8 @@ class Boat:
 
     def _control(self):
         st = self.state()
-        if st != D.FLOTILLA_BOAT_STATE_GO and st != D.FLOTILLA_BOAT_STATE_CIRCLE:
+        if (st != D.FLOTILLA_BOAT_STATE_GO and st != D.FLOTILLA_BOAT_STATE_CIRCLE
+                or self.uptime_ms < C.ESC_ARM_MS):   # the ESCs arm on neutral after power-up
             self._set_motors(0, 0)
             return
         if self.pose_seq != self._guide_seq:   # a new own pose since the last tick

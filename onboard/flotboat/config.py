@@ -58,7 +58,9 @@ MAX_THRUST_PERMILLE = const(1000)
 # --- PWM outputs (hw_machine) ------------------------------------------------
 PWM_FREQ_HZ = const(50)              # RC-style bidirectional ESCs
 PWM_NEUTRAL_US = const(1500)
-PWM_SPAN_US = const(400)             # +-1000 per mille -> 1100..1900 us
+PWM_SPAN_US = const(400)
+ESC_ARM_MS = const(600)              # neutral only this long after boot: an RC ESC arms after
+                                     # 0.5 s of neutral and ignores thrust before             # +-1000 per mille -> 1100..1900 us
 
 # --- main loop ---------------------------------------------------------------
 LOOP_SLEEP_MS = const(2)             # pause between Boat.step() calls on a board
