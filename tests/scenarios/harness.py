@@ -13,7 +13,10 @@ Scenario keys (see tests/scenarios/*.json)::
     name, description
     duration_s, step_ms (default 50: one pose relay per step at 20 Hz)
     boat:   {system_id, start: [x_m, y_m, yaw_rad], wrap_in_ms (optional)}
-    plant:  {full_speed_mps, full_yaw_rate_rps}     hull of the simulation
+    plant:  {hull: {field: value}}   hull of the simulation: hil_tests.hull_params.NOMINAL
+            with fields scaled, like RANGES: multipliers of the nominal value,
+            except motor_tau_s (seconds) and thrust_rev_n (fraction of
+            thrust_fwd_n); added mass follows mass and inertia
     others: [{system_id, pose: [x, y, yaw]}]       other boats in the relay
     pose_hz (20), heartbeat_hz (1), pose_noise_m (0), seed (0), signing (false)
     streams: {"poses": [[on_s, off_s], ...], "heartbeat": [[on_s, off_s], ...]}
@@ -43,6 +46,9 @@ from drivers.mavlink import dialect
 from drivers.mavlink import messages as P
 from drivers.xbee import frames as XF
 from drivers.xbee.decoder import FrameDecoder
+from hil_tests import hull_params
+from hil_tests.esc import Esc, permille_to_pulse_us
+from hil_tests.hull import Hulls
 
 HERE = Path(__file__).resolve().parent
 GCS64 = 0x0013A20040000001
@@ -197,6 +203,42 @@ def _corrupt(raw, how):
     raise ValueError(f"corrupt: unknown kind {how!r}")
 
 
+PLANT_SUBSTEP_MS = 10
+
+
+def plant_hull(sc):
+    """The HullParams of a scenario's plant (see the module docstring)."""
+    over = dict(sc.get("plant", {}).get("hull", {}))
+    base = hull_params.NOMINAL
+    unknown = set(over) - set(hull_params.FIELDS)
+    if unknown or set(sc.get("plant", {})) - {"hull"}:
+        raise ValueError(f"plant: unknown keys {sorted(unknown or set(sc['plant']) - {'hull'})}")
+    ch = {}
+    for name, f in over.items():
+        if name == "motor_tau_s":
+            ch[name] = float(f)
+        elif name == "thrust_rev_n":
+            ch[name] = float(f) * base.thrust_fwd_n * over.get("thrust_fwd_n", 1.0)
+        else:
+            ch[name] = getattr(base, name) * float(f)
+    if "thrust_fwd_n" in over and "thrust_rev_n" not in over:
+        ch["thrust_rev_n"] = base.thrust_rev_n * float(over["thrust_fwd_n"])
+    m = ch.get("mass_kg", base.mass_kg)
+    iz = ch.get("inertia_z_kgm2", base.inertia_z_kgm2)
+    ch.setdefault("x_udot_kg", -0.1 * m)
+    ch.setdefault("y_vdot_kg", -1.5 * m)
+    ch.setdefault("n_rdot_kgm2", -1.7 * iz)
+    return base.with_(**ch).validate()
+
+
+def _pulses(obs):
+    """(left, right) pulse widths in us the boat drives (NaN: no pulse)."""
+    pulse = getattr(obs, "pulse_us", None)
+    if pulse is not None:
+        return np.array([pulse], dtype=float)
+    return permille_to_pulse_us(np.array([[obs.left, obs.right]]))
+
+
 def run_scenario(sc, runner):
     """Play scenario ``sc`` (dict) on ``runner``; returns a Trace."""
     boat = sc["boat"]
@@ -204,8 +246,12 @@ def run_scenario(sc, runner):
     step_ms = int(sc.get("step_ms", 50))
     dt = step_ms / 1000.0
     steps = int(round(sc["duration_s"] * 1000 / step_ms))
-    plant = sc.get("plant", {"full_speed_mps": 0.4, "full_yaw_rate_rps": 2.0})
-    vmax, wmax = plant["full_speed_mps"], plant["full_yaw_rate_rps"]
+    hull = Hulls(plant_hull(sc), 1)
+    esc = Esc((1, 2))
+    if step_ms % PLANT_SUBSTEP_MS:
+        raise ValueError(f"step_ms {step_ms} is not a multiple of {PLANT_SUBSTEP_MS} ms")
+    subs = step_ms // PLANT_SUBSTEP_MS
+    sub_dt = PLANT_SUBSTEP_MS / 1000.0
     pose_period = 1.0 / sc.get("pose_hz", 20)
     hb_period = 1.0 / sc.get("heartbeat_hz", 1)
     streams = sc.get("streams", {})
@@ -221,6 +267,8 @@ def run_scenario(sc, runner):
     trace.sent = [None] * len(events)
     trace.info = runner.start(sysid, key, boat.get("wrap_in_ms"))
     x, y, yaw = boat.get("start", [0.0, 0.0, 0.0])
+    hull.place(0, x, y, yaw)
+    pulses = np.array([[np.nan, np.nan]])   # nothing driven before the boat runs
     next_pose = 0.0
     next_hb = 0.0
     frame_no = 0
@@ -284,16 +332,15 @@ def run_scenario(sc, runner):
             take = -(-length // reads)
             backlog, rx = rx[start + take:], rx[:start + take]
             split = (0, length - take, reads - 1) if reads > 2 else None
-        # hull moves under the thrust held during (t0, t1]
-        v = vmax * (left + right) / 2000.0
-        w = wmax * (right - left) / 2000.0
-        x += v * math.cos(yaw) * dt
-        y += v * math.sin(yaw) * dt
-        yaw = math.atan2(math.sin(yaw + w * dt), math.cos(yaw + w * dt))
+        # hull moves under the pulses held during (t0, t1]
+        for j in range(subs):
+            hull.step(sub_dt, esc.command(pulses, t0 + j * sub_dt))
+        x, y, yaw = (float(v) for v in hull.eta[0])
         if jump:
             runner.jump_ms(jump)
         obs = runner.step(step_ms, rx)
         left, right = obs.left, obs.right
+        pulses = _pulses(obs)
         trace.t.append(t1)
         trace.left.append(left)
         trace.right.append(right)
