@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 BLOCK = 1024
@@ -25,6 +26,13 @@ BLOCK = 1024
 # about the centre): about 1/8 of one thruster, changing over a couple of seconds.
 SUGGESTED_SIGMA = (1.0e-3, 1.0e-3, 0.06e-3)   # N, N, N m
 SUGGESTED_TAU_S = 2.0
+
+
+@numba.njit(cache=True)
+def _ou(value, a, b, xi):
+    for i in range(value.shape[0]):
+        for j in range(3):
+            value[i, j] = a * value[i, j] + b[i, j] * xi[i, j]
 
 
 class Disturbance:
@@ -55,6 +63,5 @@ class Disturbance:
             self._k = 0
         xi = self._block[self._k]
         self._k += 1
-        self.value *= self._a
-        self.value += self._b * xi
+        _ou(self.value, self._a, self._b, xi)
         return self.value

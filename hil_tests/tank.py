@@ -40,13 +40,12 @@ _njit = njit_cached(depends_on=(_current,), cache=True)
 
 @_njit
 def _resolve(eta, nu, radius, mass, length, width, e, kind, cp,
-             wall_touch, pair_touch, wall_count, boat_count):
-    """Walls and pairs in place; returns the number of new boat-boat touches."""
+             wall_touch, pair_touch, wall_count, boat_count, gx, gy, changed):
+    """Walls and pairs in place; returns the number of new boat-boat touches.
+    ``gx``, ``gy``, ``changed``: scratch arrays of n."""
     n = eta.shape[0]
-    gx = np.empty(n)
-    gy = np.empty(n)
-    changed = np.zeros(n, dtype=np.bool_)
     for i in range(n):
+        changed[i] = False
         c, s = math.cos(eta[i, 2]), math.sin(eta[i, 2])
         vx, vy = _current.velocity_at(kind, cp, eta[i, 0], eta[i, 1])
         gx[i] = nu[i, 0] * c - nu[i, 1] * s + vx
@@ -146,6 +145,8 @@ class Tank:
         self.boat_contact_pairs = 0                               # pair touches in all
         self._wall_touch = np.zeros(self.n, dtype=np.bool_)
         self._pair_touch = np.zeros((self.n, self.n), dtype=np.bool_)
+        self._gx, self._gy = np.empty(self.n), np.empty(self.n)
+        self._changed = np.zeros(self.n, dtype=np.bool_)
 
     @classmethod
     def for_site(cls, site, n, size_m=None, walls="stop", restitution=0.5):
@@ -171,7 +172,8 @@ class Tank:
     def resolve_arrays(self, eta, nu, radius, mass, kind, cp):
         self.boat_contact_pairs += _resolve(
             eta, nu, radius, mass, self.length_m, self.width_m, self.restitution, kind, cp,
-            self._wall_touch, self._pair_touch, self.wall_contacts, self.boat_contacts)
+            self._wall_touch, self._pair_touch, self.wall_contacts, self.boat_contacts,
+            self._gx, self._gy, self._changed)
 
     def touching_wall(self):
         """(n,) bool: boats in contact with a wall now."""
