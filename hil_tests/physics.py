@@ -86,6 +86,12 @@ class Physics:
 
     @property
     def boat_contacts(self):
+        """Boat-boat touches in all (a pair touching once counts 1)."""
+        return self.tank.boat_contact_pairs
+
+    @property
+    def boat_contacts_per_boat(self):
+        """(n,) touches each boat had with any other boat."""
         return self.tank.boat_contacts
 
     def velocity_over_ground(self):

@@ -91,13 +91,13 @@ def test_boat_boat_contact_counted_once_per_touch_and_no_passing_through():
     t += 10.0
     assert min(gaps) >= 2 * R - 1e-9                       # overlap resolved every step
     assert ph.x[0] < ph.x[1]
-    assert ph.boat_contacts.tolist() == [1, 1]
-    assert ph.tank.boat_contact_pairs == 1
+    assert ph.boat_contacts_per_boat.tolist() == [1, 1]
+    assert ph.boat_contacts == 1
     t = run(ph, np.full((2, 2), 1100.0), 4.0, t)            # both back off
     assert math.dist(ph.poses()[0, :2], ph.poses()[1, :2]) > 2 * R + 0.1
     run(ph, np.full((2, 2), 1900.0), 8.0, t)                # and meet again
-    assert ph.boat_contacts.tolist() == [2, 2]
-    assert ph.tank.boat_contact_pairs == 2
+    assert ph.boat_contacts_per_boat.tolist() == [2, 2]
+    assert ph.boat_contacts == 2
 
 
 def test_boat_boat_momentum_conserved_in_a_collision():
