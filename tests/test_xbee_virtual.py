@@ -1,5 +1,6 @@
 """In-process virtual radios (open_radio("virtual")) and the virtual module's AT behaviour."""
 
+import os
 import numpy as np
 import pytest
 
@@ -136,3 +137,35 @@ def test_radio_kwargs_from_mission_section():
     with VirtualXBeeModule() as vm:
         with open_radio("xbee", **radio_kwargs(dict(section, port=vm.port))) as link:
             assert link.read_address() == vm.address64
+
+
+def test_pty_module_and_lockstep_module_share_one_core():
+    """The same AT answers from the wall-clock pty module and the lockstep HIL module."""
+    from drivers.xbee.decoder import FrameDecoder
+    from hil_tests.air import Air
+
+    commands = ["SH", "SL", "MY", "NI", "ID", "CH", "AP", "BD", "VR", "HV", "MM", "RR", "NP", "Q9"]
+    air = Air(rng=np.random.default_rng(0))
+    lock = air.add_module(A, node_id="SAME", my16=0x0005, channel=0x0F)
+    lock.host_write(0, b"".join(fr.encode_frame(fr.at_command(i + 1, c), True)
+                                for i, c in enumerate(commands)))
+    air.advance(200_000)
+    locked = [(f.command, f.status, f.data) for f in FrameDecoder().feed(lock.host_read(200_000))]
+    with VirtualXBeeModule(A, node_id="SAME", my16=0x0005, channel=0x0F) as vm, \
+            XBeeSerialLink(vm.port) as link:
+        pty = [(c, r.status, r.data) for c in commands for r in [link.at_command(c)]]
+    assert locked == pty and len(pty) == len(commands)
+
+
+def test_transparent_pty_module_sends_host_bytes_raw_on_the_air():
+    air = VirtualAir()
+    listener = open_radio("virtual", air=air, address64=B)
+    with VirtualXBeeModule(A, api_mode=0, air=air) as vm:
+        fd = os.open(vm.port, os.O_RDWR | os.O_NOCTTY)
+        try:
+            api = fr.encode_frame(fr.tx64_request(1, B, b"hi"), True)
+            os.write(fd, api)
+            got = listener.receive(timeout_s=2.0)
+        finally:
+            os.close(fd)
+    assert got is not None and got.payload == api     # the API frame went out as data to DH:DL

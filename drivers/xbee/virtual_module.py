@@ -14,7 +14,8 @@ master side speaks API frames in the module's own AP mode:
 * Packets from the air come out as 0x80 RX64 (802.15.4) or 0x90 RX (Zigbee).
 
 Fault modes, to test the host side: ``silent=True`` never answers; AP=0
-(transparent mode) ignores API frames; a host whose tty speed differs from the
+(transparent mode) answers no AT frame, sends the host's bytes raw to DH:DL
+and writes received payloads raw; a host whose tty speed differs from the
 module's BD setting is not understood (no answer), as with a real baud
 mismatch.
 """
@@ -30,9 +31,9 @@ import tty
 from collections import deque
 
 from . import frames as fr
-from .decoder import FrameDecoder
+from .module_core import ModuleCore, bd_baud, bd_index  # noqa: F401  (re-exported)
 from .probe import BD_RATES
-from .link import rx_frame_data, tx_status_frame_data
+from .link import rx_frame_data
 from .virtual import VirtualAir
 
 
@@ -42,48 +43,30 @@ _TERMIOS_SPEEDS = {getattr(termios, f"B{rate}"): rate for rate in BD_RATES
                    if hasattr(termios, f"B{rate}")}
 
 
-def bd_index(baud: int) -> int:
-    return BD_RATES.index(baud) if baud in BD_RATES else baud
-
-
-def bd_baud(value: int) -> int:
-    return BD_RATES[value] if 0 <= value < len(BD_RATES) else value
-
-
 class VirtualXBeeModule:
-    """One virtual module behind ``/dev/pts/N``; use as a context manager."""
+    """One virtual module behind ``/dev/pts/N``; use as a context manager.
+
+    Settings, AT answers, AP modes and TX/RX frame building are the shared
+    :class:`~drivers.xbee.module_core.ModuleCore` (the lockstep HIL module
+    uses the same core); this class adds the pty, a reader thread and the
+    instant :class:`~drivers.xbee.virtual.VirtualAir`.
+    """
 
     def __init__(self, address64=0x0013A20040A1B2C1, module: str = "xbee-802.15.4",
                  api_mode: int = 2, baud: int = 57600, node_id: str = "FLOTILLA",
                  pan_id: int = 0x3332, channel: int = 0x0C, firmware: int | None = None,
                  hardware: int | None = None, my16: int = 0xFFFE,
-                 air: VirtualAir | None = None, silent: bool = False, check_baud: bool = True):
-        self.address64 = fr.address64(address64)
+                 air: VirtualAir | None = None, silent: bool = False, check_baud: bool = True,
+                 rr: int = 0, mm: int = 2):
+        self.core = ModuleCore(address64, module=module, api_mode=api_mode, baud=baud,
+                               node_id=node_id, pan_id=pan_id, channel=channel, firmware=firmware,
+                               hardware=hardware, my16=my16, rr=rr, mm=mm)
+        self.address64 = self.core.address64
         self.module = module
-        zigbee = module == "xbee-zigbee"
         self.silent = silent
         self.check_baud = check_baud
         self.air = air
-        self.settings: dict[str, bytes] = {
-            "SH": (self.address64 >> 32).to_bytes(4, "big"),
-            "SL": (self.address64 & 0xFFFFFFFF).to_bytes(4, "big"),
-            "MY": my16.to_bytes(2, "big"),
-            "NI": node_id.encode("ascii"),
-            "ID": pan_id.to_bytes(8 if zigbee else 2, "big"),
-            "CH": bytes((channel,)),
-            "AP": bytes((api_mode,)),
-            "BD": bd_index(baud).to_bytes(4, "big"),
-            "VR": (firmware if firmware is not None else (0x4060 if zigbee else 0x10EF)).to_bytes(2, "big"),
-            "HV": (hardware if hardware is not None else (0x2241 if zigbee else 0x1746)).to_bytes(2, "big"),
-            "CE": b"\x01",
-            "PL": b"\x04",
-            "NP": (84 if zigbee else 100).to_bytes(2, "big"),
-        }
-        if zigbee:
-            self.settings["AI"] = b"\x00"
-        else:
-            self.settings["MM"] = b"\x02"
-            self.settings["RR"] = b"\x03"
+        self.settings = self.core.settings
         # the last HOST_FRAMES_KEPT frames the host sent, parsed
         self.host_frames: deque = deque(maxlen=HOST_FRAMES_KEPT)
         self.write_dropped = 0        # bytes not written because the host did not read
@@ -93,7 +76,6 @@ class VirtualXBeeModule:
         self._set_tty_speed(baud)
         os.set_blocking(self._master, False)
         self.port = os.ttyname(self._slave)
-        self._decoder = FrameDecoder(escaped=self.api_mode == 2)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"virtual-xbee {self.port}",
                                         daemon=True)
@@ -105,11 +87,11 @@ class VirtualXBeeModule:
 
     @property
     def api_mode(self) -> int:
-        return self.settings["AP"][0]
+        return self.core.api_mode
 
     @property
     def baud(self) -> int:
-        return bd_baud(int.from_bytes(self.settings["BD"], "big"))
+        return self.core.baud
 
     def _set_tty_speed(self, baud):
         speed = next((k for k, v in _TERMIOS_SPEEDS.items() if v == baud), None)
@@ -161,11 +143,12 @@ class VirtualXBeeModule:
         self._write(bytes(data))
 
     def _from_air(self, source64, payload, rssi_dbm):
-        if not self._stop.is_set() and self.api_mode in (1, 2):
-            self.inject(source64, payload, rssi_dbm)
+        if not self._stop.is_set():
+            # AP=0: the payload comes out raw, as a transparent module writes it
+            self._write(self.core.rx_to_host(source64, None, payload, rssi_dbm, False))
 
     def _send(self, frame_data: bytes):
-        self._write(fr.encode_frame(frame_data, self.api_mode == 2))
+        self._write(self.core.encode(frame_data))
 
     def _write(self, data: bytes):
         with self._lock:
@@ -194,48 +177,31 @@ class VirtualXBeeModule:
                 if err.errno in (errno.EAGAIN, errno.EINTR):
                     continue
                 return
-            if not chunk or self.silent or self.api_mode not in (1, 2):
+            if not chunk or self.silent:
                 continue
             if not self._host_speed_ok():
                 continue
-            for frame in self._decoder.feed(chunk):
+            if self.api_mode not in (1, 2):
+                # transparent mode: the bytes are data for DH:DL (one chunk, one packet)
+                if self.air is not None:
+                    self.air.transmit(self.address64, self.core.dest64, chunk)
+                continue
+            for frame in self.core.feed(chunk):
                 self.host_frames.append(frame)
                 self._handle(frame)
 
     def _handle(self, frame):
-        if isinstance(frame, fr.AtCommand):
-            self._answer_at(frame)
-        elif isinstance(frame, (fr.Tx64Request, fr.TxRequest)):
-            broadcast = frame.dest64 == fr.BROADCAST64
-            delivered = broadcast
-            if self.air is not None:
-                delivered = self.air.transmit(self.address64, frame.dest64, frame.payload)
-            if frame.frame_id:
-                module = "xbee-802.15.4" if isinstance(frame, fr.Tx64Request) else "xbee-zigbee"
-                self._send(tx_status_frame_data(module, frame.frame_id, delivered, broadcast))
-
-    def _answer_at(self, frame: fr.AtCommand):
-        cmd = frame.command.upper()
-        if cmd in ("WR", "AC", "CN", "FR", "RE"):
-            self._reply(frame, 0, b"")
+        reply, job = self.core.handle(frame)
+        if reply is not None:
+            self._send(reply)
+        if job is None:
             return
-        if cmd not in self.settings:
-            self._reply(frame, 2, b"")
-            return
-        if frame.parameter:
-            if cmd in ("SH", "SL", "VR", "HV", "NP", "AI"):
-                self._reply(frame, 3, b"")  # read-only
-                return
-            if cmd == "AP" and frame.parameter[-1] not in (0, 1, 2):
-                self._reply(frame, 3, b"")
-                return
-            self._reply(frame, 0, b"")
-            self.settings[cmd] = bytes(frame.parameter)
-            if cmd == "AP":
-                self._decoder = FrameDecoder(escaped=self.api_mode == 2)
-            return
-        self._reply(frame, 0, self.settings[cmd])
-
-    def _reply(self, frame, status, data):
-        if frame.frame_id:
-            self._send(fr.at_response(frame.frame_id, frame.command.encode("latin-1"), status, data))
+        if self.core.too_large(job):
+            status = self.core.tx_status(job, 0x74)
+        else:
+            delivered = job.broadcast
+            if self.air is not None and job.dest64 is not None:
+                delivered = self.air.transmit(self.address64, job.dest64, job.payload)
+            status = self.core.tx_status(job, 0x00 if delivered else 0x01, 0 if delivered else 2)
+        if status is not None:
+            self._send(status)
