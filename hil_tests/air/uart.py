@@ -16,7 +16,9 @@ Fio's 58,824 baud against an XBee's 57,600 (+2.1 %) is read exactly; a pair
 4-5 % apart or 57,600 against 115,200 corrupts. A pair whose every sample of
 every bit stays inside its bit whatever the sampling phase (within about
 -4.6 % .. +3.9 %) is decoded by an exact shortcut, computed once per byte;
-any other pair is sampled bit by bit. Deterministic: no randomness.
+any other pair is sampled bit by bit.
+(The first tick is
+``ceil(edge / tick)``, a free-running clock from time 0.) Deterministic: no randomness.
 
 Framing-error bytes are kept (counted), as the Arduino core's
 HardwareSerial keeps them.
@@ -64,7 +66,7 @@ class UartLine:
         self._last_write_us = 0.0
         # receiver
         self._hunt_from = 0.0
-        self._next_byte = 0              # index into the schedule of the next byte (exact path)
+        self._decoded = 0                # absolute index: bytes already reported by decode()
         self.arrival_us: list[float] = []
         self.data = bytearray()
         self._base = 0                   # absolute index of data[0]
@@ -87,12 +89,20 @@ class UartLine:
             return self.free_at_us
         t = max(float(t_us), self.free_at_us)
         frame = 10 * self.bit_tx_us
-        for b in data:
-            self._starts.append(t)
-            self._bytes.append(b)
-            t += frame
+        n = len(data)
+        if self.exact:
+            # every byte decodes as sent: its ready time is known now
+            tick = self.tick_us
+            ready = STOP_LAST_TICK * tick
+            self.arrival_us += [-(-(t + k * frame) // tick) * tick + ready for k in range(n)]
+            self.data += data
+            self.bytes_received += n
+        else:
+            self._starts += [t + k * frame for k in range(n)]
+            self._bytes += data
+        t += n * frame
         self.free_at_us = t
-        self.bytes_sent += len(data)
+        self.bytes_sent += n
         return t
 
     # -- receiver ---------------------------------------------------------
@@ -104,26 +114,12 @@ class UartLine:
         never go back in time, up to ``horizon_us`` (the caller's now).
         Returns the absolute index range ``(start, end)`` of the new bytes.
         """
-        start = self._base + len(self.data)
-        if self.exact:
-            self._decode_exact()
-        else:
+        start = self._decoded
+        if not self.exact:
             self._decode_bits(max(float(horizon_us), self.free_at_us))
-        self._trim_schedule()
-        return start, self._base + len(self.data)
-
-    def _decode_exact(self):
-        tick = self.tick_us
-        ready = STOP_LAST_TICK * tick
-        i = self._next_byte - self._sched_base
-        starts, arr = self._starts, self.arrival_us
-        for k in range(i, len(starts)):
-            s = starts[k]
-            n = -(-s // tick)                       # first tick at or after the edge
-            arr.append(n * tick + ready)
-        self.data += self._bytes[i:]
-        self.bytes_received += len(starts) - i
-        self._next_byte = self._sched_base + len(starts)
+            self._trim_schedule()
+        self._decoded = self._base + len(self.data)
+        return start, self._decoded
 
     def _level(self, t: float) -> int:
         k = bisect_right(self._starts, t) - 1
@@ -184,11 +180,8 @@ class UartLine:
             self._hunt_from = edge + STOP_LAST_TICK * tick
 
     def _trim_schedule(self):
-        if self.exact:
-            drop = self._next_byte - self._sched_base
-        else:
-            keep_from = bisect_right(self._starts, self._hunt_from - 10 * self.bit_tx_us) - 1
-            drop = max(0, keep_from)
+        keep_from = bisect_right(self._starts, self._hunt_from - 10 * self.bit_tx_us) - 1
+        drop = max(0, keep_from)
         if drop >= _TRIM:
             del self._starts[:drop]
             del self._bytes[:drop]
