@@ -1,0 +1,146 @@
+"""The boats' circle guidance (onboard/flotboat/guidance.py, imported under
+CPython with the MicroPython shim) on the 3-DOF hull of hil_tests.hull driven
+through the ESC model: the boat sees only its pose at 20 Hz (here with 2 mm of
+noise), runs every CONTROL_PERIOD_MS, and must reach its circle from the four
+corners of the 4.5 m x 3.0 m tank and then hold the radius.
+
+The full sweep (every corner of hull_params and many random hulls) is
+bench/guidance_sweep.py, which prints the worst error; this file keeps to a
+CPU budget of a few seconds (all boats of a sweep run in one vectorised Hulls).
+"""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT / "onboard" / "host"), str(ROOT / "onboard")]
+import cpython_shim  # noqa: E402
+
+cpython_shim.install()
+from flotboat import config as C  # noqa: E402
+from flotboat import guidance as G  # noqa: E402
+
+from hil_tests import hull_params as HP  # noqa: E402
+from hil_tests.esc import Esc, permille_to_pulse_us  # noqa: E402
+from hil_tests.hull import Hulls  # noqa: E402
+
+TANK_M = (4.5, 3.0)
+CENTRE = (2.25, 1.5)
+STARTS = [(0.3, 0.3, 0.0), (4.2, 2.7, 2.0), (0.3, 2.7, -1.0), (4.2, 0.3, 3.0)]
+RADII = (0.1, 0.25, 0.5)
+HOLD_M = 0.03
+SETTLE_S = 30.0   # after capture (the first |d - R| < CAPTURE_BAND_MM)
+
+
+def fly(cases, duration_s, noise_m, seed=0):
+    """cases: [(HullParams, (x, y, yaw) start, (cx, cy, R, direction))].
+    Returns per case (capture time s or None, worst |d - R| m after SETTLE_S,
+    angle turned round the centre after SETTLE_S, rad)."""
+    n = len(cases)
+    rng = np.random.default_rng(seed)
+    hull = Hulls([c[0] for c in cases])
+    for i, c in enumerate(cases):
+        hull.place(i, *c[1])
+    esc = Esc((n, 2))
+    guides = [G.Guidance() for _ in cases]
+    circling = [False] * n
+    t_cap = [None] * n
+    worst = [0.0] * n
+    ang0 = [None] * n
+    turned = [0.0] * n
+    ctl = C.CONTROL_PERIOD_MS / 1000.0
+    cmd = np.zeros((n, 2))
+    t = 0.0
+    for k in range(int(duration_s / ctl)):
+        noise = rng.normal(0.0, noise_m, (n, 2)) if noise_m else np.zeros((n, 2))
+        for i, (_, _, (cx, cy, r, d)) in enumerate(cases):
+            x, y, yaw = (float(v) for v in hull.eta[i])
+            g = guides[i]
+            g.observe(x + noise[i, 0], y + noise[i, 1], yaw, ctl)
+            if t < C.ESC_ARM_MS / 1000.0:
+                cmd[i] = (0, 0)
+                continue
+            left, right, dist = g.command(cx, cy, r, d, 0.0, circling[i], ctl)
+            if not circling[i] and abs(dist - r) < C.CAPTURE_BAND_MM / 1000.0:
+                circling[i], t_cap[i] = True, t
+            cmd[i] = (left, right)
+        pulse = permille_to_pulse_us(cmd)
+        for _ in range(5):
+            hull.step(0.01, esc.command(pulse, t))
+            t += 0.01
+        for i, (_, _, (cx, cy, r, d)) in enumerate(cases):
+            if t_cap[i] is not None and t - t_cap[i] >= SETTLE_S:
+                dx, dy = hull.eta[i, 0] - cx, hull.eta[i, 1] - cy
+                worst[i] = max(worst[i], abs(math.hypot(dx, dy) - r))
+                a = math.atan2(dy, dx)
+                if ang0[i] is not None:
+                    turned[i] += math.atan2(math.sin(a - ang0[i]), math.cos(a - ang0[i]))
+                ang0[i] = a
+    return t_cap, worst, turned
+
+
+def sweep(hulls, duration_s=130.0, noise_m=0.002, starts=STARTS, radii=RADII):
+    cases = [(p, s, (CENTRE[0], CENTRE[1], r, d)) for p in hulls for s in starts
+             for r in radii for d in (1, -1)]
+    return cases, fly(cases, duration_s, noise_m)
+
+
+def _check(cases, result, hold_m):
+    t_cap, worst, turned = result
+    bad = []
+    for (p, s, (cx, cy, r, d)), tc, w, a in zip(cases, t_cap, worst, turned):
+        what = f"R={r} dir={d:+d} start={s}"
+        if tc is None:
+            bad.append(f"{what}: never reached the circle")
+        elif w > hold_m:
+            bad.append(f"{what}: |d - R| up to {w * 1000:.0f} mm after capture at {tc:.0f} s")
+        elif a * d < 0.5:
+            bad.append(f"{what}: went {a:+.2f} rad round the centre (direction {d:+d})")
+    return bad
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return sweep([HP.NOMINAL])
+
+
+def test_nominal_hull_reaches_and_holds_every_circle_from_every_corner(nominal):
+    cases, result = nominal
+    bad = _check(cases, result, HOLD_M)
+    print(f"nominal hull: worst |d - R| {max(result[1]) * 1000:.1f} mm, "
+          f"last capture {max(result[0]):.0f} s")
+    assert not bad, "\n".join(bad)
+
+
+@pytest.mark.xfail(strict=True, reason="known gap (docs/onboard.md): some hulls of the range "
+                   "leave the 0.1 m circle by ~10 cm; the 0.25/0.5 m circles hold")
+def test_random_hulls_reach_and_hold():
+    """Hulls drawn from hull_params.RANGES (seeded), the radius the paper uses
+    and both ends of the range, both directions, two starts."""
+    rng = np.random.default_rng(20240608)
+    hulls = [HP.sample(rng) for _ in range(4)]
+    cases, result = sweep(hulls, starts=STARTS[:2])
+    print(f"random hulls: worst |d - R| {max(result[1]) * 1000:.1f} mm")
+    bad = _check(cases, result, 2 * HOLD_M)   # see docs/onboard.md: the measured worst
+    assert not bad, "\n".join(bad)
+
+
+def test_speed_schedule_keeps_small_circles_slow():
+    assert G.circle_speed(0.1, 0.0) < G.circle_speed(0.25, 0.0) <= C.CIRCLE_SPEED_MMPS / 1000.0
+    assert G.circle_speed(0.5, 0.02) == 0.02   # a commanded speed below the schedule is kept
+
+
+def test_mixer_sqrt_thrust_reverse_and_esc_dead_band():
+    assert G.mix_forces(0.0, 0.0) == (0, 0)
+    assert G.mix_forces(2.0, 0.0) == (1000, 1000)          # full force, full command
+    left, right = G.mix_forces(0.5, 0.0)                    # a quarter of the force each side
+    db = C.ESC_DEAD_BAND_PERMILLE
+    assert left == right == round(db + 0.5 * (1000 - db))   # sqrt(0.25) of the span
+    left, right = G.mix_forces(-2 * C.REVERSE_THRUST_PERMILLE / 1000.0, 0.0)
+    assert left == right == -1000                           # full reverse force
+    left, right = G.mix_forces(0.0, 10.0)                   # surge first: no net force
+    assert left < 0 < right and right == round(db + math.sqrt(C.REVERSE_THRUST_PERMILLE / 1000.0) * (1000 - db))
