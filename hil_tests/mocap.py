@@ -54,7 +54,6 @@ import threading
 from collections import deque
 
 import numpy as np
-from scipy.special import ndtr
 
 from drivers.mocap.base import Frame, Pose
 
@@ -65,6 +64,7 @@ DEFAULT_NOISE_POSITION_M = 0.0003
 DEFAULT_NOISE_YAW_RAD = 0.002
 DEFAULT_LATENCY_S = 0.005
 TWO_PI = 2.0 * math.pi
+VECTOR_MIN_BODIES = 12       # with more bodies than this a frame is computed with numpy, else in floats
 
 
 class MocapError(ValueError):
@@ -74,8 +74,23 @@ class MocapError(ValueError):
 def wrap_angle(a):
     """Angles (radians, array) in (-pi, pi]; values already inside are returned unchanged."""
     a = np.asarray(a, dtype=float)
+    if a.size and float(np.abs(a).max()) < math.pi:
+        return a
     inside = (a > -math.pi) & (a <= math.pi)
     return np.where(inside, a, math.pi - np.mod(math.pi - a, TWO_PI))
+
+
+def _wrap(a):
+    """One angle (radians) in (-pi, pi]; unchanged when already inside."""
+    if -math.pi < a <= math.pi:
+        return a
+    w = math.pi - (math.pi - a) % TWO_PI
+    return w if w > -math.pi else w + TWO_PI
+
+
+def _uniform(z):
+    """The standard normal draw ``z`` as a uniform in [0, 1] (its CDF)."""
+    return 0.5 * math.erfc(-z / math.sqrt(2.0))
 
 
 def _per_body(ids, value, what):
@@ -108,14 +123,16 @@ class VirtualMocap:
                             ("dropout_prob", dropout_prob, lambda x: 0 <= x <= 1)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not ok(v):
                 raise MocapError(f"VirtualMocap {what}: out of range or not a number: {v!r}")
-        if set(undefined) - set(ids):
-            raise MocapError(f"VirtualMocap undefined: {sorted(set(undefined) - set(ids))[0]!r} is not one of the rigid_body_ids")
+        stray = sorted(set(undefined) - set(ids), key=str)
+        if stray:
+            raise MocapError(f"VirtualMocap undefined: {stray[0]!r} is not one of the rigid_body_ids")
         self.ids = ids
         self.n = len(ids)
         self.rng = rng
         self.base_rate_hz = float(rate_hz)
         self.pos_std = _per_body(ids, noise_position_m, "noise_position_m")
         self.yaw_std = _per_body(ids, noise_yaw_rad, "noise_yaw_rad")
+        self._base_stds = (self.pos_std.tolist(), self.yaw_std.tolist())
         self.latency_s = float(latency_s)
         self.latency_jitter_s = float(latency_jitter_s)
         self.dropout_prob = float(dropout_prob)
@@ -138,7 +155,7 @@ class VirtualMocap:
         self._next_n, self._next_t = int(first_frame), 0.0
         self._prev = None                   # (t_s, (n, 3) poses) of the last advance
         self.now_s = None                   # simulated time of the last advance
-        self._held = np.full((self.n, 3), np.nan)
+        self._held = [None] * self.n       # last pose each body was reported at (x, y, yaw)
         self._last_delivery_s = -math.inf
         self._queue = deque()               # Frames in delivery order (received_s = delivery time)
         self._lock = threading.Lock()
@@ -182,46 +199,105 @@ class VirtualMocap:
         t_s = float(t_s)
         if not math.isfinite(t_s) or (self.now_s is not None and t_s < self.now_s):
             raise MocapError(f"VirtualMocap.advance: t_s {t_s!r} goes back from {self.now_s!r}")
-        poses = np.asarray(true_poses, dtype=float)
+        poses = np.array(true_poses, dtype=float)
         if poses.shape != (self.n, 3):
             raise MocapError(f"VirtualMocap.advance: true_poses must be ({self.n}, 3) x_m, y_m, yaw_rad, "
                              f"got shape {poses.shape}")
-        if not np.all(np.isfinite(poses)):
+        if not math.isfinite(float(poses.sum())):
             raise MocapError("VirtualMocap.advance: true_poses has NaN or infinite values")
         numbers, times = self._due_frames(t_s)
         if numbers:
-            k, n = len(numbers), self.n
-            draws = self.rng.standard_normal((k, 3 * n + 2))
-            u_drop, u_jitter = ndtr(draws[:, 3 * n]), ndtr(draws[:, 3 * n + 1])
-            ts = np.array(times)
-            if self._prev is None or self._prev[0] >= t_s:
-                truth = np.broadcast_to(poses, (k, n, 3)).copy()
-            else:
-                t0, p0 = self._prev
-                alpha = ((ts - t0) / (t_s - t0))[:, None]
-                truth = np.empty((k, n, 3))
-                truth[:, :, :2] = p0[None, :, :2] + alpha[:, :, None] * (poses[:, :2] - p0[:, :2])[None]
-                truth[:, :, 2] = p0[None, :, 2] + alpha * wrap_angle(poses[:, 2] - p0[:, 2])[None]
-            for j in range(k):
-                self._make(numbers[j], times[j], truth[j], draws[j], u_drop[j], u_jitter[j])
-        self._prev = (t_s, poses.copy())
+            self._make(numbers, times, t_s, poses)
+        self._prev = (t_s, poses)
         self.now_s = t_s
         return len(numbers)
 
-    def _stds(self, t_s):
-        if not self._noise_faults:
-            return self.pos_std, self.yaw_std
-        pos, yaw = self.pos_std.copy(), self.yaw_std.copy()
+    def _make(self, numbers, times, t_s, poses):
+        """The frames stamped ``times`` (interpolated truth + noise + glitches), queued one by one."""
+        k, n = len(numbers), self.n
+        draws = self.rng.standard_normal((k, 3 * n + 2))
+        before = None
+        if self._prev is not None and self._prev[0] < t_s:
+            before = self._prev
+        stds = [self._stds_at(t) for t in times] if self._noise_faults else None
+        offsets = [self._glitch_offsets(t) for t in times] if self._glitches else None
+        make_rows = self._rows_numpy if n > VECTOR_MIN_BODIES else self._rows_python
+        frames = make_rows(times, t_s, poses, before, draws, stds, offsets)
+        extra = draws[:, 3 * n:].tolist()
+        for j in range(k):
+            self._emit(numbers[j], times[j], frames[j], *extra[j])
+
+    def _rows_python(self, times, t_s, poses, before, draws, stds, offsets):
+        """[(x, y, yaw) per body] per frame in plain floats: cheaper than numpy for a few bodies."""
+        n, now, z_all = self.n, poses.tolist(), draws.tolist()
+        if before is not None:
+            t0, prev = before[0], before[1].tolist()
+            span = t_s - t0
+            steps = [(x1 - x0, y1 - y0, _wrap(a1 - a0))       # yaw along the shorter arc
+                     for (x0, y0, a0), (x1, y1, a1) in zip(prev, now)]
+        pos_std, yaw_std = self._base_stds
+        out = []
+        for j, t in enumerate(times):
+            z = z_all[j]
+            if stds is not None:
+                pos_std, yaw_std = stds[j]
+            off = offsets[j] if offsets is not None else None
+            alpha = (t - t0) / span if before is not None else 0.0
+            rows = []
+            for i in range(n):
+                if before is not None:
+                    (x0, y0, a0), (dx, dy, da) = prev[i], steps[i]
+                    x, y, yaw = x0 + alpha * dx, y0 + alpha * dy, a0 + alpha * da
+                else:
+                    x, y, yaw = now[i]
+                x += pos_std[i] * z[i]
+                y += pos_std[i] * z[n + i]
+                yaw += yaw_std[i] * z[2 * n + i]
+                if off is not None and off[i] is not None:
+                    x, y, yaw = x + off[i][0], y + off[i][1], yaw + off[i][2]
+                rows.append((x, y, _wrap(yaw)))
+            out.append(rows)
+        return out
+
+    def _rows_numpy(self, times, t_s, poses, before, draws, stds, offsets):
+        """The same rows as ``_rows_python`` (same operations in the same order), vectorised."""
+        k, n = len(times), self.n
+        if before is not None:
+            t0, prev = before
+            step = poses - prev
+            step[:, 2] = wrap_angle(step[:, 2])
+            alpha = (np.array(times) - t0) / (t_s - t0)
+            meas = prev[None] + alpha[:, None, None] * step[None]
+        else:
+            meas = np.broadcast_to(poses, (k, n, 3)).copy()
+        if stds is None:
+            pos_std, yaw_std = self.pos_std, self.yaw_std
+        else:
+            pos_std, yaw_std = np.array([s[0] for s in stds]), np.array([s[1] for s in stds])
+        meas[:, :, 0] += pos_std * draws[:, 0:n]
+        meas[:, :, 1] += pos_std * draws[:, n:2 * n]
+        meas[:, :, 2] += yaw_std * draws[:, 2 * n:3 * n]
+        for j, off in enumerate(offsets or ()):
+            for i, o in enumerate(off or ()):
+                if o is not None:
+                    meas[j, i] += o
+        meas[:, :, 2] = wrap_angle(meas[:, :, 2])
+        return meas.tolist()
+
+    def _stds_at(self, t_s):
+        """Per-axis position and yaw standard deviations per body at frame time ``t_s``."""
+        pos, yaw = list(self._base_stds[0]), list(self._base_stds[1])
         for f in self._noise_faults:
             if active(f, t_s):
-                sel = slice(None) if f["body"] == "all" else self._index[f["body"]]
-                if f["position_m"] is not None:
-                    pos[sel] = f["position_m"]
-                if f["yaw_rad"] is not None:
-                    yaw[sel] = f["yaw_rad"]
+                for i in (range(self.n) if f["body"] == "all" else (self._index[f["body"]],)):
+                    if f["position_m"] is not None:
+                        pos[i] = f["position_m"]
+                    if f["yaw_rad"] is not None:
+                        yaw[i] = f["yaw_rad"]
         return pos, yaw
 
     def _glitch_offsets(self, t_s):
+        """Per body (dx_m, dy_m, dyaw_rad) or None, or None when no glitch is on."""
         off = None
         for f in self._glitches:
             if f["frames"] is not None:
@@ -232,9 +308,11 @@ class VirtualMocap:
                 on = active(f, t_s)
             if on:
                 if off is None:
-                    off = np.zeros((self.n, 3))
-                sel = slice(None) if f["body"] == "all" else self._index[f["body"]]
-                off[sel] += (f["dx_m"], f["dy_m"], f["dyaw_rad"])
+                    off = [None] * self.n
+                for i in (range(self.n) if f["body"] == "all" else (self._index[f["body"]],)):
+                    self.stats["glitched_poses"] += off[i] is None
+                    dx, dy, da = off[i] or (0.0, 0.0, 0.0)
+                    off[i] = (dx + f["dx_m"], dy + f["dy_m"], da + f["dyaw_rad"])
         return off
 
     def _lost_modes(self, t_s):
@@ -246,45 +324,46 @@ class VirtualMocap:
                         modes[rb] = f["mode"]
         return modes
 
-    def _make(self, number, t_s, truth, z, u_drop, u_jitter):
-        n = self.n
-        pos_std, yaw_std = self._stds(t_s)
-        meas = np.empty((n, 3))
-        meas[:, 0] = truth[:, 0] + pos_std * z[0:n]
-        meas[:, 1] = truth[:, 1] + pos_std * z[n:2 * n]
-        meas[:, 2] = truth[:, 2] + yaw_std * z[2 * n:3 * n]
-        off = self._glitch_offsets(t_s)
-        if off is not None:
-            meas += off
-            self.stats["glitched_poses"] += int(np.count_nonzero(np.any(off != 0, axis=1)))
-        meas[:, 2] = wrap_angle(meas[:, 2])
-        self.stats["frames"] += 1
+    def _poses_with_losses(self, t_s, rows):
+        """The frame's poses when bodies may be lost (held pose, invalid) or absent."""
         lost = self._lost_modes(t_s) if self._lost else {}
+        held = self._held
         poses = {}
-        rows = meas.tolist()
-        for k, rb in enumerate(self.ids):
+        for k, (rb, (x, y, yaw)) in enumerate(zip(self.ids, rows)):
             if rb in self.undefined:
                 continue
             mode = lost.get(rb)
             if mode is None:
-                x, y, yaw = rows[k]
+                held[k] = (x, y, yaw)
                 poses[rb] = Pose(x, y, yaw, t_s, True)
-                self._held[k] = rows[k]
                 continue
             self.stats["lost_poses"] += 1
             if mode == "invalid":
-                if np.isnan(self._held[k, 0]):
-                    self._held[k] = rows[k]         # lost from its first frame: Motive's first guess
-                x, y, yaw = self._held[k].tolist()
-                poses[rb] = Pose(x, y, yaw, t_s, False)
-        if any(active(f, t_s) for f in self._dropouts):
+                if held[k] is None:
+                    held[k] = (x, y, yaw)           # lost from its first frame: Motive's first guess
+                hx, hy, hyaw = held[k]
+                poses[rb] = Pose(hx, hy, hyaw, t_s, False)
+        return poses
+
+    def _emit(self, number, t_s, rows, z_drop, z_jitter):
+        """One frame's poses (rows: measured (x, y, yaw) per body) into the delivery queue, unless dropped.
+
+        ``z_drop``, ``z_jitter``: standard normal draws, turned into uniforms when used."""
+        self.stats["frames"] += 1
+        if not self._lost and not self.undefined:          # the common case: every body tracked
+            poses = {rb: Pose(x, y, yaw, t_s, True) for rb, (x, y, yaw) in zip(self.ids, rows)}
+        else:
+            poses = self._poses_with_losses(t_s, rows)
+        if self._dropouts and any(active(f, t_s) for f in self._dropouts):
             self.stats["dropped"]["script"] += 1
             return
-        if u_drop < self.dropout_prob:
+        if self.dropout_prob and _uniform(z_drop) < self.dropout_prob:
             self.stats["dropped"]["random"] += 1
             return
         latency = self._last_active(self._latency_faults, t_s, "latency_s", self.latency_s)
-        delivery = max(t_s + latency + self.latency_jitter_s * float(u_jitter), self._last_delivery_s)
+        if self.latency_jitter_s:
+            latency += self.latency_jitter_s * _uniform(z_jitter)
+        delivery = max(t_s + latency, self._last_delivery_s)
         self._last_delivery_s = delivery
         with self._lock:
             self._queue.append(Frame(number, t_s, poses, delivery))

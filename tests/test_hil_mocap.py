@@ -95,6 +95,11 @@ def test_zero_noise_gives_the_exact_pose_and_interpolates_between_steps():
             p = f.poses[rb]
             assert (p.x_m, p.y_m, p.yaw_rad, p.t_s, p.valid) == (*STILL[k], f.timestamp_s, True)
     moving = run(make(noise_position_m=0, noise_yaw_rad=0), 2.0, poses=circles)
+    wrapped = run(make(noise_position_m=0, noise_yaw_rad=0), 2.0,
+                  poses=lambda t: np.column_stack([circles(t)[:, :2], wrap_angle(circles(t)[:, 2])]))
+    assert len(wrapped) == len(moving)
+    assert all(abs(wrap_angle(a.poses[rb].yaw_rad - b.poses[rb].yaw_rad)) < 1e-9     # yaw wrapped in the
+               for a, b in zip(wrapped, moving) for rb in IDS)                       # input: still the short way
     off_grid = [f for f in moving if abs(f.timestamp_s / STEP_S - round(f.timestamp_s / STEP_S)) > 0.1]
     assert len(off_grid) > 100          # 120 Hz frames fall between the 10 ms physics steps
     for f in moving:
@@ -221,7 +226,8 @@ BAD = [
     ({"kind": "dropout"}, r"mocap fault 1 \(dropout\): at_s: missing"),
     ({"at_s": -1, "kind": "dropout"}, r"at_s: must be >= 0, got -1"),
     ({"at_s": 2, "until_s": 1, "kind": "dropout"}, r"until_s: 1 must be after at_s 2"),
-    ({"at_s": 1, "kind": "glitch", "body": 1, "dyaw_rad": "pi"}, r"\(glitch\): dyaw_rad: must be a finite number, got 'pi'"),
+    ({"at_s": 1, "kind": "glitch", "body": 1, "dyaw_rad": "pi"},
+     r"\(glitch\): dyaw_rad: must be a finite number, got 'pi'"),
     ({"at_s": 1, "kind": "glitch", "body": 9}, r"body: 9 is not a rigid body of the mocap \(1, 2, 3 or 'all'\)"),
     ({"at_s": 1, "kind": "glitch", "frames": 0}, r"frames: must be a whole number >= 1"),
     ({"at_s": 1, "until_s": 2, "kind": "glitch", "frames": 2}, r"frames: give frames or until_s, not both"),
@@ -340,3 +346,26 @@ def test_wall_clock_frames_match_lockstep_through_the_real_client(transport):
             assert abs(wrap_angle(q.yaw_rad - p.yaw_rad)) < 2e-6
     assert any(not p.valid for f in got for p in f.poses.values())
     assert any(3 not in f.poses for f in got)
+
+
+def test_vectorised_frames_equal_the_plain_float_ones(monkeypatch):
+    """Many bodies are computed with numpy, a few in floats: both give the same frames."""
+    import hil_tests.mocap as mocap_module
+    ids = tuple(range(1, 15))
+    faults = [{"at_s": 0.2, "until_s": 0.4, "kind": "noise", "body": 3, "position_m": 0.01, "yaw_rad": 0.1},
+              {"at_s": 0.3, "kind": "glitch", "body": 5, "dx_m": 0.3, "dyaw_rad": math.pi, "frames": 3},
+              {"at_s": 0.5, "until_s": 0.6, "kind": "glitch", "body": "all", "dy_m": -0.1},
+              {"at_s": 0.1, "until_s": 0.7, "kind": "lost_body", "body": 7}]
+    ph = np.linspace(0.0, 6.0, len(ids))
+
+    def poses(t):
+        return np.column_stack([2 + 0.3 * np.cos(t + ph), 1.5 + 0.3 * np.sin(t + ph), wrap_angle(t + ph + 3.0)])
+
+    def frames(vector_min):
+        monkeypatch.setattr(mocap_module, "VECTOR_MIN_BODIES", vector_min)
+        vm = VirtualMocap(ids, np.random.default_rng(5), faults=faults, noise_yaw_rad=0.05)
+        return run(vm, 1.0, poses=poses), vm.stats
+
+    (vec, vec_stats), (flt, flt_stats) = frames(len(ids) - 1), frames(len(ids))
+    assert len(vec) > 100 and vec_stats == flt_stats
+    assert vec == flt
