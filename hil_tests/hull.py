@@ -6,7 +6,13 @@ mass on the diagonal and the matching Coriolis/centripetal terms::
 
     m11 du/dt = m22 v r + X_u u + X_uu |u| u + tau_X
     m22 dv/dt = -m11 u r + Y_v v + Y_vv |v| v + tau_Y
-    m33 dr/dt = -(m22 - m11) u v + N_r r + N_rr |r| r + tau_N
+    m33 dr/dt = -(m22 - m11) u v + N_r r + N_rr |r| r + x_s F_s + tau_N
+
+with the skeg's lift ``F_s = Y_s |u| (v + x_s r)`` (added to the sway
+equation too): a small fin under the stern at ``x_s`` (< 0, aft) whose side
+force follows the flow's side slip there. Without it the Munk moment
+``-(m22 - m11) u v`` makes the hull directionally unstable (see
+:mod:`hil_tests.hull_params`).
 
     m11 = m - X_udot, m22 = m - Y_vdot, m33 = I_z - N_rdot
 
@@ -50,7 +56,7 @@ from .hull_params import HullParams
 
 # columns of the (n, 13) parameter matrix the compiled step reads
 _COLUMNS = ("m11", "m22", "m33", "xu", "xuu", "yv", "yvv", "nr", "nrr",
-            "k_fwd", "k_rev", "arm", "motor_tau")
+            "k_fwd", "k_rev", "arm", "motor_tau", "skeg_y", "skeg_x")
 _njit = njit_cached(depends_on=(_current,), cache=True)
 _njit_inline = njit_cached(depends_on=(_current,), cache=True, inline="always")
 
@@ -85,9 +91,11 @@ def _forces(pm, i, p0l, p0r, cl, cr, dt):
 def _rates(pm, i, psi, u, v, r, tx, ty, tn, vcx, vcy):
     """d/dt of (x, y, psi, u, v, r) for boat ``i``; (vcx, vcy) the water's velocity m/s."""
     m11, m22, m33 = pm[i, 0], pm[i, 1], pm[i, 2]
+    # skeg lift: lateral force at x_s from the flow's side slip there, v + x_s r
+    fy = pm[i, 13] * abs(u) * (v + pm[i, 14] * r)
     du = (m22 * v * r + pm[i, 3] * u + pm[i, 4] * abs(u) * u + tx) / m11
-    dv = (-m11 * u * r + pm[i, 5] * v + pm[i, 6] * abs(v) * v + ty) / m22
-    dr = (-(m22 - m11) * u * v + pm[i, 7] * r + pm[i, 8] * abs(r) * r + tn) / m33
+    dv = (-m11 * u * r + pm[i, 5] * v + pm[i, 6] * abs(v) * v + fy + ty) / m22
+    dr = (-(m22 - m11) * u * v + pm[i, 7] * r + pm[i, 8] * abs(r) * r + pm[i, 14] * fy + tn) / m33
     c, s = math.cos(psi), math.sin(psi)
     return u * c - v * s + vcx, u * s + v * c + vcy, r, du, dv, dr
 
@@ -178,6 +186,7 @@ class Hulls:
             "xu": a("x_u"), "xuu": a("x_uu"), "yv": a("y_v"), "yvv": a("y_vv"),
             "nr": a("n_r"), "nrr": a("n_rr"), "k_fwd": a("thrust_fwd_n"),
             "k_rev": a("thrust_rev_n"), "arm": a("thruster_arm_m"), "motor_tau": a("motor_tau_s"),
+            "skeg_y": a("skeg_lift_n_s2pm2"), "skeg_x": a("skeg_x_m"),
         }
         self._pm = np.ascontiguousarray(np.stack([cols[c] for c in _COLUMNS], axis=1))
         for j, c in enumerate(_COLUMNS):

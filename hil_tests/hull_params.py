@@ -26,12 +26,30 @@ Added mass is not scaled from CyberShip II but follows the rules of thumb in
 Fossen's Handbook of Marine Craft Hydrodynamics (2011, sec. 6.4):
 ``X_udot = -0.1 m``, ``Y_vdot = -1.5 m``, ``N_rdot = -1.7 I_z``.
 
-The thrusters are chosen, not scaled: full forward thrust on both gives the
-Froude-scaled equivalent of CyberShip II's 1 m/s, ``1.0 * lam^0.5 = 0.446
-m/s``; reverse thrust is 60 % of forward (a fixed-pitch propeller run
+The thrusters are chosen, not scaled: each gives twice the thrust that
+would hold the Froude-scaled equivalent of CyberShip II's 1 m/s
+(``1.0 * lam^0.5 = 0.446 m/s``), 16 mN, so the boat tops out at 0.67 m/s and
+has the yaw authority to circle 0.1 m (a twin-thruster hull steers only by
+the thrust difference over the short lever arm); reverse thrust is 60 % of forward (a fixed-pitch propeller run
 backwards); the thrusters sit 0.06 m either side of the centre line (a
 0.25 m x 0.14 m hull); the motor lag is 0.1 s (a small brushed motor with a
 propeller). Contact radius 0.125 m: half the length.
+
+The skeg is chosen too. Scaled CyberShip II with these added masses is
+directionally unstable: the Munk moment ``-(m22 - m11) u v`` exceeds what the
+Froude-scaled sway and yaw damping restore (the straight-line stability
+determinant is about -1e-2 at top speed), so a 0.1 % thrust imbalance ends in
+a spin on the spot. Small twin-thruster boats carry a skeg for exactly this
+reason. Its side force is that of a slender low-aspect-ratio fin on a
+reflection plane (the hull bottom), Jones' slender-wing lift
+``L = (pi/2) rho s^2 U^2 alpha`` (R. T. Jones, NACA Report 835, 1946; lift
+depends on the span only), doubled by the reflection: with the flow's side
+slip ``alpha = (v + x_s r) / |u|`` at the skeg, ``F = Y_s |u| (v + x_s r)``
+with ``Y_s = -(1/2) rho pi s^2``. A 0.04 m deep skeg 0.07 m aft gives
+``Y_s = -2.51 N s^2/m^2``, enough to make every hull of ``RANGES`` straight-line
+stable at every speed (:func:`straight_line_margin` > 0), and no further
+aft: each centimetre aft adds yaw damping ``Y_s x_s^2 |u|`` the thrusters
+must overcome to turn.
 
 ``RANGES`` gives, per field, the (low, high) the robustness tests sweep: the
 spread between hulls built to one drawing, wet or dry, with a battery more
@@ -57,6 +75,10 @@ CS2_TOP_SPEED_MPS = 1.0
 
 LENGTH_M = 0.25
 SCALE = LENGTH_M / CS2_LENGTH_M       # lam = 0.1992
+THRUST_FACTOR = 2.0                   # thrusters twice what the scaled top speed needs
+RHO_WATER = 1000.0                    # kg/m^3, fresh water
+SKEG_SPAN_M = 0.04                    # skeg depth below the hull
+SKEG_X_M = -0.07                      # skeg 0.07 m aft of the centre of gravity
 
 
 def _damping(u, xu, xuu):
@@ -85,6 +107,8 @@ class HullParams:
     thruster_arm_m: float  # lateral offset of each thruster from the centre line
     motor_tau_s: float    # first-order propeller speed lag
     hull_radius_m: float  # contact radius (walls, other boats)
+    skeg_lift_n_s2pm2: float = 0.0   # Y_s: skeg side force per |u| (v + x_s r), N s^2/m^2 (<= 0)
+    skeg_x_m: float = 0.0            # x_s: skeg position along the hull, m (< 0: aft)
 
     def validate(self):
         bad = []
@@ -94,7 +118,7 @@ class HullParams:
             if not (math.isfinite(v) and v > 0):
                 bad.append(f"{name} = {v} (must be > 0)")
         for name in ("x_udot_kg", "y_vdot_kg", "n_rdot_kgm2", "x_u", "x_uu", "y_v", "y_vv",
-                     "n_r", "n_rr"):
+                     "n_r", "n_rr", "skeg_lift_n_s2pm2", "skeg_x_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v <= 0):
                 bad.append(f"{name} = {v} (Fossen's sign: must be <= 0)")
@@ -133,7 +157,7 @@ def _nominal():
     iz = CS2_INERTIA_Z_KGM2 * lam ** 5
     xu, xuu = CS2_X_U * lam ** 2.5, CS2_X_UU * lam ** 2
     top = CS2_TOP_SPEED_MPS * lam ** 0.5
-    thrust = _damping(top, xu, xuu) / 2.0
+    thrust = THRUST_FACTOR * _damping(top, xu, xuu) / 2.0
     return HullParams(
         mass_kg=m, inertia_z_kgm2=iz,
         x_udot_kg=-0.1 * m, y_vdot_kg=-1.5 * m, n_rdot_kgm2=-1.7 * iz,
@@ -141,7 +165,22 @@ def _nominal():
         y_v=CS2_Y_V * lam ** 2.5, y_vv=CS2_Y_VV * lam ** 2,
         n_r=CS2_N_R * lam ** 4.5, n_rr=CS2_N_RR * lam ** 5,
         thrust_fwd_n=thrust, thrust_rev_n=0.6 * thrust,
-        thruster_arm_m=0.06, motor_tau_s=0.1, hull_radius_m=0.125).validate()
+        thruster_arm_m=0.06, motor_tau_s=0.1, hull_radius_m=0.125,
+        skeg_lift_n_s2pm2=-0.5 * RHO_WATER * math.pi * SKEG_SPAN_M ** 2, skeg_x_m=SKEG_X_M).validate()
+
+
+def straight_line_margin(p, u_mps):
+    """Straight-line (sway-yaw) stability margin at surge speed ``u_mps``: > 0 stable.
+
+    The determinant of the linearised sway-yaw system about straight motion at
+    u = U (it is stable when positive, the trace being negative)."""
+    m11, m22 = p.mass_kg - p.x_udot_kg, p.mass_kg - p.y_vdot_kg
+    ys, xs = p.skeg_lift_n_s2pm2 * u_mps, p.skeg_x_m
+    a11 = p.y_v + ys
+    a12 = -m11 * u_mps + ys * xs
+    a21 = -(m22 - m11) * u_mps + ys * xs
+    a22 = p.n_r + ys * xs * xs
+    return a11 * a22 - a12 * a21
 
 
 NOMINAL = _nominal()
@@ -161,6 +200,8 @@ RANGES = {
     "thrust_rev_n": (0.4, 0.8),      # fraction of thrust_fwd_n
     "thruster_arm_m": (0.85, 1.15),
     "motor_tau_s": (0.05, 0.3),      # seconds
+    "skeg_lift_n_s2pm2": (0.9, 1.1),   # a part cut to a drawing: little spread
+    "skeg_x_m": (0.95, 1.05),
 }
 
 
@@ -196,7 +237,8 @@ def corners(base=NOMINAL):
                     ch = {}
                     for name in ("mass_kg", "inertia_z_kgm2"):
                         ch[name] = getattr(base, name) * RANGES[name][sm]
-                    for name in ("x_u", "x_uu", "y_v", "y_vv", "n_r", "n_rr"):
+                    for name in ("x_u", "x_uu", "y_v", "y_vv", "n_r", "n_rr", "skeg_lift_n_s2pm2",
+                                 "skeg_x_m"):
                         ch[name] = getattr(base, name) * RANGES[name][sd]
                     ch["thrust_fwd_n"] = base.thrust_fwd_n * RANGES["thrust_fwd_n"][st]
                     ch["thrust_rev_n"] = ch["thrust_fwd_n"] * RANGES["thrust_rev_n"][st]
