@@ -13,16 +13,19 @@ from hil_tests.hull import Hulls
 from hil_tests.hull_params import FIELDS, NOMINAL, HullParams, sample
 from identify_runs import simulate_run, write_mcap, write_motive_csv, write_thrust_csv
 
-# parameters every good run determines to a few per cent; y_v (linear sway drag, small next
-# to the quadratic one at the sway speeds a twin-thruster boat reaches) is only held to 3 sigma
-WELL_DETERMINED = ("m11_kg", "m22_kg", "m33_kgm2", "x_u", "x_uu", "y_vv", "n_r", "n_rr",
-                   "thrust_rev_n", "thruster_arm_m", "motor_tau_s")
-TOLERANCE = 0.10
+# (tolerance, largest relative standard error) per parameter, beyond "within 3 sigma" for all.
+# Surge and the mass ratio are determined to a per cent; yaw (m33 through the Munk and skeg
+# moments), the arm, the skeg and the motor lag to several; the sway drags y_v, y_vv and n_rr
+# hardly at all on a hull the skeg keeps straight (sway speeds of a few mm/s), so 3 sigma only.
+BOUNDS = {name: (0.10, 0.05) for name in ("m11_kg", "m22_kg", "x_u", "x_uu", "thrust_rev_n")}
+BOUNDS.update({name: (0.25, 0.15) for name in ("m33_kgm2", "n_r", "thruster_arm_m", "motor_tau_s",
+                                               "skeg_lift_n_s2pm2", "skeg_x_m")})
 
 
 def truth(p):
     h = Hulls(p, 1)
     out = {f: getattr(p, f) for f in FIELDS}
+    out.update(skeg_lift_n_s2pm2=getattr(p, "skeg_lift_n_s2pm2", 0.0), skeg_x_m=getattr(p, "skeg_x_m", 0.0))
     out.update(m11_kg=h.m11[0], m22_kg=h.m22[0], m33_kgm2=h.m33[0])
     return out
 
@@ -39,12 +42,13 @@ def check_recovered(summ, p, scale=1.0):
     for name, got in summ["params"].items():
         if name == "thrust_fwd_n":
             continue
-        want = t[name] * (1.0 if name in ("motor_tau_s", "thruster_arm_m") else scale)
+        want = t[name] * (1.0 if name in ("motor_tau_s", "thruster_arm_m", "skeg_x_m") else scale)
         v, se = got["value"], got["se"]
         assert abs(v - want) <= 3 * se + 1e-12, f"{name}: {v:.5g} vs truth {want:.5g}, se {se:.2g}"
-        if name in WELL_DETERMINED:
-            assert abs(v - want) <= TOLERANCE * abs(want), f"{name}: {v:.5g} vs truth {want:.5g}"
-            assert se <= 0.05 * abs(want), f"{name}: se {se:.2g} too large for a rich run"
+        if name in BOUNDS:
+            tol, rel_se = BOUNDS[name]
+            assert abs(v - want) <= tol * abs(want), f"{name}: {v:.5g} vs truth {want:.5g}"
+            assert se <= rel_se * abs(want), f"{name}: se {se:.2g} too large for a rich run"
 
 
 @pytest.fixture(scope="module")

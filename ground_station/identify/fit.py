@@ -6,12 +6,21 @@ of :mod:`hil_tests.hull`, divided by its mass, is linear in its groups::
 
     du/dt = a1 v r + a2 u + a3 |u|u + a4 F+ + a5 F-
             a = (m22/m11, X_u/m11, X_uu/m11, k_fwd/m11, k_rev/m11)
-    dv/dt = b1 u r + b2 v + b3 |v|v
-            b = (-m11/m22, Y_v/m22, Y_vv/m22)
-    dr/dt = c1 u v + c2 r + c3 |r|r + c4 Q+ + c5 Q-
-            c = ((m11-m22)/m33, N_r/m33, N_rr/m33, arm k_fwd/m33, arm k_rev/m33)
+    dv/dt + u r / a1 = b1 v + b2 |v|v + b3 |u|v + b4 |u|r
+            b = (Y_v/m22, Y_vv/m22, Y_s/m22, Y_s x_s/m22)
+    dr/dt = c1 zeta + c2 r + c3 |r|r + c4 Q+ + c5 Q-
+            zeta = (1/a1 - 1) u v + b4 |u|v + (b4^2/b3) |u|r
+            c = (m22/m33, N_r/m33, N_rr/m33, arm k_fwd/m33, arm k_rev/m33)
 
-These 13 groups are what poses and thrust commands determine: every force
+with the skeg's lift ``Y_s |u| (v + x_s r)`` in sway and ``x_s`` times it in
+yaw. The sway equation takes its Coriolis term -m11 u r / m22 from the
+surge's a1, and the yaw equation its Munk and skeg moments, all proportional
+to m22/m33, from a1 and b: while the boat moves forward, ``u r`` and
+``|u| r`` (and ``u v`` and ``|u| v``) are the same signal, so a free
+coefficient each could not be told apart. The fit is sequential, surge,
+then sway, then yaw, on the same rows and blocks.
+
+These 14 groups are what poses and thrust commands determine: every force
 in the model can be multiplied by one constant without changing the motion.
 The motor lag ``tau`` enters F and Q; it is chosen on a log grid
 (``TAU_GRID_S``, refined by a parabola) to minimise the surge and yaw
@@ -37,8 +46,8 @@ from . import kinematics, propulsion
 from .runs import RunError
 
 SURGE = ("m22/m11", "X_u/m11", "X_uu/m11", "k_fwd/m11", "k_rev/m11")
-SWAY = ("-m11/m22", "Y_v/m22", "Y_vv/m22")
-YAW = ("(m11-m22)/m33", "N_r/m33", "N_rr/m33", "arm*k_fwd/m33", "arm*k_rev/m33")
+SWAY = ("Y_v/m22", "Y_vv/m22", "Y_s/m22", "Y_s*x_s/m22")
+YAW = ("m22/m33", "N_r/m33", "N_rr/m33", "arm*k_fwd/m33", "arm*k_rev/m33")
 GROUPS = SURGE + SWAY + YAW
 TAU_GRID_S = np.geomspace(0.01, 1.5, 61)
 BLOCK_S = 2.0
@@ -49,9 +58,9 @@ SAME_CORR = 0.999       # regressors this correlated cannot be told apart
 
 @dataclass
 class Fit:
-    groups: np.ndarray          # (13,) point estimate, order GROUPS
+    groups: np.ndarray          # (14,) point estimate, order GROUPS
     tau_s: float
-    boot: np.ndarray            # (replicas, 14): groups and tau of each refit
+    boot: np.ndarray            # (replicas, 15): groups and tau of each refit
     r2: dict                    # fraction of each acceleration's mean square explained
     rows: int
     duration_s: float
@@ -63,8 +72,9 @@ class Fit:
 def _regressors(b):
     """Velocity regressors of the three balances from one frame set (kinematics.Body)."""
     surge = np.stack([b.v * b.r, b.u, np.abs(b.u) * b.u], axis=1)
-    sway = np.stack([b.u * b.r, b.v, np.abs(b.v) * b.v], axis=1)
-    yaw = np.stack([b.u * b.v, b.r, np.abs(b.r) * b.r], axis=1)
+    au = np.abs(b.u)
+    sway = np.stack([b.u * b.r, b.v, np.abs(b.v) * b.v, au * b.v, au * b.r], axis=1)
+    yaw = np.stack([b.u * b.v, au * b.v, au * b.r, b.r, np.abs(b.r) * b.r], axis=1)
     return surge, sway, yaw
 
 
@@ -92,6 +102,48 @@ def _solve(s):
     rss = s[..., a, a] - 2 * np.sum(theta * xya, axis=-1) + quad(xx)
     cross = s[..., a, b] - np.sum(theta * (xyb + zya), axis=-1) + quad(zx)
     return theta, rss, cross
+
+
+def _sway_transform(a1):
+    """(..., 12, 10): moves -u r / a1 of the sway balance to the known side."""
+    beta = -1.0 / np.asarray(a1, dtype=float)
+    t = np.zeros(beta.shape + (12, 10))
+    for i in range(4):
+        t[..., 1 + i, i] = 1.0
+        t[..., 6 + i, 4 + i] = 1.0
+    t[..., 10, 8], t[..., 5, 8] = 1.0, -beta
+    t[..., 11, 9], t[..., 0, 9] = 1.0, -beta
+    return t
+
+
+def _yaw_transform(a1, b):
+    """(..., 16, 12): the Munk and skeg moments folded into one regressor zeta."""
+    w = np.stack([1.0 / a1 - 1.0, b[..., 3], b[..., 3] ** 2 / b[..., 2]], axis=-1)
+    t = np.zeros(np.shape(a1) + (16, 12))
+    for full, red in ((0, 0), (7, 5)):
+        t[..., full:full + 3, red] = w
+        for i in range(4):
+            t[..., full + 3 + i, red + 1 + i] = 1.0
+    t[..., 14, 10] = t[..., 15, 11] = 1.0
+    return t
+
+
+def _reduce(s, t):
+    return np.einsum("...ia,...ij,...jb->...ab", t, s, t)
+
+
+def _chain(ss, sw, sy):
+    """Surge, then sway, then yaw from summed normal equations (any leading batch shape).
+
+    Returns (14 groups, surge cross residual, yaw cross residual, R^2 parts)."""
+    th_s, rss_s, cr_s = _solve(ss)
+    a1 = th_s[..., 0]
+    sw_r = _reduce(np.broadcast_to(sw, a1.shape + sw.shape[-2:]), _sway_transform(a1))
+    th_w, rss_w, _ = _solve(sw_r)
+    sy_r = _reduce(sy, _yaw_transform(a1, th_w))
+    th_y, rss_y, cr_y = _solve(sy_r)
+    r2 = (1 - rss_s / ss[..., -2, -2], 1 - rss_w / sw_r[..., -2, -2], 1 - rss_y / sy_r[..., -2, -2])
+    return np.concatenate([th_s, th_w, th_y], axis=-1), cr_s, cr_y, r2
 
 
 def _excitation(path, body, surge, prop_rows):
@@ -144,7 +196,7 @@ class _Problem:
         self.grid_t, self.cmd = propulsion.esc_commands(motor_t, run.pulse_us, t0, t1, start_armed)
         xa = [x[keep] for x in _regressors(m.a)]
         xb = [x[keep] for x in _regressors(m.b)]
-        self.surge, self.yaw = (xb[0], xa[0]), (xb[2], xa[2])
+        self.surge, self.yaw = (xb[0], xa[0]), (xb[2], xa[2])   # (instruments, regressors)
         self.du, self.dr = m.a.du[keep], m.a.dr[keep]
         self.du_b, self.dr_b = m.b.du[keep], m.b.dr[keep]
         sway = np.column_stack([xb[1], xa[1], m.a.dv[keep], m.b.dv[keep]])
@@ -171,12 +223,12 @@ class _Problem:
         return zs, zy
 
     def estimate(self, w):
-        """(13 groups, tau) for block weights ``w`` (K,)."""
+        """(14 groups, tau, grid index) for block weights ``w`` (K,)."""
         ss = np.einsum("k,jkab->jab", w, self.surge_s)
         sy = np.einsum("k,jkab->jab", w, self.yaw_s)
+        sw = np.einsum("k,kab->ab", w, self.sway_s)
         n = float(w @ np.diff(np.r_[self.starts, self.rows]))
-        _, _, rs = _solve(ss)
-        _, _, ry = _solve(sy)
+        _, rs, ry, _ = _chain(ss, sw, sy)
         obj = (rs / self.norm_u + ry / self.norm_r) / n
         j = int(np.argmin(obj))
         lg = np.log(TAU_GRID_S)
@@ -189,24 +241,17 @@ class _Problem:
             x = lg[j]
         k = int(np.clip(np.searchsorted(lg, x) - 1, 0, len(lg) - 2))
         f = (x - lg[k]) / (lg[k + 1] - lg[k])
-        th_s = _solve((1 - f) * ss[k] + f * ss[k + 1])[0]
-        th_y = _solve((1 - f) * sy[k] + f * sy[k + 1])[0]
-        th_w = _solve(np.einsum("k,kab->ab", w, self.sway_s))[0]
-        return np.concatenate([th_s, th_w, th_y]), float(np.exp(x)), j
+        groups = _chain((1 - f) * ss[k] + f * ss[k + 1], sw, (1 - f) * sy[k] + f * sy[k + 1])[0]
+        return groups, float(np.exp(x)), j
 
     def exact(self, tau):
         zs, zy = self._z(tau)
-        th_s, rs, _ = _solve(zs.T @ zs)
-        th_y, ry, _ = _solve(zy.T @ zy)
-        sw = self.sway_s.sum(axis=0)
-        th_w, rw, _ = _solve(sw)
-        r2 = {"surge": 1 - rs / (zs[:, -2] @ zs[:, -2]), "sway": 1 - rw / sw[-2, -2],
-              "yaw": 1 - ry / (zy[:, -2] @ zy[:, -2])}
-        return np.concatenate([th_s, th_w, th_y]), {k: float(v) for k, v in r2.items()}
+        groups, _, _, r2 = _chain(zs.T @ zs, self.sway_s.sum(axis=0), zy.T @ zy)
+        return groups, {k: float(v) for k, v in zip(("surge", "sway", "yaw"), r2)}
 
 
 def fit_run(run, rng, window_s=0.4, replicas=200, start_armed=True, time_offset_s=0.0):
-    """Fit the 13 groups and the motor lag of one boat's run (a :class:`runs.Run`)."""
+    """Fit the 14 groups and the motor lag of one boat's run (a :class:`runs.Run`)."""
     pb = _Problem(run, window_s, start_armed, time_offset_s)
     k = pb.starts.size
     _, tau, j = pb.estimate(np.ones(k))

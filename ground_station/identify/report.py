@@ -8,9 +8,10 @@ balance). Then, with ``K = thrust_fwd_n``::
 
     m11 = K / (k_fwd/m11)         X_u, X_uu, thrust_rev_n = group * m11
     m22 = (m22/m11) * m11         Y_v, Y_vv = group * m22
-    m33 = (m11 - m22) / ((m11-m22)/m33)    (the Munk moment; or, with a measured
-                                            arm, m33 = arm K / (arm*k_fwd/m33))
+    m33 = m22 / (m22/m33)         (the Munk and skeg moments; or, with a measured
+                                   arm, m33 = arm K / (arm*k_fwd/m33))
     N_r, N_rr = group * m33       thruster_arm_m = (arm*k_fwd/m33) m33 / K
+    skeg_lift_n_s2pm2 = (Y_s/m22) m22,   skeg_x_m = (Y_s*x_s/m22) / (Y_s/m22)
 
 m11, m22 and m33 are rigid-body plus added mass: no motion separates the two.
 The split uses the dry mass if given (``mass_kg``), else Fossen's rule of
@@ -26,7 +27,7 @@ import math
 
 import numpy as np
 
-from hil_tests.hull_params import FIELDS, HullParams
+from hil_tests.hull_params import FIELDS, NOMINAL, HullParams
 
 from .fit import GROUPS
 
@@ -41,7 +42,7 @@ def physical(g, thrust_fwd_n, mass_kg=None, arm_m=None):
     m11 = k / a["k_fwd/m11"]
     m22 = a["m22/m11"] * m11
     if arm_m is None:
-        m33 = (m11 - m22) / a["(m11-m22)/m33"]
+        m33 = m22 / a["m22/m33"]
         arm = a["arm*k_fwd/m33"] * m33 / k
     else:
         m33 = arm_m * k / a["arm*k_fwd/m33"]
@@ -57,10 +58,11 @@ def physical(g, thrust_fwd_n, mass_kg=None, arm_m=None):
         "n_r": a["N_r/m33"] * m33, "n_rr": a["N_rr/m33"] * m33,
         "thrust_fwd_n": np.full_like(m11, k), "thrust_rev_n": a["k_rev/m11"] * m11,
         "thruster_arm_m": arm, "motor_tau_s": g[..., -1],
+        "skeg_lift_n_s2pm2": a["Y_s/m22"] * m22, "skeg_x_m": a["Y_s*x_s/m22"] / a["Y_s/m22"],
     }
 
 
-def summary(fit, run, thrust_fwd_n, scale_given, mass_kg=None, arm_m=None, base=None):
+def summary(fit, run, thrust_fwd_n, scale_given, mass_kg=None, arm_m=None, base=NOMINAL):
     """Everything the command prints, as plain data (also the --json output)."""
     point = np.r_[fit.groups, fit.tau_s]
     est, boot = physical(point, thrust_fwd_n, mass_kg, arm_m), physical(fit.boot, thrust_fwd_n, mass_kg, arm_m)
@@ -81,8 +83,10 @@ def summary(fit, run, thrust_fwd_n, scale_given, mass_kg=None, arm_m=None, base=
                    for name in est},
         "fixed": fixed,
         "split": "mass_kg given" if mass_kg is not None else "Fossen: X_udot = -0.1 m, N_rdot = -1.7 I_z",
-        "m33_from": "thruster_arm_m given" if arm_m is not None else "Munk moment (m11 - m22) u v",
-        "hull_radius_m": float((base.hull_radius_m if base else 0.125)),
+        "m33_from": "thruster_arm_m given" if arm_m is not None else "Munk and skeg moments",
+        # fields the motion does not determine (the contact radius, anything the hull model
+        # grows later): the base hull's values, said so in the snippet
+        "not_identified": {name: float(getattr(base, name)) for name in FIELDS if name not in est},
     }
 
 
@@ -98,7 +102,7 @@ def hull_params(summ):
     """The identified hull as HullParams (raises ValueError if it is not a valid hull)."""
     p = summ["params"]
     values = {name: p[name]["value"] for name in FIELDS if name in p}
-    values["hull_radius_m"] = summ["hull_radius_m"]
+    values.update(summ["not_identified"])
     return HullParams(**values).validate()
 
 
@@ -106,8 +110,9 @@ def yaml_snippet(summ):
     p = summ["params"]
     lines = ["simulation:", "  hull:"]
     for name in FIELDS:
-        if name == "hull_radius_m":
-            lines.append(f"    {name}: {summ['hull_radius_m']:.4g}".ljust(40) + "# not identified: contact radius")
+        if name in summ["not_identified"]:
+            lines.append(f"    {name}: {summ['not_identified'][name]:.5g}".ljust(40)
+                         + "# not identified: the nominal hull's")
             continue
         v, s = p[name]["value"], p[name]["se"]
         note = summ["fixed"][name] if name in summ["fixed"] else f"+- {s:.2g}" + _flag(v, s)
@@ -136,9 +141,6 @@ def render(summ):
     for name in GROUPS:
         v, s = g[name]["value"], g[name]["se"]
         lines.append(f"  {name:<16}{v:12.5g}{s:11.2g}{100 * _rel(v, s):7.1f}%" + _flag(v, s))
-    sw = g["-m11/m22"]
-    lines.append(f"  check: m22/m11 from surge {g['m22/m11']['value']:.4g}, from sway "
-                 f"{-1 / sw['value']:.4g} (the surge value is used)")
     p = summ["params"]
     scale = p["thrust_fwd_n"]["value"]
     lines += [
