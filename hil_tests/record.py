@@ -34,6 +34,9 @@ import math
 SCHEMA_VERSION = 1
 
 
+_PLAIN = {int, float, str, bool, type(None)}
+
+
 def _clean(v):
     if isinstance(v, float) and not math.isfinite(v):
         return None
@@ -52,11 +55,15 @@ class Record:
         self._hash = hashlib.sha256()
 
     def add(self, topic, t_us, **fields):
-        msg = {k: _clean(v) for k, v in fields.items()}
-        self.entries.append((topic, int(t_us), msg))
-        line = json.dumps([topic, int(t_us), msg], sort_keys=True, separators=(",", ":"))
-        self._hash.update(line.encode())
-        self._hash.update(b"\n")
+        for k, v in fields.items():
+            if type(v) not in _PLAIN or (type(v) is float and v - v != 0.0):
+                fields = {k: _clean(v) for k, v in fields.items()}
+                break
+        t_us = int(t_us)
+        self.entries.append((topic, t_us, fields))
+        # repr of plain values is exact (floats print their shortest round-trip
+        # form) and keyword order is the caller's code: canonical for a digest
+        self._hash.update(f"{topic}|{t_us}|{fields!r}\n".encode())
 
     def digest(self):
         return self._hash.hexdigest()

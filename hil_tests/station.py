@@ -165,7 +165,12 @@ class ScriptedStation:
                 return
             for body_id, pose in frame.poses.items():
                 boat = self.by_body.get(body_id)
-                if boat is None or not pose.valid:
+                if boat is None:
+                    continue
+                self.record.add("/mocap/pose", self.clock.now_us, boat=boat.system_id,
+                                frame=frame.frame_number, stamp_s=frame.timestamp_s, x_m=pose.x_m,
+                                y_m=pose.y_m, yaw_rad=pose.yaw_rad, valid=pose.valid)
+                if not pose.valid:
                     continue
                 self.bodies_seen.add(body_id)
                 self.poses[boat.system_id] = (pose.x_m, pose.y_m, pose.yaw_rad, now)
@@ -213,7 +218,7 @@ class ScriptedStation:
             boat.heard_from64 = source64
             name = msg.get_type()
             fields = {k: v for k, v in msg.to_dict().items() if k != "mavpackettype"}
-            self.record.add("/station/rx", self.clock.now_us, boat=boat.system_id, type=name, **fields)
+            self.record.add("/station/rx", self.clock.now_us, boat=boat.system_id, message=name, **fields)
             if name == "HEARTBEAT":
                 boat.last_heartbeat = fields
             elif name == "FLOTILLA_BOAT_STATUS":
@@ -247,7 +252,9 @@ class ScriptedStation:
             self.frame_ids[fid] = seq
             self.pending[seq] = Pending(name, seq, msg.command, msg, self.clock.monotonic(), 1, fid)
             self.stats.commands_sent += 1
-            self.record.add("/station/tx", self.clock.now_us, kind=kind, boat=name, seq=seq)
+            self.record.add("/station/tx", self.clock.now_us, kind=kind, boat=name, seq=seq,
+                            task=ev.get("task"), radius_m=ev.get("radius_m"),
+                            clockwise=bool(ev.get("clockwise", False)))
             seqs.append(seq)
         return seqs
 
