@@ -111,7 +111,7 @@ def _sway_transform(a1):
     for i in range(4):
         t[..., 1 + i, i] = 1.0
         t[..., 6 + i, 4 + i] = 1.0
-    t[..., 10, 8], t[..., 5, 8] = 1.0, -beta
+    t[..., 10, 8], t[..., 5, 8] = 1.0, 0.0
     t[..., 11, 9], t[..., 0, 9] = 1.0, -beta
     return t
 
@@ -252,6 +252,14 @@ class _Problem:
 
 def fit_run(run, rng, window_s=0.4, replicas=200, start_armed=True, time_offset_s=0.0):
     """Fit the 14 groups and the motor lag of one boat's run (a :class:`runs.Run`)."""
+    try:
+        return _fit(run, rng, window_s, replicas, start_armed, time_offset_s)
+    except np.linalg.LinAlgError:
+        raise RunError(f"{run.source}: too little excitation: the force balances are singular "
+                       "(a regressor never varies); drive forward and back, turn both ways") from None
+
+
+def _fit(run, rng, window_s, replicas, start_armed, time_offset_s):
     pb = _Problem(run, window_s, start_armed, time_offset_s)
     k = pb.starts.size
     _, tau, j = pb.estimate(np.ones(k))
