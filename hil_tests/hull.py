@@ -54,7 +54,7 @@ from ground_station.sim.jit_cache import njit_cached
 from . import current as _current
 from .hull_params import HullParams
 
-# columns of the (n, 13) parameter matrix the compiled step reads
+# columns of the (n, 15) parameter matrix the compiled step reads
 _COLUMNS = ("m11", "m22", "m33", "xu", "xuu", "yv", "yvv", "nr", "nrr",
             "k_fwd", "k_rev", "arm", "motor_tau", "skeg_y", "skeg_x")
 _njit = njit_cached(depends_on=(_current,), cache=True)

@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from hil_tests import hull_params as hp
 from hil_tests.current import UniformCurrent
 from hil_tests.esc import Esc, EscParams, permille_to_pulse_us
-from hil_tests.hull import Hulls
-from hil_tests.hull_params import FIELDS, NOMINAL, RANGES, corners, sample
+from hil_tests.hull import Hulls, _rates
+from hil_tests.hull_params import FIELDS, NOMINAL, RANGES, corners, sample, straight_line_margin
 
 DT = 0.01
 
@@ -33,8 +34,26 @@ def test_full_ahead_reaches_top_speed(p):
 
 
 def test_nominal_figures():
-    assert NOMINAL.top_speed_mps() == pytest.approx(0.446, abs=5e-4)
-    assert NOMINAL.spin_rate_rps() == pytest.approx(0.53, abs=5e-3)
+    # derived here from the scaled CyberShip II figures, not read back from the code:
+    # each thruster gives THRUST_FACTOR (2) times half the drag at the scaled 1 m/s,
+    # D(U) = -X_u U - X_uu U^2 with X_u = -0.72253 lam^2.5, X_uu = -1.32742 lam^2
+    lam = 0.25 / 1.255
+    xu, xuu = -0.72253 * lam ** 2.5, -1.32742 * lam ** 2
+    u0 = lam ** 0.5                                        # 0.446 m/s
+    thrust = 2.0 * (-xu * u0 - xuu * u0 * u0) / 2.0         # 16.2 mN per thruster
+    assert NOMINAL.thrust_fwd_n == pytest.approx(thrust, rel=1e-12)
+    top = (xu + math.sqrt(xu * xu - 4 * xuu * 2 * thrust)) / (-2 * xuu)   # -xuu U^2 - xu U = 2 T
+    assert top == pytest.approx(0.672, abs=5e-4)
+    assert NOMINAL.top_speed_mps() == pytest.approx(top, rel=1e-9)
+    # spin: arm (T_fwd + 0.6 T_fwd) = -N_r r - N_rr r^2, N_r = -1.9 lam^4.5, N_rr = -0.75 lam^5
+    a, b, torque = 0.75 * lam ** 5, 1.9 * lam ** 4.5, 0.06 * 1.6 * thrust
+    spin = (-b + math.sqrt(b * b + 4 * a * torque)) / (2 * a)
+    assert spin == pytest.approx(0.99, abs=5e-3)
+    assert NOMINAL.spin_rate_rps() == pytest.approx(spin, rel=1e-12)
+    # the skeg: Y_s = -(1/2) rho pi s^2 at s = 0.04 m, 0.07 m aft
+    assert NOMINAL.skeg_lift_n_s2pm2 == pytest.approx(-0.5 * 1000 * math.pi * 0.04 ** 2)
+    assert NOMINAL.skeg_lift_n_s2pm2 == pytest.approx(-2.513, abs=5e-4)
+    assert NOMINAL.skeg_x_m == -0.07
 
 
 def test_spin_on_the_spot_rate():
@@ -43,10 +62,17 @@ def test_spin_on_the_spot_rate():
     h = settle(Hulls(p, 1), [[-1.0, 1.0]], 60.0)
     assert h.nu[0, 2] == pytest.approx(p.spin_rate_rps(), rel=1e-6)
     assert np.hypot(*h.nu[0, :2]) < 1e-12
-    # the nominal hull's reverse is weaker, so it creeps forward and the Munk moment adds a little
+    # the nominal hull's reverse is weaker (0.6), so it creeps forward at a few dm/s, and at that
+    # speed the skeg damps the yaw by Y_s |u| x_s^2: it turns at the root of
+    # -N_rr r^2 + (-N_r - Y_s |u| x_s^2) r = torque (Munk and side-slip terms are a few % here)
     h = settle(Hulls(NOMINAL, 1), [[-1.0, 1.0]], 60.0)
-    assert h.nu[0, 2] == pytest.approx(NOMINAL.spin_rate_rps(), rel=0.03)
-    assert h.nu[0, 0] > 0
+    u = h.nu[0, 0]
+    assert 0.1 < u < 0.4
+    a = -NOMINAL.n_rr
+    b = -NOMINAL.n_r - NOMINAL.skeg_lift_n_s2pm2 * u * NOMINAL.skeg_x_m ** 2
+    torque = NOMINAL.thruster_arm_m * (NOMINAL.thrust_fwd_n + NOMINAL.thrust_rev_n)
+    assert h.nu[0, 2] == pytest.approx((-b + math.sqrt(b * b + 4 * a * torque)) / (2 * a), rel=0.1)
+    assert h.nu[0, 2] < 0.5 * NOMINAL.spin_rate_rps()
 
 
 def test_reverse_weaker_than_forward_by_the_ratio():
@@ -82,7 +108,7 @@ def test_coasting_loses_energy_every_step():
     h = Hulls(NOMINAL, 1)
     h.nu[0] = (0.4, 0.05, 0.5)
     e = [kinetic_energy(h)[0]]
-    for _ in range(3000):
+    for _ in range(6000):                       # 60 s: with the skeg it coasts straight, on surge drag
         h.step(DT, [[0.0, 0.0]])
         e.append(kinetic_energy(h)[0])
     d = np.diff(e)
@@ -91,12 +117,126 @@ def test_coasting_loses_energy_every_step():
 
 
 def test_turning_at_speed_drifts_outward_in_sway():
-    for cmd, sign in (([0.8, 1.0], 1), ([1.0, 0.8], -1)):
+    for cmd, sign in (([0.0, 1.0], 1), ([1.0, 0.0], -1)):
         h = settle(Hulls(NOMINAL, 1), [cmd], 30.0)
         u, v, r = h.nu[0]
         assert u > 0.01 and sign * r > 0.1
         # centre of the turn on the side r points to; sway points away from it
         assert sign * v < -1e-3
+
+
+# --- the skeg: directional stability and what it costs in turning ---------------------------
+NO_SKEG = NOMINAL.with_(skeg_lift_n_s2pm2=0.0)
+CRUISE_CMD = 1.0 / math.sqrt(hp.THRUST_FACTOR)   # the old full thrust: the scaled 1 m/s, 0.446 m/s
+SPEEDS = np.geomspace(0.005, 0.9, 40)
+
+
+def body_rates(p, u, v, r):
+    """(m11 du/dt, m22 dv/dt, m33 dr/dt) of the compiled kernel, no thrust, still water."""
+    h = Hulls(p, 1)
+    _, _, _, du, dv, dr = _rates(h._pm, 0, 0.0, u, v, r, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return h.m11[0] * du, h.m22[0] * dv, h.m33[0] * dr
+
+
+def test_skeg_force_opposes_side_slip_and_turns_the_bow_into_the_flow():
+    u, v, r = 0.4, 0.02, 0.0              # moving ahead and drifting to port (+y, z up)
+    ys, xs = NOMINAL.skeg_lift_n_s2pm2, NOMINAL.skeg_x_m
+    _, fy, n = np.subtract(body_rates(NOMINAL, u, v, r), body_rates(NO_SKEG, u, v, r))
+    assert fy < 0                         # the fin pushes against the drift
+    assert n > 0                          # stern pushed to starboard: the bow swings to port, into the flow
+    assert fy == pytest.approx(ys * u * v, rel=1e-12)
+    assert n == pytest.approx(xs * fy, rel=1e-12)          # the lever is x_s
+    # a yawing hull: the stern swings across the flow, the fin damps the yaw by Y_s |u| x_s^2
+    _, fy, n = np.subtract(body_rates(NOMINAL, u, 0.0, 0.3), body_rates(NO_SKEG, u, 0.0, 0.3))
+    assert fy > 0 and n == pytest.approx(ys * u * xs * xs * 0.3, rel=1e-12) and n < 0
+    # lift grows with |u|: none at rest, the same going astern
+    assert body_rates(NOMINAL, 0.0, v, 0.3) == body_rates(NO_SKEG, 0.0, v, 0.3)
+    assert np.subtract(body_rates(NOMINAL, -u, v, r), body_rates(NO_SKEG, -u, v, r))[1] \
+        == pytest.approx(ys * u * v, rel=1e-12)
+
+
+@pytest.mark.parametrize("p", [NOMINAL, NO_SKEG, corners()[0], corners()[-1]],
+                         ids=["nominal", "no_skeg", "corner0", "corner15"])
+def test_straight_line_margin_is_the_determinant_of_the_compiled_sway_yaw_dynamics(p):
+    eps = 1e-9                                # the |v| v, |r| r terms add O(eps) to the slope
+    for u in (0.05, 0.446, 0.9):
+        dv = [(np.subtract(body_rates(p, u, eps * a, eps * b), body_rates(p, u, -eps * a, -eps * b))
+               / (2 * eps))[1:] for a, b in ((1, 0), (0, 1))]
+        jac = np.array(dv).T                  # rows (m22 dv, m33 dr), columns (v, r)
+        assert np.linalg.det(jac) == pytest.approx(straight_line_margin(p, u), rel=1e-6)
+        assert np.trace(jac) < 0
+        # margin > 0 <=> both eigenvalues of M^-1 A in the left half plane
+        m = np.diag([p.mass_kg - p.y_vdot_kg, p.inertia_z_kgm2 - p.n_rdot_kgm2])
+        stable = (np.linalg.eigvals(np.linalg.solve(m, jac)).real < 0).all()
+        assert stable == (straight_line_margin(p, u) > 0)
+
+
+def test_every_hull_of_the_ranges_is_straight_line_stable_at_every_speed():
+    rng = np.random.default_rng(11)
+    hulls = [NOMINAL] + corners() + [sample(rng) for _ in range(300)]
+    worst = min(straight_line_margin(p, u) for p in hulls for u in SPEEDS)
+    assert worst > 0
+    # the documented instability: without the skeg the Munk moment wins at cruise and above
+    for u in (0.2, 0.446, 0.672):
+        assert straight_line_margin(NO_SKEG, u) < 0
+
+
+def imbalanced_cruise(p, seconds=60.0):
+    h = Hulls(p, 1)
+    cmd = [[CRUISE_CMD, CRUISE_CMD * math.sqrt(1.001)]]    # right thruster 0.1 % stronger
+    return settle(h, cmd, seconds)
+
+
+def test_a_small_thrust_imbalance_bends_the_course_only_slightly():
+    h = imbalanced_cruise(NOMINAL)
+    u, v, r = h.nu[0]
+    assert u == pytest.approx(0.446, rel=0.01)
+    assert abs(v) < 1e-4 and r > 0                          # turns to the weaker side's opposite, gently
+    assert u / r > 5.0                                      # turn radius over 5 m (it is some km)
+    # without the skeg the same imbalance ends in a spin: the old, unstable hull
+    h = imbalanced_cruise(NO_SKEG)
+    u, v, r = h.nu[0]
+    assert r > 0.3 and np.hypot(u, v) / r < 0.5 and u < 0.2 and abs(v) > 0.01
+
+
+def steady_turn(p, cl, cr, seconds=40.0):
+    return settle(Hulls(p, 1), [[cl, cr]], seconds)
+
+
+def circling_pair(p, radius_m):
+    """Right thruster command that with the left full astern circles ``radius_m`` (bisection).
+
+    Full astern on the inside gives the most yaw moment for a given net forward thrust, so this
+    is the fastest steady circle of that radius."""
+    lo, hi = math.sqrt(p.thrust_rev_n / p.thrust_fwd_n), 1.0    # no net thrust .. full ahead
+    for _ in range(22):
+        mid = 0.5 * (lo + hi)
+        u, v, r = steady_turn(p, -1.0, mid).nu[0]
+        if np.hypot(u, v) / r < radius_m:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def test_the_nominal_hull_holds_a_01_m_circle_at_a_useful_speed():
+    # full differential at full ahead turns wider than 0.1 m (weak reverse: it creeps forward)
+    u, v, r = steady_turn(NOMINAL, -1.0, 1.0).nu[0]
+    assert np.hypot(u, v) / r > 0.1
+    cr = circling_pair(NOMINAL, 0.1)
+    h = steady_turn(NOMINAL, -1.0, cr)
+    u, v, r = h.nu[0]
+    speed = np.hypot(u, v)
+    assert speed / r == pytest.approx(0.1, abs=1e-3)
+    assert speed > 0.05                                     # 6 cm/s (the unstable hull: a few)
+    # and it holds the circle: one revolution of the path stays on 0.1 m
+    xy = []
+    for _ in range(int(2 * math.pi / r / DT)):
+        h.step(DT, [[-1.0, cr]])
+        xy.append(h.eta[0, :2].copy())
+    xy = np.array(xy)
+    d = np.hypot(*(xy - xy.mean(axis=0)).T)
+    assert np.abs(d - 0.1).max() < 2e-3
 
 
 # --- numerics --------------------------------------------------------------------
