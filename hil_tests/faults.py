@@ -91,9 +91,9 @@ def parse_faults(data, where="faults", bodies=(), nodes=(), boats=()):
     """
     if data is None:
         return []
-    if not isinstance(data, dict) or set(data) - {"faults"}:
-        extra = sorted(set(data) - {"faults"}) if isinstance(data, dict) else None
-        raise FaultScriptError(f"{where}: must be a mapping with one key 'faults'"
+    if not isinstance(data, dict) or set(data) - {"faults", "commands"}:
+        extra = sorted(set(data) - {"faults", "commands"}) if isinstance(data, dict) else None
+        raise FaultScriptError(f"{where}: must be a mapping of 'faults' (and 'commands')"
                                + (f" (unknown {extra[0]!r})" if extra else ""))
     items = data.get("faults") or []
     if not isinstance(items, list):
@@ -159,8 +159,54 @@ def _value(where, kind, value, bodies, nodes, boats):
     return value
 
 
-def load_faults(path, **known):
-    """Read and validate a fault script file (YAML or JSON)."""
+COMMANDS = ("go", "estop", "resume", "hold", "continue")
+
+
+def parse_commands(data, where="script", boats=(), tasks=()):
+    """The scripted station's commands (``commands:`` of a script), validated, by time.
+
+    Entry: ``{at_s, send: go|estop|resume|hold|continue, boat: NAME|all,
+    task: NAME (go only), clockwise: bool, radius_m}``. The daemon's
+    allocator takes this role in a real mission.
+    """
+    items = (data or {}).get("commands") or [] if isinstance(data, dict) else None
+    if not isinstance(items, list):
+        raise FaultScriptError(f"{where}: commands: must be a list of entries")
+    out = []
+    for i, item in enumerate(items):
+        at = f"{where}: commands[{i}]"
+        if not isinstance(item, dict):
+            raise FaultScriptError(f"{at}: must be a mapping {{at_s: ..., send: ...}}")
+        known = {"at_s", "send", "boat", "task", "clockwise", "radius_m"}
+        for key in item:
+            if key not in known:
+                raise FaultScriptError(f"{at}.{key}: unknown key{_hint(key, known)}")
+        if item.get("send") not in COMMANDS:
+            raise FaultScriptError(f"{at}.send: must be one of {', '.join(COMMANDS)}, got "
+                                   f"{item.get('send')!r}")
+        if "at_s" not in item:
+            raise FaultScriptError(f"{at}.at_s: missing (required)")
+        ev = {"at_s": _number(f"{at}.at_s", item["at_s"], 0), "send": item["send"],
+              "boat": item.get("boat", "all")}
+        if ev["boat"] != "all" and boats and ev["boat"] not in boats:
+            raise FaultScriptError(f"{at}.boat: {ev['boat']!r} is not a boat of the mission"
+                                   f"{_hint(ev['boat'], boats)}")
+        if ev["send"] == "go":
+            if "task" not in item:
+                raise FaultScriptError(f"{at}.task: missing (go needs a task)")
+            if tasks and item["task"] not in tasks:
+                raise FaultScriptError(f"{at}.task: {item['task']!r} is not a task of the mission"
+                                       f"{_hint(item['task'], tasks)}")
+            ev["task"] = item["task"]
+            ev["clockwise"] = bool(item.get("clockwise", False))
+            if "radius_m" in item:
+                ev["radius_m"] = _number(f"{at}.radius_m", item["radius_m"], 0.01, 5.0)
+        out.append(ev)
+    return sorted(out, key=lambda e: e["at_s"])
+
+
+def read_script(path):
+    """Plain data of a script file (YAML or JSON), bounded in size; one-line errors."""
     import yaml
 
     p = Path(path)
@@ -180,4 +226,9 @@ def load_faults(path, **known):
         mark = getattr(err, "problem_mark", None)
         line = f":{mark.line + 1}" if mark else ""
         raise FaultScriptError(f"{p}{line}: not valid YAML ({getattr(err, 'problem', err)})") from None
-    return parse_faults(data, where=str(p), **known)
+    return data
+
+
+def load_faults(path, **known):
+    """Read and validate a fault script file (YAML or JSON)."""
+    return parse_faults(read_script(path), where=str(path), **known)

@@ -95,7 +95,8 @@ def test_simulation_section_defaults_and_errors(tmp_path):
         ("simulation:\n  hull: {mass_kg: -1}\n", "simulation.hull.mass_kg: mass_kg = -1.0 (must be > 0)"),
         ("simulation:\n  hull: {x_u: 0.5}\n", "simulation.hull.x_u: x_u = 0.5 (Fossen's sign: must be <= 0)"),
         ("simulation:\n  step_ms: 0\n", "simulation.step_ms"),
-        ("simulation:\n  current: {velocity_mps: [0.1, 0], flow_mps: 0.1}\n", "not both"),
+        ("simulation:\n  current: {uniform: [0.1, 0], flow_tank: {speed_mps: 0.1}}\n", "give one of uniform or flow_tank"),
+        ("simulation:\n  disturbance: {sigma: [1, 2], tau_s: 1}\n", "simulation.disturbance.sigma: must have 3 entries"),
         ("simulation:\n  boats:\n    boat2: {radio: {address: \"12\"}}\n", "16 hex digits"),
     ]
     for extra, message in cases:

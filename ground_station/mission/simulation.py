@@ -8,10 +8,12 @@ without the section simulates the paper's tank with host agents::
       step_ms: 10                  # physics and lockstep step
       site_size_m: [4.5, 3.0]      # tank size; default from the site name
       walls: stop                  # stop | bounce
-      current: {velocity_mps: [0.02, 0.0]}          # uniform, or
-      # current: {flow_mps: 0.05, boundary_m: 0.3}  # flow tank: along +x, slower by the side walls
-      disturbance: {force_std_n: 0.001, moment_std_nm: 0.00005, correlation_s: 2.0}
+      restitution: 0.5             # bounce only
+      current: {uniform: [0.02, 0.0]}      # vx, vy m/s, or a flow tank along +x:
+      # current: {flow_tank: {speed_mps: 0.05, boundary_layer_m: 0.3}}
+      disturbance: {sigma: [1.0e-3, 1.0e-3, 6.0e-5], tau_s: 2.0}   # X N, Y N, N N m
       hull: {mass_kg: 0.2}         # HullParams fields (hil_tests.hull_params), absolute values
+      hull_spread: false           # true: each boat's hull drawn from hull_params.RANGES
       mocap: {position_noise_m: 0.0003, yaw_noise_rad: 0.002, latency_s: 0.004}
       start: near_initial          # near_initial | [[x, y, yaw], ...] one per boat
       boats:                       # per boat, by name: what differs from the rest
@@ -19,6 +21,8 @@ without the section simulates the paper's tank with host agents::
           agents: firmware
           hull: {motor_tau_s: 0.2}
           radio: {api_mode: 0, my16: 0x1234, address: "0013A20040A1B2FF", baud: 115200}
+          mocap: undefined         # tracked (default) | undefined: no such rigid body in Motive
+      station_radio: {api_mode: 0}  # the station's XBee as it is really set
 
 ``boats.NAME.radio`` simulates a misconfigured boat radio: what the module
 is really set to, against what the mission believes.
@@ -33,13 +37,14 @@ SITES_M = {"mcoste_tank": (4.5, 3.0)}    # the paper's tank
 HULL_FIELDS = ("mass_kg", "inertia_z_kgm2", "x_udot_kg", "y_vdot_kg", "n_rdot_kgm2", "x_u", "x_uu",
                "y_v", "y_vv", "n_r", "n_rr", "thrust_fwd_n", "thrust_rev_n", "thruster_arm_m",
                "motor_tau_s", "hull_radius_m")
-TOP = ("agents", "step_ms", "site_size_m", "walls", "current", "disturbance", "hull", "mocap",
-       "start", "boats")
+TOP = ("agents", "step_ms", "site_size_m", "walls", "restitution", "current", "disturbance", "hull",
+       "hull_spread", "mocap", "start", "boats", "station_radio")
 DEFAULTS = {
-    "agents": "host", "step_ms": 10, "site_size_m": None, "walls": "stop", "current": None,
+    "agents": "host", "step_ms": 10, "site_size_m": None, "walls": "stop", "restitution": 0.5,
+    "current": None, "hull_spread": False,
     "disturbance": None, "hull": {}, "mocap": {"position_noise_m": 0.0003, "yaw_noise_rad": 0.002,
                                                 "latency_s": 0.004},
-    "start": "near_initial", "boats": {},
+    "start": "near_initial", "boats": {}, "station_radio": {},
 }
 
 
@@ -91,27 +96,34 @@ def read_simulation(node, site, boat_names, n_boats):
         out["site_size_m"] = (w, h)
     if "walls" in m:
         out["walls"] = f.string(m["walls"], choices=("stop", "bounce"))
+    if "restitution" in m:
+        out["restitution"] = f.number(m["restitution"], 0, 1, lo_open=True)
     if "current" in m:
-        c = f.mapping(m["current"], ("velocity_mps", "flow_mps", "boundary_m"), what="a current")
-        if "velocity_mps" in c and "flow_mps" in c:
-            raise c["flow_mps"].error("give velocity_mps (uniform) or flow_mps (flow tank), not both")
-        if "velocity_mps" in c:
-            vx, vy = (f.number(v, unit="m/s") for v in f.sequence(c["velocity_mps"], length=2))
-            out["current"] = {"velocity_mps": (vx, vy)}
-        elif "flow_mps" in c:
-            out["current"] = {"flow_mps": f.number(c["flow_mps"], unit="m/s"),
-                              "boundary_m": f.number(c["boundary_m"], 0, unit="m")
-                              if "boundary_m" in c else 0.3}
+        c = m["current"]
+        if c.kind == "scalar" and c.value == "none":
+            out["current"] = None
         else:
-            raise m["current"].error("must give velocity_mps: [vx, vy] or flow_mps")
+            cm = f.mapping(c, ("uniform", "flow_tank"), what="none, {uniform: [vx, vy]} or "
+                           "{flow_tank: {speed_mps: U, boundary_layer_m: d}}")
+            if len(cm) != 1:
+                raise c.error("give one of uniform or flow_tank")
+            if "uniform" in cm:
+                vx, vy = (f.number(v, unit="m/s") for v in
+                          f.sequence(cm["uniform"], length=2, what="[vx, vy] in m/s"))
+                out["current"] = {"uniform": [vx, vy]}
+            else:
+                ft = f.mapping(cm["flow_tank"], ("speed_mps", "boundary_layer_m"), ("speed_mps",),
+                               what="{speed_mps: U, boundary_layer_m: d}")
+                out["current"] = {"flow_tank": {
+                    "speed_mps": f.number(ft["speed_mps"], unit="m/s"),
+                    "boundary_layer_m": f.number(ft["boundary_layer_m"], 0, unit="m")
+                    if "boundary_layer_m" in ft else 0.3}}
     if "disturbance" in m:
-        d = f.mapping(m["disturbance"], ("force_std_n", "moment_std_nm", "correlation_s"),
-                      what="a disturbance")
-        out["disturbance"] = {
-            "force_std_n": f.number(d["force_std_n"], 0, unit="N") if "force_std_n" in d else 0.0,
-            "moment_std_nm": f.number(d["moment_std_nm"], 0, unit="N m") if "moment_std_nm" in d else 0.0,
-            "correlation_s": f.number(d["correlation_s"], 0, lo_open=True, unit="s")
-            if "correlation_s" in d else 2.0}
+        d = f.mapping(m["disturbance"], ("sigma", "tau_s"), ("sigma", "tau_s"), what="a disturbance")
+        sigma = [f.number(v, 0) for v in f.sequence(d["sigma"], length=3, what="[X_N, Y_N, N_Nm]")]
+        out["disturbance"] = {"sigma": sigma, "tau_s": f.number(d["tau_s"], 0, lo_open=True, unit="s")}
+    if "hull_spread" in m:
+        out["hull_spread"] = f.boolean(m["hull_spread"])
     if "hull" in m:
         out["hull"] = _hull(m["hull"])
     if "mocap" in m:
@@ -132,7 +144,8 @@ def read_simulation(node, site, boat_names, n_boats):
             if name not in boat_names:
                 raise child.error(f"{name!r} is not a boat of team.boats{f.suggestion(name, boat_names)}",
                                   at_key=True)
-            b = f.mapping(child, ("agents", "hull", "radio", "start"), what="a boat's simulation settings")
+            b = f.mapping(child, ("agents", "hull", "radio", "start", "mocap"),
+                          what="a boat's simulation settings")
             entry = {}
             if "agents" in b:
                 entry["agents"] = f.string(b["agents"], choices=AGENT_KINDS)
@@ -140,10 +153,14 @@ def read_simulation(node, site, boat_names, n_boats):
                 entry["hull"] = _hull(b["hull"])
             if "radio" in b:
                 entry["radio"] = _radio(b["radio"])
+            if "mocap" in b:
+                entry["mocap"] = f.string(b["mocap"], choices=("tracked", "undefined"))
             if "start" in b:
                 entry["start"] = tuple(f.number(v) for v in f.sequence(b["start"], length=3,
                                                                        what="[x_m, y_m, yaw_rad]"))
             out["boats"][name] = entry
+    if "station_radio" in m:
+        out["station_radio"] = _radio(m["station_radio"])
     return _finish(out, m, site)
 
 
