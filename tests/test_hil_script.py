@@ -111,3 +111,26 @@ def test_simulation_section_defaults_and_errors(tmp_path):
     sim = load_mission(p).simulation
     assert sim["boats"]["boat2"] == {"agents": "firmware", "radio": {"api_mode": 0, "my16": 0x1234}}
     assert sim["site_size_m"] == (9.0, 6.0) and math.isfinite(sim["site_size_m"][0])
+
+
+def test_commands_sorted_and_checked():
+    from hil_tests.faults import parse_commands
+
+    cmds = parse_commands({"commands": [
+        {"at_s": 5, "send": "estop", "boat": "boat2"},
+        {"at_s": 1, "send": "go", "boat": "boat1", "task": "t2", "clockwise": True},
+    ]}, boats=("boat1", "boat2"), tasks=("t1", "t2"))
+    assert [c["send"] for c in cmds] == ["go", "estop"]
+    assert cmds[0] == {"at_s": 1.0, "send": "go", "boat": "boat1", "task": "t2", "clockwise": True}
+    for entry, message in [
+        ({"at_s": 1, "send": "jump"}, "commands[0].send: must be one of go, estop"),
+        ({"at_s": 1, "send": "go", "boat": "boat1"}, "commands[0].task: missing"),
+        ({"at_s": 1, "send": "go", "task": "t9"}, "'t9' is not a task"),
+        ({"at_s": 1, "send": "hold", "boat": "boat7"}, "'boat7' is not a boat"),
+        ({"send": "hold"}, "commands[0].at_s: missing"),
+        ({"at_s": 1, "send": "hold", "colour": 1}, "commands[0].colour: unknown key"),
+    ]:
+        with pytest.raises(FaultScriptError) as err:
+            parse_commands({"commands": [entry]}, where="s.yaml", boats=("boat1", "boat2"),
+                           tasks=("t1", "t2"))
+        assert str(err.value).startswith("s.yaml: commands[0]") and message in str(err.value)
