@@ -151,7 +151,10 @@ def _hulls_from(cfg, spread, n, rng):
         if k not in FIELDS:
             raise ValueError(f"simulation.hull.{k}: not a hull parameter (known: {', '.join(FIELDS)})")
     base = NOMINAL.with_(**{k: _num(f"hull.{k}", v) for k, v in over.items()})
-    base.validate()
+    try:
+        base.validate()
+    except ValueError as e:
+        raise ValueError(f"simulation.hull: {e}") from None
     if spread:
         return [sample(rng, base) for _ in range(n)]
     return [base] * n

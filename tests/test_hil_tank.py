@@ -9,7 +9,7 @@ import pytest
 from hil_tests.current import FlowTankCurrent, UniformCurrent
 from hil_tests.disturbance import Disturbance
 from hil_tests.hull import Hulls
-from hil_tests.hull_params import NOMINAL
+from hil_tests.hull_params import NOMINAL, RANGES
 from hil_tests.physics import Physics, from_simulation
 from hil_tests.tank import SITES, Tank
 
@@ -217,8 +217,29 @@ def test_from_simulation_reads_the_section():
     assert from_simulation("mcoste_tank", 2, None, rng).current is None
 
 
+def test_from_simulation_takes_the_skeg_like_any_hull_field():
+    rng = np.random.default_rng(2)
+    ph = from_simulation("mcoste_tank", 2, {"hull": {"skeg_lift_n_s2pm2": -1.0, "skeg_x_m": -0.1}}, rng)
+    assert ph.hulls.skeg_y.tolist() == [-1.0, -1.0] and ph.hulls.skeg_x.tolist() == [-0.1, -0.1]
+    # the override reaches the dynamics: a skegless boat yawing at speed keeps more of its yaw
+    runs = {}
+    for name, hull in (("skeg", None), ("none", {"skeg_lift_n_s2pm2": 0.0})):
+        ph = from_simulation("mcoste_tank", 1, {"hull": hull}, rng)
+        ph.place(0, 1.0, 1.5, 0.0)
+        ph.hulls.nu[0] = (0.4, 0.0, 0.5)
+        run(ph, np.full((1, 2), np.nan), 0.5)
+        runs[name] = ph.hulls.nu[0, 2]
+    assert runs["none"] > runs["skeg"] > 0
+    # spread around an overridden base keeps the skeg within its (narrow) range of that base
+    lo, hi = RANGES["skeg_x_m"]
+    spread = from_simulation("mcoste_tank", 8, {"hull": {"skeg_x_m": -0.1}, "hull_spread": True}, rng)
+    xs = spread.hulls.skeg_x
+    assert len(set(xs.tolist())) == 8 and (xs <= -0.1 * lo + 1e-15).all() and (xs >= -0.1 * hi - 1e-15).all()
+
+
 @pytest.mark.parametrize("sim, match", [
     ({"wind": 1}, "simulation.wind: unknown key"),
+    ({"hull": {"skeg_lift_n_s2pm2": 2.5}}, r"simulation.hull: .*skeg_lift_n_s2pm2 = 2.5"),
     ({"hull": {"mass": 1}}, "simulation.hull.mass: not a hull parameter"),
     ({"current": {"uniform": [0.1]}}, r"\[vx_mps, vy_mps\]"),
     ({"current": {"tide": 1}}, "unknown kind 'tide'"),
