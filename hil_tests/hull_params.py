@@ -173,9 +173,11 @@ def straight_line_margin(p, u_mps):
     """Straight-line (sway-yaw) stability margin at surge speed ``u_mps``: > 0 stable.
 
     The determinant of the linearised sway-yaw system about straight motion at
-    u = U (it is stable when positive, the trace being negative)."""
+    u = U (it is stable when positive, the trace being negative). The skeg's
+    lift goes with ``|u|``: astern (U < 0) the fin leads and the Munk moment
+    changes sign with U while the skeg's does not."""
     m11, m22 = p.mass_kg - p.x_udot_kg, p.mass_kg - p.y_vdot_kg
-    ys, xs = p.skeg_lift_n_s2pm2 * u_mps, p.skeg_x_m
+    ys, xs = p.skeg_lift_n_s2pm2 * abs(u_mps), p.skeg_x_m
     a11 = p.y_v + ys
     a12 = -m11 * u_mps + ys * xs
     a21 = -(m22 - m11) * u_mps + ys * xs

@@ -159,7 +159,7 @@ def test_skeg_force_opposes_side_slip_and_turns_the_bow_into_the_flow():
                          ids=["nominal", "no_skeg", "corner0", "corner15"])
 def test_straight_line_margin_is_the_determinant_of_the_compiled_sway_yaw_dynamics(p):
     eps = 1e-9                                # the |v| v, |r| r terms add O(eps) to the slope
-    for u in (0.05, 0.446, 0.9):
+    for u in (0.05, 0.446, 0.9, -0.05, -0.3):
         dv = [(np.subtract(body_rates(p, u, eps * a, eps * b), body_rates(p, u, -eps * a, -eps * b))
                / (2 * eps))[1:] for a, b in ((1, 0), (0, 1))]
         jac = np.array(dv).T                  # rows (m22 dv, m33 dr), columns (v, r)
@@ -179,6 +179,8 @@ def test_every_hull_of_the_ranges_is_straight_line_stable_at_every_speed():
     # the documented instability: without the skeg the Munk moment wins at cruise and above
     for u in (0.2, 0.446, 0.672):
         assert straight_line_margin(NO_SKEG, u) < 0
+    # astern the skeg leads: the hull is unstable going backwards above a few cm/s, as boats are
+    assert straight_line_margin(NOMINAL, -0.01) > 0 and straight_line_margin(NOMINAL, -0.2) < 0
 
 
 def imbalanced_cruise(p, seconds=60.0):
@@ -206,8 +208,8 @@ def steady_turn(p, cl, cr, seconds=40.0):
 def circling_pair(p, radius_m):
     """Right thruster command that with the left full astern circles ``radius_m`` (bisection).
 
-    Full astern on the inside gives the most yaw moment for a given net forward thrust, so this
-    is the fastest steady circle of that radius."""
+    From no net thrust (the radius 0) to full ahead (the full-differential radius, 0.58 m on the
+    nominal hull); not necessarily the fastest circle of that radius."""
     lo, hi = math.sqrt(p.thrust_rev_n / p.thrust_fwd_n), 1.0    # no net thrust .. full ahead
     for _ in range(22):
         mid = 0.5 * (lo + hi)
