@@ -1,0 +1,412 @@
+"""The wall-clock world: the HIL on real time with the real transports.
+
+Where :class:`hil_tests.world.LockstepWorld` hands frames and bytes over in
+memory on one simulated clock, this world runs the deployed process
+topology on ``time.monotonic``:
+
+* the virtual mocap's frames go out as NatNet 4.1 over UDP on 127.0.0.1
+  (:class:`hil_tests.mocap_natnet.NatNetPublisher`, unicast or multicast as
+  the mission's ``mocap`` section says) and the station reads them with the
+  real client (``open_mocap("natnet", ...)``);
+* every XBee (the station's and one per boat) is a
+  :class:`drivers.xbee.virtual_module.VirtualXBeeModule` on its own pty; the
+  station opens ITS module's slave path with ``serial.Serial`` as it would
+  open ``/dev/ttyUSB0``, and each boat's UART is the boat side of its
+  module's pty, opened the same way by this world;
+* the boat code runs as agents (:mod:`hil_tests.agents`) stepped every
+  ``step_ms`` (10 ms) of wall time with the bytes that arrived on its pty;
+  for the firmware kind, flotsim's own UART pty is the boat's UART and this
+  world pumps bytes between it and the boat's module pty each step.
+
+One step k (nominal time ``t = k * dt`` on the clock that started at
+``origin_s``): boat ptys read -> agents step ``dt`` -> replies written to
+the ptys -> physics ``dt`` -> ``mocap.advance(t + dt)`` (the publisher
+thread sends each frame when its delivery time comes on the wall clock) ->
+station step (its own clock is the wall clock: :class:`WallClock`). Steps
+are paced to absolute deadlines ``origin_s + k * dt``: a late step is
+followed by the next at once until the loop has caught up, so lateness
+never accumulates into drift; steps that started more than one step late
+are counted (``overruns``) with the worst lateness (``max_lag_s``).
+
+Not a lockstep run: threads and the kernel decide when bytes and datagrams
+move, so a seed does not replay to the bit. The radio medium is the instant
+:class:`drivers.xbee.virtual.VirtualAir` (no 802.15.4 timing, loss,
+collisions or air faults): an ``air`` fault is refused with one line.
+docs/hil_wallclock.md has the topology and what is real.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .agents.base import pulses_equal
+from .faults import Fault
+from .record import Record
+from .world import BOOT_SPREAD_S, STATION64, HilError, build_physics, fleet, start_poses
+
+LOOPBACK = "127.0.0.1"
+SERIAL_READ_MAX = 1 << 16        # bytes taken from one pty in one step at most
+_SUPPRESS = {"heartbeat_off": "heartbeat", "poses_off": "poses"}
+
+
+class WallClock:
+    """Seconds and microseconds since ``origin_s`` on ``time.monotonic``
+    (the station's clock in wall-clock mode; ``SimClock``'s interface)."""
+
+    def __init__(self, origin_s=None, clock=time.monotonic):
+        self._clock = clock
+        self.origin_s = clock() if origin_s is None else float(origin_s)
+
+    def restart(self, origin_s=None):
+        self.origin_s = self._clock() if origin_s is None else float(origin_s)
+        return self.origin_s
+
+    def monotonic(self):
+        """Seconds since the origin."""
+        return self._clock() - self.origin_s
+
+    time = monotonic
+
+    @property
+    def now_us(self):
+        """Whole microseconds since the origin."""
+        return int(round(self.monotonic() * 1e6))
+
+    def __repr__(self):
+        return f"WallClock({self.monotonic():.6f} s)"
+
+
+class _SentLog:
+    """The virtual mocap as the publisher sees it, keeping (frame, stamp, poses)
+    of every frame handed to the NatNet server (read by tests and the summary)."""
+
+    def __init__(self, mocap):
+        self._mocap = mocap
+        self.sent = []
+
+    def take_due(self, now_s=None):
+        frames = self._mocap.take_due(now_s)
+        self.sent.extend(frames)        # list.extend: one step, safe across threads
+        return frames
+
+    def __getattr__(self, name):
+        return getattr(self._mocap, name)
+
+
+class WallClockWorld:
+    """A mission on the wall clock; see the module docstring.
+
+    ``mission``, ``seed``, ``agents``, ``faults`` (mocap, station and boat
+    kinds), ``script``, ``record``, ``ready_timeout_s``, ``truth_every``,
+    ``signing_key`` as :class:`~hil_tests.world.LockstepWorld`;
+    ``free_ports=True`` binds the NatNet server to free UDP ports chosen now
+    instead of the mission's ``command_port`` / ``data_port`` (tests);
+    ``transport`` overrides the mission's ``mocap.transport``.
+    """
+
+    def __init__(self, mission, seed=0, agents=None, faults=(), script=(), record=None,
+                 ready_timeout_s=5.0, truth_every=10, signing_key=None, free_ports=False,
+                 transport=None, connect_timeout_s=2.0):
+        self._cleanup = []
+        self._closed = False
+        try:
+            self._build(mission, seed, agents, faults, script, record, ready_timeout_s,
+                        truth_every, signing_key, free_ports, transport, connect_timeout_s)
+        except BaseException:
+            self.shutdown()
+            raise
+
+    def _build(self, mission, seed, agents, faults, script, record, ready_timeout_s,
+               truth_every, signing_key, free_ports, transport, connect_timeout_s):
+        import serial
+        from ground_station.mission.simulation import AGENT_KINDS
+
+        from drivers.mocap import open_mocap
+        from drivers.xbee.virtual import VirtualAir
+        from drivers.xbee.virtual_module import VirtualXBeeModule
+
+        from .agents import make_agent, step_many
+        from .mocap import VirtualMocap
+        from .mocap_natnet import NatNetPublisher
+        from .station import ScriptedStation
+
+        sim = mission.simulation
+        if sim.get("site_problem"):
+            raise HilError(f"{mission.source}: simulation.site_size_m: {sim['site_problem']}")
+        self.mission, self.seed = mission, int(seed)
+        seqs = np.random.SeedSequence(self.seed).spawn(5)
+        self.rng = {name: np.random.default_rng(s)
+                    for name, s in zip(("mocap", "air", "physics", "keys", "start"), seqs)}
+        self.record = record if record is not None else Record()
+        self.step_us = int(sim.get("step_ms", 10)) * 1000
+        self.dt_s = self.step_us / 1e6
+        self.truth_every = int(truth_every)
+        self.boats = fleet(mission)
+        n = len(self.boats)
+        self.faults = sorted(faults, key=lambda f: (f.at_s, f.index))
+        for f in self.faults:
+            if not isinstance(f, Fault):
+                raise HilError(f"faults: {f!r} is not a parsed Fault (use hil_tests.faults)")
+            if f.subsystem == "air":
+                raise HilError(f"faults: {f.kind!r} at {f.at_s:g} s needs the lockstep air; the "
+                               "wall-clock mode's pty modules share an instant VirtualAir")
+        self._step_many = step_many
+        self.key = None
+        if mission.radio.get("signing"):
+            self.key = signing_key or bytes(self.rng["keys"].integers(0, 256, 32, dtype=np.uint8))
+
+        hulls = [dict(sim.get("hull", {}), **sim.get("boats", {}).get(b.name, {}).get("hull", {}))
+                 for b in self.boats]
+        self.physics = build_physics(mission, n, hulls, self.rng["physics"], dt_s=self.dt_s)
+        for i, pose in enumerate(start_poses(mission, self.boats, self.rng["start"])):
+            self.physics.place(i, *pose)
+        self._warm_physics(mission, hulls)
+
+        # motion capture: virtual frames -> NatNet over UDP loopback -> the real client
+        mc, mcs = mission.mocap, sim.get("mocap", {})
+        self.mocap = VirtualMocap([b.rigid_body_id for b in self.boats], self.rng["mocap"],
+                                  rate_hz=mc["rate_hz"],
+                                  faults=[f for f in self.faults if f.subsystem == "mocap"],
+                                  noise_position_m=mcs.get("position_noise_m", 0.0003),
+                                  noise_yaw_rad=mcs.get("yaw_noise_rad", 0.002),
+                                  latency_s=mcs.get("latency_s", 0.005),
+                                  undefined=tuple(b.rigid_body_id for b in self.boats
+                                                  if sim.get("boats", {}).get(b.name, {}).get("mocap")
+                                                  == "undefined"))
+        self.mocap.advance(0.0, self.physics.hulls.eta)
+        self.transport = transport or mc.get("transport", "multicast")
+        self.mocap_log = _SentLog(self.mocap)
+        ports = ({"command_port": 0, "data_port": None} if free_ports else
+                 {"command_port": int(mc["command_port"]), "data_port": int(mc["data_port"])})
+        try:
+            self.publisher = NatNetPublisher(self.mocap_log, version="4.1", transport=self.transport,
+                                             server=LOOPBACK, multicast_group=mc["multicast_group"],
+                                             up_axis=mc.get("up_axis", "y"), **ports)
+        except OSError as err:
+            raise HilError(f"virtual NatNet server: cannot bind {LOOPBACK} ports {ports}: "
+                           f"{err.strerror} (another Motive or HIL run? try free ports)") from None
+        self._cleanup.append(self.publisher.stop)
+        self.publisher.start()
+        self.mocap_source = open_mocap("natnet", server=LOOPBACK,
+                                       command_port=self.publisher.command_port,
+                                       data_port=self.publisher.data_port, transport=self.transport,
+                                       multicast_group=mc["multicast_group"],
+                                       up_axis=mc.get("up_axis", "y"),
+                                       connect_timeout_s=connect_timeout_s)
+        self._cleanup.append(self.mocap_source.close)
+        self.mocap_source.connect()
+
+        # radios: one pty module per node on one instant air
+        radio = mission.radio
+        self.air = VirtualAir()
+        sr = sim.get("station_radio", {})
+        self.station_module = self._module(VirtualXBeeModule, sr.get("address", STATION64),
+                                           radio, sr, radio["api_mode"])
+        self.modules, self.kinds = [], []
+        for b in self.boats:
+            bs = sim.get("boats", {}).get(b.name, {})
+            kind = bs.get("agents", agents or sim.get("agents", "host"))
+            if kind not in AGENT_KINDS:
+                raise HilError(f"agents: {kind!r} is not one of {', '.join(AGENT_KINDS)}")
+            self.kinds.append(kind)
+            real = bs.get("radio", {})
+            self.modules.append(self._module(VirtualXBeeModule, real.get("address", b.xbee_address),
+                                             radio, real, 2, node_id=b.name))
+        # each host opens its module's slave path as it would open /dev/ttyUSB0
+        self.station_serial = self._open(serial, self.station_module.port, radio["baud"])
+        self.boat_serials = [self._open(serial, m.port, radio["baud"]) for m in self.modules]
+
+        self.agents = []
+        self._make_agent = make_agent
+        for b, kind in zip(self.boats, self.kinds):
+            agent = self._new_agent(kind, b)
+            self.agents.append(agent)
+            info = agent.start()
+            self.record.add("/events", 0, kind="boat_boot", boat=b.name,
+                            runtime=str(info.get("runtime")), pty=str(info.get("pty")))
+        self.boot_us = [int(self.rng["start"].uniform(0.0, BOOT_SPREAD_S) * 1e6) // self.step_us
+                        * self.step_us for _ in range(n)]
+        self.powered = [True] * n
+        self._last_pulse, self._states, self._active = {}, {}, set()
+
+        self.clock = WallClock()
+        self.station = ScriptedStation(mission, self.station_serial, self.mocap_source, self.clock,
+                                       self.record, key=self.key, script=script,
+                                       ready_timeout_s=ready_timeout_s, module=radio["module"])
+        self._k = 0
+        self.overruns = 0
+        self.max_lag_s = 0.0
+        self.busy_s = 0.0
+        self.wall_s = 0.0
+        self._started = False
+
+    def _warm_physics(self, mission, hulls):
+        """Step a throwaway copy once so the compiled kernels load now, not in step 0
+        (half a second on a first run); its own generator, the world's draws untouched."""
+        spare = build_physics(mission, len(hulls), hulls, np.random.default_rng(0), dt_s=self.dt_s)
+        pulses = np.full((len(hulls), 2), 1500.0)
+        pulses[0] = np.nan
+        spare.step(self.dt_s, 0.0, pulses)
+
+    def _module(self, cls, address, radio, over, api_default, node_id="FLOTILLA"):
+        m = cls(address, module=radio["module"], api_mode=over.get("api_mode", api_default),
+                baud=over.get("baud", radio["baud"]), my16=over.get("my16", 0xFFFE),
+                channel=over.get("channel", 0x0C), pan_id=over.get("pan_id", 0x3332),
+                node_id=node_id, air=self.air)
+        self._cleanup.append(m.close)
+        return m
+
+    def _open(self, serial, port, baud):
+        ser = serial.Serial(port, baud, timeout=0, write_timeout=1.0)
+        self._cleanup.append(ser.close)
+        return ser
+
+    def _new_agent(self, kind, boat):
+        # the firmware's UART is flotsim's own pty (opened with pyserial by its runner)
+        opts = {"uart": "pty"} if kind == "firmware" else {}
+        agent = self._make_agent(kind, system_id=boat.system_id, key=self.key, **opts)
+        self._cleanup.append(agent.close)
+        return agent
+
+    # --- contract -----------------------------------------------------------
+    def time(self):
+        """Nominal seconds of the steps run (the physics' and the boats' clock)."""
+        return self._k * self.dt_s
+
+    def start(self):
+        """Wall time zero is now (for the mocap's delivery and the station's clock)."""
+        self.clock.restart(self.publisher.restart_clock())
+        self._started = True
+
+    def step(self):
+        """Step k at nominal t = k * dt; does not wait (``run`` paces)."""
+        if not self._started:
+            self.start()
+        t_us = self._k * self.step_us
+        t1 = t_us + self.step_us
+        self._faults(t_us)
+        live = [i for i in range(len(self.agents)) if self.powered[i] and t_us >= self.boot_us[i]]
+        rxs = [self._read_boat(i) for i in live]
+        outs = self._step_many([self.agents[i] for i in live], self.step_us // 1000, rxs) if live else []
+        pulses = np.full((len(self.agents), 2), np.nan)
+        for i, rx, out in zip(live, rxs, outs):
+            if rx:
+                self.record.add("/uart", t_us, node=self.boats[i].name, direction="host_rx", data=rx)
+            if out.tx:
+                self.boat_serials[i].write(out.tx)
+                self.record.add("/uart", t1, node=self.boats[i].name, direction="host_tx", data=out.tx)
+            pulses[i] = out.pulse_us
+            st = (out.state, out.failsafe)
+            if out.state is not None and self._states.get(i) != st:
+                self._states[i] = st
+                self.record.add("/boat/state", t1, boat=self.boats[i].system_id, state=out.state,
+                                failsafe=out.failsafe)
+        self._motors(t1, pulses, outs, live)
+        self.physics.step(self.dt_s, t_us / 1e6, pulses)
+        self.mocap.advance(t1 / 1e6, self.physics.hulls.eta)
+        self._k += 1
+        self.station.step()
+        if self._k % self.truth_every == 0:
+            self._truth(t1)
+
+    def run(self, duration_s, progress=None):
+        """Run until nominal ``duration_s``, each step at its wall-clock deadline."""
+        if not self._started:
+            self.start()
+        end_k = int(round(duration_s / self.dt_s))
+        while self._k < end_k:
+            deadline = self.clock.origin_s + self._k * self.dt_s
+            now = time.monotonic()
+            if now < deadline:
+                time.sleep(deadline - now)
+            else:
+                lag = now - deadline
+                self.max_lag_s = max(self.max_lag_s, lag)
+                if lag > self.dt_s:
+                    self.overruns += 1
+            t0 = time.monotonic()
+            self.step()
+            self.busy_s += time.monotonic() - t0
+            if progress is not None and self._k % 100 == 0:
+                progress(self.time())
+        self.wall_s = self.clock.monotonic()
+        return self.record
+
+    def pacing(self):
+        """How the loop kept time: steps, overruns, worst lateness, busy fraction."""
+        wall = self.wall_s if self.wall_s else (self.clock.monotonic() if self._started else 0.0)
+        return {"steps": self._k, "step_s": self.dt_s, "overruns": self.overruns,
+                "max_lag_s": round(self.max_lag_s, 6), "wall_s": round(wall, 3),
+                "busy_fraction": round(self.busy_s / wall, 3) if wall else None,
+                "frames_sent": self.publisher.frames_sent,
+                "frames_received": self.mocap_source.stats.get("frames", 0)}
+
+    def shutdown(self):
+        """Close everything opened, last first (idempotent; never raises)."""
+        if self._closed:
+            return
+        self._closed = True
+        while self._cleanup:
+            close = self._cleanup.pop()
+            try:
+                close()
+            except Exception:   # noqa: BLE001 - close every resource whatever one does
+                pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.shutdown()
+
+    # --- internals ----------------------------------------------------------
+    def _read_boat(self, i):
+        ser = self.boat_serials[i]
+        n = ser.in_waiting
+        return ser.read(min(n, SERIAL_READ_MAX)) if n else b""
+
+    def _faults(self, t_us):
+        t = t_us / 1e6
+        for f in self.faults:
+            if f.subsystem not in ("station", "boat"):
+                continue
+            on = f.active(t)
+            if on == (f.index in self._active):
+                continue
+            (self._active.add if on else self._active.discard)(f.index)
+            self.record.add("/events", t_us, kind=f.kind + ("_start" if on else "_end"), **f.params)
+            if f.kind in _SUPPRESS:
+                self.station.suppress[_SUPPRESS[f.kind]] = on
+            elif f.kind == "boat_off":
+                i = [b.name for b in self.boats].index(f.params["boat"])
+                if on:
+                    self.agents[i].close()
+                    self.powered[i] = False
+                else:
+                    self.agents[i] = self._new_agent(self.kinds[i], self.boats[i])
+                    self.agents[i].start()
+                    self.powered[i] = True
+
+    def _motors(self, t_us, pulses, outs, live):
+        perm = {i: (o.left, o.right) for i, o in zip(live, outs)}
+        for i, b in enumerate(self.boats):
+            new = (float(pulses[i, 0]), float(pulses[i, 1]))
+            old = self._last_pulse.get(i)
+            if old is not None and pulses_equal(old, new):
+                continue
+            self._last_pulse[i] = new
+            lp, rp = perm.get(i, (0, 0))
+            self.record.add("/boat/motors", t_us, boat=b.system_id,
+                            left_us=None if math.isnan(new[0]) else new[0],
+                            right_us=None if math.isnan(new[1]) else new[1],
+                            left_permille=int(lp), right_permille=int(rp))
+
+    def _truth(self, t_us):
+        eta, nu = self.physics.hulls.eta, self.physics.hulls.nu
+        for i, b in enumerate(self.boats):
+            self.record.add("/truth/pose", t_us, boat=b.system_id, x_m=float(eta[i, 0]),
+                            y_m=float(eta[i, 1]), yaw_rad=float(eta[i, 2]), u_mps=float(nu[i, 0]),
+                            v_mps=float(nu[i, 1]), r_radps=float(nu[i, 2]))
