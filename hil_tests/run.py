@@ -101,6 +101,9 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, help="simulated seconds (default: the mission's duration_s)")
     ap.add_argument("--out", help="write the record as MCAP here")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
+    ap.add_argument("--wall-clock", action="store_true", help="run on the wall clock with the real "
+                    "transports (NatNet over UDP loopback on the mission's mocap ports, one pty per "
+                    "XBee); not lockstep: docs/hil_wallclock.md")
     args = ap.parse_args(argv)
     if args.duration is not None and not 0 < args.duration < 1e7:
         ap.error(f"--duration: {args.duration} must be > 0 simulated seconds (and < 1e7)")
@@ -110,8 +113,13 @@ def main(argv=None):
         if tty:
             print(f"\rsimulated {t:8.1f} s", end="", file=sys.stderr, flush=True)
     try:
-        res = run_mission(args.mission, args.script, args.seed, args.agents, args.duration, args.out,
-                          progress)
+        if args.wall_clock:
+            from .wallclock import run_wall_clock
+            res = run_wall_clock(args.mission, args.script, args.seed, args.agents, args.duration,
+                                 args.out, progress)
+        else:
+            res = run_mission(args.mission, args.script, args.seed, args.agents, args.duration,
+                              args.out, progress)
     except FlotillaError as err:
         print(f"python -m hil_tests: {err}", file=sys.stderr)
         return err.exit_status

@@ -410,3 +410,67 @@ class WallClockWorld:
             self.record.add("/truth/pose", t_us, boat=b.system_id, x_m=float(eta[i, 0]),
                             y_m=float(eta[i, 1]), yaw_rad=float(eta[i, 2]), u_mps=float(nu[i, 0]),
                             v_mps=float(nu[i, 1]), r_radps=float(nu[i, 2]))
+
+
+class WallClockResult:
+    """What ``run_wall_clock`` returns: the world, its record, the wall seconds taken."""
+
+    def __init__(self, world, wall_s):
+        self.world, self.record, self.wall_s = world, world.record, wall_s
+
+    @property
+    def digest(self):
+        return self.record.digest()
+
+    def summary(self):
+        w = self.world
+        st = w.station.stats
+        return {
+            "mission": w.mission.name, "seed": w.seed, "agents": w.kinds, "mode": "wall-clock",
+            "duration_s": w.time(), "wall_s": round(self.wall_s, 3),
+            "realtime_factor": round(w.time() / self.wall_s, 2) if self.wall_s else None,
+            "digest": self.digest,
+            "boats": {b.name: {"state": (w.station.boats[b.name].last_status or {}).get("state"),
+                               "task": (w.station.boats[b.name].last_status or {}).get("task"),
+                               "wall_contacts": int(w.physics.wall_contacts[i])}
+                      for i, b in enumerate(w.boats)},
+            "boat_contacts": int(w.physics.boat_contacts),
+            "station": {"relays": st.relays_sent, "heartbeats": st.heartbeats_sent,
+                        "commands": st.commands_sent, "retries": st.command_retries,
+                        "acked": st.commands_acked, "failed": st.commands_failed,
+                        "ready": w.station.ready},
+            "ptys": {"station": w.station_module.port,
+                     **{b.name: m.port for b, m in zip(w.boats, w.modules)}},
+            "natnet": {"transport": w.transport, "command_port": w.publisher.command_port,
+                       "data_port": w.publisher.data_port},
+            "pacing": w.pacing(),
+            "air": {"packets": w.air.sent, "lost": w.air.lost},
+        }
+
+
+def run_wall_clock(mission, script=None, seed=0, agents=None, duration_s=None, out=None,
+                   progress=None, truth_every=10, ready_timeout_s=5.0, free_ports=False):
+    """``hil_tests.run.run_mission`` on the wall clock (``python -m hil_tests ... --wall-clock``)."""
+    from ground_station.mission.loader import load_mission
+
+    from .faults import read_script
+    from .run import script_for
+
+    if not hasattr(mission, "tasks"):
+        mission = load_mission(mission)
+    if isinstance(script, (str, bytes)) or hasattr(script, "__fspath__"):
+        faults, commands = script_for(mission, read_script(script), str(script))
+    else:
+        faults, commands = script_for(mission, script or {}, "script")
+    world = WallClockWorld(mission, seed=seed, agents=agents, faults=faults, script=commands,
+                           truth_every=truth_every, ready_timeout_s=ready_timeout_s,
+                           free_ports=free_ports)
+    try:
+        world.run(mission.duration_s if duration_s is None else duration_s, progress)
+    finally:
+        world.shutdown()
+    result = WallClockResult(world, world.wall_s)
+    if out:
+        world.record.write_mcap(out, metadata={"mission": mission.source, "seed": seed,
+                                               "agents": ",".join(world.kinds), "mode": "wall-clock"})
+    return result
