@@ -201,36 +201,47 @@ def test_a_small_thrust_imbalance_bends_the_course_only_slightly():
     assert r > 0.3 and np.hypot(u, v) / r < 0.5 and u < 0.2 and abs(v) > 0.01
 
 
-def steady_turn(p, cl, cr, seconds=40.0):
-    return settle(Hulls(p, 1), [[cl, cr]], seconds)
+def steady_turns(p, cmds, seconds=300.0):
+    """Hulls of ``p`` after ``seconds`` at the constant pairs ``cmds`` (one boat each), and the
+    largest change of any velocity over the last 10 s. Slow: at a few cm/s the surge lag is 16 s."""
+    h = Hulls(p, len(cmds))
+    steps = int(round(seconds / DT))
+    for k in range(steps):
+        h.step(DT, cmds)
+        if k == steps - 1 - int(10.0 / DT):
+            before = h.nu.copy()
+    return h, np.abs(h.nu - before).max()
 
 
-def circling_pair(p, radius_m):
-    """Right thruster command that with the left full astern circles ``radius_m`` (bisection).
+def circling_pair(p, radius_m, rounds=3, n=16):
+    """Right thruster command that with the left full astern circles ``radius_m``.
 
-    From no net thrust (the radius 0) to full ahead (the full-differential radius, 0.58 m on the
-    nominal hull); not necessarily the fastest circle of that radius."""
-    lo, hi = math.sqrt(p.thrust_rev_n / p.thrust_fwd_n), 1.0    # no net thrust .. full ahead
-    for _ in range(22):
-        mid = 0.5 * (lo + hi)
-        u, v, r = steady_turn(p, -1.0, mid).nu[0]
-        if np.hypot(u, v) / r < radius_m:
-            lo = mid
-        else:
-            hi = mid
+    From no net thrust (radius 0) to full ahead (the full-differential radius, 0.58 m on the
+    nominal hull) the radius grows; ``n`` candidates per round simulated together, the bracket
+    narrowed each round. Not necessarily the fastest circle of that radius."""
+    lo, hi = math.sqrt(p.thrust_rev_n / p.thrust_fwd_n), 1.0
+    for _ in range(rounds):
+        cr = np.linspace(lo, hi, n)
+        h, _ = steady_turns(p, np.stack([np.full(n, -1.0), cr], axis=1))
+        radius = np.hypot(h.nu[:, 0], h.nu[:, 1]) / h.nu[:, 2]
+        k = int(np.searchsorted(radius, radius_m))     # radius[k - 1] < radius_m <= radius[k]
+        assert 0 < k < n and (np.diff(radius) > 0).all()
+        lo, hi = cr[k - 1], cr[k]
     return 0.5 * (lo + hi)
 
 
 def test_the_nominal_hull_holds_a_01_m_circle_at_a_useful_speed():
     # full differential at full ahead turns wider than 0.1 m (weak reverse: it creeps forward)
-    u, v, r = steady_turn(NOMINAL, -1.0, 1.0).nu[0]
+    h, _ = steady_turns(NOMINAL, [[-1.0, 1.0]])
+    u, v, r = h.nu[0]
     assert np.hypot(u, v) / r > 0.1
     cr = circling_pair(NOMINAL, 0.1)
-    h = steady_turn(NOMINAL, -1.0, cr)
+    h, change = steady_turns(NOMINAL, [[-1.0, cr]])
+    assert change < 1e-5                                    # a steady turn (3e-6 in 10 s), not a transient
     u, v, r = h.nu[0]
     speed = np.hypot(u, v)
     assert speed / r == pytest.approx(0.1, abs=1e-3)
-    assert speed > 0.05                                     # 6 cm/s (the unstable hull: a few)
+    assert speed > 0.05                                     # 6.2 cm/s
     # and it holds the circle: one revolution of the path stays on 0.1 m
     xy = []
     for _ in range(int(2 * math.pi / r / DT)):
@@ -238,7 +249,7 @@ def test_the_nominal_hull_holds_a_01_m_circle_at_a_useful_speed():
         xy.append(h.eta[0, :2].copy())
     xy = np.array(xy)
     d = np.hypot(*(xy - xy.mean(axis=0)).T)
-    assert np.abs(d - 0.1).max() < 2e-3
+    assert np.abs(d - 0.1).max() < 1e-3
 
 
 # --- numerics --------------------------------------------------------------------
