@@ -79,6 +79,33 @@ class WallClock:
         return f"WallClock({self.monotonic():.6f} s)"
 
 
+class Pacer:
+    """Step k is due at ``origin_s + k * step_s`` (absolute: no drift). ``wait(k)``
+    sleeps until then, or, when late, returns at once and books the lateness;
+    a step that starts more than one step late is an overrun."""
+
+    def __init__(self, step_s, origin_s, now=time.monotonic, sleep=time.sleep):
+        if not step_s > 0:
+            raise ValueError(f"Pacer: step_s {step_s!r} must be > 0 seconds")
+        self.step_s, self.origin_s = float(step_s), float(origin_s)
+        self._now, self._sleep = now, sleep
+        self.overruns = 0
+        self.max_lag_s = 0.0
+
+    def wait(self, k):
+        """Seconds step ``k`` starts late (0.0 when on time)."""
+        deadline = self.origin_s + k * self.step_s
+        now = self._now()
+        if now < deadline:
+            self._sleep(deadline - now)
+            return 0.0
+        lag = now - deadline
+        self.max_lag_s = max(self.max_lag_s, lag)
+        if lag > self.step_s:
+            self.overruns += 1
+        return lag
+
+
 class _SentLog:
     """The virtual mocap as the publisher sees it, keeping (frame, stamp, poses)
     of every frame handed to the NatNet server (read by tests and the summary)."""
@@ -237,8 +264,7 @@ class WallClockWorld:
                                        self.record, key=self.key, script=script,
                                        ready_timeout_s=ready_timeout_s, module=radio["module"])
         self._k = 0
-        self.overruns = 0
-        self.max_lag_s = 0.0
+        self.pacer = None
         self.busy_s = 0.0
         self.wall_s = 0.0
         self._started = False
@@ -279,6 +305,7 @@ class WallClockWorld:
     def start(self):
         """Wall time zero is now (for the mocap's delivery and the station's clock)."""
         self.clock.restart(self.publisher.restart_clock())
+        self.pacer = Pacer(self.dt_s, self.clock.origin_s)
         self._started = True
 
     def step(self):
@@ -318,15 +345,7 @@ class WallClockWorld:
             self.start()
         end_k = int(round(duration_s / self.dt_s))
         while self._k < end_k:
-            deadline = self.clock.origin_s + self._k * self.dt_s
-            now = time.monotonic()
-            if now < deadline:
-                time.sleep(deadline - now)
-            else:
-                lag = now - deadline
-                self.max_lag_s = max(self.max_lag_s, lag)
-                if lag > self.dt_s:
-                    self.overruns += 1
+            self.pacer.wait(self._k)
             t0 = time.monotonic()
             self.step()
             self.busy_s += time.monotonic() - t0
@@ -338,8 +357,9 @@ class WallClockWorld:
     def pacing(self):
         """How the loop kept time: steps, overruns, worst lateness, busy fraction."""
         wall = self.wall_s if self.wall_s else (self.clock.monotonic() if self._started else 0.0)
-        return {"steps": self._k, "step_s": self.dt_s, "overruns": self.overruns,
-                "max_lag_s": round(self.max_lag_s, 6), "wall_s": round(wall, 3),
+        pacer = getattr(self, "pacer", None)
+        return {"steps": self._k, "step_s": self.dt_s, "overruns": pacer.overruns if pacer else 0,
+                "max_lag_s": round(pacer.max_lag_s, 6) if pacer else 0.0, "wall_s": round(wall, 3),
                 "busy_fraction": round(self.busy_s / wall, 3) if wall else None,
                 "frames_sent": self.publisher.frames_sent,
                 "frames_received": self.mocap_source.stats.get("frames", 0)}
