@@ -41,38 +41,41 @@
 
 /* --- guidance (laws in guidance.cpp = onboard guidance.py; docs/onboard.md) --- */
 #define FB_CIRCLE_RADIUS_MM            250       /* used when a go command gives radius 0 */
-#define FB_CIRCLE_SPEED_MMPS           40        /* speed along the circle at most */
-#define FB_CIRCLE_RATE_PER_M           800       /* ... and at most this * R**2 (mm/s per m**2): yaw rate ~ R */
-#define FB_GO_SPEED_MMPS               100       /* transit speed towards the circle */
-#define FB_GO_SLOWDOWN_PER_S           100       /* transit speed: circle speed + this * |d - R| (mm/s per m) */
+#define FB_CIRCLE_SPEED_MMPS           150       /* speed along the circle at most */
+#define FB_CIRCLE_SPEED_PER_SQRT_M     180       /* ... and at most this * sqrt(R) (mm/s per sqrt(m)) */
+#define FB_GO_SPEED_MMPS               200       /* transit speed towards the circle */
+#define FB_GO_SLOWDOWN_PER_S           250       /* transit speed: circle speed + this * |d - R| (mm/s per m) */
 #define FB_CAPTURE_BAND_MM             80        /* GO -> CIRCLE once |distance - radius| < this */
 #define FB_ORBIT_GAIN_PERMILLE         1500      /* vector-field gain k: course = tangent + atan(k e / R) */
 #define FB_INTEGRAL_GAIN_PERMILLE      200       /* course offset += Ki * k (d - R) / R * dt (1/s) */
-#define FB_INTEGRAL_LIMIT_MRAD         900       /* |course offset| of the integral at most: anti-windup */
-#define FB_HEADING_GAIN_PERMILLE       900       /* yaw-rate wanted per rad of heading error (1/s) */
-#define FB_MAX_YAW_RATE_MRADPS         500       /* yaw-rate wanted at most (mrad/s) */
-#define FB_RATE_GAIN_PERMILLE          3000      /* differential force per rad/s of yaw-rate error (s) */
+#define FB_INTEGRAL_LIMIT_MRAD         600       /* |course offset| of the integral at most: anti-windup */
+#define FB_HEADING_GAIN_PERMILLE       1000      /* yaw-rate wanted per rad of heading error (1/s) */
+#define FB_MAX_YAW_RATE_MRADPS         800       /* yaw-rate wanted at most (mrad/s) */
+#define FB_RATE_GAIN_PERMILLE          1500      /* differential force per rad/s of yaw-rate error (s) */
 #define FB_SPEED_GAIN_PERMILLE         8000      /* surge force per m/s of speed error (s/m) */
+#define FB_TURN_SHARE_PERMILLE         800       /* governor: differential force asked above this share
+                                                    of the mixer's room slows the circle */
+#define FB_GOVERNOR_DOWN_PER_S         100       /* ... share of the circle speed lost per s (per mille) */
+#define FB_GOVERNOR_UP_PER_S           20        /* ... and regained per s otherwise (per mille) */
+#define FB_GOVERNOR_MIN_PERMILLE       200       /* ... never below this share */
 #define FB_RATE_FILTER_MS              150       /* yaw-rate estimate: low-pass of differenced yaw */
 #define FB_VELOCITY_FILTER_MS          300       /* velocity over ground: low-passed position, differenced, low-passed */
-#define FB_SWAY_COUPLING_PERMILLE      440       /* sway model (nominal hull): m11 / m22 */
-#define FB_SWAY_DRAG_LINEAR_MILLI      34        /* -Y_v / m22 (1/s, * 1000) */
-#define FB_SWAY_DRAG_QUAD_MILLI        3078      /* -Y_vv / m22 (1/m, * 1000) */
-#define FB_SWAY_CORRECTION_MILLI       300       /* pull of the measured sway on the model (1/s, * 1000) */
-#define FB_DRIFT_LIMIT_MRAD            700       /* drift angle atan2(sway, max(surge, circle speed)) used at most */
 #define FB_POSE_GAP_RESET_MS           500       /* poses further apart restart the estimates */
 
 /* --- thrust model and mixing ----------------------------------------------- */
-/* Steady-state calibration of the hull (the nominal hull of hil_tests/hull_params.py):
+/* Steady-state calibration of the hull (the nominal hull of hil_tests/hull_params.py, skeg and all):
  * both thrusters at +1000 give FULL_SPEED_MMPS, of whose drag SURGE_DRAG_LINEAR_PERMILLE
  * is linear (the rest quadratic); -1000/+1000 spins on the spot at SPIN_RATE_MRADPS,
- * YAW_DRAG_LINEAR_PERMILLE of that yaw drag linear; thrust ~ n|n|, reverse
- * REVERSE_THRUST_PERMILLE of forward; the ESC ignores |command| < ESC_DEAD_BAND_PERMILLE. */
-#define FB_FULL_SPEED_MMPS             446
-#define FB_SURGE_DRAG_LINEAR_PERMILLE  352
-#define FB_SPIN_RATE_MRADPS            533
-#define FB_YAW_DRAG_LINEAR_PERMILLE    914
-#define FB_REVERSE_THRUST_PERMILLE     600
+ * YAW_DRAG_LINEAR_PERMILLE of that yaw drag linear; thrust ~ n|n|, reverse thrust taken
+ * as REVERSE_THRUST_PERMILLE of forward; the ESC ignores |command| < ESC_DEAD_BAND_PERMILLE. */
+#define FB_FULL_SPEED_MMPS             672
+#define FB_SURGE_DRAG_LINEAR_PERMILLE  265
+#define FB_SPIN_RATE_MRADPS            992
+#define FB_YAW_DRAG_LINEAR_PERMILLE    851
+#define FB_YAW_SKEG_DAMPING_MILLI      11650     /* + this * |u| r: the skeg's yaw damping at surge speed u
+                                                    (differential force per m/s per rad/s, * 1000) */
+#define FB_REVERSE_THRUST_PERMILLE     400       /* the weakest of the range (nominal 600): a turn at the
+                                                    reverse limit then never pushes a hull forward */
 #define FB_ESC_DEAD_BAND_PERMILLE      50        /* 20 us of the 400 us span */
 #define FB_DEAD_BAND_PERMILLE          40        /* thrust commands smaller than this are sent as 0 */
 #define FB_MAX_THRUST_PERMILLE         1000

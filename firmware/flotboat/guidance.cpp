@@ -28,7 +28,7 @@ static float circle_speed(float radius, float speed)
     float top = FB_CIRCLE_SPEED_MMPS / 1000.0f;
     if (speed > 0.0f && speed < top)
         top = speed;
-    float sched = FB_CIRCLE_RATE_PER_M / 1000.0f * radius * radius;
+    float sched = FB_CIRCLE_SPEED_PER_SQRT_M / 1000.0f * sqrtf(radius);
     return sched < top ? sched : top;
 }
 
@@ -39,11 +39,13 @@ static float surge_force(float v)
     return 2.0f * (lin * s + (1.0f - lin) * s * fabsf(s));
 }
 
-static float yaw_force(float r)
+/* spin-on-the-spot map plus the skeg's yaw damping, which grows with the speed */
+static float yaw_force(float r, float u)
 {
     float s = r * 1000.0f / FB_SPIN_RATE_MRADPS;
     const float lin = FB_YAW_DRAG_LINEAR_PERMILLE / 1000.0f;
-    return (1.0f + FB_REVERSE_THRUST_PERMILLE / 1000.0f) * (lin * s + (1.0f - lin) * s * fabsf(s));
+    return (1.0f + FB_REVERSE_THRUST_PERMILLE / 1000.0f) * (lin * s + (1.0f - lin) * s * fabsf(s))
+           + FB_YAW_SKEG_DAMPING_MILLI / 1000.0f * fabsf(u) * r;
 }
 
 static int16_t permille(float f)
@@ -64,13 +66,27 @@ static int16_t permille(float f)
     return n > 0.0f ? i : -i;
 }
 
-void fb_mix_forces(float fwd, float turn, int16_t *left, int16_t *right)
+static float surge_clamped(float fwd)
 {
     const float rev = FB_REVERSE_THRUST_PERMILLE / 1000.0f;
-    fwd = clampf(fwd, -2.0f * rev, 2.0f);
+    return clampf(fwd, -2.0f * rev, 2.0f);
+}
+
+/* largest |differential force| both thrusters can add to a surge force fwd */
+static float turn_room(float fwd)
+{
+    const float rev = FB_REVERSE_THRUST_PERMILLE / 1000.0f;
+    fwd = surge_clamped(fwd);
     float room = 2.0f - fwd;
     if (fwd + 2.0f * rev < room)
         room = fwd + 2.0f * rev;
+    return room;
+}
+
+void fb_mix_forces(float fwd, float turn, int16_t *left, int16_t *right)
+{
+    float room = turn_room(fwd);
+    fwd = surge_clamped(fwd);
     turn = clampf(turn, -room, room);
     *left = permille(0.5f * (fwd - turn));
     *right = permille(0.5f * (fwd + turn));
@@ -80,7 +96,8 @@ void fb_guidance_reset(struct fb_guidance *g)
 {
     g->have = false;
     g->px = g->py = g->pyaw = g->fx = g->fy = 0.0f;
-    g->vx = g->vy = g->rate = g->integ = g->sway = 0.0f;
+    g->vx = g->vy = g->rate = g->integ = 0.0f;
+    g->share = 1.0f;
 }
 
 void fb_guidance_new_task(struct fb_guidance *g)
@@ -95,7 +112,7 @@ void fb_guidance_observe(struct fb_guidance *g, float x, float y, float yaw, flo
         g->px = g->fx = x;
         g->py = g->fy = y;
         g->pyaw = yaw;
-        g->vx = g->vy = g->rate = g->sway = 0.0f;
+        g->vx = g->vy = g->rate = 0.0f;
         return;
     }
     float a = dt / (FB_RATE_FILTER_MS / 1000.0f + dt);
@@ -110,15 +127,6 @@ void fb_guidance_observe(struct fb_guidance *g, float x, float y, float yaw, flo
     g->px = x;
     g->py = y;
     g->pyaw = yaw;
-    /* sway: m22 dv/dt = -m11 u r + Y_v v + Y_vv |v| v (nominal hull), pulled
-     * towards the measured sway slowly */
-    float c = cosf(yaw), s = sinf(yaw);
-    float u = g->vx * c + g->vy * s;
-    float v = g->sway;
-    float dv = -(FB_SWAY_COUPLING_PERMILLE * u * g->rate + FB_SWAY_DRAG_LINEAR_MILLI * v
-                 + FB_SWAY_DRAG_QUAD_MILLI * fabsf(v) * v) / 1000.0f;
-    float meas = g->vy * c - g->vx * s;
-    g->sway = v + dt * (dv + FB_SWAY_CORRECTION_MILLI / 1000.0f * (meas - v));
 }
 
 float fb_guidance_command(struct fb_guidance *g, float cx, float cy, float radius,
@@ -132,17 +140,10 @@ float fb_guidance_command(struct fb_guidance *g, float cx, float cy, float radiu
     float err_r = dist - radius;
     const float band = FB_CAPTURE_BAND_MM / 1000.0f;
     const float k = FB_ORBIT_GAIN_PERMILLE / 1000.0f;
-    if (circling && err_r > -band && err_r < band) {
-        const float lim = FB_INTEGRAL_LIMIT_MRAD / 1000.0f;
-        g->integ = clampf(g->integ + FB_INTEGRAL_GAIN_PERMILLE / 1000.0f * k * err_r / radius * dt,
-                          -lim, lim);
-    }
     float course = atan2f(dy, dx) + direction * (FB_PI / 2 + atanf(k * err_r / radius) + g->integ);
+    float herr = fb_wrap_pi(course - yaw);
     float u = g->vx * cosf(yaw) + g->vy * sinf(yaw);
-    float vc = circle_speed(radius, speed);
-    float drift = atan2f(g->sway, u > vc ? u : vc);
-    const float dlim = FB_DRIFT_LIMIT_MRAD / 1000.0f;
-    float herr = fb_wrap_pi(course - clampf(drift, -dlim, dlim) - yaw);
+    float vc = circle_speed(radius, speed) * g->share;
     float v;
     if (circling) {
         v = vc;
@@ -163,8 +164,21 @@ float fb_guidance_command(struct fb_guidance *g, float cx, float cy, float radiu
         rate += direction * v / radius;
     const float rlim = FB_MAX_YAW_RATE_MRADPS / 1000.0f;
     rate = clampf(rate, -rlim, rlim);
-    float turn = yaw_force(rate) + FB_RATE_GAIN_PERMILLE / 1000.0f * (rate - g->rate);
+    float turn = yaw_force(rate, u) + FB_RATE_GAIN_PERMILLE / 1000.0f * (rate - g->rate);
     float fwd = surge_force(v) + FB_SPEED_GAIN_PERMILLE / 1000.0f * (v - u);
+    if (circling) {
+        float room = turn_room(fwd);
+        if (fabsf(turn) > FB_TURN_SHARE_PERMILLE / 1000.0f * room)   /* near saturation: slow down */
+            g->share -= FB_GOVERNOR_DOWN_PER_S / 1000.0f * dt;
+        else
+            g->share += FB_GOVERNOR_UP_PER_S / 1000.0f * dt;
+        g->share = clampf(g->share, FB_GOVERNOR_MIN_PERMILLE / 1000.0f, 1.0f);
+        if (err_r > -band && err_r < band && fabsf(turn) < room) {   /* saturated: the integral holds */
+            const float lim = FB_INTEGRAL_LIMIT_MRAD / 1000.0f;
+            g->integ = clampf(g->integ + FB_INTEGRAL_GAIN_PERMILLE / 1000.0f * k * err_r / radius * dt,
+                              -lim, lim);
+        }
+    }
     fb_mix_forces(fwd, turn, left, right);
     return dist;
 }

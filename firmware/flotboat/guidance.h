@@ -3,12 +3,13 @@
  * its docstring and docs/onboard.md "Guidance").
  *
  * The boat knows only its pose: fb_guidance_observe() takes each new pose
- * and keeps filtered estimates (yaw rate, velocity over ground, sway from the
- * nominal hull's sway model corrected by the poses); fb_guidance_command()
- * gives the thrusts: vector field with a bounded integral of the radial
- * error, heading minus the drift angle, speed schedule by radius, PD on the
- * heading through the steady-state hull map, surge-priority mixer with square
- * root thrust, reverse-thrust and ESC dead-band compensation.
+ * and keeps filtered estimates (yaw rate, velocity over ground);
+ * fb_guidance_command() gives the thrusts: vector field with a bounded
+ * integral of the radial error, speed schedule by radius (sqrt R) with a
+ * governor that slows the circle while the turn is near saturation, PD on
+ * the heading through the steady-state hull map (skeg yaw damping included),
+ * surge-priority mixer with square-root thrust, reverse-thrust and ESC
+ * dead-band compensation.
  */
 #pragma once
 #include <stdint.h>
@@ -20,7 +21,7 @@ struct fb_guidance {
     float vx, vy;          /* velocity over ground, m/s */
     float rate;            /* yaw rate, rad/s */
     float integ;           /* course offset integrated from the radial error, rad */
-    float sway;            /* sway speed, m/s */
+    float share;           /* governor: share of the scheduled circle speed */
 };
 
 float fb_wrap_pi(float a);

@@ -19,38 +19,41 @@ AGE_LIMIT_MS = const(65535)          # pose / heartbeat ages are held here: a lo
 
 # --- guidance (laws in guidance.py; tuned on the 3-DOF hull, docs/onboard.md) --
 CIRCLE_RADIUS_MM = const(250)        # used when a go command gives radius 0
-CIRCLE_SPEED_MMPS = const(40)        # speed along the circle at most
-CIRCLE_RATE_PER_M = const(800)       # ... and at most this * R**2 (mm/s per m**2): yaw rate ~ R
-GO_SPEED_MMPS = const(100)           # transit speed towards the circle
-GO_SLOWDOWN_PER_S = const(100)       # transit speed: circle speed + this * |d - R| (mm/s per m)
+CIRCLE_SPEED_MMPS = const(150)       # speed along the circle at most
+CIRCLE_SPEED_PER_SQRT_M = const(180) # ... and at most this * sqrt(R) (mm/s per sqrt(m))
+GO_SPEED_MMPS = const(200)           # transit speed towards the circle
+GO_SLOWDOWN_PER_S = const(250)       # transit speed: circle speed + this * |d - R| (mm/s per m)
 CAPTURE_BAND_MM = const(80)          # GO -> CIRCLE once |distance - radius| < this
 ORBIT_GAIN_PERMILLE = const(1500)    # vector-field gain k: course = tangent + atan(k e / R)
 INTEGRAL_GAIN_PERMILLE = const(200)  # course offset += Ki * k (d - R) / R * dt (1/s)
-INTEGRAL_LIMIT_MRAD = const(900)     # |course offset| of the integral at most: anti-windup
-HEADING_GAIN_PERMILLE = const(900)   # yaw-rate wanted per rad of heading error (1/s)
-MAX_YAW_RATE_MRADPS = const(500)     # yaw-rate wanted at most (mrad/s)
-RATE_GAIN_PERMILLE = const(3000)     # differential force per rad/s of yaw-rate error (s)
+INTEGRAL_LIMIT_MRAD = const(600)     # |course offset| of the integral at most: anti-windup
+HEADING_GAIN_PERMILLE = const(1000)  # yaw-rate wanted per rad of heading error (1/s)
+MAX_YAW_RATE_MRADPS = const(800)     # yaw-rate wanted at most (mrad/s)
+RATE_GAIN_PERMILLE = const(1500)     # differential force per rad/s of yaw-rate error (s)
 SPEED_GAIN_PERMILLE = const(8000)    # surge force per m/s of speed error (s/m)
+TURN_SHARE_PERMILLE = const(800)     # governor: differential force asked above this share
+                                     # of the mixer's room slows the circle
+GOVERNOR_DOWN_PER_S = const(100)     # ... share of the circle speed lost per s (per mille)
+GOVERNOR_UP_PER_S = const(20)        # ... and regained per s otherwise (per mille)
+GOVERNOR_MIN_PERMILLE = const(200)   # ... never below this share
 RATE_FILTER_MS = const(150)          # yaw-rate estimate: low-pass of differenced yaw
 VELOCITY_FILTER_MS = const(300)      # velocity over ground: low-passed position, differenced, low-passed
-SWAY_COUPLING_PERMILLE = const(440)  # sway model (nominal hull): m11 / m22
-SWAY_DRAG_LINEAR_MILLI = const(34)   # -Y_v / m22 (1/s, * 1000)
-SWAY_DRAG_QUAD_MILLI = const(3078)   # -Y_vv / m22 (1/m, * 1000)
-SWAY_CORRECTION_MILLI = const(300)   # pull of the measured sway on the model (1/s, * 1000)
-DRIFT_LIMIT_MRAD = const(700)        # drift angle atan2(sway, max(surge, circle speed)) used at most
 POSE_GAP_RESET_MS = const(500)       # poses further apart restart the estimates
 
 # --- thrust model and mixing -------------------------------------------------
-# Steady-state calibration of the hull (the nominal hull of hil_tests/hull_params.py):
+# Steady-state calibration of the hull (the nominal hull of hil_tests/hull_params.py, skeg and all):
 # both thrusters at +1000 give FULL_SPEED_MMPS, of whose drag SURGE_DRAG_LINEAR_PERMILLE
 # is linear (the rest quadratic); -1000/+1000 spins on the spot at SPIN_RATE_MRADPS,
-# YAW_DRAG_LINEAR_PERMILLE of that yaw drag linear; thrust ~ n|n|, reverse
-# REVERSE_THRUST_PERMILLE of forward; the ESC ignores |command| < ESC_DEAD_BAND_PERMILLE.
-FULL_SPEED_MMPS = const(446)
-SURGE_DRAG_LINEAR_PERMILLE = const(352)
-SPIN_RATE_MRADPS = const(533)
-YAW_DRAG_LINEAR_PERMILLE = const(914)
-REVERSE_THRUST_PERMILLE = const(600)
+# YAW_DRAG_LINEAR_PERMILLE of that yaw drag linear; thrust ~ n|n|, reverse thrust taken
+# as REVERSE_THRUST_PERMILLE of forward; the ESC ignores |command| < ESC_DEAD_BAND_PERMILLE.
+FULL_SPEED_MMPS = const(672)
+SURGE_DRAG_LINEAR_PERMILLE = const(265)
+SPIN_RATE_MRADPS = const(992)
+YAW_DRAG_LINEAR_PERMILLE = const(851)
+YAW_SKEG_DAMPING_MILLI = const(11650) # + this * |u| r: the skeg's yaw damping at surge speed u
+                                     # (differential force per m/s per rad/s, * 1000)
+REVERSE_THRUST_PERMILLE = const(400)  # the weakest of the range (nominal 600): a turn at the
+                                     # reverse limit then never pushes a hull forward
 ESC_DEAD_BAND_PERMILLE = const(50)   # 20 us of the 400 us span
 DEAD_BAND_PERMILLE = const(40)       # thrust commands smaller than this are sent as 0
 MAX_THRUST_PERMILLE = const(1000)
@@ -58,9 +61,9 @@ MAX_THRUST_PERMILLE = const(1000)
 # --- PWM outputs (hw_machine) ------------------------------------------------
 PWM_FREQ_HZ = const(50)              # RC-style bidirectional ESCs
 PWM_NEUTRAL_US = const(1500)
-PWM_SPAN_US = const(400)
+PWM_SPAN_US = const(400)             # +-1000 per mille -> 1100..1900 us
 ESC_ARM_MS = const(600)              # neutral only this long after boot: an RC ESC arms after
-                                     # 0.5 s of neutral and ignores thrust before             # +-1000 per mille -> 1100..1900 us
+                                     # 0.5 s of neutral and ignores thrust before
 
 # --- main loop ---------------------------------------------------------------
 LOOP_SLEEP_MS = const(2)             # pause between Boat.step() calls on a board
