@@ -50,9 +50,11 @@ class EscParams:
 
 
 def permille_to_pulse_us(permille):
-    """What both boats put on the wire for a per-mille command (hw_machine.Motor)."""
+    """What the MicroPython boat puts on the wire for a per-mille command:
+    hw_machine.Motor's ``NEUTRAL + permille * SPAN // MAX``, a floor division
+    (-1 per mille is 1499 us). The firmware's own pulses are read at its pins."""
     p = np.clip(np.asarray(permille, dtype=float), -1000, 1000)
-    return NEUTRAL_US + np.trunc(p * SPAN_US / 1000.0)
+    return NEUTRAL_US + np.floor(p * SPAN_US / 1000.0)
 
 
 @numba.njit(cache=True)

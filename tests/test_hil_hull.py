@@ -392,5 +392,8 @@ def test_esc_ignores_a_glitch_pulse():
 
 
 def test_permille_to_pulse_as_the_boats_drive_it():
-    assert permille_to_pulse_us([1000, -1000, 1, -1, 500, 2000]).tolist() == [
-        1900, 1100, 1500, 1500, 1700, 1900]
+    from hil_tests.agents.base import permille_to_pulse_us as hw_machine_pulse
+
+    cmds = [1000, -1000, 1, -1, -3, 500, 2000, -2000, 37, -37]
+    assert permille_to_pulse_us(cmds).tolist() == [hw_machine_pulse(c) for c in cmds]
+    assert permille_to_pulse_us([-1, 1]).tolist() == [1499, 1500]   # floor, as MicroPython

@@ -34,9 +34,10 @@ from . import fields as f
 
 AGENT_KINDS = ("host", "cpython", "micropython", "wasm", "firmware")
 SITES_M = {"mcoste_tank": (4.5, 3.0)}    # the paper's tank
-HULL_FIELDS = ("mass_kg", "inertia_z_kgm2", "x_udot_kg", "y_vdot_kg", "n_rdot_kgm2", "x_u", "x_uu",
-               "y_v", "y_vv", "n_r", "n_rr", "thrust_fwd_n", "thrust_rev_n", "thruster_arm_m",
-               "motor_tau_s", "hull_radius_m")
+def _hull_fields():
+    from hil_tests.hull_params import FIELDS
+
+    return FIELDS
 TOP = ("agents", "step_ms", "site_size_m", "walls", "restitution", "current", "disturbance", "hull",
        "hull_spread", "mocap", "start", "boats", "station_radio")
 DEFAULTS = {
@@ -53,7 +54,7 @@ def _hull(node):
     from hil_tests.hull_params import NOMINAL
 
     out = {}
-    m = f.mapping(node, HULL_FIELDS, what="hull parameters")
+    m = f.mapping(node, _hull_fields(), what="hull parameters")
     for key, child in m.items():
         out[key] = f.number(child)
     try:
