@@ -131,23 +131,29 @@ class WallClockWorld:
     ``signing_key`` as :class:`~hil_tests.world.LockstepWorld`;
     ``free_ports=True`` binds the NatNet server to free UDP ports chosen now
     instead of the mission's ``command_port`` / ``data_port`` (tests);
-    ``transport`` overrides the mission's ``mocap.transport``.
+    ``transport`` overrides the mission's ``mocap.transport``;
+    ``external_station=True`` runs no station here: the station's pty
+    (``station_module.port``) and the NatNet server (``publisher.command_port``)
+    wait for another process, the daemon, to open them (station and boat
+    faults need the scripted station and are refused).
     """
 
     def __init__(self, mission, seed=0, agents=None, faults=(), script=(), record=None,
                  ready_timeout_s=5.0, truth_every=10, signing_key=None, free_ports=False,
-                 transport=None, connect_timeout_s=2.0):
+                 transport=None, connect_timeout_s=2.0, external_station=False):
         self._cleanup = []
         self._closed = False
         try:
             self._build(mission, seed, agents, faults, script, record, ready_timeout_s,
-                        truth_every, signing_key, free_ports, transport, connect_timeout_s)
+                        truth_every, signing_key, free_ports, transport, connect_timeout_s,
+                        external_station)
         except BaseException:
             self.shutdown()
             raise
 
     def _build(self, mission, seed, agents, faults, script, record, ready_timeout_s,
-               truth_every, signing_key, free_ports, transport, connect_timeout_s):
+               truth_every, signing_key, free_ports, transport, connect_timeout_s,
+               external_station):
         import serial
         from ground_station.mission.simulation import AGENT_KINDS
 
@@ -217,14 +223,22 @@ class WallClockWorld:
                            f"{err.strerror} (another Motive or HIL run? try free ports)") from None
         self._cleanup.append(self.publisher.stop)
         self.publisher.start()
-        self.mocap_source = open_mocap("natnet", server=LOOPBACK,
+        self.external_station = bool(external_station)
+        if self.external_station and script:
+            raise HilError("script commands are sent by the scripted station; with "
+                           "external_station=True the daemon sends the commands")
+        if self.external_station and any(f.subsystem == "station" for f in self.faults):
+            raise HilError("faults: heartbeat_off / poses_off act on the scripted station; with "
+                           "external_station=True the daemon is the station")
+        self.mocap_source = None if self.external_station else open_mocap("natnet", server=LOOPBACK,
                                        command_port=self.publisher.command_port,
                                        data_port=self.publisher.data_port, transport=self.transport,
                                        multicast_group=mc["multicast_group"],
                                        up_axis=mc.get("up_axis", "y"),
                                        connect_timeout_s=connect_timeout_s)
-        self._cleanup.append(self.mocap_source.close)
-        self.mocap_source.connect()
+        if self.mocap_source is not None:
+            self._cleanup.append(self.mocap_source.close)
+            self.mocap_source.connect()
 
         # radios: one pty module per node on one instant air
         radio = mission.radio
@@ -243,7 +257,8 @@ class WallClockWorld:
             self.modules.append(self._module(VirtualXBeeModule, real.get("address", b.xbee_address),
                                              radio, real, 2, node_id=b.name))
         # each host opens its module's slave path as it would open /dev/ttyUSB0
-        self.station_serial = self._open(serial, self.station_module.port, radio["baud"])
+        self.station_serial = (None if self.external_station else
+                               self._open(serial, self.station_module.port, radio["baud"]))
         self.boat_serials = [self._open(serial, m.port, radio["baud"]) for m in self.modules]
 
         self.agents = []
@@ -260,9 +275,11 @@ class WallClockWorld:
         self._last_pulse, self._states, self._active = {}, {}, set()
 
         self.clock = WallClock()
-        self.station = ScriptedStation(mission, self.station_serial, self.mocap_source, self.clock,
-                                       self.record, key=self.key, script=script,
-                                       ready_timeout_s=ready_timeout_s, module=radio["module"])
+        self.station = None
+        if not self.external_station:
+            self.station = ScriptedStation(mission, self.station_serial, self.mocap_source,
+                                           self.clock, self.record, key=self.key, script=script,
+                                           ready_timeout_s=ready_timeout_s, module=radio["module"])
         self._k = 0
         self.pacer = None
         self.busy_s = 0.0
@@ -335,7 +352,8 @@ class WallClockWorld:
         self.physics.step(self.dt_s, t_us / 1e6, pulses)
         self.mocap.advance(t1 / 1e6, self.physics.hulls.eta)
         self._k += 1
-        self.station.step()
+        if self.station is not None:
+            self.station.step()
         if self._k % self.truth_every == 0:
             self._truth(t1)
 
@@ -362,7 +380,8 @@ class WallClockWorld:
                 "max_lag_s": round(pacer.max_lag_s, 6) if pacer else 0.0, "wall_s": round(wall, 3),
                 "busy_fraction": round(self.busy_s / wall, 3) if wall else None,
                 "frames_sent": self.publisher.frames_sent,
-                "frames_received": self.mocap_source.stats.get("frames", 0)}
+                "frames_received": (self.mocap_source.stats.get("frames", 0)
+                                    if self.mocap_source is not None else None)}
 
     def shutdown(self):
         """Close everything opened, last first (idempotent; never raises)."""

@@ -216,3 +216,44 @@ def _records(world, topic):
 
 def _body(world, system_id):
     return next(b.rigid_body_id for b in world.boats if b.system_id == system_id)
+
+
+def test_an_external_station_finds_the_pty_and_the_natnet_server_waiting(tank):
+    """The daemon's hook-up: no station runs inside; another client opens the
+    station pty with the real XBeeSerialLink and the mocap with the real
+    NatNet client, and hears the boats and the bodies."""
+    from drivers.mavlink import messages as P
+    from drivers.mavlink.link import MavlinkEndpoint
+    from drivers.mocap import open_mocap
+    from drivers.xbee.probe import probe_module
+    from drivers.xbee.serial_link import XBeeSerialLink
+
+    world = WallClockWorld(tank, seed=5, free_ports=True, external_station=True, transport="unicast")
+    try:
+        assert world.station is None and world.station_serial is None
+        src = open_mocap("natnet", server="127.0.0.1", command_port=world.publisher.command_port,
+                         transport="unicast")
+        with XBeeSerialLink(world.station_module.port, baud=tank.radio["baud"],
+                            api_mode=tank.radio["api_mode"], module=tank.radio["module"]) as link:
+            src.connect()
+            assert set(src.rigid_body_names) == {b.rigid_body_id for b in world.boats}
+            assert int(probe_module(link)["address64"].replace(" ", ""), 16) == world.station_module.address64
+            gcs = MavlinkEndpoint(P.GCS_SYSTEM_ID, P.GCS_COMPONENT_ID, signing_key=world.key)
+            world.start()
+            for k in range(250):                              # boats boot within 1 s
+                world.pacer.wait(k)
+                if k % 50 == 0:                               # the daemon's GCS heartbeat, signed
+                    link.broadcast(gcs.encode(P.gcs_heartbeat()))
+                world.step()
+            heard = set()
+            while (got := link.receive(timeout_s=0.0)) is not None:
+                heard.add(got.source64)
+            bodies = set()
+            while (f := src.poll(0.0)) is not None:
+                bodies |= {rb for rb, p in f.poses.items() if p.valid}
+        src.close()
+    finally:
+        world.shutdown()
+    assert heard == {b.xbee_address for b in world.boats}
+    assert bodies == {b.rigid_body_id for b in world.boats}
+    assert world.pacing()["frames_received"] is None
