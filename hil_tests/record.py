@@ -100,12 +100,14 @@ class Record:
 
 
 def read_mcap(path):
-    """``[(topic, t_us, msg)]`` from an MCAP written by :meth:`Record.write_mcap`."""
+    """``[(topic, t_us, msg)]`` from an MCAP written by :meth:`Record.write_mcap`, in the
+    order they were recorded (a boat's bytes are stamped where in the step its loop
+    ran, so the record is not strictly sorted by time)."""
     from mcap.reader import make_reader
 
     out = []
     with open(path, "rb") as fh:
-        for _schema, channel, message in make_reader(fh).iter_messages(log_time_order=True):
+        for _schema, channel, message in make_reader(fh).iter_messages(log_time_order=False):
             msg = json.loads(message.data)
             msg.pop("t_s", None)
             out.append((channel.topic, message.log_time // 1000, msg))

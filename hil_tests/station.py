@@ -290,6 +290,8 @@ class ScriptedStation:
                            "capture (define it in Motive with that streaming id, or fix "
                            "team.boats.rigid_body_id)")
             elif boat.heard_at_s is None:
+                if not self.at_answered:
+                    continue          # the station's own radio is the cause, said above
                 why = ""
                 if self.stats.rx16_frames:
                     why = (f"; {self.stats.rx16_frames} frames came with 16-bit source addresses: "

@@ -30,6 +30,8 @@ import math
 
 import numpy as np
 
+from ground_station.errors import FlotillaError
+
 from .agents.base import pulses_equal
 from .clock import SimClock
 from .faults import Fault
@@ -37,12 +39,16 @@ from .record import Record
 
 STATION64 = 0x0013A20040000001
 BOOT_SPREAD_S = 1.0             # boats are powered on at seeded times in [0, 1) s
+FIO_CLOCK_PPM = 5000.0          # Arduino Fio: 8 MHz ceramic resonator, +-0.5 %
+BOARD_CLOCK_PPM = 30.0          # ESP32 / RP2040 boards: quartz crystal, tens of ppm
 FIO_UART_BAUD = 58_824          # 57,600 requested at 8 MHz with U2X: UBRR 16 -> 8e6 / (8 * 17)
 _DIGI_OUI = 0x0013A200_00000000
 
 
-class HilError(RuntimeError):
-    """The harness itself cannot run (a component missing or broken)."""
+class HilError(FlotillaError):
+    """The harness cannot run this mission (a site without a size, a component missing)."""
+
+    exit_status = 2
 
 
 def fleet(mission):
@@ -54,26 +60,31 @@ def fleet(mission):
     return [Boat(f"boat{i}", i, _DIGI_OUI | 0x40A1B200 | i, i) for i in range(1, mission.n_robots + 1)]
 
 
+START_SPACING_M = 0.22        # sunflower spacing of boats starting at one task (> 2 hull radii)
+GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
+
+
 def start_poses(mission, boats, rng):
-    """Boats start spread on a small ring around the task they are counted at initially."""
+    """Boats start around the task they are counted at initially, on a sunflower
+    pattern (the j-th at radius ``START_SPACING_M * sqrt(j + 0.5)``) so that no two
+    hulls overlap however many share a task; headings are seeded."""
     sim = mission.simulation
     if isinstance(sim.get("start"), list):
         return [tuple(p) for p in sim["start"]]
+    order = [i for i, c in enumerate(int(c) for c in mission.initial) for _ in range(c)]
+    seen = {}
     poses = []
-    counts = list(int(c) for c in mission.initial)
-    order = [i for i, c in enumerate(counts) for _ in range(c)]
-    r = float(mission.circle_radius_m)
     for k, boat in enumerate(boats):
+        yaw = float(rng.uniform(-math.pi, math.pi))
         override = sim.get("boats", {}).get(boat.name, {}).get("start")
         if override:
             poses.append(tuple(override))
             continue
         task = order[k % len(order)] if order else 0
+        j = seen[task] = seen.get(task, -1) + 1
         cx, cy = mission.tasks[task].position_m
-        same = [j for j in range(len(boats)) if order and order[j % len(order)] == task]
-        ang = 2 * math.pi * same.index(k) / max(len(same), 1)
-        poses.append((cx + 0.6 * r * math.cos(ang), cy + 0.6 * r * math.sin(ang),
-                      float(rng.uniform(-math.pi, math.pi))))
+        r, a = START_SPACING_M * math.sqrt(j + 0.5), j * GOLDEN_ANGLE
+        poses.append((cx + r * math.cos(a), cy + r * math.sin(a), yaw))
     return poses
 
 
@@ -104,7 +115,7 @@ class LockstepWorld:
 
         from drivers.mocap import open_mocap
 
-        from .agents import make_agent, step_many
+        from .agents import make_agent
         from .air import Air
         from .mocap import VirtualMocap
         from .station import ScriptedStation
@@ -127,7 +138,6 @@ class LockstepWorld:
         for f in self.faults:
             if not isinstance(f, Fault):
                 raise HilError(f"faults: {f!r} is not a parsed Fault (use hil_tests.faults)")
-        self._step_many = step_many
 
         # keys: the fleet's signing key, drawn from the seed (a run replays)
         key = None
@@ -174,17 +184,28 @@ class LockstepWorld:
             pan_id=sr.get("pan_id", 0x3332))
         self.modules = []
         kinds = []
+        # Boats are switched on one after another at seeded instants, and each
+        # runs on its own oscillator (a Fio's 8 MHz ceramic resonator is good to
+        # +-0.5 %, a MicroPython board's crystal to tens of ppm). Both matter on
+        # a shared channel: boats booted in the same microsecond on perfect
+        # clocks send their 1 Hz telemetry in the same instant forever, and with
+        # Digi's RN = 0 every one of those frames collides, which no fleet does.
+        self.boot_us, self.clock_ppm = [], []
         for b in self.boats:
             bs = sim.get("boats", {}).get(b.name, {})
             kind = bs.get("agents", agents or sim.get("agents", "host"))
             if kind not in AGENT_KINDS:
                 raise HilError(f"agents: {kind!r} is not one of {', '.join(AGENT_KINDS)}")
             kinds.append(kind)
+            self.boot_us.append(int(self.rng["start"].uniform(0.0, BOOT_SPREAD_S) * 1e6))
+            tol = FIO_CLOCK_PPM if kind == "firmware" else BOARD_CLOCK_PPM
+            self.clock_ppm.append(float(self.rng["start"].uniform(-tol, tol)))
             real = bs.get("radio", {})
             self.modules.append(self.air.add_module(
                 real.get("address", b.xbee_address), name=b.name, module=radio["module"],
                 api_mode=real.get("api_mode", 2), baud=real.get("baud", radio["baud"]),
-                host_baud=FIO_UART_BAUD if kind == "firmware" else radio["baud"],
+                host_baud=(FIO_UART_BAUD if kind == "firmware" else radio["baud"])
+                * (1.0 + self.clock_ppm[-1] * 1e-6),
                 my16=real.get("my16", 0xFFFE), channel=real.get("channel", 0x0C),
                 pan_id=real.get("pan_id", 0x3332)))
         self.kinds = kinds
@@ -200,12 +221,8 @@ class LockstepWorld:
         except Exception:
             self.shutdown()
             raise
-        # boats are switched on one after another, not in the same microsecond
-        # (identical boot times would line up their 1 Hz telemetry forever and
-        # collide it on the air every second, which no real fleet does)
-        self.boot_us = [int(self.rng["start"].uniform(0.0, BOOT_SPREAD_S) * 1e6) // self.step_us
-                        * self.step_us for _ in range(n)]
         self.powered = [True] * n
+        self._local_ms = [0] * n
         self._rx = [b""] * n
         self._last_pulse = {}
 
@@ -222,20 +239,32 @@ class LockstepWorld:
 
     def step(self):
         t_us = self.clock.now_us
-        dt_ms = self.step_us // 1000
+        t1 = t_us + self.step_us
         self._faults(t_us)
         self.air.advance(t_us)
-        live = [i for i in range(len(self.agents)) if self.powered[i] and t_us >= self.boot_us[i]]
-        rxs = [self.modules[i].host_read(t_us) for i in live]
-        outs = self._step_many([self.agents[i] for i in live], dt_ms, rxs) if live else []
-        t1 = t_us + self.step_us
+        live, rxs = [], []
+        for i in range(len(self.agents)):
+            if not self.powered[i] or t1 <= self.boot_us[i]:
+                continue
+            # the boat's own milliseconds in this step: 10, now and then 9 or 11
+            local = int((t1 - self.boot_us[i]) * (1.0 + self.clock_ppm[i] * 1e-6)) // 1000
+            if local <= self._local_ms[i]:
+                continue            # switched on less than a millisecond ago
+            rx = self.modules[i].host_read(t_us)
+            self.agents[i].send_step(local - self._local_ms[i], rx)
+            self._local_ms[i] = local
+            live.append(i)
+            rxs.append(rx)
+        outs = [self.agents[i].finish_step() for i in live]
         pulses = np.full((len(self.agents), 2), np.nan)
         for i, rx, out in zip(live, rxs, outs):
             if rx:
                 self.record.add("/uart", t_us, node=self.boats[i].name, direction="host_rx", data=rx)
             if out.tx:
-                self.modules[i].host_write(t1, out.tx)
-                self.record.add("/uart", t1, node=self.boats[i].name, direction="host_tx", data=out.tx)
+                # written where in the step the boat's loop runs (its boot phase)
+                tw = t_us + self.boot_us[i] % self.step_us
+                self.modules[i].host_write(tw, out.tx)
+                self.record.add("/uart", tw, node=self.boats[i].name, direction="host_tx", data=out.tx)
             pulses[i] = out.pulse_us
             self._boat_state(i, t1, out)
         self._motors(t1, pulses, outs, live)
@@ -297,6 +326,8 @@ class LockstepWorld:
                 else:
                     self.agents[i] = self._reboot(i)
                     self.powered[i] = True
+                    self.boot_us[i] = t_us
+                    self._local_ms[i] = 0
 
     def _reboot(self, i):
         from .agents import make_agent
