@@ -3,7 +3,8 @@
 The harness is the ground station and the world: it encodes the ground
 station's frames with the reference implementations (pymavlink bindings of
 the one dialect, drivers.mavlink.messages, drivers.xbee.frames), simulates
-the boat's hull (differential-drive kinematics from the thrust commands),
+the boat's hull (the 3-DOF hull of hil_tests.hull, driven by the boat's
+pulses through the ESC model of hil_tests.esc, 10 ms substeps),
 relays the simulated pose, and decodes every byte the boat sends with
 drivers.xbee and pymavlink.  Times in a scenario are seconds since the boat
 booted.
