@@ -4,7 +4,8 @@ Wire frame: 0x7E | length (u16 big-endian) | frame data | checksum, where
 checksum = 0xFF - (sum(frame data) & 0xFF).  Every byte after the delimiter
 that is 0x7E, 0x7D, 0x11 or 0x13 goes as 0x7D, byte ^ 0x20.
 
-``Decoder.feed(data)`` is a byte-at-a-time state machine: an unescaped 0x7E
+``Decoder.feed(data)`` is a state machine (runs of plain frame data are copied in one
+slice, the rest byte by byte): an unescaped 0x7E
 always starts a new frame (a frame cut short by it is dropped and counted),
 frames longer than ``max_len`` and bad checksums are dropped and counted,
 bytes outside any frame are counted as junk.  Buffered bytes never exceed
@@ -90,7 +91,35 @@ class Decoder:
         self._sum = 0
 
     def feed(self, data):
-        for b in data:
+        if not isinstance(data, bytes):
+            data = bytes(data)
+        i = 0
+        n = len(data)
+        while i < n:
+            if self._state == _DATA and not self._esc:
+                # fast path: a run of frame data with no delimiter and no escape
+                # in it, at most what the frame still needs, copied in one go
+                end = i + self._need - self._n
+                if end > n:
+                    end = n
+                j = data.find(b"\x7e", i, end)
+                if j < 0:
+                    j = end
+                k = data.find(b"\x7d", i, j)
+                if k >= 0:
+                    j = k
+                if j > i:
+                    chunk = data[i:j]
+                    m = self._n
+                    self.buf[m:m + j - i] = chunk
+                    self._n = m + j - i
+                    self._sum += sum(chunk)
+                    if self._n == self._need:
+                        self._state = _CSUM
+                    i = j
+                    continue
+            b = data[i]
+            i += 1
             if b == START:
                 if self._state != _WAIT:
                     self.dropped += 1  # cut short by a new delimiter
