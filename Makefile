@@ -9,7 +9,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.flotilla-installed
 MISSION ?= config/missions/tank_experiment.yaml
 
-.PHONY: run test venv bench clean
+.PHONY: run test venv bench hil clean
 
 # Each area that needs tools beyond the venv (MicroPython, simavr, avr-gcc,
 # node) adds a fragment mk/AREA.mk that defines its setup target and appends
@@ -37,6 +37,12 @@ test: venv $(TEST_DEPS)
 bench: venv
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+# Long HIL trials (not in `make test`, which runs short ones): the 240 s tank
+# mission on every agent kind, timed, and the 50-boat fleet.
+hil: venv $(TEST_DEPS)
+	$(BIN)/python bench/hil_mission.py
+	$(BIN)/python -m hil_tests config/missions/hil_fleet50.yaml --duration 60
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

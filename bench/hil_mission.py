@@ -1,7 +1,8 @@
 """The 4-boat, 240 s tank mission in the lockstep HIL: wall time per agent kind.
 
 Targets (issue 8): <= 8 s with host agents, <= 30 s with unix MicroPython,
-<= 90 s with the firmware under simavr. The station sends the four boats to
+<= 90 s with the firmware under simavr; and 50 boats (config/missions/hil_fleet50.yaml)
+at >= 10x real time with host agents. The station sends the four boats to
 the four tasks at 2 s and re-tasks one boat every 20 s (seeded), so the run
 has transits, circles and command traffic like the paper's experiment.
 
@@ -41,6 +42,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kinds", default="host,micropython,wasm,firmware")
     ap.add_argument("--duration", type=float, default=240.0, help="simulated seconds (240)")
+    ap.add_argument("--fleet-seconds", type=float, default=30.0,
+                    help="simulated seconds of the 50-boat fleet run with host agents (0: skip)")
     args = ap.parse_args()
     mission = load_mission(MISSION)
     sc = script(mission, args.duration)
@@ -55,6 +58,14 @@ def main():
                                               + f" ({wall / target:.2f} of it)")
         print(f"  {kind:12s} {wall:7.2f} s wall, {args.duration / wall:6.1f}x real time  {verdict}")
         print(f"  {'':12s} station {res.summary()['station']}")
+    if args.fleet_seconds > 0:
+        fleet = load_mission(MISSION.parent / "hil_fleet50.yaml")
+        t0 = time.perf_counter()
+        run_mission(fleet, None, seed=1, agents="host", duration_s=args.fleet_seconds)
+        wall = time.perf_counter() - t0
+        x = args.fleet_seconds / wall
+        print(f"50 boats, host agents, {args.fleet_seconds:g} simulated s: {wall:.2f} s wall, "
+              f"{x:.1f}x real time (target >= 10x: {'met' if x >= 10 else 'MISSED'}, {x / 10:.2f} of it)")
 
 
 if __name__ == "__main__":
