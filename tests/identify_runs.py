@@ -15,7 +15,6 @@ from hil_tests.hull import Hulls
 
 PHYSICS_DT_S = 0.01
 MOCAP_HZ = 120.0
-LOG_HZ = 50.0          # motor log rate (the ESCs' PWM frame rate)
 POS_NOISE_M = 0.0003
 YAW_NOISE_RAD = 0.002
 
@@ -54,13 +53,12 @@ def simulate_run(params, rng, duration_s=150.0, dropouts=True):
     n_steps = int(round(duration_s / PHYSICS_DT_S))
     states = np.empty((n_steps + 1, 3))
     states[0] = hull.eta[0]
-    log_every = int(round(1.0 / (LOG_HZ * PHYSICS_DT_S)))
     log = []
     for k in range(n_steps):
         t = k * PHYSICS_DT_S
         _, a, b = plan[int(np.searchsorted(starts, t + 1e-9, side="right")) - 1]
         pulse = permille_to_pulse_us([[a, b]])
-        if k % log_every == 0:
+        if not log or log[-1][1:3] != (a, b):      # logged on change, as the HIL recorder does
             log.append((t, a, b, float(pulse[0, 0]), float(pulse[0, 1])))
         hull.step(PHYSICS_DT_S, esc.command(pulse, t))
         states[k + 1] = hull.eta[0]

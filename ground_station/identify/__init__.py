@@ -2,7 +2,7 @@
 
 :mod:`.runs` reads the run (Motive CSV + thrust log, or MCAP), :mod:`.kinematics`
 differentiates the poses, :mod:`.propulsion` replays the ESC and motor lag,
-:mod:`.fit` solves the force balances, :mod:`.report` turns groups into
+:mod:`.fit` solves the surge balance and :mod:`.refine` fits the simulated hull to the poses, :mod:`.report` turns groups into
 :class:`hil_tests.hull_params.HullParams` fields and prints them.
 """
 
@@ -24,6 +24,6 @@ def identify(run, rng, thrust_fwd_n=None, mass_kg=None, arm_m=None, window_s=0.4
 
     base = base or NOMINAL
     fit = fit_run(run, rng, window_s=window_s, replicas=replicas, start_armed=start_armed,
-                  time_offset_s=time_offset_s)
+                  time_offset_s=time_offset_s, arm_m=arm_m)
     given = thrust_fwd_n is not None
     return summary(fit, run, thrust_fwd_n if given else base.thrust_fwd_n, given, mass_kg, arm_m, base)

@@ -1,56 +1,48 @@
-"""Least squares for the hull's force balances, motor lag by profile, block bootstrap.
+"""Fit of the hull: surge by equation error, then everything by output error.
 
-Once u, v, r and their derivatives are estimated (:mod:`.kinematics`) and the
-propeller speeds replayed (:mod:`.propulsion`), each of the three equations
-of :mod:`hil_tests.hull`, divided by its mass, is linear in its groups::
+1. Surge, equation error. Once u, v, r and their derivatives are estimated
+   (:mod:`.kinematics`) and the propeller speeds replayed
+   (:mod:`.propulsion`), the surge balance divided by m11 is linear::
 
-    du/dt = a1 v r + a2 u + a3 |u|u + a4 F+ + a5 F-
-            a = (m22/m11, X_u/m11, X_uu/m11, k_fwd/m11, k_rev/m11)
-    dv/dt + u r / a1 = b1 v + b2 |v|v + b3 |u|v + b4 |u|r
-            b = (Y_v/m22, Y_vv/m22, Y_s/m22, Y_s x_s/m22)
-    dr/dt = c1 zeta + c2 r + c3 |r|r + c4 Q+ + c5 Q-
-            zeta = (1/a1 - 1) u v + b4 |u|v + (b4^2/b3) |u|r
-            c = (m22/m33, N_r/m33, N_rr/m33, arm k_fwd/m33, arm k_rev/m33)
+       du/dt = a1 v r + a2 u + a3 |u|u + a4 F+ + a5 F-
+               a = (m22/m11, X_u/m11, X_uu/m11, k_fwd/m11, k_rev/m11)
 
-with the skeg's lift ``Y_s |u| (v + x_s r)`` in sway and ``x_s`` times it in
-yaw. The sway equation takes its Coriolis term -m11 u r / m22 from the
-surge's a1, and the yaw equation its Munk and skeg moments, all proportional
-to m22/m33, from a1 and b: while the boat moves forward, ``u r`` and
-``|u| r`` (and ``u v`` and ``|u| v``) are the same signal, so a free
-coefficient each could not be told apart. The fit is sequential, surge,
-then sway, then yaw, on the same rows and blocks.
+   solved by instrumental variables (regressors from one frame set,
+   instruments from the other), the motor lag ``tau`` on a log grid
+   (``TAU_GRID_S``, refined by a parabola) minimising the surge residual
+   alone. This is exact to a fraction of a per cent (R^2 0.9999).
 
-These 14 groups are what poses and thrust commands determine: every force
-in the model can be multiplied by one constant without changing the motion.
-The motor lag ``tau`` enters F and Q; it is chosen on a log grid
-(``TAU_GRID_S``, refined by a parabola) to minimise the surge and yaw
-residuals (each divided by its acceleration's mean square), with the groups
-solved in closed form at each ``tau``.
+2. Sway and yaw do not work this way on the skegged hull: the sway
+   acceleration is the small difference of the Coriolis ``-m11 u r`` and the
+   skeg's ``Y_s x_s |u| r`` (0.44 and 0.37 of ``u r / m22`` nominally) and
+   sway speeds are a few mm/s, so taking m22/m11 from surge (0.6 % off even
+   without noise) leaves sway R^2 0.05, and the yaw balance and the lag
+   inherit it. Instead :mod:`.refine` simulates the hull over 4 s windows
+   from the surge fit and the nominal hull's ratios for the rest, and fits
+   all 14 parameters (forces in units of k_fwd) and each window's initial
+   state to the poses.
 
-Uncertainty: the rows are correlated over the filter window and, through the
-dynamics, over seconds, so the formula covariance of ordinary least squares
-is too optimistic. Rows are cut into ``BLOCK_S`` blocks in time and the
-whole fit (``tau`` included) is redone on ``replicas`` block-bootstrap
-resamples; every standard error is the spread of those refits. The normal
-equations of each block are summed once per grid ``tau``, so a refit costs a
-weighted sum and a few 5x5 solves.
+Standard errors: the output-error fit's cluster-robust covariance (windows
+as clusters), pushed through :mod:`.report`'s formulas by ``replicas``
+Gaussian draws of p (``boot``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import kinematics, propulsion
+from hil_tests.hull import Hulls
+from hil_tests.hull_params import NOMINAL
+
+from . import kinematics, propulsion, refine
 from .runs import RunError
 
 SURGE = ("m22/m11", "X_u/m11", "X_uu/m11", "k_fwd/m11", "k_rev/m11")
-SWAY = ("Y_v/m22", "Y_vv/m22", "Y_s/m22", "Y_s*x_s/m22")
-YAW = ("m22/m33", "N_r/m33", "N_rr/m33", "arm*k_fwd/m33", "arm*k_rev/m33")
-GROUPS = SURGE + SWAY + YAW
+PARAMS = refine.PARAMS
 TAU_GRID_S = np.geomspace(0.01, 1.5, 61)
-BLOCK_S = 2.0
 MIN_DURATION_S = 20.0
 MIN_FRACTION = 0.02     # of the rows that must show a kind of excitation
 SAME_CORR = 0.999       # regressors this correlated cannot be told apart
@@ -58,34 +50,18 @@ SAME_CORR = 0.999       # regressors this correlated cannot be told apart
 
 @dataclass
 class Fit:
-    groups: np.ndarray          # (14,) point estimate, order GROUPS
-    tau_s: float
-    boot: np.ndarray            # (replicas, 15): groups and tau of each refit
-    r2: dict                    # fraction of each acceleration's mean square explained
+    values: np.ndarray          # (14,) order refine.PARAMS, forces in units of k_fwd
+    boot: np.ndarray            # (replicas, 14): draws from the covariance, same units
+    surge: dict                 # the equation-error surge fit: groups, tau_s, r2
+    refined: refine.Refined
     rows: int
     duration_s: float
     frame_dt_s: float
     window: int
-    blocks: int
-
-
-def _regressors(b):
-    """Velocity regressors of the three balances from one frame set (kinematics.Body)."""
-    surge = np.stack([b.v * b.r, b.u, np.abs(b.u) * b.u], axis=1)
-    au = np.abs(b.u)
-    sway = np.stack([b.u * b.r, b.v, np.abs(b.v) * b.v, au * b.v, au * b.r], axis=1)
-    yaw = np.stack([b.u * b.v, au * b.v, au * b.r, b.r, np.abs(b.r) * b.r], axis=1)
-    return surge, sway, yaw
-
-
-def _block_sums(z, starts):
-    """(K, c, c): z'z of each block of rows (blocks start at ``starts``)."""
-    ends = np.r_[starts[1:], z.shape[0]]
-    return np.array([z[a:b].T @ z[a:b] for a, b in zip(starts, ends)])
 
 
 def _solve(s):
-    """Instrumental-variable least squares from summed [Z X ya yb]'[Z X ya yb] (..., 2p+2, 2p+2).
+    """Instrumental-variable least squares from [Z X ya yb]'[Z X ya yb] (..., 2p+2, 2p+2).
 
     Z: set B's regressors, X: set A's, ya, yb: the acceleration from set A, set B.
     theta = (Z'X)^-1 Z'ya. Returns theta, the residual sum of squares of
@@ -104,46 +80,8 @@ def _solve(s):
     return theta, rss, cross
 
 
-def _sway_transform(a1):
-    """(..., 12, 10): moves -u r / a1 of the sway balance to the known side."""
-    beta = -1.0 / np.asarray(a1, dtype=float)
-    t = np.zeros(beta.shape + (12, 10))
-    for i in range(4):
-        t[..., 1 + i, i] = 1.0
-        t[..., 6 + i, 4 + i] = 1.0
-    t[..., 10, 8], t[..., 5, 8] = 1.0, 0.0
-    t[..., 11, 9], t[..., 0, 9] = 1.0, -beta
-    return t
-
-
-def _yaw_transform(a1, b):
-    """(..., 16, 12): the Munk and skeg moments folded into one regressor zeta."""
-    w = np.stack([1.0 / a1 - 1.0, b[..., 3], b[..., 3] ** 2 / b[..., 2]], axis=-1)
-    t = np.zeros(np.shape(a1) + (16, 12))
-    for full, red in ((0, 0), (7, 5)):
-        t[..., full:full + 3, red] = w
-        for i in range(4):
-            t[..., full + 3 + i, red + 1 + i] = 1.0
-    t[..., 14, 10] = t[..., 15, 11] = 1.0
-    return t
-
-
-def _reduce(s, t):
-    return np.einsum("...ia,...ij,...jb->...ab", t, s, t)
-
-
-def _chain(ss, sw, sy):
-    """Surge, then sway, then yaw from summed normal equations (any leading batch shape).
-
-    Returns (14 groups, surge cross residual, yaw cross residual, R^2 parts)."""
-    th_s, rss_s, cr_s = _solve(ss)
-    a1 = th_s[..., 0]
-    sw_r = _reduce(np.broadcast_to(sw, a1.shape + sw.shape[-2:]), _sway_transform(a1))
-    th_w, rss_w, _ = _solve(sw_r)
-    sy_r = _reduce(sy, _yaw_transform(a1, th_w))
-    th_y, rss_y, cr_y = _solve(sy_r)
-    r2 = (1 - rss_s / ss[..., -2, -2], 1 - rss_w / sw_r[..., -2, -2], 1 - rss_y / sy_r[..., -2, -2])
-    return np.concatenate([th_s, th_w, th_y], axis=-1), cr_s, cr_y, r2
+def _surge_regressors(b):
+    return np.stack([b.v * b.r, b.u, np.abs(b.u) * b.u], axis=1)
 
 
 def _excitation(path, body, surge, prop_rows):
@@ -157,8 +95,8 @@ def _excitation(path, body, surge, prop_rows):
         (frac(np.abs(nr - nl) > 0.2), "thruster_arm_m, n_r, n_rr: never any differential thrust; "
          "turn both ways in the run"),
         (frac((np.abs(body.u) > 0.05) & (np.abs(body.r) > 0.1)),
-         "y_vdot_kg, y_v, y_vv, n_rdot_kgm2: never turning while moving (|u| > 0.05 m/s and "
-         "|r| > 0.1 rad/s), so sway and the Munk moment are not excited"),
+         "y_vdot_kg, y_v, y_vv, n_rdot_kgm2, skeg: never turning while moving (|u| > 0.05 m/s and "
+         "|r| > 0.1 rad/s), so sway, the skeg and the Munk moment are not excited"),
     ]
     for f, why in checks:
         if f < MIN_FRACTION:
@@ -170,8 +108,8 @@ def _excitation(path, body, surge, prop_rows):
                        f"and quadratic surge drag correlate {corr[1, 2]:.4f}): run at several speeds")
 
 
-class _Problem:
-    """Everything the fit needs at any ``tau`` and any block weights."""
+class _Surge:
+    """The surge balance at any motor lag."""
 
     def __init__(self, run, window_s, start_armed, time_offset_s):
         path = run.source
@@ -181,7 +119,8 @@ class _Problem:
         motor_t = run.motor_t_s - time_offset_s
         if motor_t.size == 0:
             raise RunError(f"{path}: no motor commands for boat {run.boat}")
-        keep = (m.t_s >= motor_t[0] + 0.5)
+        self.t_min_s = float(motor_t[0]) + 0.5
+        keep = (m.t_s >= self.t_min_s)
         dur = float(np.count_nonzero(keep)) * m.frame_dt_s
         if dur < MIN_DURATION_S:
             raise RunError(f"{path}: too short: {dur:.1f} s of tracked poses with thrust logged "
@@ -194,83 +133,82 @@ class _Problem:
         t0 = min(float(motor_t[0]), float(m.frame_t_s[0][0]))
         t1 = float(max(ft[-1] for ft in m.frame_t_s))
         self.grid_t, self.cmd = propulsion.esc_commands(motor_t, run.pulse_us, t0, t1, start_armed)
-        xa = [x[keep] for x in _regressors(m.a)]
-        xb = [x[keep] for x in _regressors(m.b)]
-        self.surge, self.yaw = (xb[0], xa[0]), (xb[2], xa[2])   # (instruments, regressors)
-        self.du, self.dr = m.a.du[keep], m.a.dr[keep]
-        self.du_b, self.dr_b = m.b.du[keep], m.b.dr[keep]
-        sway = np.column_stack([xb[1], xa[1], m.a.dv[keep], m.b.dv[keep]])
+        self.xa, self.xb = _surge_regressors(m.a)[keep], _surge_regressors(m.b)[keep]
+        self.du, self.du_b = m.a.du[keep], m.b.du[keep]
+        self.rows, self.duration_s = int(np.count_nonzero(keep)), dur
         t = m.t_s[keep]
-        block = np.floor((t - t[0]) / BLOCK_S).astype(int)
-        self.starts = np.flatnonzero(np.r_[True, np.diff(block) != 0])
-        self.rows, self.duration_s = t.size, dur
-        self.sway_s = _block_sums(sway, self.starts)
-        self.norm_u, self.norm_r = float(np.mean(self.du ** 2)), float(np.mean(self.dr ** 2))
         prop_rows = np.stack([np.interp(t, self.grid_t, c) for c in self.cmd.T], axis=1)
-        _excitation(path, m.a, xa[0], prop_rows)
-        self.surge_s, self.yaw_s = [], []
-        for tau in TAU_GRID_S:
-            zs, zy = self._z(tau)
-            self.surge_s.append(_block_sums(zs, self.starts))
-            self.yaw_s.append(_block_sums(zy, self.starts))
-        self.surge_s, self.yaw_s = np.array(self.surge_s), np.array(self.yaw_s)   # (J, K, 6, 6)
+        _excitation(path, m.a, self.xa, prop_rows)
 
-    def _z(self, tau):
+    def sums(self, tau):
         prop = propulsion.propeller(self.cmd, tau)
         f = propulsion.thrust_columns(self.grid_t, prop, self.m, self.kernel)[self.keep]
-        zs = np.column_stack([self.surge[0], f[:, :2], self.surge[1], f[:, :2], self.du, self.du_b])
-        zy = np.column_stack([self.yaw[0], f[:, 2:], self.yaw[1], f[:, 2:], self.dr, self.dr_b])
-        return zs, zy
+        z = np.column_stack([self.xb, f[:, :2], self.xa, f[:, :2], self.du, self.du_b])
+        return z.T @ z
 
-    def estimate(self, w):
-        """(14 groups, tau, grid index) for block weights ``w`` (K,)."""
-        ss = np.einsum("k,jkab->jab", w, self.surge_s)
-        sy = np.einsum("k,jkab->jab", w, self.yaw_s)
-        sw = np.einsum("k,kab->ab", w, self.sway_s)
-        n = float(w @ np.diff(np.r_[self.starts, self.rows]))
-        _, rs, ry, _ = _chain(ss, sw, sy)
-        obj = (rs / self.norm_u + ry / self.norm_r) / n
-        j = int(np.argmin(obj))
+    def lag(self):
+        """(tau_s, groups, R^2): the lag minimising the surge cross residual, parabola-refined."""
+        sums = np.array([self.sums(tau) for tau in TAU_GRID_S])
+        _, _, cross = _solve(sums)
+        j = int(np.argmin(cross))
         lg = np.log(TAU_GRID_S)
-        if 0 < j < len(lg) - 1:
-            y0, y1, y2 = obj[j - 1:j + 2]
-            den = y0 - 2 * y1 + y2
-            off = 0.5 * (y0 - y2) / den if den > 0 else 0.0
-            x = lg[j] + float(np.clip(off, -1, 1)) * (lg[j + 1] - lg[j])
-        else:
-            x = lg[j]
-        k = int(np.clip(np.searchsorted(lg, x) - 1, 0, len(lg) - 2))
-        f = (x - lg[k]) / (lg[k + 1] - lg[k])
-        groups = _chain((1 - f) * ss[k] + f * ss[k + 1], sw, (1 - f) * sy[k] + f * sy[k + 1])[0]
-        return groups, float(np.exp(x)), j
-
-    def exact(self, tau):
-        zs, zy = self._z(tau)
-        groups, _, _, r2 = _chain(zs.T @ zs, self.sway_s.sum(axis=0), zy.T @ zy)
-        return groups, {k: float(v) for k, v in zip(("surge", "sway", "yaw"), r2)}
+        if j in (0, len(lg) - 1):
+            raise RunError(f"{self.path}: motor_tau_s: the fit is best at the edge of "
+                           f"{TAU_GRID_S[0]:g}..{TAU_GRID_S[-1]:g} s: no clear thrust steps in the run, "
+                           "or the thrust log's clock is offset from the poses' (--time-offset)")
+        y0, y1, y2 = cross[j - 1:j + 2]
+        den = y0 - 2 * y1 + y2
+        off = 0.5 * (y0 - y2) / den if den > 0 else 0.0
+        tau = float(np.exp(lg[j] + float(np.clip(off, -1, 1)) * (lg[j + 1] - lg[j])))
+        s = self.sums(tau)
+        theta, rss, _ = _solve(s)
+        return tau, theta, float(1 - rss / s[-2, -2])
 
 
-def fit_run(run, rng, window_s=0.4, replicas=200, start_armed=True, time_offset_s=0.0):
-    """Fit the 14 groups and the motor lag of one boat's run (a :class:`runs.Run`)."""
+def _start(theta, tau, base=NOMINAL):
+    """Starting hull (forces in units of k_fwd): surge from its fit, the rest the base hull's ratios."""
+    h = Hulls(base, 1)
+    k = base.thrust_fwd_n
+    nom = {"m11": h.m11[0] / k, "m22": h.m22[0] / k, "m33": h.m33[0] / k, "x_u": base.x_u / k,
+           "x_uu": base.x_uu / k, "y_v": base.y_v / k, "y_vv": base.y_vv / k, "n_r": base.n_r / k,
+           "n_rr": base.n_rr / k, "k_rev": base.thrust_rev_n / k, "arm": base.thruster_arm_m,
+           "motor_tau_s": base.motor_tau_s, "y_s": base.skeg_lift_n_s2pm2 / k, "x_s": base.skeg_x_m}
+    m11 = 1.0 / theta[3]
+    out = {name: v * m11 / nom["m11"] for name, v in nom.items()}
+    for name in ("arm", "x_s"):
+        out[name] = nom[name]
+    fitted = {"m11": m11, "x_u": theta[1] * m11, "x_uu": theta[2] * m11, "k_rev": theta[4] * m11,
+              "motor_tau_s": tau}
+    for name, v in fitted.items():
+        if math.isfinite(v) and v * refine.SIGNS[PARAMS.index(name)] > 0:
+            out[name] = v
+    return np.array([out[name] for name in PARAMS])
+
+
+def fit_run(run, rng, window_s=0.4, replicas=200, start_armed=True, time_offset_s=0.0, arm_m=None):
+    """Fit the hull of one boat's run (a :class:`runs.Run`); ``arm_m`` (measured, m) is held, not fitted."""
     try:
-        return _fit(run, rng, window_s, replicas, start_armed, time_offset_s)
+        return _fit(run, rng, window_s, replicas, start_armed, time_offset_s, arm_m)
     except np.linalg.LinAlgError:
         raise RunError(f"{run.source}: too little excitation: the force balances are singular "
                        "(a regressor never varies); drive forward and back, turn both ways") from None
 
 
-def _fit(run, rng, window_s, replicas, start_armed, time_offset_s):
-    pb = _Problem(run, window_s, start_armed, time_offset_s)
-    k = pb.starts.size
-    _, tau, j = pb.estimate(np.ones(k))
-    if j in (0, len(TAU_GRID_S) - 1):
-        raise RunError(f"{pb.path}: motor_tau_s: the fit is best at the edge of "
-                       f"{TAU_GRID_S[0]:g}..{TAU_GRID_S[-1]:g} s: no clear thrust steps in the run, "
-                       "or the thrust log's clock is offset from the poses' (--time-offset)")
-    groups, r2 = pb.exact(tau)
-    boot = np.empty((replicas, len(GROUPS) + 1))
-    for b in range(replicas):
-        w = np.bincount(rng.integers(0, k, size=k), minlength=k).astype(float)
-        g, t, _ = pb.estimate(w)
-        boot[b, :-1], boot[b, -1] = g, t
-    return Fit(groups, tau, boot, r2, pb.rows, pb.duration_s, pb.m.frame_dt_s, 2 * pb.m.half + 1, k)
+def _fit(run, rng, window_s, replicas, start_armed, time_offset_s, arm_m):
+    su = _Surge(run, window_s, start_armed, time_offset_s)
+    tau, theta, r2 = su.lag()
+    start = _start(theta, tau)
+    fixed = {} if arm_m is None else {"arm": float(arm_m)}
+    win = refine.Windows(run, su.grid_t, su.cmd, su.t_min_s)
+    if win.n < 3:
+        raise RunError(f"{su.path}: too short: {win.n} windows of >= {refine.MIN_WINDOW_S:g} s of "
+                       "evenly tracked poses for the output-error fit")
+    res = refine.refine(win, start, fixed)
+    if not np.all(np.isfinite(res.cov)):
+        raise RunError(f"{su.path}: too little excitation: the output-error fit is singular")
+    w, vec = np.linalg.eigh(0.5 * (res.cov + res.cov.T))
+    root = vec * np.sqrt(np.clip(w, 0.0, None))
+    draws = res.values + rng.standard_normal((replicas, len(PARAMS))) @ root.T
+    surge = {"groups": dict(zip(SURGE, map(float, theta))), "tau_s": tau, "r2": r2}
+    return Fit(res.values, draws, surge, res, su.rows, su.duration_s,
+               su.m.frame_dt_s, 2 * su.m.half + 1)
