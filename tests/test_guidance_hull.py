@@ -2,11 +2,13 @@
 CPython with the MicroPython shim) on the 3-DOF hull of hil_tests.hull driven
 through the ESC model: the boat sees only its pose at 20 Hz (here with 2 mm of
 noise), runs every CONTROL_PERIOD_MS, and must reach its circle from the four
-corners of the 4.5 m x 3.0 m tank and then hold the radius.
+corners of the 4.5 m x 3.0 m tank and then hold the radius within +-3 cm
+(from SETTLE_S after capture), going round the way it was told.
 
-The full sweep (every corner of hull_params and many random hulls) is
-bench/guidance_sweep.py, which prints the worst error; this file keeps to a
-CPU budget of a few seconds (all boats of a sweep run in one vectorised Hulls).
+Hulls: the nominal one, every corner of hull_params.corners() and hulls drawn
+from hull_params.RANGES; radii 0.1 / 0.25 / 0.5 m, both directions. All boats
+of a sweep run in one vectorised Hulls. bench/guidance_sweep.py runs more
+random hulls and prints the figures (docs/onboard.md).
 """
 
 import math
@@ -33,13 +35,18 @@ CENTRE = (2.25, 1.5)
 STARTS = [(0.3, 0.3, 0.0), (4.2, 2.7, 2.0), (0.3, 2.7, -1.0), (4.2, 0.3, 3.0)]
 RADII = (0.1, 0.25, 0.5)
 HOLD_M = 0.03
-SETTLE_S = 30.0   # after capture (the first |d - R| < CAPTURE_BAND_MM)
+CAPTURE_M = 0.08    # the boat's CIRCLE state starts at |d - R| < 8 cm (docs/onboard.md)
+SETTLE_S = 30.0     # the radius is held from this long after capture
+DURATION_S = 120.0
+SPEED_FLOOR_MPS = {0.1: 0.03, 0.25: 0.08, 0.5: 0.12}   # nominal hull, along the circle
 
 
-def fly(cases, duration_s, noise_m, seed=0):
-    """cases: [(HullParams, (x, y, yaw) start, (cx, cy, R, direction))].
+def fly(cases, duration_s, noise_m, seed=0, external=None):
+    """cases: [(HullParams, (x, y, yaw) start, (cx, cy, R, direction))];
+    external: (n, 3) constant body force X N, Y N, moment N m (or None).
     Returns per case (capture time s or None, worst |d - R| m after SETTLE_S,
-    angle turned round the centre after SETTLE_S, rad)."""
+    angle turned round the centre after SETTLE_S rad, mean speed along the
+    circle after SETTLE_S m/s, top surge speed before capture m/s)."""
     n = len(cases)
     rng = np.random.default_rng(seed)
     hull = Hulls([c[0] for c in cases])
@@ -52,6 +59,7 @@ def fly(cases, duration_s, noise_m, seed=0):
     worst = [0.0] * n
     ang0 = [None] * n
     turned = [0.0] * n
+    top = [0.0] * n
     ctl = C.CONTROL_PERIOD_MS / 1000.0
     cmd = np.zeros((n, 2))
     t = 0.0
@@ -65,32 +73,37 @@ def fly(cases, duration_s, noise_m, seed=0):
                 cmd[i] = (0, 0)
                 continue
             left, right, dist = g.command(cx, cy, r, d, 0.0, circling[i], ctl)
-            if not circling[i] and abs(dist - r) < C.CAPTURE_BAND_MM / 1000.0:
+            if not circling[i] and abs(dist - r) < CAPTURE_M:
                 circling[i], t_cap[i] = True, t
             cmd[i] = (left, right)
         pulse = permille_to_pulse_us(cmd)
         for _ in range(5):
-            hull.step(0.01, esc.command(pulse, t))
+            hull.step(0.01, esc.command(pulse, t), external=external)
             t += 0.01
         for i, (_, _, (cx, cy, r, d)) in enumerate(cases):
-            if t_cap[i] is not None and t - t_cap[i] >= SETTLE_S:
+            if t_cap[i] is None:
+                top[i] = max(top[i], float(hull.nu[i, 0]))
+            elif t - t_cap[i] >= SETTLE_S:
                 dx, dy = hull.eta[i, 0] - cx, hull.eta[i, 1] - cy
                 worst[i] = max(worst[i], abs(math.hypot(dx, dy) - r))
                 a = math.atan2(dy, dx)
                 if ang0[i] is not None:
                     turned[i] += math.atan2(math.sin(a - ang0[i]), math.cos(a - ang0[i]))
                 ang0[i] = a
-    return t_cap, worst, turned
+    speed = [abs(a) * c[2][2] / (t - tc - SETTLE_S) if tc is not None and t - tc > SETTLE_S else 0.0
+             for a, c, tc in zip(turned, cases, t_cap)]
+    return t_cap, worst, turned, speed, top
 
 
-def sweep(hulls, duration_s=130.0, noise_m=0.002, starts=STARTS, radii=RADII):
+def sweep(hulls, duration_s=DURATION_S, noise_m=0.002, starts=STARTS, radii=RADII, external=None):
     cases = [(p, s, (CENTRE[0], CENTRE[1], r, d)) for p in hulls for s in starts
              for r in radii for d in (1, -1)]
-    return cases, fly(cases, duration_s, noise_m)
+    ext = None if external is None else np.tile(np.asarray(external, float), (len(cases), 1))
+    return cases, fly(cases, duration_s, noise_m, external=ext)
 
 
 def _check(cases, result, hold_m):
-    t_cap, worst, turned = result
+    t_cap, worst, turned = result[:3]
     bad = []
     for (p, s, (cx, cy, r, d)), tc, w, a in zip(cases, t_cap, worst, turned):
         what = f"R={r} dir={d:+d} start={s}"
@@ -116,21 +129,52 @@ def test_nominal_hull_reaches_and_holds_every_circle_from_every_corner(nominal):
     assert not bad, "\n".join(bad)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (docs/onboard.md): some hulls of the range "
-                   "leave the 0.1 m circle by ~10 cm; the 0.25/0.5 m circles hold")
+def test_nominal_hull_goes_at_useful_speeds(nominal):
+    """Transit at 0.18 m/s or more, and round the circle at least at
+    SPEED_FLOOR_MPS (docs/onboard.md: 0.038 / 0.091 / 0.139 m/s measured):
+    the schedule and the governor must not leave the nominal hull crawling."""
+    cases, (_, _, _, speed, top) = nominal
+    for (p, s, (cx, cy, r, d)), v, vt in zip(cases, speed, top):
+        assert v >= SPEED_FLOOR_MPS[r], f"R={r} dir={d:+d} start={s}: {v:.3f} m/s round the circle"
+        assert vt >= 0.18, f"R={r} start={s}: transit at {vt:.3f} m/s at most"
+
+
+def test_hull_corners_reach_and_hold():
+    """Every corner of hull_params.corners() (light/heavy, little/much
+    damping, weak/strong thrust, 0.05/0.3 s motors), every radius and
+    direction, from the four corners of the tank."""
+    cases, result = sweep(HP.corners())
+    print(f"corners: worst |d - R| {max(result[1]) * 1000:.1f} mm")
+    bad = _check(cases, result, HOLD_M)
+    assert not bad, "\n".join(bad[:20])
+
+
 def test_random_hulls_reach_and_hold():
-    """Hulls drawn from hull_params.RANGES (seeded), the radius the paper uses
-    and both ends of the range, both directions, two starts."""
+    """Hulls drawn from hull_params.RANGES (seeded), every radius, direction and start."""
     rng = np.random.default_rng(20240608)
-    hulls = [HP.sample(rng) for _ in range(4)]
-    cases, result = sweep(hulls, starts=STARTS[:2])
+    hulls = [HP.sample(rng) for _ in range(12)]
+    cases, result = sweep(hulls)
     print(f"random hulls: worst |d - R| {max(result[1]) * 1000:.1f} mm")
-    bad = _check(cases, result, 2 * HOLD_M)   # see docs/onboard.md: the measured worst
-    assert not bad, "\n".join(bad)
+    bad = _check(cases, result, HOLD_M)
+    assert not bad, "\n".join(bad[:20])
 
 
-def test_speed_schedule_keeps_small_circles_slow():
-    assert G.circle_speed(0.1, 0.0) < G.circle_speed(0.25, 0.0) <= C.CIRCLE_SPEED_MMPS / 1000.0
+def test_steady_yaw_moment_is_taken_up_by_the_integral():
+    """A constant yaw moment (a fouled propeller, a weed on the skeg) of 15 %
+    of the nominal hull's full differential moment: the feed-forward and the
+    PD leave a standing radial error, the integral of the radial error must
+    remove it."""
+    p = HP.NOMINAL
+    moment = 0.15 * p.thruster_arm_m * (p.thrust_fwd_n + p.thrust_rev_n)
+    for sign in (1, -1):
+        cases, result = sweep([p], starts=STARTS[:1], external=(0.0, 0.0, sign * moment))
+        bad = _check(cases, result, HOLD_M)
+        assert not bad, f"moment {sign * moment:+.2e} N m:\n" + "\n".join(bad)
+
+
+def test_speed_schedule_grows_with_the_radius():
+    assert G.circle_speed(0.1, 0.0) < G.circle_speed(0.25, 0.0) < G.circle_speed(0.5, 0.0) \
+        <= C.CIRCLE_SPEED_MMPS / 1000.0
     assert G.circle_speed(0.5, 0.02) == 0.02   # a commanded speed below the schedule is kept
 
 
@@ -143,4 +187,4 @@ def test_mixer_sqrt_thrust_reverse_and_esc_dead_band():
     left, right = G.mix_forces(-2 * C.REVERSE_THRUST_PERMILLE / 1000.0, 0.0)
     assert left == right == -1000                           # full reverse force
     left, right = G.mix_forces(0.0, 10.0)                   # surge first: no net force
-    assert left < 0 < right and right == round(db + math.sqrt(C.REVERSE_THRUST_PERMILLE / 1000.0) * (1000 - db))
+    assert left == -1000 and right == round(db + math.sqrt(C.REVERSE_THRUST_PERMILLE / 1000.0) * (1000 - db))

@@ -121,19 +121,21 @@ class _Mutant(runtimes.Runner):
     def __init__(self, how):
         self.inner = runtimes.ProcessRunner("cpython")
         self.how = how
-        self.last = (0, 0)
+        self.last = None
 
     def start(self, *a, **kw):
         return self.inner.start(*a, **kw)
 
     def step(self, dt_ms, rx):
         obs = self.inner.step(dt_ms, rx)
+        # the harness drives the hull with the pulses: alter them with the commands
         if self.how == "swapped_motors":
             obs.left, obs.right = obs.right, obs.left
+            obs.pulse_us = tuple(obs.pulse_us)[::-1]
         elif self.how == "motors_never_stop":
-            if (obs.left, obs.right) == (0, 0):
-                obs.left, obs.right = self.last
-            self.last = (obs.left, obs.right)
+            if (obs.left, obs.right) == (0, 0) and self.last is not None:
+                obs.left, obs.right, obs.pulse_us = self.last
+            self.last = (obs.left, obs.right, obs.pulse_us)
         return obs
 
     def close(self):

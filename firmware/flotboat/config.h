@@ -42,7 +42,7 @@
 /* --- guidance (laws in guidance.cpp = onboard guidance.py; docs/onboard.md) --- */
 #define FB_CIRCLE_RADIUS_MM            250       /* used when a go command gives radius 0 */
 #define FB_CIRCLE_SPEED_MMPS           150       /* speed along the circle at most */
-#define FB_CIRCLE_SPEED_PER_SQRT_M     180       /* ... and at most this * sqrt(R) (mm/s per sqrt(m)) */
+#define FB_CIRCLE_SPEED_PER_SQRT_M     220       /* ... and at most this * sqrt(R) (mm/s per sqrt(m)) */
 #define FB_GO_SPEED_MMPS               200       /* transit speed towards the circle */
 #define FB_GO_SLOWDOWN_PER_S           250       /* transit speed: circle speed + this * |d - R| (mm/s per m) */
 #define FB_CAPTURE_BAND_MM             80        /* GO -> CIRCLE once |distance - radius| < this */

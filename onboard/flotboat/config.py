@@ -20,7 +20,7 @@ AGE_LIMIT_MS = const(65535)          # pose / heartbeat ages are held here: a lo
 # --- guidance (laws in guidance.py; tuned on the 3-DOF hull, docs/onboard.md) --
 CIRCLE_RADIUS_MM = const(250)        # used when a go command gives radius 0
 CIRCLE_SPEED_MMPS = const(150)       # speed along the circle at most
-CIRCLE_SPEED_PER_SQRT_M = const(180) # ... and at most this * sqrt(R) (mm/s per sqrt(m))
+CIRCLE_SPEED_PER_SQRT_M = const(220) # ... and at most this * sqrt(R) (mm/s per sqrt(m))
 GO_SPEED_MMPS = const(200)           # transit speed towards the circle
 GO_SLOWDOWN_PER_S = const(250)       # transit speed: circle speed + this * |d - R| (mm/s per m)
 CAPTURE_BAND_MM = const(80)          # GO -> CIRCLE once |distance - radius| < this
