@@ -7,19 +7,25 @@ import pytest
 import yaml
 
 from ground_station.cli import main
+from ground_station.identify import report
 from ground_station.identify import kinematics
 from ground_station.identify.runs import read_motive_csv
 from hil_tests.hull import Hulls
 from hil_tests.hull_params import FIELDS, NOMINAL, HullParams, sample
 from identify_runs import simulate_run, write_mcap, write_motive_csv, write_thrust_csv
 
-# (tolerance, largest relative standard error) per parameter, beyond "within 3 sigma" for all.
-# Surge and the mass ratio are determined to a per cent; yaw (m33 through the Munk and skeg
-# moments), the arm, the skeg and the motor lag to several; the sway drags y_v, y_vv and n_rr
-# hardly at all on a hull the skeg keeps straight (sway speeds of a few mm/s), so 3 sigma only.
-BOUNDS = {name: (0.10, 0.05) for name in ("m11_kg", "m22_kg", "x_u", "x_uu", "thrust_rev_n")}
-BOUNDS.update({name: (0.25, 0.15) for name in ("m33_kgm2", "n_r", "thruster_arm_m", "motor_tau_s",
-                                               "skeg_lift_n_s2pm2", "skeg_x_m")})
+# Per parameter, beyond "within 3 sigma": (tolerance, largest relative standard error) on the
+# 150 s synthetic runs. The output-error fit determines the masses, surge drags, n_r, reverse
+# thrust, arm, lag and skeg to a fraction of a per cent (measured: errors <= 0.6 %, se <= 0.9 %);
+# the sway drags y_v, y_vv and the quadratic yaw drag n_rr only weakly (a hull the skeg keeps
+# straight sways at a few mm/s; measured errors up to 10 %, se 1-8 %).
+STRONG = ("m11_kg", "m22_kg", "m33_kgm2", "x_u", "x_uu", "n_r", "thrust_rev_n", "thruster_arm_m",
+          "motor_tau_s", "skeg_lift_n_s2pm2", "skeg_x_m")
+WEAK = ("y_v", "y_vv", "n_rr")
+BOUNDS = {name: (0.02, 0.01) for name in STRONG}
+BOUNDS.update({name: (0.25, 0.15) for name in WEAK})
+# the rule-of-thumb split of m11, m22, m33 (the test hulls follow the rule): 3 sigma only
+BOUNDS.update({name: None for name in ("mass_kg", "inertia_z_kgm2", "x_udot_kg", "y_vdot_kg", "n_rdot_kgm2")})
 
 
 def truth(p):
@@ -37,16 +43,16 @@ def identify_json(capsys, *argv):
     return json.loads(out.out)
 
 
-def check_recovered(summ, p, scale=1.0):
+def check_recovered(summ, p, scale=1.0, bounds=BOUNDS):
     t = truth(p)
     for name, got in summ["params"].items():
-        if name == "thrust_fwd_n":
+        if name == "thrust_fwd_n" or name not in bounds:
             continue
         want = t[name] * (1.0 if name in ("motor_tau_s", "thruster_arm_m", "skeg_x_m") else scale)
         v, se = got["value"], got["se"]
         assert abs(v - want) <= 3 * se + 1e-12, f"{name}: {v:.5g} vs truth {want:.5g}, se {se:.2g}"
-        if name in BOUNDS:
-            tol, rel_se = BOUNDS[name]
+        if bounds[name] is not None:
+            tol, rel_se = bounds[name]
             assert abs(v - want) <= tol * abs(want), f"{name}: {v:.5g} vs truth {want:.5g}"
             assert se <= rel_se * abs(want), f"{name}: se {se:.2g} too large for a rich run"
 
@@ -190,3 +196,39 @@ def test_too_short_or_too_little_excitation(capsys, tmp_path, short_run):
     write_thrust_csv(thrust, fwd, unit="permille")
     err = _err(capsys, poses, "--thrust", thrust)
     assert "too little excitation: thrust_rev_n: the propellers never ran in reverse" in err
+
+
+# --- the real lockstep harness: a boat's guidance transits and circles, identify recovers the hull ---
+HIL_SCRIPT = {"commands": [      # boat1 from the start ring: to t2, to t3 clockwise, to t4
+    {"at_s": 2, "send": "go", "boat": "boat1", "task": "t2"},
+    {"at_s": 30, "send": "go", "boat": "boat1", "task": "t3", "clockwise": True},
+    {"at_s": 55, "send": "go", "boat": "boat1", "task": "t4"},
+]}
+# The world records a pulse pair at the end of the 10 ms physics step it acted over
+# (hil_tests/world.py: _motors(t1, ...)), so the motor log runs one step late of the poses'
+# stamps: that is what --time-offset is for (log time minus mocap time).
+HIL_MOTOR_OFFSET_S = 0.01
+HIL_BOUNDS = {name: (0.05, 0.03) for name in STRONG}
+HIL_BOUNDS.update({name: None for name in WEAK})
+
+
+def test_lockstep_hil_run_recovers_the_world_hull(capsys, tmp_path):
+    from hil_tests.run import run_mission
+
+    path = tmp_path / "hil.mcap"
+    res = run_mission("config/missions/tank_experiment.yaml", HIL_SCRIPT, seed=3, agents="host",
+                      duration_s=90.0, out=path)
+    hull = res.world.physics.hulls.params[0]
+    assert hull == NOMINAL                       # the mission overrides nothing
+    summ = identify_json(capsys, path, "--boat", 1, "--thrust-fwd-n", hull.thrust_fwd_n,
+                         "--time-offset", HIL_MOTOR_OFFSET_S)
+    # the model fits to the mocap noise (a timing or model error shows here first)
+    oe = summ["output_error"]
+    assert oe["rms_position_m"] < 1.1 * oe["noise_position_m"]
+    check_recovered(summ, hull, bounds=HIL_BOUNDS)
+    # guidance circles excite sway little: the sway drags are either within 25 % or reported
+    # as poorly determined (and printed so)
+    t = truth(hull)
+    for name in WEAK:
+        v, se = summ["params"][name]["value"], summ["params"][name]["se"]
+        assert abs(v - t[name]) <= 0.25 * abs(t[name]) or se > report.POORLY * abs(v), name

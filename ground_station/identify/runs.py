@@ -7,8 +7,12 @@ Two inputs give one :class:`Run`:
   ``time_s,boat,left_permille,right_permille`` in the boats' per-mille
   commands; the header says which);
 * an MCAP recording (JSON messages, jsonschema schemas) with the topics
-  ``/mocap/pose`` ``{t_s, boat, x_m, y_m, yaw_rad, valid}`` and
-  ``/boat/motors`` ``{t_s, boat, left_us, right_us}`` (``null``/NaN: no pulse).
+  ``/mocap/pose`` ``{boat, x_m, y_m, yaw_rad, valid}`` plus ``stamp_s`` (the
+  frame's own mocap time: when the pose was true; the log time is when the
+  station received it, latency included, and is used only without a stamp)
+  and ``/boat/motors`` ``{boat, left_us, right_us}`` (``null``/NaN: no pulse;
+  logged on change, each pair holds until the next), times ``t_s`` or else
+  the message's log time.
 
 Everything that is wrong with a file is a :class:`RunError`, one line
 ``FILE: problem`` (exit status 2).
@@ -232,12 +236,14 @@ def read_mcap_run(path, boat=None):
                 try:
                     m = json.loads(message.data)
                     key = str(m["boat"])
+                    logged = float(m["t_s"]) if m.get("t_s") is not None else message.log_time / 1e9
                     if channel.topic == POSE_TOPIC:
-                        row = (float(m["t_s"]), _num(m["x_m"]), _num(m["y_m"]), _num(m["yaw_rad"]),
-                               bool(m["valid"]))
+                        # when the pose was true (the frame's own stamp), not when it arrived
+                        t = float(m["stamp_s"]) if m.get("stamp_s") is not None else logged
+                        row = (t, _num(m["x_m"]), _num(m["y_m"]), _num(m["yaw_rad"]), bool(m["valid"]))
                         poses.setdefault(key, []).append(row)
                     else:
-                        row = (float(m["t_s"]), _num(m["left_us"]), _num(m["right_us"]))
+                        row = (logged, _num(m["left_us"]), _num(m["right_us"]))
                         motors.setdefault(key, []).append(row)
                 except (ValueError, KeyError, TypeError) as err:
                     raise RunError(f"{path}: bad {channel.topic} message at log time "
