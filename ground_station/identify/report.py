@@ -145,7 +145,7 @@ def render(summ):
         f"output-error fit: {oe['windows']} windows, {oe['iterations']} iterations, rms residual "
         f"{1000 * oe['rms_position_m']:.2f} mm / {1000 * oe['rms_yaw_rad']:.2f} mrad against mocap noise "
         f"{1000 * oe['noise_position_m']:.2f} mm / {1000 * oe['noise_yaw_rad']:.2f} mrad "
-        "(much more: the model does not fit this boat)",
+        "(a residual well above the noise means the model does not fit this boat)",
         f"motor lag: motor_tau_s = {tau['value']:.4g} +- {tau['se']:.2g} s",
         f"standard errors: window-clustered covariance, {summ['replicas']} draws",
         "",
