@@ -267,7 +267,7 @@ class LockstepWorld:
                 self.record.add("/uart", tw, node=self.boats[i].name, direction="host_tx", data=out.tx)
             pulses[i] = out.pulse_us
             self._boat_state(i, t1, out)
-        self._motors(t1, pulses, outs, live)
+        self._motors(t_us, pulses, outs, live)     # they act from the step's start
         self.physics.step(self.step_us / 1e6, t_us / 1e6, pulses)
         self.clock.advance(self.step_us)
         eta = self.physics.hulls.eta

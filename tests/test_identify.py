@@ -204,10 +204,8 @@ HIL_SCRIPT = {"commands": [      # boat1 from the start ring: to t2, to t3 clock
     {"at_s": 30, "send": "go", "boat": "boat1", "task": "t3", "clockwise": True},
     {"at_s": 55, "send": "go", "boat": "boat1", "task": "t4"},
 ]}
-# The world records a pulse pair at the end of the 10 ms physics step it acted over
-# (hil_tests/world.py: _motors(t1, ...)), so the motor log runs one step late of the poses'
-# stamps: that is what --time-offset is for (log time minus mocap time).
-HIL_MOTOR_OFFSET_S = 0.01
+# The world records a pulse pair at the start of the physics step it acts over, on the
+# clock the poses are stamped with: no --time-offset is needed.
 HIL_BOUNDS = {name: (0.05, 0.03) for name in STRONG}
 HIL_BOUNDS.update({name: None for name in WEAK})
 
@@ -220,8 +218,7 @@ def test_lockstep_hil_run_recovers_the_world_hull(capsys, tmp_path):
                       duration_s=90.0, out=path)
     hull = res.world.physics.hulls.params[0]
     assert hull == NOMINAL                       # the mission overrides nothing
-    summ = identify_json(capsys, path, "--boat", 1, "--thrust-fwd-n", hull.thrust_fwd_n,
-                         "--time-offset", HIL_MOTOR_OFFSET_S)
+    summ = identify_json(capsys, path, "--boat", 1, "--thrust-fwd-n", hull.thrust_fwd_n)
     # the model fits to the mocap noise (a timing or model error shows here first)
     oe = summ["output_error"]
     assert oe["rms_position_m"] < 1.1 * oe["noise_position_m"]
