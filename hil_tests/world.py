@@ -106,6 +106,28 @@ def build_physics(mission, n, hull_overrides, rng, dt_s):
     return Physics(Hulls(hulls), base.tank, base.current, base.disturbance, dt_s=dt_s)
 
 
+class RecordedSerial:
+    """A pyserial-like endpoint that records every byte it carries on ``/uart``."""
+
+    def __init__(self, serial, record, clock, node):
+        self._s, self._record, self._clock, self.node = serial, record, clock, node
+
+    @property
+    def in_waiting(self):
+        return self._s.in_waiting
+
+    def read(self, size=1):
+        data = self._s.read(size)
+        if data:
+            self._record.add("/uart", self._clock.now_us, node=self.node, direction="host_rx", data=data)
+        return data
+
+    def write(self, data):
+        self._record.add("/uart", self._clock.now_us, node=self.node, direction="host_tx",
+                         data=bytes(data))
+        return self._s.write(data)
+
+
 class LockstepWorld:
     """Everything of a simulated tank run; see the module docstring."""
 
@@ -226,7 +248,9 @@ class LockstepWorld:
         self._rx = [b""] * n
         self._last_pulse = {}
 
-        self.station = ScriptedStation(mission, self.station_module.serial(), self.mocap_source,
+        self.station_serial = RecordedSerial(self.station_module.serial(), self.record, self.clock,
+                                             "station")
+        self.station = ScriptedStation(mission, self.station_serial, self.mocap_source,
                                        self.clock, self.record, key=key, script=script,
                                        ready_timeout_s=ready_timeout_s, module=radio["module"])
         self._steps = 0

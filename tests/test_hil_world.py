@@ -151,7 +151,7 @@ def test_record_round_trips_through_mcap(tmp_path):
 FAULT_SCRIPT = {
     "faults": [
         {"at_s": 40.0, "until_s": 42.0, "kind": "mocap_dropout", "body": 1},
-        {"at_s": 50.0, "until_s": 56.0, "kind": "heartbeat_off"},
+        {"at_s": 50.5, "until_s": 56.5, "kind": "heartbeat_off"},
     ],
     "commands": spread_script()["commands"] + [
         {"at_s": 62.0, "send": "estop", "boat": "boat3"},
@@ -198,10 +198,12 @@ def test_heartbeat_loss_holds_every_boat_and_it_resumes(kind):
     for b in res.world.boats:
         if b.name == "boat3":
             continue
-        # GCS timeout 3 s after the last heartbeat (at 49 s): off from about 52 s to 56 s
-        assert A.motors_off_between(res.record, b.system_id, 52.3, 56.0), f"{kind} {b.name} kept driving"
-        assert running_between(res, b.system_id, 56.0, 61.0), f"{kind} {b.name} did not resume"
-        fs = [m["failsafe"] for _, m in statuses(res, b.system_id, 52.5, 56.0)]
+        # the last heartbeat goes out at 50 s; GCS timeout 3 s: off from 53 s (+ a loop pass,
+        # the UART and the radio) until the first heartbeat after the fault, at 57 s
+        assert running_between(res, b.system_id, 45.0, 52.9), f"{kind} {b.name} held too early"
+        assert A.motors_off_between(res.record, b.system_id, 53.2, 56.9), f"{kind} {b.name} kept driving"
+        assert running_between(res, b.system_id, 57.0, 61.5), f"{kind} {b.name} did not resume"
+        fs = [m["failsafe"] for _, m in statuses(res, b.system_id, 53.3, 56.9)]
         assert fs and all(f & 2 for f in fs), f"{kind} {b.name}: no gcs_lost report ({fs})"
 
 
