@@ -41,12 +41,12 @@ DURATION_S = 120.0
 SPEED_FLOOR_MPS = {0.1: 0.03, 0.25: 0.08, 0.5: 0.12}   # nominal hull, along the circle
 
 
-def fly(cases, duration_s, noise_m, seed=0, external=None):
+def fly(cases, duration_s, noise_m, seed=0, external=None, settle_s=SETTLE_S):
     """cases: [(HullParams, (x, y, yaw) start, (cx, cy, R, direction))];
     external: (n, 3) constant body force X N, Y N, moment N m (or None).
-    Returns per case (capture time s or None, worst |d - R| m after SETTLE_S,
-    angle turned round the centre after SETTLE_S rad, mean speed along the
-    circle after SETTLE_S m/s, top surge speed before capture m/s)."""
+    Returns per case (capture time s or None, worst |d - R| m from settle_s
+    after capture on, angle turned round the centre then rad, mean speed along
+    the circle then m/s, top surge speed before capture m/s)."""
     n = len(cases)
     rng = np.random.default_rng(seed)
     hull = Hulls([c[0] for c in cases])
@@ -83,23 +83,24 @@ def fly(cases, duration_s, noise_m, seed=0, external=None):
         for i, (_, _, (cx, cy, r, d)) in enumerate(cases):
             if t_cap[i] is None:
                 top[i] = max(top[i], float(hull.nu[i, 0]))
-            elif t - t_cap[i] >= SETTLE_S:
+            elif t - t_cap[i] >= settle_s:
                 dx, dy = hull.eta[i, 0] - cx, hull.eta[i, 1] - cy
                 worst[i] = max(worst[i], abs(math.hypot(dx, dy) - r))
                 a = math.atan2(dy, dx)
                 if ang0[i] is not None:
                     turned[i] += math.atan2(math.sin(a - ang0[i]), math.cos(a - ang0[i]))
                 ang0[i] = a
-    speed = [abs(a) * c[2][2] / (t - tc - SETTLE_S) if tc is not None and t - tc > SETTLE_S else 0.0
+    speed = [abs(a) * c[2][2] / (t - tc - settle_s) if tc is not None and t - tc > settle_s else 0.0
              for a, c, tc in zip(turned, cases, t_cap)]
     return t_cap, worst, turned, speed, top
 
 
-def sweep(hulls, duration_s=DURATION_S, noise_m=0.002, starts=STARTS, radii=RADII, external=None):
+def sweep(hulls, duration_s=DURATION_S, noise_m=0.002, starts=STARTS, radii=RADII, external=None,
+          settle_s=SETTLE_S):
     cases = [(p, s, (CENTRE[0], CENTRE[1], r, d)) for p in hulls for s in starts
              for r in radii for d in (1, -1)]
     ext = None if external is None else np.tile(np.asarray(external, float), (len(cases), 1))
-    return cases, fly(cases, duration_s, noise_m, external=ext)
+    return cases, fly(cases, duration_s, noise_m, external=ext, settle_s=settle_s)
 
 
 def _check(cases, result, hold_m):
@@ -130,11 +131,15 @@ def test_nominal_hull_reaches_and_holds_every_circle_from_every_corner(nominal):
 
 
 def test_nominal_hull_goes_at_useful_speeds(nominal):
-    """Transit at 0.18 m/s or more, and round the circle at least at
-    SPEED_FLOOR_MPS (docs/onboard.md: 0.038 / 0.091 / 0.139 m/s measured):
-    the schedule and the governor must not leave the nominal hull crawling."""
-    cases, (_, _, _, speed, top) = nominal
-    for (p, s, (cx, cy, r, d)), v, vt in zip(cases, speed, top):
+    """Transit at 0.18 m/s or more, on the circle within 16.5 s of the start
+    from every tank corner (measured <= 15.3 s for up to 2.2 m, turn
+    included; 18.4 s with a third of GO_SLOWDOWN_PER_S), and round the
+    circle at least at SPEED_FLOOR_MPS (docs/onboard.md: 0.038 / 0.091 /
+    0.139 m/s measured): the schedule and the governor must not leave the
+    nominal hull crawling."""
+    cases, (t_cap, _, _, speed, top) = nominal
+    for (p, s, (cx, cy, r, d)), tc, v, vt in zip(cases, t_cap, speed, top):
+        assert tc <= 16.5, f"R={r} dir={d:+d} start={s}: on the circle only {tc:.1f} s after the start"
         assert v >= SPEED_FLOOR_MPS[r], f"R={r} dir={d:+d} start={s}: {v:.3f} m/s round the circle"
         assert vt >= 0.18, f"R={r} start={s}: transit at {vt:.3f} m/s at most"
 
@@ -160,16 +165,60 @@ def test_random_hulls_reach_and_hold():
 
 
 def test_steady_yaw_moment_is_taken_up_by_the_integral():
-    """A constant yaw moment (a fouled propeller, a weed on the skeg) of 15 %
-    of the nominal hull's full differential moment: the feed-forward and the
-    PD leave a standing radial error, the integral of the radial error must
-    remove it."""
+    """A constant yaw moment (a fouled propeller, weed on the skeg) of 15 % of
+    the nominal hull's full differential moment leaves a standing radial
+    error of ~14 mm with the feed-forward and the PD alone; the integral of
+    the radial error must remove it: within 5 mm from 15 s after capture
+    (measured 1.8 mm; 7 mm with a third of the integral gain)."""
     p = HP.NOMINAL
     moment = 0.15 * p.thruster_arm_m * (p.thrust_fwd_n + p.thrust_rev_n)
     for sign in (1, -1):
-        cases, result = sweep([p], starts=STARTS[:1], external=(0.0, 0.0, sign * moment))
-        bad = _check(cases, result, HOLD_M)
+        cases, result = sweep([p], starts=STARTS[:1], external=(0.0, 0.0, sign * moment), settle_s=15.0)
+        bad = _check(cases, result, 0.005)
         assert not bad, f"moment {sign * moment:+.2e} N m:\n" + "\n".join(bad)
+
+
+def test_turning_on_the_spot_toward_a_task_is_damped():
+    """Sent to a task 4 m behind it, every hull (nominal and corners) turns
+    to face it within 14 s (the weak-thrust, much-damped hulls spin at
+    0.39 rad/s at most) and overshoots the bearing by at most 0.45 rad
+    (measured 0.385 rad on the worst corner, a light low-damped hull with a
+    0.3 s motor; 0.52 rad with a third of the yaw-rate damping)."""
+    hulls = [HP.NOMINAL] + HP.corners()
+    n = len(hulls)
+    hull = Hulls(hulls)
+    tx, ty = 4.3, 1.5
+    for i in range(n):
+        hull.place(i, 0.3, 1.5, (math.pi - 0.3) * (1 if i % 2 else -1))
+    esc = Esc((n, 2))
+    guides = [G.Guidance() for _ in range(n)]
+    cmd = np.zeros((n, 2))
+    ctl = C.CONTROL_PERIOD_MS / 1000.0
+    side = [None] * n
+    over = [0.0] * n
+    err_14s = [None] * n
+    t = 0.0
+    for _ in range(int(16.0 / ctl)):
+        for i in range(n):
+            x, y, yaw = (float(v) for v in hull.eta[i])
+            guides[i].observe(x, y, yaw, ctl)
+            if t < C.ESC_ARM_MS / 1000.0:
+                continue
+            left, right, _ = guides[i].command(tx, ty, 0.25, 1, 0.0, False, ctl)
+            cmd[i] = (left, right)
+            e = G.wrap_pi(math.atan2(ty - y, tx - x) - yaw)
+            side[i] = side[i] or math.copysign(1.0, e)
+            over[i] = max(over[i], -e * side[i])
+            if err_14s[i] is None and t >= 14.0:
+                err_14s[i] = abs(e)
+        pulse = permille_to_pulse_us(cmd)
+        for _ in range(5):
+            hull.step(0.01, esc.command(pulse, t))
+            t += 0.01
+    print(f"worst overshoot {max(over):.3f} rad, worst heading error at 14 s {max(err_14s):.3f} rad")
+    for i in range(n):
+        assert err_14s[i] <= 0.35, f"hull {i}: heading error {err_14s[i]:.2f} rad after 14 s"
+        assert over[i] <= 0.45, f"hull {i}: overshot the bearing by {over[i]:.2f} rad"
 
 
 def test_speed_schedule_grows_with_the_radius():
