@@ -223,15 +223,18 @@ def test_millis_wrap_changes_nothing(name):
 
 
 def test_circle_radius_held_by_yaw_rate():
-    """On the circle the commanded differential thrust matches v/R: the yaw rate holds the radius."""
+    """On the circle the hull turns at v/R: its speed over ground divided by
+    its yaw rate (both from the hull's poses) is the radius, and the poses
+    stay on the 0.25 m circle."""
     sc, trace = firmware("go_and_circle")
-    plant = sc["plant"]
     t, l, r, pose = trace.arrays()
-    sel = t >= 20.0
-    v = plant["full_speed_mps"] * (l[sel] + r[sel]) / 2000.0
-    w = plant["full_yaw_rate_rps"] * (r[sel] - l[sel]) / 2000.0
-    radius = float(np.median(v / np.where(w == 0, np.nan, w)))
+    sel = t >= 25.0
+    dt = np.diff(t[sel])
+    speed = np.hypot(np.diff(pose[sel, 0]), np.diff(pose[sel, 1])) / dt
+    yaw_rate = np.diff(np.unwrap(pose[sel, 2])) / dt
+    radius = float(np.median(speed / np.where(yaw_rate == 0, np.nan, yaw_rate)))
     cx, cy = 2.0, 1.0
     rho = np.hypot(pose[sel, 0] - cx, pose[sel, 1] - cy)
-    assert abs(radius - 0.25) <= 0.05, f"v/w = {radius:.3f} m"
+    assert abs(radius - 0.25) <= 0.03, f"v/w = {radius:.3f} m"
     assert abs(float(rho.mean()) - 0.25) <= 0.03 and math.isfinite(radius)
+    assert (r[sel] != l[sel]).mean() > 0.9   # the thrusters hold the turn

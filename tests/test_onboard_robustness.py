@@ -76,8 +76,8 @@ def requests():
     noise = bytes(int(x) for x in rng.integers(0, 256, 6000))
     reqs.append({"op": "boat_feed", "sysid": 3, "key": None,
                  "chunks": [noise[i:i + 300].hex() for i in range(0, len(noise), 300)]})
-    cases = [[0.0, 0.0], [0.1, 0.0], [0.4, 0.0], [1.0, 0.0], [0.0, 2.0], [0.0, -5.0],
-             [0.4, 2.0], [0.3, -1.0], [0.005, 0.0], [0.0, 0.05], [-0.2, 0.0], [0.2, 0.7]]
+    cases = [[0.0, 0.0], [0.1, 0.0], [0.672, 0.0], [1.0, 0.0], [0.0, 2.0], [0.0, -5.0],
+             [0.4, 2.0], [0.3, -1.0], [0.0005, 0.0], [0.0, 0.05], [-0.2, 0.0], [0.2, 0.7]]
     reqs.append({"op": "mix", "cases": cases})
     return reqs
 
@@ -118,25 +118,31 @@ def test_micropython_counts_exactly_like_cpython(runtime):
 
 
 def test_mixing_saturates_keeps_yaw_and_dead_bands():
+    """guidance.mix(speed m/s, yaw rate rad/s) on every runtime: the nominal
+    hull's calibration (0.672 m/s at full thrust), surge priority with the
+    turn cut to what the thrusters can still add, the ESC dead band skipped."""
     mixes = results("cpython")[-1]
     cases = requests()[-1]["cases"]
     got = {tuple(c): tuple(m) for c, m in zip(cases, mixes)}
     assert got[(0.0, 0.0)] == (0, 0)
-    assert got[(0.4, 0.0)] == (1000, 1000)        # full speed = full thrust (calibration)
+    assert got[(0.672, 0.0)] == (1000, 1000)      # full speed = full thrust (calibration)
     assert got[(1.0, 0.0)] == (1000, 1000)        # saturates
-    assert got[(0.0, 2.0)] == (-1000, 1000)       # full yaw rate: counter-rotating, ccw
-    assert got[(0.0, -5.0)] == (1000, -1000)      # clipped, cw
+    assert 0 < got[(0.1, 0.0)][0] == got[(0.1, 0.0)][1] < 500   # thrust ~ v^2: far below half
+    l, r = got[(0.0, 2.0)]
+    assert l == -1000 and 0 < r < 1000            # full turn on the spot, ccw: the weak reverse
+    assert got[(0.0, -5.0)] == (r, l)             # side saturates, no net push; clipped, cw
     l, r = got[(0.4, 2.0)]
-    assert (l, r) == (-1000, 1000)                # yaw has priority over speed
-    l, r = got[(0.3, -1.0)]
-    assert l - r == 1000 and max(abs(l), abs(r)) <= 1000   # turn kept whole, speed cut
-    assert got[(0.005, 0.0)] == (0, 0)            # inside the dead band
-    assert got[(0.0, 0.05)] == (0, 0)
-    assert got[(-0.2, 0.0)] == (-500, -500)       # astern allowed
+    assert r == 1000 and l < 0                    # saturated: the turn is kept (ccw) as far
+    l, r = got[(0.3, -1.0)]                       # as the surge leaves room
+    assert r == -1000 and l > 0                   # ... and cw, on the reverse side
+    l, r = got[(0.0, 0.05)]
+    assert l < 0 < r                              # a small turn still turns
+    assert got[(-0.2, 0.0)][0] == got[(-0.2, 0.0)][1] < 0      # astern allowed
     for l, r in mixes:
         assert -1000 <= l <= 1000 and -1000 <= r <= 1000
-        assert l == 0 or abs(l) >= 40
-        assert r == 0 or abs(r) >= 40
+        assert l == 0 or abs(l) >= 50              # nothing inside the ESC's dead band
+        assert r == 0 or abs(r) >= 50
+    assert min(abs(x) for m in mixes for x in m if x) < 100   # a tiny force just clears it
 
 
 # ---- hypothesis, in-process under CPython -------------------------------------

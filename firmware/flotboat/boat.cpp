@@ -60,6 +60,7 @@ static bool due(uint32_t now, uint32_t at)
 void fb_boat_init(const struct fb_identity *id, uint32_t now)
 {
     memset(&B, 0, sizeof(B));
+    fb_guidance_reset(&B.guide);   /* not all zeros: the governor starts at full speed */
     B.sysid = id->system_id;
     fb_mav_init(id->system_id, FB_BOAT_COMPONENT_ID, id->signing ? id->key : NULL);
     B.last_now = now;
