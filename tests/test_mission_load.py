@@ -22,6 +22,11 @@ REQUIRED_SHIPPED = {
 RING = [(0, 1), (0, 3), (1, 2), (2, 3)]  # t1-t2, t4-t1, t2-t3, t3-t4 as sorted index pairs
 
 
+def ring(m):
+    """The sorted index pairs of a ring t1-t2-...-tM-t1."""
+    return sorted(tuple(sorted((i, (i + 1) % m))) for i in range(m))
+
+
 def test_all_required_missions_are_shipped():
     assert REQUIRED_SHIPPED <= {p.stem for p in SHIPPED}
 
@@ -30,17 +35,22 @@ def test_all_required_missions_are_shipped():
 def test_shipped_mission_loads_and_is_consistent(path):
     m = load_mission(path)
     assert m.name == path.stem
-    assert list(m.edges) == RING
+    n_tasks = m.n_tasks
+    assert list(m.edges) == ring(n_tasks)          # every shipped mission is a ring
+    assert ring(4) == RING
     assert m.initial.sum() == m.n_robots == m.target.sum()
-    assert m.K.shape == (4, 4)
+    assert m.K.shape == (n_tasks, n_tasks)
     np.testing.assert_allclose(m.K.sum(axis=0), 0, atol=1e-12)
     held = set(closed_class(m.K))
-    assert {i for i in range(4) if m.target[i] > 0} <= held
+    assert {i for i in range(n_tasks) if m.target[i] > 0} <= held
     assert np.max(np.abs(stationary_mean(m.K, m.n_robots) - m.target)) <= m.target_tolerance
-    for t in m.tasks:  # inside the 4.5 m x 3.0 m tank, circle at least 0.5 m from the walls
+    # inside the site (the paper's 4.5 m x 3.0 m tank unless the mission simulates a larger
+    # one), every circle at least 0.5 m from the walls
+    length, width = m.simulation["site_size_m"] or (4.5, 3.0)
+    for t in m.tasks:
         x, y = t.position_m
         r = m.circle_radius_m
-        assert 0.5 + r <= x <= 4.5 - 0.5 - r and 0.5 + r <= y <= 3.0 - 0.5 - r
+        assert 0.5 + r <= x <= length - 0.5 - r and 0.5 + r <= y <= width - 0.5 - r
     if m.beta is not None:
         assert np.array_equal(m.beta, m.beta.T)
         off = np.ones((4, 4), dtype=bool)
