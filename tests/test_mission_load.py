@@ -53,7 +53,7 @@ def test_shipped_mission_loads_and_is_consistent(path):
         assert 0.5 + r <= x <= length - 0.5 - r and 0.5 + r <= y <= width - 0.5 - r
     if m.beta is not None:
         assert np.array_equal(m.beta, m.beta.T)
-        off = np.ones((4, 4), dtype=bool)
+        off = np.ones((n_tasks, n_tasks), dtype=bool)
         for i, j in m.edges:
             off[i, j] = off[j, i] = False
         assert np.all(m.beta[off] == 0) and np.all(m.beta >= 0)
