@@ -132,7 +132,11 @@ class LockstepWorld:
     """Everything of a simulated tank run; see the module docstring."""
 
     def __init__(self, mission, seed=0, agents=None, faults=(), script=(), record=None,
-                 ready_timeout_s=5.0, truth_every=10, signing_key=None):
+                 ready_timeout_s=5.0, truth_every=10, signing_key=None, station=None):
+        """``station``: None for the scripted station, or a callable
+        ``station(mission, serial, mocap_source, clock, record, key)`` returning
+        the ground station to step (the daemon, in ``flotilla run --sim``): an
+        object with ``step()`` called at the end of every world step."""
         from ground_station.mission.simulation import AGENT_KINDS
 
         from drivers.mocap import open_mocap
@@ -250,9 +254,13 @@ class LockstepWorld:
 
         self.station_serial = RecordedSerial(self.station_module.serial(), self.record, self.clock,
                                              "station")
-        self.station = ScriptedStation(mission, self.station_serial, self.mocap_source,
-                                       self.clock, self.record, key=key, script=script,
-                                       ready_timeout_s=ready_timeout_s, module=radio["module"])
+        if station is None:
+            self.station = ScriptedStation(mission, self.station_serial, self.mocap_source,
+                                           self.clock, self.record, key=key, script=script,
+                                           ready_timeout_s=ready_timeout_s, module=radio["module"])
+        else:
+            self.station = station(mission, self.station_serial, self.mocap_source, self.clock,
+                                   self.record, key)
         self._steps = 0
         self._active = set()
         self._closed = False
