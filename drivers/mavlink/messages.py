@@ -8,9 +8,13 @@ Identities: the ground station is system 255, component 190
 component 1 (MAV_COMP_ID_AUTOPILOT1).
 
 Commands travel as COMMAND_INT (never COMMAND_LONG) so boats parse one
-message type. The command's *sequence* is the MAVLink packet sequence number
-(header ``seq`` byte) of its COMMAND_INT frame; the boat echoes it in
-COMMAND_ACK.result_param2 and FLOTILLA_BOAT_STATUS.last_command_seq.
+message type. A command's identity is its *command id* (1..65535, in the
+COMMAND_INT's ``z`` field, which no Flotilla command uses otherwise): a retry
+is a new frame (new header seq, new signature timestamp) carrying the same id,
+and a boat acts on an id once and answers a repeat with the first result.
+The boat echoes the id in COMMAND_ACK.result_param2 and its low 8 bits in
+FLOTILLA_BOAT_STATUS.last_command_seq. A command without an id (``z`` 0, the
+builders' default) is acted on every time and echoed by its header ``seq``.
 """
 
 import math
@@ -27,6 +31,8 @@ POSITION_LIMIT_MM = 32767
 YAW_SCALE = 1e4             # pose relay yaw units per radian (1e-4 rad)
 COMMAND_XY_SCALE = 1e4      # COMMAND_INT x/y units per metre (MAVLink: local "meters * 1e4")
 TASK_NONE = 255
+COMMAND_ID_NONE = 0         # z = 0: a command without an id (acted on every time)
+COMMAND_ID_MAX = 65535      # command ids are 1..65535, carried in COMMAND_INT.z (exact in float32)
 
 # custom_mode layout in a boat's HEARTBEAT
 CUSTOM_MODE_STATE_SHIFT = 0     # bits 0..7: FLOTILLA_BOAT_STATE
@@ -115,20 +121,43 @@ def pose_relay_entries(msg):
 
 # ---------------------------------------------------------------- commands
 
-def _command(target_system, command, p1=0.0, p2=0.0, p3=0.0, p4=0.0, x=0, y=0, z=0.0):
+def _check_command_id(command_id):
+    if isinstance(command_id, bool) or not isinstance(command_id, int) \
+            or not COMMAND_ID_NONE <= command_id <= COMMAND_ID_MAX:
+        raise ProtocolError(f"command_id: {command_id!r} not an integer in 0..{COMMAND_ID_MAX} (0: none)")
+    return command_id
+
+
+def _command(target_system, command, p1=0.0, p2=0.0, p3=0.0, p4=0.0, x=0, y=0, command_id=0):
     d = _d()
     return d.MAVLink_command_int_message(
         target_system, BOAT_COMPONENT_ID if target_system else 0,
-        d.MAV_FRAME_LOCAL_ENU, command, 0, 0, p1, p2, p3, p4, x, y, z)
+        d.MAV_FRAME_LOCAL_ENU, command, 0, 0, p1, p2, p3, p4, x, y,
+        float(_check_command_id(command_id)))
 
 
-def go_command(target_system, task_index, x_m, y_m, radius_m, clockwise=False, speed_m_s=0.0):
+def command_id_of(msg):
+    """The command id a COMMAND_INT carries (0: none), read the way a boat reads it."""
+    z = msg.z
+    if 1.0 <= z <= COMMAND_ID_MAX and z == int(z):
+        return int(z)
+    return COMMAND_ID_NONE
+
+
+def next_command_id(command_id):
+    """The id after ``command_id``: 1..65535, wrapping to 1 (0 means "no id")."""
+    return command_id % COMMAND_ID_MAX + 1
+
+
+def go_command(target_system, task_index, x_m, y_m, radius_m, clockwise=False, speed_m_s=0.0,
+               command_id=0):
     """Go to a task and circle it: COMMAND_INT MAV_CMD_NAV_LOITER_UNLIM.
 
     frame MAV_FRAME_LOCAL_ENU (tank frame, z up); x, y = metres * 1e4;
     param1 = task index; param2 = speed m/s (0: the boat's default);
     param3 = radius m, positive clockwise seen from above, negative
-    counter-clockwise (MAVLink's sign rule); param4 = NaN (no yaw wish).
+    counter-clockwise (MAVLink's sign rule); param4 = NaN (no yaw wish);
+    z = the command id (1..65535; 0: none, see the module docstring).
     Meaning in Flotilla: travel to the circle, then circle it until the
     next command (not ArduPilot Rover's hold-within-radius).
     """
@@ -144,38 +173,38 @@ def go_command(target_system, task_index, x_m, y_m, radius_m, clockwise=False, s
     xs, ys = int(round(x_m * COMMAND_XY_SCALE)), int(round(y_m * COMMAND_XY_SCALE))
     r = float(radius_m) if clockwise else -float(radius_m)
     return _command(target_system, _d().MAV_CMD_NAV_LOITER_UNLIM,
-                    float(task_index), float(speed_m_s), r, math.nan, xs, ys, 0.0)
+                    float(task_index), float(speed_m_s), r, math.nan, xs, ys, command_id)
 
 
-def estop_command(target_system=0):
+def estop_command(target_system=0, command_id=0):
     """E-stop (latched, motors off): MAV_CMD_DO_FLIGHTTERMINATION param1=1.
 
     ``target_system`` 0 addresses every boat.
     """
-    return _command(target_system, _d().MAV_CMD_DO_FLIGHTTERMINATION, 1.0)
+    return _command(target_system, _d().MAV_CMD_DO_FLIGHTTERMINATION, 1.0, command_id=command_id)
 
 
-def resume_command(target_system=0):
+def resume_command(target_system=0, command_id=0):
     """Clear a latched e-stop: MAV_CMD_COMPONENT_ARM_DISARM param1=1 (boat -> IDLE).
 
     (MAV_CMD_COMPONENT_ARM_DISARM param1=0 is an e-stop too.)
     """
-    return _command(target_system, _d().MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    return _command(target_system, _d().MAV_CMD_COMPONENT_ARM_DISARM, 1.0, command_id=command_id)
 
 
-def hold_command(target_system=0):
+def hold_command(target_system=0, command_id=0):
     """Hold (motors off, not latched): MAV_CMD_DO_PAUSE_CONTINUE param1=0."""
-    return _command(target_system, _d().MAV_CMD_DO_PAUSE_CONTINUE, 0.0)
+    return _command(target_system, _d().MAV_CMD_DO_PAUSE_CONTINUE, 0.0, command_id=command_id)
 
 
-def continue_command(target_system=0):
+def continue_command(target_system=0, command_id=0):
     """Resume the last go command after a hold: MAV_CMD_DO_PAUSE_CONTINUE param1=1."""
-    return _command(target_system, _d().MAV_CMD_DO_PAUSE_CONTINUE, 1.0)
+    return _command(target_system, _d().MAV_CMD_DO_PAUSE_CONTINUE, 1.0, command_id=command_id)
 
 
-def command_ack(command, result, command_seq, gcs_system=GCS_SYSTEM_ID, gcs_component=GCS_COMPONENT_ID):
-    """A boat's COMMAND_ACK: result_param2 carries the command's header seq."""
-    return _d().MAVLink_command_ack_message(command, result, 0, int(command_seq), gcs_system, gcs_component)
+def command_ack(command, result, command_ref, gcs_system=GCS_SYSTEM_ID, gcs_component=GCS_COMPONENT_ID):
+    """A boat's COMMAND_ACK: result_param2 carries the command's id (its header seq if it had none)."""
+    return _d().MAVLink_command_ack_message(command, result, 0, int(command_ref), gcs_system, gcs_component)
 
 
 # ---------------------------------------------------------------- heartbeats and status

@@ -27,6 +27,9 @@ static struct {
     float cx, cy, radius, speed; /* m, m, m, m/s (0: default speed) */
     int8_t direction;            /* +1 ccw, -1 cw */
     uint8_t last_seq;
+    uint16_t cmd_id;             /* the last command that carried an id: its id, */
+    uint16_t cmd_number;         /* MAV_CMD and result (a repeat is answered alike) */
+    uint8_t cmd_result;
     uint8_t failsafe;
     int16_t thr_l, thr_r;
     struct fb_guidance guide;    /* estimates and integral of the circle controller */
@@ -127,13 +130,14 @@ static void control(void)
 
 /* --- radio out ------------------------------------------------------------------- */
 
-static void send_ack(uint16_t command, uint8_t result, uint8_t seq, uint8_t sysid, uint8_t compid)
+/* ref: the command id, or the frame's header seq for a command without one */
+static void send_ack(uint16_t command, uint8_t result, uint16_t ref, uint8_t sysid, uint8_t compid)
 {
     mavlink_command_ack_t ack;
     memset(&ack, 0, sizeof(ack));
     ack.command = command;
     ack.result = result;
-    ack.result_param2 = seq;
+    ack.result_param2 = ref;
     ack.target_system = sysid;
     ack.target_component = compid;
     fb_mav_send_ack(&ack);
@@ -335,10 +339,26 @@ void boat_on_message(uint32_t msgid, uint8_t sysid, uint8_t compid, uint8_t seq,
             B.ignored++;
             return;
         }
-        uint8_t result = on_command(&m);
-        if (result == MAV_RESULT_ACCEPTED)
-            B.last_seq = seq;
-        send_ack(m.command, result, seq, sysid, compid);
+        /* the command id, 1..FB_COMMAND_ID_MAX; anything else (0, NaN, 0.5): none */
+        float z = m.z;
+        uint16_t cid = (z >= 1.0f && z <= (float)FB_COMMAND_ID_MAX && z == (float)(uint16_t)z)
+                       ? (uint16_t)z : 0;
+        uint8_t result;
+        if (cid && cid == B.cmd_id && m.command == B.cmd_number) {
+            if (m.target_system == 0)
+                return;                   /* a repeated broadcast: acted on and answered once */
+            result = B.cmd_result;        /* a retry: the first answer again, no action */
+        } else {
+            result = on_command(&m);
+            if (cid) {
+                B.cmd_id = cid;
+                B.cmd_number = m.command;
+                B.cmd_result = result;
+            }
+            if (result == MAV_RESULT_ACCEPTED)
+                B.last_seq = cid ? (uint8_t)cid : seq;
+        }
+        send_ack(m.command, result, cid ? cid : seq, sysid, compid);
         update_failsafe(now);
         return;
     }

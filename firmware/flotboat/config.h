@@ -120,6 +120,7 @@
 #define FB_YAW_SCALE             10000     /* pose relay yaw units per radian */
 #define FB_COMMAND_XY_SCALE      10000     /* COMMAND_INT x/y units per metre */
 #define FB_TASK_NONE             255
+#define FB_COMMAND_ID_MAX        65535     /* command ids 1..65535 in COMMAND_INT z */
 #define FB_CUSTOM_MODE_STATE_SHIFT    0
 #define FB_CUSTOM_MODE_TASK_SHIFT     8
 #define FB_CUSTOM_MODE_FAILSAFE_SHIFT 16

@@ -11,6 +11,8 @@ States (FLOTILLA_BOAT_STATE, docs/protocol.md): IDLE, GO, CIRCLE, FAILSAFE
 back the boat resumes its go command in GO, or idles if it had none), ESTOP
 (latched until an explicit resume).  Only frames from the ground station
 (system 255) are obeyed; replies go to the XBee address it last sent from.
+A command carrying an id (COMMAND_INT z) is acted on once: a repeat of the
+last one (same id, same MAV_CMD) is answered with the first result.
 """
 
 
@@ -58,6 +60,11 @@ class Boat:
         self.task = D.TASK_NONE
         self.target = None   # (cx m, cy m, radius m, direction +1 ccw / -1 cw, speed m/s or 0)
         self.last_seq = 0
+        # the last command that carried an id (docs/protocol.md "Command ids"):
+        # its id, MAV_CMD and result; a repeat is answered alike, not acted on
+        self.cmd_id = 0
+        self.cmd_number = 0
+        self.cmd_result = 0
         self.failsafe = 0
         self.thrust = (0, 0)
         self.guide = guidance.Guidance()
@@ -187,11 +194,22 @@ class Boat:
             if m["target_system"] != self.sysid and m["target_system"] != 0:
                 self.ignored += 1
                 return
-            result = self._on_command(m)
-            if result == D.MAV_RESULT_ACCEPTED:
-                self.last_seq = seq
+            z = m["z"]   # the command id, 1..COMMAND_ID_MAX; anything else: none
+            cid = int(z) if 1.0 <= z <= C.COMMAND_ID_MAX and z == int(z) else 0
+            if cid and cid == self.cmd_id and m["command"] == self.cmd_number:
+                if m["target_system"] == 0:
+                    return   # a repeated broadcast: acted on and answered once
+                result = self.cmd_result   # a retry: the first answer again, no action
+            else:
+                result = self._on_command(m)
+                if cid:
+                    self.cmd_id = cid
+                    self.cmd_number = m["command"]
+                    self.cmd_result = result
+                if result == D.MAV_RESULT_ACCEPTED:
+                    self.last_seq = (cid if cid else seq) & 0xFF
             self._send(D.MSG_ID_COMMAND_ACK, _COMMAND_ACK, {
-                "command": m["command"], "result": result, "result_param2": seq,
+                "command": m["command"], "result": result, "result_param2": cid if cid else seq,
                 "target_system": sysid, "target_component": compid})
             self._update_failsafe(now)
             return

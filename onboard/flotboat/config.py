@@ -73,6 +73,7 @@ WATCHDOG_MS = const(1000)            # machine.WDT: a hung loop resets the board
 XBEE_MAX_FRAME = const(128)          # bytes of frame data buffered at most
 SIGN_NEW_STREAM_WINDOW = const(6000000)  # a new signing stream may be 1 min (10 us units)
                                          # behind the boat's clock (docs/protocol.md)
+COMMAND_ID_MAX = const(65535)        # command ids 1..65535 in COMMAND_INT z (docs/protocol.md)
 UART_BAUD = const(57600)
 UART_RXBUF_BYTES = const(512)        # machine.UART receive buffer (a signed pose relay is ~91 B on the wire)
 UART_MAX_READS = const(256)          # reads per Boat.step() at most (any() may report 1 byte

@@ -28,7 +28,9 @@ Scenario keys (see tests/scenarios/*.json)::
              the tick wrap, without simulating it)
              send: command takes {command: MAV_CMD number, param1}; any command
              takes override: {field: value} (set on the COMMAND_INT before
-             packing) and from_system: N (sent by another system id)
+             packing), from_system: N (sent by another system id) and
+             command_id: N (1..65535 in z; two events with one id are a
+             command and its retry: two frames, two header seqs)
              corrupt: xbee_checksum | xbee_truncated | mavlink_crc
              split_reads: N: the boat reads this event's bytes in N steps
              (its UART is behind: the first part ends what it reads this
@@ -73,6 +75,12 @@ class Sent:
     event: dict
     seq: int | None      # MAVLink seq of the command frame (None: raw bytes)
     command: int | None
+    command_id: int = 0  # the command id it carried (0: none)
+
+    @property
+    def ref(self):
+        """What the boat echoes in COMMAND_ACK.result_param2: the id, else the seq."""
+        return self.command_id or self.seq
 
 
 @dataclass
@@ -183,6 +191,8 @@ def _command_msg(ev, sysid):
     else:
         msg = {"estop": P.estop_command, "resume": P.resume_command, "hold": P.hold_command,
                "continue": P.continue_command}[kind](target)
+    if "command_id" in ev:
+        msg.z = float(ev["command_id"])
     for name, value in ev.get("override", {}).items():   # e.g. {"frame": 1} or {"param3": 0.0}
         setattr(msg, name, value)
     return msg
@@ -326,7 +336,7 @@ def run_scenario(sc, runner):
                 if ev.get("split_reads", 1) > 1:
                     split = (len(rx), len(raw), int(ev["split_reads"]))
                 rx += raw
-                trace.sent[idx] = Sent(t1, ev, seq, msg.command)
+                trace.sent[idx] = Sent(t1, ev, seq, msg.command, P.command_id_of(msg))
             ev_i += 1
         if split is not None:
             start, length, reads = split
@@ -461,7 +471,7 @@ def check_status(trace, c):
     if "task" in c:
         assert m.task == c["task"], f"task {m.task} at {t:.2f} s, expected {c['task']}"
     if "last_command_of_event" in c:
-        want = trace.sent[c["last_command_of_event"]].seq
+        want = trace.sent[c["last_command_of_event"]].ref & 0xFF
         assert m.last_command_seq == want, f"last_command_seq {m.last_command_seq}, expected {want}"
     for name, lo in c.get("min", {}).items():
         assert getattr(m, name) >= lo, f"{name} = {getattr(m, name)} at {t:.2f} s, expected >= {lo}"
@@ -473,18 +483,18 @@ def check_ack(trace, c):
     s = trace.sent[c["of_event"]]
     result = getattr(dialect(), "MAV_RESULT_" + c.get("result", "ACCEPTED"))
     for t, m in trace.acks:
-        if m.result_param2 == s.seq and m.command == s.command and t >= s.t - 1e-9:
+        if m.result_param2 == s.ref and m.command == s.command and t >= s.t - 1e-9:
             assert t <= s.t + c.get("within_s", 0.1), f"ACK of event {c['of_event']} only at {t:.2f} s"
             assert m.result == result, f"ACK result {m.result}, expected {c.get('result', 'ACCEPTED')}"
             assert (m.target_system, m.target_component) == (P.GCS_SYSTEM_ID, P.GCS_COMPONENT_ID)
             return
-    raise AssertionError(f"no COMMAND_ACK for event {c['of_event']} (seq {s.seq})")
+    raise AssertionError(f"no COMMAND_ACK for event {c['of_event']} (seq {s.seq}, id {s.command_id})")
 
 
 def check_no_ack(trace, c):
     s = trace.sent[c["of_event"]]
     for t, m in trace.acks:
-        if m.result_param2 == s.seq and m.command == s.command and t >= s.t - 1e-9:
+        if m.result_param2 == s.ref and m.command == s.command and t >= s.t - 1e-9:
             raise AssertionError(f"event {c['of_event']} (damaged) was acknowledged at {t:.2f} s")
 
 
