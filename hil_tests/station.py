@@ -3,8 +3,9 @@
 Until the daemon (``flotilla run``) drives the HIL, this stand-in does what
 the station must do on the wire, with the project's own drivers: relay the
 motion-capture poses (FLOTILLA_POSE_RELAY broadcast at ``radio.pose_rate_hz``),
-send the GCS HEARTBEAT, send scripted commands (COMMAND_INT unicast, retried
-until the boat's COMMAND_ACK), and decode every telemetry frame. It speaks
+send the GCS HEARTBEAT, send scripted commands (COMMAND_INT unicast with a
+command id, retried as new frames with the same id until the boat's
+COMMAND_ACK of that id, docs/protocol.md), and decode every telemetry frame. It speaks
 XBee API frames (``drivers.xbee.frames``, escaped in API mode 2) through a
 pyserial-like endpoint, the station module's ``serial()`` in the lockstep
 air, and MAVLink 2 through ``drivers.mavlink.link.MavlinkEndpoint`` (signed
@@ -66,6 +67,7 @@ class Pending:
     sent_at_s: float
     attempts: int = 1
     frame_id: int = 0
+    command_id: int = 0
 
 
 @dataclass
@@ -108,8 +110,9 @@ class ScriptedStation:
         self.frame_no = 0
         self.next_pose_s = 0.0
         self.next_hb_s = 0.0
-        self.pending = {}        # seq -> Pending
-        self.frame_ids = {}      # frame id -> seq
+        self.pending = {}        # command id -> Pending
+        self.frame_ids = {}      # frame id -> command id
+        self._command_id = 0     # the last command id used (fresh boats: any start will do)
         self._frame_id = 0
         self.ready_timeout_s = float(ready_timeout_s)
         self.at_answered = False
@@ -202,10 +205,10 @@ class ScriptedStation:
                 self.record.add("/events", self.clock.now_us, kind="rx16", source16=fr.source16)
 
     def _tx_status(self, fr, now):
-        seq = self.frame_ids.pop(fr.frame_id, None)
+        cid = self.frame_ids.pop(fr.frame_id, None)
         ok = fr.status == 0 if isinstance(fr, XF.TxStatus802) else fr.delivery == 0
-        if seq is not None and not ok and seq in self.pending:
-            self.boats[self.pending[seq].boat].no_ack_reports += 1
+        if cid is not None and not ok and cid in self.pending:
+            self.boats[self.pending[cid].boat].no_ack_reports += 1
 
     def _telemetry(self, source64, payload, now):
         for msg in self.mav.feed(payload):
@@ -224,11 +227,13 @@ class ScriptedStation:
             elif name == "FLOTILLA_BOAT_STATUS":
                 boat.last_status = fields
             elif name == "COMMAND_ACK":
-                p = self.pending.pop(msg.result_param2, None)
-                if p is not None:
+                p = self.pending.get(msg.result_param2)
+                if p is not None and p.boat == boat.name and p.command == msg.command:
+                    del self.pending[msg.result_param2]
                     self.stats.commands_acked += 1
                     self.record.add("/events", self.clock.now_us, kind="ack", boat=boat.name,
-                                    seq=p.seq, result=msg.result, attempts=p.attempts)
+                                    seq=p.seq, command_id=p.command_id, result=msg.result,
+                                    attempts=p.attempts)
 
     # --- commands ------------------------------------------------------------
     def command(self, ev):
@@ -238,42 +243,44 @@ class ScriptedStation:
         seqs = []
         for name in names:
             boat = self.boats[name]
+            cid = self._command_id = P.next_command_id(self._command_id)
             if kind == "go":
                 index, (x, y) = self.tasks[ev["task"]]
                 msg = P.go_command(boat.system_id, index, x, y,
                                    ev.get("radius_m", self.mission.circle_radius_m),
-                                   clockwise=bool(ev.get("clockwise", False)))
+                                   clockwise=bool(ev.get("clockwise", False)), command_id=cid)
             else:
                 msg = {"estop": P.estop_command, "resume": P.resume_command,
-                       "hold": P.hold_command, "continue": P.continue_command}[kind](boat.system_id)
+                       "hold": P.hold_command, "continue": P.continue_command}[kind](
+                           boat.system_id, command_id=cid)
             seq = self.mav.next_seq
             fid = self._next_frame_id()
             self._unicast(boat, msg, fid)
-            self.frame_ids[fid] = seq
-            self.pending[seq] = Pending(name, seq, msg.command, msg, self.clock.monotonic(), 1, fid)
+            self.frame_ids[fid] = cid
+            self.pending[cid] = Pending(name, seq, msg.command, msg, self.clock.monotonic(), 1, fid, cid)
             self.stats.commands_sent += 1
             self.record.add("/station/tx", self.clock.now_us, kind=kind, boat=name, seq=seq,
-                            task=ev.get("task"), radius_m=ev.get("radius_m"),
+                            command_id=cid, task=ev.get("task"), radius_m=ev.get("radius_m"),
                             clockwise=bool(ev.get("clockwise", False)))
             seqs.append(seq)
         return seqs
 
     def _retry(self, now):
-        for seq, p in list(self.pending.items()):
+        for cid, p in list(self.pending.items()):
             if now - p.sent_at_s < COMMAND_RETRY_S:
                 continue
-            del self.pending[seq]
+            del self.pending[cid]
             if p.attempts >= COMMAND_ATTEMPTS:
                 self.stats.commands_failed += 1
                 self.record.add("/events", self.clock.now_us, kind="command_failed", boat=p.boat,
-                                seq=seq)
+                                seq=p.seq, command_id=cid)
                 continue
             boat = self.boats[p.boat]
             new_seq = self.mav.next_seq
             fid = self._next_frame_id()
-            self._unicast(boat, p.msg, fid)     # same command, new frame: a new seq
-            self.frame_ids[fid] = new_seq
-            self.pending[new_seq] = Pending(p.boat, new_seq, p.command, p.msg, now, p.attempts + 1, fid)
+            self._unicast(boat, p.msg, fid)     # same command and id, new frame: a new seq
+            self.frame_ids[fid] = cid
+            self.pending[cid] = Pending(p.boat, new_seq, p.command, p.msg, now, p.attempts + 1, fid, cid)
             self.stats.command_retries += 1
 
     # --- readiness -----------------------------------------------------------
