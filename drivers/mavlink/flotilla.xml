@@ -64,7 +64,7 @@
       <field type="int16_t" name="thrust_right" units="d%">Right thruster command, -1000..1000 (per mille of full thrust, positive forward).</field>
       <field type="uint8_t" name="state" enum="FLOTILLA_BOAT_STATE">Current state.</field>
       <field type="uint8_t" name="task">Task index of the last go command, 255 if none yet.</field>
-      <field type="uint8_t" name="last_command_seq">MAVLink packet sequence number of the last command accepted (the seq byte of its COMMAND_INT frame header; echoed in COMMAND_ACK.result_param2).</field>
+      <field type="uint8_t" name="last_command_seq">Low 8 bits of the command id (COMMAND_INT.z, 1..65535, echoed whole in COMMAND_ACK.result_param2) of the last command accepted; for a command without an id, the seq byte of its COMMAND_INT frame header.</field>
       <field type="uint8_t" name="failsafe" enum="FLOTILLA_FAILSAFE" display="bitmask">Failsafe causes active now.</field>
     </message>
   </messages>
