@@ -35,6 +35,8 @@ SCHEMA_VERSION = 1
 
 
 _PLAIN = {int, float, str, bool, type(None)}
+_PLAIN_NOT_FLOAT = frozenset((int, str, bool, type(None)))
+_DIGEST_CHUNK = 20_000         # entries hashed per joined string (bounded memory)
 
 
 def _clean(v):
@@ -53,19 +55,34 @@ class Record:
     def __init__(self):
         self.entries = []                  # (topic, t_us, dict)
         self._hash = hashlib.sha256()
+        self._hashed = 0                   # entries already in self._hash
 
     def add(self, topic, t_us, **fields):
-        for k, v in fields.items():
-            if type(v) not in _PLAIN or (type(v) is float and v - v != 0.0):
-                fields = {k: _clean(v) for k, v in fields.items()}
+        for v in fields.values():
+            if type(v) is float:
+                if v - v:                  # NaN or infinite (finite: 0.0)
+                    break
+            elif type(v) not in _PLAIN_NOT_FLOAT:
                 break
-        t_us = int(t_us)
-        self.entries.append((topic, t_us, fields))
-        # repr of plain values is exact (floats print their shortest round-trip
-        # form) and keyword order is the caller's code: canonical for a digest
-        self._hash.update(f"{topic}|{t_us}|{fields!r}\n".encode())
+        else:
+            self.entries.append((topic, int(t_us), fields))
+            return
+        self.entries.append((topic, int(t_us), {k: _clean(v) for k, v in fields.items()}))
 
     def digest(self):
+        """SHA-256 over every entry in order: ``topic|t_us|repr(fields)\n`` each.
+
+        Hashed when asked (entries not hashed yet), so a run that never asks pays
+        nothing; the value is a function of the entries only, whenever it is asked.
+        """
+        entries = self.entries
+        n = len(entries)
+        # repr of plain values is exact (floats print their shortest round-trip
+        # form) and keyword order is the caller's code: canonical for a digest
+        for lo in range(self._hashed, n, _DIGEST_CHUNK):
+            self._hash.update("".join([f"{tp}|{t}|{f!r}\n" for tp, t, f
+                                       in entries[lo:min(n, lo + _DIGEST_CHUNK)]]).encode())
+        self._hashed = max(self._hashed, n)
         return self._hash.hexdigest()
 
     def topic(self, name):
