@@ -1,21 +1,11 @@
-"""A scripted ground station for the lockstep HIL: real bytes, no allocator.
+"""A scripted ground station for the lockstep HIL: the daemon's radio bridge, no allocator.
 
-Until the daemon (``flotilla run``) drives the HIL, this stand-in does what
-the station must do on the wire, with the project's own drivers: relay the
-motion-capture poses (FLOTILLA_POSE_RELAY broadcast at ``radio.pose_rate_hz``),
-send the GCS HEARTBEAT, send scripted commands (COMMAND_INT unicast with a
-command id, retried as new frames with the same id until the boat's
-COMMAND_ACK of that id, docs/protocol.md), and decode every telemetry frame. It speaks
-XBee API frames (``drivers.xbee.frames``, escaped in API mode 2) through a
-pyserial-like endpoint, the station module's ``serial()`` in the lockstep
-air, and MAVLink 2 through ``drivers.mavlink.link.MavlinkEndpoint`` (signed
-when ``radio.signing``).
-
-Readiness, with one clear line per problem instead of a hang: the station's
-own module must answer an AT command (a module in transparent mode, AP=0,
-does not); every boat's rigid body must be seen by the mocap; every boat
-must be heard (a boat whose radio has a 16-bit address MY != FFFE arrives as
-RX16 and is named; a wrong ``xbee_address`` gets TX status "no ACK").
+:class:`~ground_station.daemon.radio_bridge.RadioBridge` does the wire
+(pose relay, heartbeat, telemetry, readiness); this adds scripted commands:
+COMMAND_INT unicast with a command id, retried as new frames with the same
+id until the boat's COMMAND_ACK of that id (docs/protocol.md). The tests
+that need exact command timing use it; ``flotilla run --sim`` puts the
+daemon's allocator in its place.
 
 Command script entries: ``{at_s, send: go|estop|resume|hold|continue,
 boat: NAME|all, task: NAME (go), clockwise: bool, radius_m}``.
@@ -23,39 +13,15 @@ boat: NAME|all, task: NAME (go), clockwise: bool, radius_m}``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from drivers.mavlink import messages as P
-from drivers.mavlink.link import MavlinkEndpoint
-from drivers.xbee import frames as XF
-from drivers.xbee.decoder import FrameDecoder
-from drivers.xbee.link import tx_frame_data
-from ground_station.errors import FlotillaError
+from ground_station.daemon.radio_bridge import (BoatLink, FleetNotReady, RadioBridge,  # noqa: F401
+                                                StationStats)
 
-SIGNING_EPOCH_S = 1.8e9          # lockstep signing clock: fixed Unix time + simulated time
-POSE_FRESH_S = 0.1               # only poses newer than this are relayed
 COMMAND_RETRY_S = 0.3
 COMMAND_ATTEMPTS = 10
-AT_TIMEOUT_S = 1.0
-
-
-class HilReadinessError(FlotillaError):
-    """The simulated fleet cannot start: one line per problem."""
-
-    exit_status = 2
-
-
-@dataclass
-class BoatLink:
-    name: str
-    system_id: int
-    address64: int
-    rigid_body_id: int
-    heard_at_s: float | None = None
-    heard_from64: int | None = None
-    last_status: dict | None = None
-    last_heartbeat: dict | None = None
-    no_ack_reports: int = 0
+HilReadinessError = FleetNotReady      # the name the HIL tests know
 
 
 @dataclass
@@ -70,170 +36,32 @@ class Pending:
     command_id: int = 0
 
 
-@dataclass
-class StationStats:
-    relays_sent: int = 0
-    heartbeats_sent: int = 0
-    commands_sent: int = 0
-    command_retries: int = 0
-    commands_acked: int = 0
-    commands_failed: int = 0
-    rx16_frames: int = 0
-    unknown_sources: dict = field(default_factory=dict)
-
-
-class ScriptedStation:
+class ScriptedStation(RadioBridge):
     def __init__(self, mission, serial, mocap, clock, record, key=None, script=(),
                  ready_timeout_s=5.0, module="xbee-802.15.4"):
-        self.mission = mission
-        self.ser = serial
-        self.mocap = mocap
-        self.clock = clock
-        self.record = record
-        self.module = module
-        radio = mission.radio
-        self.escaped = radio["api_mode"] == 2
-        self.pose_period_s = 1.0 / radio["pose_rate_hz"]
-        self.hb_period_s = 1.0 / radio["heartbeat_hz"]
-        self.mav = MavlinkEndpoint(P.GCS_SYSTEM_ID, P.GCS_COMPONENT_ID, signing_key=key,
-                                   clock=lambda: SIGNING_EPOCH_S + clock.monotonic())
-        self.decoder = FrameDecoder(escaped=self.escaped)
-        self.boats = {b.name: BoatLink(b.name, b.system_id, b.xbee_address, b.rigid_body_id)
-                      for b in mission.boats}
-        self.by_sysid = {b.system_id: b for b in self.boats.values()}
-        self.by_body = {b.rigid_body_id: b for b in self.boats.values()}
-        self.tasks = {t.name: (i, t.position_m) for i, t in enumerate(mission.tasks)}
+        super().__init__(mission, serial, mocap, clock, record, key=key,
+                         ready_timeout_s=ready_timeout_s, module=module)
         self.script = sorted(script, key=lambda e: e["at_s"])
         self._next_event = 0
-        self.poses = {}          # system id -> (x, y, yaw, t_s)
-        self.bodies_seen = set()
-        self.frame_no = 0
-        self.next_pose_s = 0.0
-        self.next_hb_s = 0.0
         self.pending = {}        # command id -> Pending
-        self.frame_ids = {}      # frame id -> command id
         self._command_id = 0     # the last command id used (fresh boats: any start will do)
-        self._frame_id = 0
-        self.ready_timeout_s = float(ready_timeout_s)
-        self.at_answered = False
-        self.at_sent_s = None
-        self.ready = False
-        self.suppress = {"heartbeat": False, "poses": False}
-        self.stats = StationStats()
 
-    # --- wire ----------------------------------------------------------------
-    def _write_frame(self, frame_data):
-        self.ser.write(XF.encode_frame(frame_data, self.escaped))
-
-    def _next_frame_id(self):
-        self._frame_id = self._frame_id % 255 + 1
-        return self._frame_id
-
-    def _broadcast(self, msg):
-        self._write_frame(tx_frame_data(self.module, 0, XF.BROADCAST64, self.mav.encode(msg)))
-
-    def _unicast(self, boat, msg, frame_id):
-        self._write_frame(tx_frame_data(self.module, frame_id, boat.address64, self.mav.encode(msg)))
-
-    # --- loop ----------------------------------------------------------------
-    def step(self):
-        """One pass at the clock's current time: read, relay, heartbeat, commands."""
-        now = self.clock.monotonic()
-        if self.at_sent_s is None:
-            self._write_frame(XF.at_command(0x52, "SH"))
-            self.at_sent_s = now
-        self._read(now)
-        self._mocap(now)
-        if now + 1e-9 >= self.next_pose_s:
-            self._relay(now)
-            self.next_pose_s += self.pose_period_s
-            if self.next_pose_s <= now:
-                self.next_pose_s = now + self.pose_period_s
-        if now + 1e-9 >= self.next_hb_s:
-            if not self.suppress["heartbeat"]:
-                self._broadcast(P.gcs_heartbeat())
-                self.stats.heartbeats_sent += 1
-            self.next_hb_s += self.hb_period_s
+    def tick(self, now):
         while self._next_event < len(self.script) and self.script[self._next_event]["at_s"] <= now + 1e-9:
             self.command(self.script[self._next_event])
             self._next_event += 1
         self._retry(now)
-        if not self.ready and now >= self.ready_timeout_s:
-            self.check_ready(now)
 
-    def _mocap(self, now):
-        while True:
-            frame = self.mocap.poll(0.0)
-            if frame is None:
-                return
-            for body_id, pose in frame.poses.items():
-                boat = self.by_body.get(body_id)
-                if boat is None:
-                    continue
-                self.record.add("/mocap/pose", self.clock.now_us, boat=boat.system_id,
-                                frame=frame.frame_number, stamp_s=frame.timestamp_s, x_m=pose.x_m,
-                                y_m=pose.y_m, yaw_rad=pose.yaw_rad, valid=pose.valid)
-                if not pose.valid:
-                    continue
-                self.bodies_seen.add(body_id)
-                self.poses[boat.system_id] = (pose.x_m, pose.y_m, pose.yaw_rad, now)
-
-    def _relay(self, now):
-        if self.suppress["poses"]:
+    def on_message(self, boat, name, msg, fields, now):
+        if name != "COMMAND_ACK":
             return
-        fresh = {s: p[:3] for s, p in self.poses.items() if now - p[3] <= POSE_FRESH_S}
-        if not fresh:
-            return
-        for msg in P.pose_relay_messages(fresh, self.frame_no):
-            self._broadcast(msg)
-            self.stats.relays_sent += 1
-        self.frame_no += 1
-
-    def _read(self, now):
-        n = self.ser.in_waiting
-        if not n:
-            return
-        for fr in self.decoder.feed(self.ser.read(n)):
-            if isinstance(fr, XF.AtResponse):
-                self.at_answered = True
-            elif isinstance(fr, (XF.TxStatus802, XF.TxStatus)):
-                self._tx_status(fr, now)
-            elif isinstance(fr, (XF.Rx64Packet, XF.RxPacket)):
-                self._telemetry(fr.source64, fr.payload, now)
-            elif isinstance(fr, XF.Rx16Packet):
-                self.stats.rx16_frames += 1
-                self.record.add("/events", self.clock.now_us, kind="rx16", source16=fr.source16)
-
-    def _tx_status(self, fr, now):
-        cid = self.frame_ids.pop(fr.frame_id, None)
-        ok = fr.status == 0 if isinstance(fr, XF.TxStatus802) else fr.delivery == 0
-        if cid is not None and not ok and cid in self.pending:
-            self.boats[self.pending[cid].boat].no_ack_reports += 1
-
-    def _telemetry(self, source64, payload, now):
-        for msg in self.mav.feed(payload):
-            boat = self.by_sysid.get(msg.get_srcSystem())
-            if boat is None:
-                continue
-            if source64 != boat.address64:
-                self.stats.unknown_sources[boat.name] = source64
-            boat.heard_at_s = now
-            boat.heard_from64 = source64
-            name = msg.get_type()
-            fields = {k: v for k, v in msg.to_dict().items() if k != "mavpackettype"}
-            self.record.add("/station/rx", self.clock.now_us, boat=boat.system_id, message=name, **fields)
-            if name == "HEARTBEAT":
-                boat.last_heartbeat = fields
-            elif name == "FLOTILLA_BOAT_STATUS":
-                boat.last_status = fields
-            elif name == "COMMAND_ACK":
-                p = self.pending.get(msg.result_param2)
-                if p is not None and p.boat == boat.name and p.command == msg.command:
-                    del self.pending[msg.result_param2]
-                    self.stats.commands_acked += 1
-                    self.record.add("/events", self.clock.now_us, kind="ack", boat=boat.name,
-                                    seq=p.seq, command_id=p.command_id, result=msg.result,
-                                    attempts=p.attempts)
+        p = self.pending.get(msg.result_param2)
+        if p is not None and p.boat == boat.name and p.command == msg.command:
+            del self.pending[msg.result_param2]
+            self.stats.commands_acked += 1
+            self.record.add("/events", self.clock.now_us, kind="ack", boat=boat.name,
+                            seq=p.seq, command_id=p.command_id, result=msg.result,
+                            attempts=p.attempts)
 
     # --- commands ------------------------------------------------------------
     def command(self, ev):
@@ -253,11 +81,8 @@ class ScriptedStation:
                 msg = {"estop": P.estop_command, "resume": P.resume_command,
                        "hold": P.hold_command, "continue": P.continue_command}[kind](
                            boat.system_id, command_id=cid)
-            seq = self.mav.next_seq
-            fid = self._next_frame_id()
-            self._unicast(boat, msg, fid)
-            self.frame_ids[fid] = cid
-            self.pending[cid] = Pending(name, seq, msg.command, msg, self.clock.monotonic(), 1, fid, cid)
+            seq = self.send(boat.system_id, msg)
+            self.pending[cid] = Pending(name, seq, msg.command, msg, self.clock.monotonic(), 1, 0, cid)
             self.stats.commands_sent += 1
             self.record.add("/station/tx", self.clock.now_us, kind=kind, boat=name, seq=seq,
                             command_id=cid, task=ev.get("task"), radius_m=ev.get("radius_m"),
@@ -275,46 +100,7 @@ class ScriptedStation:
                 self.record.add("/events", self.clock.now_us, kind="command_failed", boat=p.boat,
                                 seq=p.seq, command_id=cid)
                 continue
-            boat = self.boats[p.boat]
-            new_seq = self.mav.next_seq
-            fid = self._next_frame_id()
-            self._unicast(boat, p.msg, fid)     # same command and id, new frame: a new seq
-            self.frame_ids[fid] = cid
-            self.pending[cid] = Pending(p.boat, new_seq, p.command, p.msg, now, p.attempts + 1, fid, cid)
+            # the same command and id in a new frame (a new seq)
+            new_seq = self.send(self.boats[p.boat].system_id, p.msg)
+            self.pending[cid] = Pending(p.boat, new_seq, p.command, p.msg, now, p.attempts + 1, 0, cid)
             self.stats.command_retries += 1
-
-    # --- readiness -----------------------------------------------------------
-    def problems(self, now):
-        """One line per reason the fleet is not ready (empty: ready)."""
-        out = []
-        if not self.at_answered:
-            out.append(f"station radio: no answer to AT command SH in {now:.1f} s: the module is not "
-                       f"in API mode {self.mission.radio['api_mode']} (AP=0 transparent mode, or a "
-                       "baud rate other than radio.baud)")
-        for boat in self.boats.values():
-            if boat.rigid_body_id not in self.bodies_seen:
-                out.append(f"{boat.name}: rigid body {boat.rigid_body_id} not seen by the motion "
-                           "capture (define it in Motive with that streaming id, or fix "
-                           "team.boats.rigid_body_id)")
-            elif boat.heard_at_s is None:
-                if not self.at_answered:
-                    continue          # the station's own radio is the cause, said above
-                why = ""
-                if self.stats.rx16_frames:
-                    why = (f"; {self.stats.rx16_frames} frames came with 16-bit source addresses: "
-                           "set MY=FFFE on every boat's XBee")
-                elif boat.no_ack_reports:
-                    why = (f"; its radio does not acknowledge {XF.format64(boat.address64)} "
-                           "(TX status: no ACK): check team.boats.xbee_address")
-                out.append(f"{boat.name}: no telemetry from system {boat.system_id} in {now:.1f} s"
-                           f"{why or ' (radio silent: check its XBee address, channel, PAN id and API mode)'}")
-            elif boat.heard_from64 != boat.address64:
-                out.append(f"{boat.name}: heard from XBee {XF.format64(boat.heard_from64)} but the "
-                           f"mission says {XF.format64(boat.address64)}: fix team.boats.xbee_address")
-        return out
-
-    def check_ready(self, now):
-        probs = self.problems(now)
-        if probs:
-            raise HilReadinessError("; ".join(probs))
-        self.ready = True
