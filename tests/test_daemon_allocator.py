@@ -126,6 +126,45 @@ def test_mean_switches_over_240_s_match_the_exact_expectation(tank, nobeta, whic
     assert abs(n.mean() - want) <= half, (which, n.mean(), want, half)
 
 
+def framed_run(mission, seed, horizon_s, frame_s=1.0, transit_s=10.0):
+    """The daemon's loop on a coarse frame clock: advance(t), then the frame's poses and tick(t).
+
+    A boat reaches its new task ``transit_s`` after the command (poses at its old task until then),
+    so X, eligibility and arrivals change at frame times between events.
+    """
+    fleet = placed_fleet(mission, initial_places(mission))
+    alloc = Allocator(mission, fleet, np.random.default_rng(seed))
+    sits_at = dict(enumerate(initial_places(mission)))
+    due = {}                                           # boat -> (arrival time s, task)
+    decisions, n_frames = [], int(round(horizon_s / frame_s))
+    for f in range(1, n_frames + 1):
+        t = f * frame_s
+        for d in alloc.advance(t):
+            assert t - frame_s < d.t_s <= t            # due in this frame, stamped when it fell due
+            decisions.append(d)
+            due[d.boat_index] = (d.t_s + transit_s, d.dst)
+        for b, (t_arr, task) in list(due.items()):
+            if t_arr <= t:
+                sits_at[b] = task
+                del due[b]
+        for b, task in sits_at.items():
+            fleet.update_pose(b, *task_xy(mission, task), 0.0, t)
+        fleet.tick(t)
+    return decisions
+
+
+def test_switches_in_the_framed_daemon_loop_are_poisson_at_the_constant_total_rate(nobeta):
+    # without beta the total rate is 2 k N = 0.08/s in every state, all boats eligible (not transit-aware):
+    # however X moves between frames, the count over 240 s is Poisson with mean 19.2
+    runs = 300
+    got = [framed_run(nobeta, 9000 + r, nobeta.duration_s) for r in range(runs)]
+    n = np.array([len(d) for d in got], dtype=float)
+    on_frames = sum(d.t_s == round(d.t_s) for ds in got for d in ds)
+    assert on_frames == 0                              # the event's own time, not the frame's
+    want = 2 * 0.01 * nobeta.n_robots * nobeta.duration_s
+    assert abs(n.mean() - want) <= Z99 * math.sqrt(want / runs), (n.mean(), want)
+
+
 def test_the_same_seed_gives_the_same_decisions_and_another_seed_others(tank):
     a = frozen_run(tank, 42, 600.0)[0]
     b = frozen_run(tank, 42, 600.0)[0]

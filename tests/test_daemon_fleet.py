@@ -100,7 +100,10 @@ def test_arrivals_policy_counts_at_the_source_until_the_boat_arrives(tank):
     clock.where["boat1"] = xy(tank, 2)                  # passing through t3 is not arriving at t2
     clock.run(1.0)
     assert fleet.counts().tolist() == [4, 0, 0, 0] and fleet.state("boat1") == "transit"
-    clock.where["boat1"] = xy(tank, 1, 0.49, 0.0)       # just inside the capture radius
+    clock.where["boat1"] = xy(tank, 1, 0.51, 0.0)       # just outside the capture radius (0.5 m)
+    clock.run(1.05)
+    assert fleet.counts().tolist() == [4, 0, 0, 0] and fleet.state("boat1") == "transit"
+    clock.where["boat1"] = xy(tank, 1, 0.49, 0.0)       # just inside
     clock.run(1.1)
     assert fleet.counts().tolist() == [3, 1, 0, 0] and fleet.state("boat1") == "at_task"
 
