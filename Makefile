@@ -1,5 +1,5 @@
 # Flotilla: two entry points for a fresh machine.
-#   make run   set up the venv and run the main job on the embedded default
+#   make run   set up the venv and run the daemon on the embedded HIL (flotilla run --sim)
 #   make test  set up everything the tests need and run the whole suite
 # Everything installs itself; re-running skips what is already in place.
 
@@ -29,7 +29,7 @@ venv: $(STAMP)
 run: venv $(RUN_DEPS)
 	$(BIN)/flotilla check $(MISSION)
 	$(BIN)/flotilla design $(MISSION)
-	$(BIN)/flotilla simulate $(MISSION) --runs 1000 --seed 1
+	$(BIN)/flotilla run $(MISSION) --sim --seed 1 --log runs/make-run.mcap
 
 test: venv $(TEST_DEPS)
 	$(BIN)/python -m pytest -q
