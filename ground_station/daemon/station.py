@@ -85,18 +85,24 @@ class DaemonStation(RadioBridge):
             self.cmds.on_ack(boat.system_id, msg.command, msg.result, msg.result_param2)
 
     # --- the loop ---------------------------------------------------------------
-    def tick(self, now):
-        self.fleet.tick(now)
-        if self.started_s is None:
-            if not self.problems(now) and all(self.fleet.counted_at(n) is not None for n in self.boats):
-                self._start(now)
-        elif self.finished_s is None:
+    def step(self):
+        """Decisions due by now under the rates that held until now, then the frame
+        (poses, telemetry) goes to the fleet (the allocator's call order)."""
+        now = self.clock.monotonic()
+        if self.started_s is not None and self.finished_s is None:
             self._accumulate(now)
             end = self.started_s + self.duration_s
             for d in self.allocator.advance(min(now, end)):
                 self._switch(d)
             if now >= end:
                 self._finish(now)
+        super().step()
+
+    def tick(self, now):
+        self.fleet.tick(now)
+        if self.started_s is None:
+            if not self.problems(now) and all(self.fleet.counted_at(n) is not None for n in self.boats):
+                self._start(now)
         self.cmds.poll()
         for ev in self.cmds.pop_events():
             self.record.add("/daemon/command", self.clock.now_us, event=ev.kind, boat=ev.boat,

@@ -1,0 +1,81 @@
+"""flotilla run MISSION --sim: the daemon closes the loop on the lockstep HIL."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ground_station.cli import main
+from ground_station.commands.run import run_sim
+from ground_station.mission.loader import load_mission
+from hil_tests.record import read_mcap
+
+TANK = "config/missions/tank_experiment.yaml"
+NOBETA = "config/missions/tank_experiment_nobeta.yaml"
+
+
+def run_json(capsys, *argv):
+    rc = main(["run", *map(str, argv), "--json"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    return json.loads(out)
+
+
+def test_run_sim_prints_the_summary_and_records_every_switch(capsys, tmp_path):
+    log = tmp_path / "run.mcap"
+    s = run_json(capsys, TANK, "--sim", "--seed", 2, "--duration", 60, "--log", log)
+    assert {"switches", "switches_per_boat", "final_counts", "time_average", "duration_s",
+            "wall_s", "log"} <= set(s)
+    assert s["duration_s"] == pytest.approx(60.0, abs=0.02)
+    assert sum(s["switches_per_boat"].values()) == s["switches"]
+    assert sum(s["final_counts"].values()) == 4
+    means = [v["mean"] for v in s["time_average"].values()]
+    assert sum(means) == pytest.approx(4.0, abs=1e-6)      # X always sums to the team
+    entries = read_mcap(log)
+    switches = [m for t, _, m in [(e[0], e[1], e[2]) for e in entries] if t == "/daemon/switch"]
+    assert len(switches) == s["switches"]
+    # every decision went out as a go that its boat acknowledged; none failed
+    assert s["commands"]["failed"] == 0 and s["commands"]["acked"] >= 4 + s["switches"]
+    # each switch moved a boat along an edge of the ring
+    ring = {(0, 1), (1, 2), (2, 3), (0, 3)}
+    assert all(tuple(sorted((m["src"], m["dst"]))) in ring for m in switches)
+
+
+def test_same_seed_same_decisions_other_seed_other():
+    m = load_mission(TANK)
+    a = run_sim(m, seed=5, duration_s=40.0)[0].record
+    b = run_sim(m, seed=5, duration_s=40.0)[0].record
+    c = run_sim(m, seed=6, duration_s=40.0)[0].record
+    sw = lambda r: [(t, x["boat"], x["src"], x["dst"]) for t, x in r.topic("/daemon/switch")]  # noqa: E731
+    assert a.digest() == b.digest() and sw(a) == sw(b)
+    assert sw(a) != sw(c)
+
+
+def test_switches_follow_the_model_without_beta():
+    """The tank experiment without beta: the exact model expects 19.2 switches in 240 s
+    (docs/reproduction.md): with k = 0.01 both ways on a ring every boat leaves at
+    0.02/s whatever X is, so while every boat is eligible the switches of a run are
+    Poisson(0.08/s x 240 s). The total over four seeded runs is within its 99.9 %
+    interval (4 x 8 s of CPU; the allocator's own tests check the law over hundreds)."""
+    m = load_mission(NOBETA)
+    counts = [run_sim(m, seed=s)[1].summary()["switches"] for s in range(4)]
+    want = 0.08 * 240.0 * len(counts)
+    assert abs(sum(counts) - want) <= 3.29 * np.sqrt(want), counts
+
+
+def test_run_without_sim_or_with_bad_input_is_one_line(capsys, tmp_path):
+    assert main(["run", TANK]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("flotilla run:") and "--sim" in err and "\n" not in err
+    assert main(["run", TANK, "--sim", "--duration", "-3"]) == 2
+    assert "--duration" in capsys.readouterr().err
+    assert main(["run", TANK, "--sim", "--log", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+def test_not_ready_fleet_is_one_line(capsys, tmp_path):
+    p = tmp_path / "m.yaml"
+    p.write_text(open(TANK).read() + "simulation:\n  boats:\n    boat2:\n      radio: {api_mode: 0}\n")
+    assert main(["run", str(p), "--sim", "--log", str(tmp_path / "x.mcap")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "boat2: no telemetry from system 2" in err and "\n" not in err
