@@ -79,3 +79,18 @@ def test_not_ready_fleet_is_one_line(capsys, tmp_path):
     assert main(["run", str(p), "--sim", "--log", str(tmp_path / "x.mcap")]) == 2
     err = capsys.readouterr().err.strip()
     assert "boat2: no telemetry from system 2" in err and "\n" not in err
+
+
+def test_boats_end_where_the_allocator_sent_them():
+    """Every decision reaches its boat: at the end each boat reports (in its own
+    FLOTILLA_BOAT_STATUS) the task the fleet has it commanded to, and the fleet's
+    decisions are the switches the daemon recorded and counted."""
+    m = load_mission(TANK)
+    world, daemon = run_sim(m, seed=2, duration_s=90.0)
+    decided = [x for _, x in world.record.topic("/daemon/switch")]
+    assert decided and len(decided) == daemon.summary()["switches"]
+    for name, link in daemon.boats.items():
+        assert link.last_status is not None
+        assert link.last_status["task"] == daemon.fleet.commanded(name), name
+    moved = {x["boat"] for x in decided}
+    assert any(daemon.fleet.commanded(b) != 0 for b in moved)   # some boat left t1 for good
