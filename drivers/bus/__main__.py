@@ -14,7 +14,7 @@ import argparse
 import sys
 import time
 
-from ground_station.errors import FlotillaError
+from drivers.errors import FlotillaError
 
 from . import keys
 from .config import BusConfig

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import zenoh
 
-from ground_station.errors import MissionError
+from drivers.errors import MissionError
 
 from .errors import BusConfigError
 

@@ -1,6 +1,6 @@
 """Errors raised by the Zenoh bus package (all are FlotillaError: one line, no traceback)."""
 
-from ground_station.errors import FlotillaError
+from drivers.errors import FlotillaError
 
 
 class BusError(FlotillaError):

@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import zenoh
 
-from ground_station.errors import MissionError
+from drivers.errors import MissionError
 
 from . import keys
 from .config import BusConfig, bus_config_from_mission, zenoh_message

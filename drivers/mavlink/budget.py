@@ -50,7 +50,7 @@ import numpy as np
 from drivers.xbee import airtime as air
 from drivers.xbee import frames as xf
 from drivers.xbee.link import RF_PAYLOAD_LIMIT, rx_frame_data, tx_frame_data, tx_status_frame_data
-from ground_station.errors import FlotillaError
+from drivers.errors import FlotillaError
 
 from . import messages as M
 from .link import MavlinkEndpoint

@@ -8,7 +8,7 @@ mission's tank frame; see drivers.mocap.pose for the axis convention.
 
 import importlib
 
-from ground_station.errors import FlotillaError
+from drivers.errors import FlotillaError
 
 from .base import Frame, MocapSource, Pose
 

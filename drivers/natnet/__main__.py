@@ -12,7 +12,7 @@ import math
 import sys
 import time
 
-from ground_station.commands._args import port, positive
+from drivers.cli_args import port, positive
 
 from .server import VERSIONS, BodyState, VirtualNatNetServer
 

@@ -20,7 +20,7 @@ import select
 import socket
 import time
 
-from ground_station.errors import FlotillaError
+from drivers.errors import FlotillaError
 
 from .frame import parse_frame
 from .messages import (DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP,

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ground_station.errors import FlotillaError
+from drivers.errors import FlotillaError
 
 START = 0x7E
 ESCAPE = 0x7D

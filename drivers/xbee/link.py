@@ -29,7 +29,7 @@ import time
 from collections import OrderedDict, deque
 from typing import NamedTuple
 
-from ground_station.errors import FlotillaError
+from drivers.errors import FlotillaError
 
 from . import frames as fr
 

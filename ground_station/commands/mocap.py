@@ -7,7 +7,7 @@ import time
 
 from ground_station.errors import FlotillaError, UsageError
 
-from ._args import port, positive
+from drivers.cli_args import port, positive
 
 NAME = "mocap"
 HELP = "watch the OptiTrack/Motive NatNet stream (server, rate, rigid bodies in tank frame)"

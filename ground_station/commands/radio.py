@@ -7,7 +7,7 @@ import json
 
 from ground_station.errors import UsageError
 
-from ._args import positive
+from drivers.cli_args import positive
 
 NAME = "radio"
 HELP = "inspect the local XBee radio module (probe its identity and settings)"

@@ -1,4 +1,5 @@
-"""argparse value types shared by the sub-commands."""
+"""argparse value types shared by the command lines (flotilla sub-commands and the drivers' own
+``python -m drivers.X`` tools), here so the drivers need nothing from the ground station."""
 
 import argparse
 
