@@ -42,19 +42,32 @@ DROP_SIGNATURE = const(5)  # unsigned when a key is set, bad signature or replay
 
 
 
+def _crc_step(b, crc):
+    """One byte of CRC-16/MCRF4XX, bit arithmetic (builds the table)."""
+    t = (b ^ crc) & 0xFF
+    t = (t ^ (t << 4)) & 0xFF
+    return ((crc >> 8) ^ (t << 8) ^ (t << 3) ^ (t >> 4)) & 0xFFFF
+
+
+# crc' = (crc >> 8) ^ TABLE[(crc ^ b) & 0xFF]: the step's t-terms depend only on the
+# low byte of crc ^ b (MAVLink's C code and pymavlink's accumulate, table-driven)
+_CRC_TABLE = tuple(_crc_step(i, 0) for i in range(256))
+
+
 def crc16(data, crc=0xFFFF):
     """CRC-16/MCRF4XX (the MAVLink X.25 checksum) of ``data`` continuing ``crc``."""
+    tab = _CRC_TABLE
+    if crc >> 16:               # more than 16 bits (or negative): the first step masks them
+        for b in data:
+            crc = ((crc >> 8) & 0xFFFF) ^ tab[(crc ^ b) & 0xFF]
+        return crc
     for b in data:
-        t = (b ^ crc) & 0xFF
-        t = (t ^ (t << 4)) & 0xFF
-        crc = ((crc >> 8) ^ (t << 8) ^ (t << 3) ^ (t >> 4)) & 0xFFFF
+        crc = (crc >> 8) ^ tab[(crc ^ b) & 0xFF]
     return crc
 
 
 def _crc_byte(b, crc):
-    t = (b ^ crc) & 0xFF
-    t = (t ^ (t << 4)) & 0xFF
-    return ((crc >> 8) ^ (t << 8) ^ (t << 3) ^ (t >> 4)) & 0xFFFF
+    return ((crc >> 8) & 0xFFFF) ^ _CRC_TABLE[(b ^ crc) & 0xFF]
 
 
 def unpack(msgdef, payload):
