@@ -183,16 +183,18 @@ def checksum(frame_data: bytes) -> int:
     return 0xFF - (sum(frame_data) & 0xFF)
 
 
+# (byte, its escaped pair); ESCAPE first: the later replacements insert 0x7D bytes
+# that must not be escaped again, and no pair's second byte is special
+_ESCAPE_PAIRS = tuple((bytes((b,)), bytes((ESCAPE, b ^ ESCAPE_XOR))) for b in (ESCAPE, START, XON, XOFF))
+
+
 def escape(data: bytes) -> bytes:
     """API mode 2 escaping of ``data`` (everything after the start delimiter)."""
-    out = bytearray()
-    for b in data:
-        if b in SPECIAL_BYTES:
-            out.append(ESCAPE)
-            out.append(b ^ ESCAPE_XOR)
-        else:
-            out.append(b)
-    return bytes(out)
+    out = bytes(data)
+    for special, pair in _ESCAPE_PAIRS:
+        if special in out:
+            out = out.replace(special, pair)
+    return out
 
 
 def unescape(data: bytes) -> bytes:
