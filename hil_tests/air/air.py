@@ -28,7 +28,7 @@ from drivers.xbee.module_core import ModuleCore
 
 from .channel import Channel
 from .faults import LinkFault, LinkFaults
-from .module import LockstepModule
+from .module import Heard, LockstepModule
 
 
 class AirError(ValueError):
@@ -136,15 +136,23 @@ class Air:
     def _deliver(self, sender, j, tx):
         """The frame ``tx`` of ``sender`` ended: every other node on its channel decides."""
         t = tx.end
+        nodes = tx.sender.channel.nodes
+        if tx.overlapped:
+            for r in nodes:
+                if r is not sender:
+                    r.mac["collided_rx"] += 1
+            return
         src = (sender.name, sender.address64)
-        for r in tx.sender.channel.nodes:
+        faults = self.faults if self.faults.faults else None
+        heard = Heard(sender)
+        for r in nodes:
             if r is sender:
                 continue
-            if tx.overlapped:
-                r.mac["collided_rx"] += 1
-                continue
-            verdict, latency = self.faults.verdict(src, (r.name, r.address64), t)
-            if r._receive(t, sender, j, verdict, latency):
+            if faults is None:
+                verdict, latency = None, 0.0          # what verdict() says with no faults
+            else:
+                verdict, latency = faults.verdict(src, (r.name, r.address64), t)
+            if r._receive(t, sender, j, verdict, latency, heard):
                 self._at(t + A.TURNAROUND_US, self._ack_start, r, sender, j, tx)
 
     def _ack_start(self, t, receiver, sender, j, data_tx):

@@ -49,6 +49,21 @@ class _Job:
         self.queued_us = queued_us
 
 
+class Heard:
+    """The sender's side of one transmission, read once for all its receivers: PAN id,
+    Digi header (MM 0/3), 16-bit source address (or None), and the host bytes
+    (``ModuleCore.rx_to_host``, a pure function) per receiving configuration."""
+
+    __slots__ = ("pan_id", "digi_header", "source16", "host_bytes")
+
+    def __init__(self, sender):
+        core = sender.core
+        self.pan_id = core.pan_id
+        self.digi_header = core.mm in (0, 3)
+        self.source16 = core.my16 if core.short_source else None
+        self.host_bytes = {}
+
+
 class LockstepModule:
     """One virtual XBee on a lockstep :class:`~hil_tests.air.air.Air` (made by ``air.add_module``)."""
 
@@ -106,19 +121,21 @@ class LockstepModule:
         start, end = self.to_module.decode(horizon_us)
         if end <= start:
             return
-        times, data = self.to_module.segment(start, end)
+        line = self.to_module
         if self.core.api_mode in (1, 2):
             # one event per 0x7E-delimited piece: a frame completes at its last byte
-            cut = 0
+            data = line.data
+            base = line._base
+            cut = start - base
             while True:
-                j = data.find(fr.START, cut + 1)
+                j = data.find(fr.START, cut + 1, end - base)
                 if j < 0:
-                    self.air._at(times[-1], self._uart_in)
+                    self.air._at(line.arrival(end - 1), self._uart_in)
                     break
-                self.air._at(times[j - 1], self._uart_in)
+                self.air._at(line.arrival(base + j - 1), self._uart_in)
                 cut = j
         else:
-            self.air._at(times[-1], self._uart_in)
+            self.air._at(line.arrival(end - 1), self._uart_in)
 
     def _uart_in(self, t):
         data = self.to_module.read(t)
@@ -259,31 +276,40 @@ class LockstepModule:
 
     # -- receiving -------------------------------------------------------
 
-    def _receive(self, t, sender, j, verdict, latency_us):
-        """A frame from ``sender`` ended at ``t``; returns True when this module ACKs it."""
+    def _receive(self, t, sender, j, verdict, latency_us, heard=None):
+        """A frame from ``sender`` ended at ``t``; returns True when this module ACKs it.
+
+        ``heard``: the sender's side of this frame (:class:`Heard`), shared by every
+        receiver of one transmission (made here when not given)."""
         job = j.job
-        if sender.core.pan_id != self.core.pan_id and not (job.options & TX_OPTION_BROADCAST_PAN):
+        core = self.core
+        if heard is None:
+            heard = Heard(sender)
+        if heard.pan_id != core.pan_id and not (job.options & TX_OPTION_BROADCAST_PAN):
             return False
         if job.broadcast:
             dest64, dest16 = None, fr.BROADCAST16
         else:
             dest64, dest16 = job.dest64, job.dest16
-        if not self.core.accepts(dest64, dest16):
+        if not core.accepts(dest64, dest16):
             self.mac["not_for_me"] += 1
             return False
         if verdict is not None:
             self.mac[verdict] += 1
             return False
         ack = j.ack
-        if sender.core.mm in (0, 3):           # the Digi header filters duplicates
+        if heard.digi_header:                  # the Digi header filters duplicates
             if self._seen.get(sender.address64) == j.serial:
                 self.mac["duplicates"] += 1
                 return ack
             self._seen[sender.address64] = j.serial
         self.mac["received"] += 1
-        source16 = sender.core.my16 if sender.core.short_source else None
-        data = self.core.rx_to_host(sender.address64, source16, job.payload, self.rssi_dbm,
-                                    job.broadcast)
+        # the host bytes depend on this module only through AP, the module type and RSSI
+        key = (core.api_mode, core.module, self.rssi_dbm)
+        data = heard.host_bytes.get(key)
+        if data is None:
+            data = heard.host_bytes[key] = core.rx_to_host(
+                sender.address64, heard.source16, job.payload, self.rssi_dbm, job.broadcast)
         if latency_us > 0:
             self.air._at(t + latency_us, self._to_host, data)
         else:

@@ -16,7 +16,10 @@ Fio's 58,824 baud against an XBee's 57,600 (+2.1 %) is read exactly; a pair
 4-5 % apart or 57,600 against 115,200 corrupts. A pair whose every sample of
 every bit stays inside its bit whatever the sampling phase (within about
 -4.6 % .. +3.9 %) is decoded by an exact shortcut, computed once per byte;
-any other pair is sampled bit by bit.
+any other pair is sampled bit by bit. On an exact line a write keeps only its
+start time: byte ``k`` of a write starting at ``t`` is ready at
+``ceil((t + k * frame) / tick) * tick + ready``, evaluated when asked (no
+per-byte work when 50 receivers get every broadcast).
 (The first tick is
 ``ceil(edge / tick)``, a free-running clock from time 0.) Deterministic: no randomness.
 
@@ -58,6 +61,8 @@ class UartLine:
         self.bit_rx_us = 1e6 / self.rx_baud
         self.tick_us = self.bit_rx_us / TICKS
         self.exact = exact_pair(self.tx_baud, self.rx_baud)
+        self._frame_us = 10 * self.bit_tx_us
+        self._ready_us = STOP_LAST_TICK * self.tick_us
         # transmit schedule (kept only for the bit-by-bit receiver)
         self._starts: list[float] = []
         self._bytes = bytearray()
@@ -67,7 +72,9 @@ class UartLine:
         # receiver
         self._hunt_from = 0.0
         self._decoded = 0                # absolute index: bytes already reported by decode()
-        self.arrival_us: list[float] = []
+        self._arrivals: list[float] = []  # bit-by-bit lines: ready time of each byte of data
+        self._seg_index: list[int] = []   # exact lines: absolute index of each write's first byte
+        self._seg_t: list[float] = []     # exact lines: that write's start time
         self.data = bytearray()
         self._base = 0                   # absolute index of data[0]
         self._read = 0                   # absolute index of the next unread byte
@@ -88,13 +95,12 @@ class UartLine:
         if not data:
             return self.free_at_us
         t = max(float(t_us), self.free_at_us)
-        frame = 10 * self.bit_tx_us
+        frame = self._frame_us
         n = len(data)
         if self.exact:
-            # every byte decodes as sent: its ready time is known now
-            tick = self.tick_us
-            ready = STOP_LAST_TICK * tick
-            self.arrival_us += [-(-(t + k * frame) // tick) * tick + ready for k in range(n)]
+            # every byte decodes as sent: its ready time is known now (see _arrival)
+            self._seg_index.append(self._base + len(self.data))
+            self._seg_t.append(t)
             self.data += data
             self.bytes_received += n
         else:
@@ -174,7 +180,7 @@ class UartLine:
             value = sum(bit << n for n, bit in enumerate(bits[1:9]))
             if not bits[9]:
                 self.framing_errors += 1
-            self.arrival_us.append(edge + STOP_LAST_TICK * tick)
+            self._arrivals.append(edge + STOP_LAST_TICK * tick)
             self.data.append(value)
             self.bytes_received += 1
             self._hunt_from = edge + STOP_LAST_TICK * tick
@@ -187,28 +193,114 @@ class UartLine:
             del self._bytes[:drop]
             self._sched_base += drop
 
+    # -- ready times ------------------------------------------------------
+
+    def _arrival(self, i: int) -> float:
+        """Ready time of the byte at absolute index ``i`` (still held)."""
+        if not self.exact:
+            return self._arrivals[i - self._base]
+        s = bisect_right(self._seg_index, i) - 1
+        return (-(-(self._seg_t[s] + (i - self._seg_index[s]) * self._frame_us) // self.tick_us)
+                * self.tick_us + self._ready_us)
+
+    def arrival(self, i: int) -> float:
+        """Ready time (us) of the byte at absolute index ``i`` (still held)."""
+        return self._arrival(i)
+
+    @property
+    def arrival_us(self) -> list[float]:
+        """Ready times of the bytes held (``data``), in order."""
+        if not self.exact:
+            return self._arrivals
+        return self._arrivals_of(self._base, self._base + len(self.data))
+
+    def _arrivals_of(self, start: int, end: int) -> list[float]:
+        out = []
+        idx, ts = self._seg_index, self._seg_t
+        frame, tick, ready = self._frame_us, self.tick_us, self._ready_us
+        s = bisect_right(idx, start) - 1
+        i = start
+        while i < end:
+            stop = idx[s + 1] if s + 1 < len(idx) else end
+            t, first = ts[s], idx[s]
+            out += [-(-(t + k * frame) // tick) * tick + ready
+                    for k in range(i - first, min(stop, end) - first)]
+            i = stop
+            s += 1
+        return out
+
+    def _first_after(self, i: int, t_us) -> int:
+        """Absolute index of the first byte at or after ``i`` not ready by ``t_us`` (or the end).
+
+        Ready times increase strictly along the line (a write starts no earlier than
+        the previous one ends), so this is the bisection of the bit-by-bit lines."""
+        end = self._base + len(self.data)
+        if i >= end:
+            return end
+        if t_us != t_us:                 # NaN: bisect_right puts it after everything
+            return end
+        idx, ts = self._seg_index, self._seg_t
+        frame, tick, ready = self._frame_us, self.tick_us, self._ready_us
+        nseg = len(idx)
+        s = bisect_right(idx, i) - 1
+        while True:
+            first = idx[s]
+            stop = idx[s + 1] if s + 1 < nseg else end
+            t = ts[s]
+            if -(-(t + (stop - 1 - first) * frame) // tick) * tick + ready <= t_us:
+                if s + 1 >= nseg:
+                    return end
+                s += 1
+                continue
+            # the first byte not ready is in this write, at or after i
+            k0 = max(i - first, 0)
+            q = (t_us - ready - t) / frame          # about the index of the first not ready
+            k = k0 if q < k0 else min(int(q), stop - 1 - first)
+            if -(-(t + k * frame) // tick) * tick + ready > t_us:
+                while k > k0 and -(-(t + (k - 1) * frame) // tick) * tick + ready > t_us:
+                    k -= 1
+            else:
+                k += 1
+                while -(-(t + k * frame) // tick) * tick + ready <= t_us:
+                    k += 1
+            return first + k
+
     # -- host side --------------------------------------------------------
 
     def read(self, t_us: float) -> bytes:
         """Bytes ready by ``t_us`` not read before (decode first)."""
-        lo = self._read - self._base
-        hi = bisect_right(self.arrival_us, t_us, lo)
-        out = bytes(self.data[lo:hi])
-        self._read = self._base + hi
+        base = self._base
+        lo = self._read - base
+        if self.exact:
+            hi = self._first_after(self._read, t_us) - base
+        else:
+            hi = bisect_right(self._arrivals, t_us, lo)
+        out = bytes(self.data[lo:hi]) if hi > lo else b""
+        self._read = base + hi
         if hi >= _TRIM:
             del self.data[:hi]
-            del self.arrival_us[:hi]
-            self._base += hi
+            self._base = base + hi
+            if self.exact:
+                keep = bisect_right(self._seg_index, self._base) - 1
+                if keep > 0:
+                    del self._seg_index[:keep]
+                    del self._seg_t[:keep]
+            else:
+                del self._arrivals[:hi]
         return out
 
     def waiting(self, t_us: float) -> int:
+        if self.exact:
+            return self._first_after(self._read, t_us) - self._read
         lo = self._read - self._base
-        return bisect_right(self.arrival_us, t_us, lo) - lo
+        return bisect_right(self._arrivals, t_us, lo) - lo
 
     def segment(self, start: int, end: int) -> tuple[list[float], bytes]:
         """Arrival times and bytes of the absolute range ``start..end`` (still held)."""
         a, b = start - self._base, end - self._base
-        return self.arrival_us[a:b], bytes(self.data[a:b])
+        if self.exact:
+            return self._arrivals_of(start, end), bytes(self.data[a:b])
+        return self._arrivals[a:b], bytes(self.data[a:b])
 
     def stats(self) -> dict:
         return {"tx_baud": self.tx_baud, "rx_baud": self.rx_baud, "exact_pair": self.exact,
