@@ -275,28 +275,31 @@ class LockstepWorld:
         self._faults(t_us)
         self.air.advance(t_us)
         live, rxs = [], []
-        for i in range(len(self.agents)):
-            if not self.powered[i] or t1 <= self.boot_us[i]:
+        agents, modules, powered = self.agents, self.modules, self.powered
+        boot_us, clock_ppm, local_ms = self.boot_us, self.clock_ppm, self._local_ms
+        for i in range(len(agents)):
+            if not powered[i] or t1 <= boot_us[i]:
                 continue
             # the boat's own milliseconds in this step: 10, now and then 9 or 11
-            local = int((t1 - self.boot_us[i]) * (1.0 + self.clock_ppm[i] * 1e-6)) // 1000
-            if local <= self._local_ms[i]:
+            local = int((t1 - boot_us[i]) * (1.0 + clock_ppm[i] * 1e-6)) // 1000
+            if local <= local_ms[i]:
                 continue            # switched on less than a millisecond ago
-            rx = self.modules[i].host_read(t_us)
-            self.agents[i].send_step(local - self._local_ms[i], rx)
-            self._local_ms[i] = local
+            rx = modules[i].host_read(t_us)
+            agents[i].send_step(local - local_ms[i], rx)
+            local_ms[i] = local
             live.append(i)
             rxs.append(rx)
-        outs = [self.agents[i].finish_step() for i in live]
-        pulses = np.full((len(self.agents), 2), np.nan)
+        outs = [agents[i].finish_step() for i in live]
+        pulses = np.full((len(agents), 2), np.nan)
+        add, boats = self.record.add, self.boats
         for i, rx, out in zip(live, rxs, outs):
             if rx:
-                self.record.add("/uart", t_us, node=self.boats[i].name, direction="host_rx", data=rx)
+                add("/uart", t_us, node=boats[i].name, direction="host_rx", data=rx)
             if out.tx:
                 # written where in the step the boat's loop runs (its boot phase)
-                tw = t_us + self.boot_us[i] % self.step_us
-                self.modules[i].host_write(tw, out.tx)
-                self.record.add("/uart", tw, node=self.boats[i].name, direction="host_tx", data=out.tx)
+                tw = t_us + boot_us[i] % self.step_us
+                modules[i].host_write(tw, out.tx)
+                add("/uart", tw, node=boats[i].name, direction="host_tx", data=out.tx)
             pulses[i] = out.pulse_us
             self._boat_state(i, t1, out)
         self._motors(t_us, pulses, outs, live)     # they act from the step's start
@@ -379,10 +382,13 @@ class LockstepWorld:
     def _motors(self, t_us, pulses, outs, live):
         """Record each boat's pulse pair when it changes (NaN: no pulse)."""
         perm = {i: (o.left, o.right) for i, o in zip(live, outs)}
+        rows = pulses.tolist()                  # the same floats as float(pulses[i, k])
+        last = self._last_pulse
         for i in range(len(self.boats)):
-            new = (float(pulses[i, 0]), float(pulses[i, 1]))
-            old = self._last_pulse.get(i)
-            if old is not None and pulses_equal(old, new):
+            new = tuple(rows[i])
+            old = last.get(i)
+            # tuple == is all-equal (a NaN only equal to itself): then pulses_equal is True
+            if old is not None and (old == new or pulses_equal(old, new)):
                 continue
             self._last_pulse[i] = new
             lp, rp = perm.get(i, (0, 0))
@@ -391,8 +397,9 @@ class LockstepWorld:
                             right_permille=int(rp))
 
     def _truth(self, t_us):
-        eta, nu = self.physics.hulls.eta, self.physics.hulls.nu
+        eta = self.physics.hulls.eta.tolist()   # floats, as float(eta[i, k])
+        nu = self.physics.hulls.nu.tolist()
         for i, b in enumerate(self.boats):
-            self.record.add("/truth/pose", t_us, boat=b.system_id, x_m=float(eta[i, 0]),
-                            y_m=float(eta[i, 1]), yaw_rad=float(eta[i, 2]), u_mps=float(nu[i, 0]),
-                            v_mps=float(nu[i, 1]), r_radps=float(nu[i, 2]))
+            self.record.add("/truth/pose", t_us, boat=b.system_id, x_m=eta[i][0],
+                            y_m=eta[i][1], yaw_rad=eta[i][2], u_mps=nu[i][0],
+                            v_mps=nu[i][1], r_radps=nu[i][2])
