@@ -84,16 +84,19 @@ class HostAgent(Agent):
                 "period": period, "maxsize_bits": 64 if sys.maxsize > (1 << 32) else 32}
 
     def send_step(self, dt_ms, rx):
-        if self.boat is None:
+        boat = self.boat
+        if boat is None:
             raise AgentError("host agent: step before start()")
-        check_step_args(self.kind, dt_ms, rx)
+        if type(dt_ms) is not int or not 0 < dt_ms < 1 << 29 or type(rx) is not bytes:
+            check_step_args(self.kind, dt_ms, rx)     # (what it accepts without a word, too)
         if rx:
             self.uart.inject(rx)
         self.clock.advance(dt_ms)
-        self.boat.step()
-        pl, pr = self.left.pulse_ns(), self.right.pulse_ns()
-        self._pending = Observation(self.uart.take_tx(), self.left.value, self.right.value,
-                                    self.boat.state(), self.boat.failsafe,
+        boat.step()
+        left, right = self.left, self.right
+        pl, pr = left.pulse_ns(), right.pulse_ns()
+        self._pending = Observation(self.uart.take_tx(), left.value, right.value,
+                                    boat.state(), boat.failsafe,
                                     (NAN if pl < 0 else pl / 1000.0, NAN if pr < 0 else pr / 1000.0))
 
     def finish_step(self):
