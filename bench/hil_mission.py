@@ -60,12 +60,14 @@ def main():
         print(f"  {'':12s} station {res.summary()['station']}")
     if args.fleet_seconds > 0:
         fleet = load_mission(MISSION.parent / "hil_fleet50.yaml")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         run_mission(fleet, None, seed=1, agents="host", duration_s=args.fleet_seconds)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         x = args.fleet_seconds / wall
+        # CPU time too: on a shared machine the wall time also counts other processes' turns
         print(f"50 boats, host agents, {args.fleet_seconds:g} simulated s: {wall:.2f} s wall, "
-              f"{x:.1f}x real time (target >= 10x: {'met' if x >= 10 else 'MISSED'}, {x / 10:.2f} of it)")
+              f"{x:.1f}x real time (target >= 10x: {'met' if x >= 10 else 'MISSED'}, {x / 10:.2f} of it); "
+              f"{cpu:.2f} s CPU, {args.fleet_seconds / cpu:.1f}x")
 
 
 if __name__ == "__main__":
