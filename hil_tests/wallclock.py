@@ -42,14 +42,13 @@ import time
 
 import numpy as np
 
-from .agents.base import pulses_equal
+from .bookkeeping import WorldBookkeeping
 from .faults import Fault
 from .record import Record
 from .world import BOOT_SPREAD_S, STATION64, HilError, build_physics, fleet, start_poses
 
 LOOPBACK = "127.0.0.1"
 SERIAL_READ_MAX = 1 << 16        # bytes taken from one pty in one step at most
-_SUPPRESS = {"heartbeat_off": "heartbeat", "poses_off": "poses"}
 
 
 class WallClock:
@@ -123,7 +122,7 @@ class _SentLog:
         return getattr(self._mocap, name)
 
 
-class WallClockWorld:
+class WallClockWorld(WorldBookkeeping):
     """A mission on the wall clock; see the module docstring.
 
     ``mission``, ``seed``, ``agents``, ``faults`` (mocap, station and boat
@@ -407,48 +406,14 @@ class WallClockWorld:
         n = ser.in_waiting
         return ser.read(min(n, SERIAL_READ_MAX)) if n else b""
 
-    def _faults(self, t_us):
-        t = t_us / 1e6
-        for f in self.faults:
-            if f.subsystem not in ("station", "boat"):
-                continue
-            on = f.active(t)
-            if on == (f.index in self._active):
-                continue
-            (self._active.add if on else self._active.discard)(f.index)
-            self.record.add("/events", t_us, kind=f.kind + ("_start" if on else "_end"), **f.params)
-            if f.kind in _SUPPRESS:
-                self.station.suppress[_SUPPRESS[f.kind]] = on
-            elif f.kind == "boat_off":
-                i = [b.name for b in self.boats].index(f.params["boat"])
-                if on:
-                    self.agents[i].close()
-                    self.powered[i] = False
-                else:
-                    self.agents[i] = self._new_agent(self.kinds[i], self.boats[i])
-                    self.agents[i].start()
-                    self.powered[i] = True
-
-    def _motors(self, t_us, pulses, outs, live):
-        perm = {i: (o.left, o.right) for i, o in zip(live, outs)}
-        for i, b in enumerate(self.boats):
-            new = (float(pulses[i, 0]), float(pulses[i, 1]))
-            old = self._last_pulse.get(i)
-            if old is not None and pulses_equal(old, new):
-                continue
-            self._last_pulse[i] = new
-            lp, rp = perm.get(i, (0, 0))
-            self.record.add("/boat/motors", t_us, boat=b.system_id,
-                            left_us=None if math.isnan(new[0]) else new[0],
-                            right_us=None if math.isnan(new[1]) else new[1],
-                            left_permille=int(lp), right_permille=int(rp))
-
-    def _truth(self, t_us):
-        eta, nu = self.physics.hulls.eta, self.physics.hulls.nu
-        for i, b in enumerate(self.boats):
-            self.record.add("/truth/pose", t_us, boat=b.system_id, x_m=float(eta[i, 0]),
-                            y_m=float(eta[i, 1]), yaw_rad=float(eta[i, 2]), u_mps=float(nu[i, 0]),
-                            v_mps=float(nu[i, 1]), r_radps=float(nu[i, 2]))
+    def _boat_power(self, i, on, t_us):
+        if not on:
+            self.agents[i].close()
+            self.powered[i] = False
+        else:
+            self.agents[i] = self._new_agent(self.kinds[i], self.boats[i])
+            self.agents[i].start()
+            self.powered[i] = True
 
 
 class WallClockResult:

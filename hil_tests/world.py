@@ -32,7 +32,7 @@ import numpy as np
 
 from ground_station.errors import FlotillaError
 
-from .agents.base import pulses_equal
+from .bookkeeping import WorldBookkeeping
 from .clock import SimClock
 from .faults import Fault
 from .record import Record
@@ -128,7 +128,7 @@ class RecordedSerial:
         return self._s.write(data)
 
 
-class LockstepWorld:
+class LockstepWorld(WorldBookkeeping):
     """Everything of a simulated tank run; see the module docstring."""
 
     def __init__(self, mission, seed=0, agents=None, faults=(), script=(), record=None,
@@ -338,31 +338,15 @@ class LockstepWorld:
         self.shutdown()
 
     # --- internals ----------------------------------------------------------
-    def _faults(self, t_us):
-        t = t_us / 1e6
-        for f in self.faults:
-            if f.subsystem not in ("station", "boat"):
-                continue
-            on = f.active(t)
-            was = f.index in self._active
-            if on == was:
-                continue
-            (self._active.add if on else self._active.discard)(f.index)
-            self.record.add("/events", t_us, kind=f.kind + ("_start" if on else "_end"), **f.params)
-            if f.kind == "heartbeat_off":
-                self.station.suppress["heartbeat"] = on
-            elif f.kind == "poses_off":
-                self.station.suppress["poses"] = on
-            elif f.kind == "boat_off":
-                i = [b.name for b in self.boats].index(f.params["boat"])
-                if on:
-                    self.agents[i].close()
-                    self.powered[i] = False
-                else:
-                    self.agents[i] = self._reboot(i)
-                    self.powered[i] = True
-                    self.boot_us[i] = t_us
-                    self._local_ms[i] = 0
+    def _boat_power(self, i, on, t_us):
+        if not on:
+            self.agents[i].close()
+            self.powered[i] = False
+        else:
+            self.agents[i] = self._reboot(i)
+            self.powered[i] = True
+            self.boot_us[i] = t_us
+            self._local_ms[i] = 0
 
     def _reboot(self, i):
         from .agents import make_agent
@@ -378,28 +362,3 @@ class LockstepWorld:
             self.__dict__.setdefault("_states", {})[i] = st
             self.record.add("/boat/state", t_us, boat=self.boats[i].system_id, state=out.state,
                             failsafe=out.failsafe)
-
-    def _motors(self, t_us, pulses, outs, live):
-        """Record each boat's pulse pair when it changes (NaN: no pulse)."""
-        perm = {i: (o.left, o.right) for i, o in zip(live, outs)}
-        rows = pulses.tolist()                  # the same floats as float(pulses[i, k])
-        last = self._last_pulse
-        for i in range(len(self.boats)):
-            new = tuple(rows[i])
-            old = last.get(i)
-            # tuple == is all-equal (a NaN only equal to itself): then pulses_equal is True
-            if old is not None and (old == new or pulses_equal(old, new)):
-                continue
-            self._last_pulse[i] = new
-            lp, rp = perm.get(i, (0, 0))
-            self.record.add("/boat/motors", t_us, boat=self.boats[i].system_id,
-                            left_us=new[0], right_us=new[1], left_permille=int(lp),
-                            right_permille=int(rp))
-
-    def _truth(self, t_us):
-        eta = self.physics.hulls.eta.tolist()   # floats, as float(eta[i, k])
-        nu = self.physics.hulls.nu.tolist()
-        for i, b in enumerate(self.boats):
-            self.record.add("/truth/pose", t_us, boat=b.system_id, x_m=eta[i][0],
-                            y_m=eta[i][1], yaw_rad=eta[i][2], u_mps=nu[i][0],
-                            v_mps=nu[i][1], r_radps=nu[i][2])
