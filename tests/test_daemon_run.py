@@ -64,9 +64,16 @@ def test_switches_follow_the_model_without_beta():
 
 
 def test_run_without_sim_or_with_bad_input_is_one_line(capsys, tmp_path):
-    assert main(["run", TANK]) == 2
+    assert main(["run", TANK, "--log", str(tmp_path / "x.mcap")]) == 2      # signed, no key
     err = capsys.readouterr().err.strip()
-    assert err.startswith("flotilla run:") and "--sim" in err and "\n" not in err
+    assert err.startswith("flotilla run:") and "--key" in err and "\n" not in err
+    key = tmp_path / "fleet.key"
+    key.write_bytes(bytes(32))
+    key.chmod(0o644)
+    assert main(["run", TANK, "--key", str(key), "--log", str(tmp_path / "x.mcap")]) == 2
+    assert "lets group or others read it: chmod 600" in capsys.readouterr().err
+    assert main(["run", TANK, "--sim", "--key", str(key)]) == 2
+    assert "--key is for hardware runs" in capsys.readouterr().err
     assert main(["run", TANK, "--sim", "--duration", "-3"]) == 2
     assert "--duration" in capsys.readouterr().err
     assert main(["run", TANK, "--sim", "--log", str(tmp_path)]) == 2

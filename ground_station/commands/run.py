@@ -36,8 +36,11 @@ switches, switches_per_boat, final_counts, time_average {task: {mean,
 variance}}, duration_s, wall_s, log. The whole run is recorded as MCAP
 (--log, default runs/MISSION-UTCTIME.mcap).
 
-Without --sim the daemon talks to the hardware named in the mission (radio.port,
-mocap.server): not built yet; use --sim.
+Without --sim the daemon talks to the hardware the mission names: the
+station's XBee on radio.port at radio.baud (pyserial), the Motive stream of
+the mocap section (NatNet), on the wall clock; --key FILE gives the fleet's
+32-byte signing key when radio.signing (the file must be mode 600). Ctrl-C
+holds every boat, then writes the log.
 
 Exit status 0 when the mission ran, 2 for bad input or a fleet that is not
 ready (one line names each problem), 1 otherwise.
@@ -68,6 +71,8 @@ def add_arguments(parser):
                         help="a boat in transit is not eligible to switch until it arrives")
     parser.add_argument("--log", metavar="PATH", default=None,
                         help="MCAP recording of the run (default runs/MISSION-UTCTIME.mcap)")
+    parser.add_argument("--key", metavar="FILE", default=None,
+                        help="the fleet's 32-byte signing key (hardware runs with radio.signing; mode 600)")
     parser.add_argument("--json", action="store_true", help="print one JSON object at the end")
 
 
@@ -117,9 +122,6 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy="commanded", t
 
 def run(args):
     mission = load_mission(args.mission)
-    if not args.sim:
-        raise UsageError("without --sim the daemon needs the tank's radio and Motive links, "
-                         "which are not built yet: run it in the HIL with --sim")
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     if args.duration is not None and not 0 < args.duration <= MAX_DURATION_S:
@@ -134,16 +136,35 @@ def run(args):
             print(f"\rrun: {phase}   ", end="", file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
-    world, daemon = run_sim(mission, args.seed, args.agents, args.duration, args.policy,
-                            args.transit_aware, progress)
+    if args.sim:
+        if args.key:
+            raise UsageError("--key is for hardware runs: the HIL draws the fleet key from --seed")
+        world, daemon = run_sim(mission, args.seed, args.agents, args.duration, args.policy,
+                                args.transit_aware, progress)
+        record, agents = world.record, sorted(set(world.kinds))
+    else:
+        from ..daemon.hardware import read_key, run_hardware
+        from ..recorder import Record
+
+        if args.agents:
+            raise UsageError("--agents picks the boat code of the HIL: it goes with --sim")
+        key = read_key(args.key) if args.key else None
+        record, agents = Record(), ["hardware"]
+        try:
+            daemon = run_hardware(mission, record, key=key, seed=args.seed, duration_s=args.duration,
+                                  policy=args.policy, transit_aware=args.transit_aware,
+                                  progress=progress)
+        finally:
+            record.write_mcap(log, metadata={"mission": mission.source, "seed": args.seed})
     wall = time.perf_counter() - t0
     if tty:
         print(file=sys.stderr)
-    world.record.write_mcap(log, metadata={"mission": mission.source, "seed": args.seed,
-                                           "agents": ",".join(world.kinds)})
+    if args.sim:
+        record.write_mcap(log, metadata={"mission": mission.source, "seed": args.seed,
+                                         "agents": ",".join(world.kinds)})
     summary = daemon.summary()
     summary.update({"wall_s": round(wall, 3), "log": str(log), "seed": args.seed,
-                    "agents": sorted(set(world.kinds))})
+                    "agents": agents})
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0

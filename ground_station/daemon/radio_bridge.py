@@ -73,7 +73,10 @@ class RadioBridge:
     """See the module docstring. ``clock``: ``.monotonic()`` seconds and ``.now_us``."""
 
     def __init__(self, mission, serial, mocap, clock, record, key=None, ready_timeout_s=5.0,
-                 module="xbee-802.15.4", boats=None):
+                 module="xbee-802.15.4", boats=None, signing_clock=None):
+        """``signing_clock``: Unix seconds for MAVLink signing timestamps (a real
+        station: ``time.time``, so they never go backwards across restarts); default
+        a fixed epoch plus ``clock`` (the lockstep HIL: a run replays to the bit)."""
         self.mission = mission
         self.ser = serial
         self.mocap = mocap
@@ -84,8 +87,11 @@ class RadioBridge:
         self.escaped = radio["api_mode"] == 2
         self.pose_period_s = 1.0 / radio["pose_rate_hz"]
         self.hb_period_s = 1.0 / radio["heartbeat_hz"]
+        if signing_clock is None:
+            def signing_clock():
+                return SIGNING_EPOCH_S + clock.monotonic()
         self.mav = MavlinkEndpoint(P.GCS_SYSTEM_ID, P.GCS_COMPONENT_ID, signing_key=key,
-                                   clock=lambda: SIGNING_EPOCH_S + clock.monotonic())
+                                   clock=signing_clock)
         self.decoder = FrameDecoder(escaped=self.escaped)
         self.boats = {b.name: BoatLink(b.name, b.system_id, b.xbee_address, b.rigid_body_id)
                       for b in (boats if boats is not None else mission.boats)}

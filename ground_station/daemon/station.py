@@ -47,11 +47,12 @@ class DaemonError(FlotillaError):
 class DaemonStation(RadioBridge):
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
                  duration_s=None, policy="commanded", transit_aware=False, ready_timeout_s=10.0,
-                 module="xbee-802.15.4", boats=None):
+                 module="xbee-802.15.4", boats=None, signing_clock=None):
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         super().__init__(mission, serial, mocap, clock, record, key=key,
-                         ready_timeout_s=ready_timeout_s, module=module, boats=boats)
+                         ready_timeout_s=ready_timeout_s, module=module, boats=boats,
+                         signing_clock=signing_clock)
         self.rng = rng
         self.duration_s = float(mission.duration_s if duration_s is None else duration_s)
         self.transit_aware = bool(transit_aware)
