@@ -17,8 +17,6 @@ and 100 tasks, growing linearly.
 """
 
 import argparse
-import dataclasses
-import math
 import os
 import sys
 import time
@@ -31,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from ground_station.daemon.allocator import Allocator  # noqa: E402
 from ground_station.daemon.fleet import Fleet  # noqa: E402
 from ground_station.mission.loader import load_mission  # noqa: E402
-from ground_station.mission.types import Task  # noqa: E402
+from ground_station.mission.synthetic import ring_mission  # noqa: E402
 
 FRAME_HZ = 120
 SPEED_MPS = 0.2
@@ -40,21 +38,6 @@ CAPTURE_M = 0.5
 BOATS = (10, 100, 1000)
 TASKS = (4, 20, 100)
 TARGET_US = 1000.0
-
-
-def ring_mission(template, n_tasks, n_boats, k):
-    radius = SPACING_M / (2 * math.sin(math.pi / n_tasks))
-    ang = 2 * math.pi * np.arange(n_tasks) / n_tasks
-    tasks = tuple(Task(f"t{i + 1}", (float(radius * math.cos(a)), float(radius * math.sin(a))))
-                  for i, a in enumerate(ang))
-    edges = tuple(sorted(tuple(sorted((i, (i + 1) % n_tasks))) for i in range(n_tasks)))
-    K = np.zeros((n_tasks, n_tasks))
-    for i, j in edges:
-        K[i, j] = K[j, i] = k
-    K -= np.diag(K.sum(axis=0))
-    init = np.bincount(np.arange(n_boats) % n_tasks, minlength=n_tasks)
-    return dataclasses.replace(template, name=f"ring{n_tasks}", tasks=tasks, edges=edges, K=K,
-                               beta=np.zeros_like(K), n_robots=n_boats, boats=(), initial=init, target=init)
 
 
 def run(template, n_boats, n_tasks, seconds, k, seed):

@@ -103,12 +103,6 @@ def uart_bytes(record, node, direction, t0_s=0.0, t1_s=math.inf):
                if m["node"] == node and m["direction"] == direction and t0_s <= t / 1e6 < t1_s)
 
 
-def state_intervals(record, boat_id):
-    """``[(t_s, state, failsafe)]`` state changes of one boat (as its runtime reports)."""
-    return [(t / 1e6, m["state"], m["failsafe"]) for t, m in record.topic("/boat/state")
-            if m["boat"] == boat_id]
-
-
 def motors_off_between(record, boat_id, t0_s, t1_s):
     """True when every motor record of the boat in [t0, t1] is neutral or no pulse,
     and the last one before t0 was too (the pins held that value)."""

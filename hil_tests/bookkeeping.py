@@ -3,9 +3,9 @@ faults both carry out: one copy, mixed into :class:`~hil_tests.world.LockstepWor
 and :class:`~hil_tests.wallclock.WallClockWorld`.
 
 The world provides ``record``, ``boats``, ``faults``, ``station``, ``physics``,
-``_active`` (indices of faults in force), ``_last_pulse`` (boat -> last recorded
-pulse pair) and ``_boat_power(i, on, t_us)`` (switch boat ``i`` off, or back on
-as a fresh boot).
+``_active`` (indices of faults in force), ``_states`` (boat -> last recorded state), ``_last_pulse`` (boat -> last recorded
+pulse pair), ``agents``, ``powered`` and ``_fresh_agent(i, t_us)`` (a started agent
+for boat ``i`` booting at ``t_us``: a boat switched back on).
 """
 
 from .agents.base import pulses_equal
@@ -14,6 +14,20 @@ SUPPRESS = {"heartbeat_off": "heartbeat", "poses_off": "poses"}
 
 
 class WorldBookkeeping:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.shutdown()
+
+    def _boat_power(self, i, on, t_us):
+        """Switch boat ``i`` off (its code stops, its pins carry nothing) or on (a new boot)."""
+        if on:
+            self.agents[i] = self._fresh_agent(i, t_us)
+        else:
+            self.agents[i].close()
+        self.powered[i] = on
+
     def _faults(self, t_us):
         """Start and end the station and boat faults of the script at ``t_us``."""
         t = t_us / 1e6
@@ -29,6 +43,14 @@ class WorldBookkeeping:
                 self.station.suppress[SUPPRESS[f.kind]] = on
             elif f.kind == "boat_off":
                 self._boat_power([b.name for b in self.boats].index(f.params["boat"]), not on, t_us)
+
+    def _boat_state(self, i, t_us, out):
+        """Record a boat's state and failsafe bits when its runtime reports a change."""
+        st = (out.state, out.failsafe)
+        if st != self._states.get(i) and out.state is not None:
+            self._states[i] = st
+            self.record.add("/boat/state", t_us, boat=self.boats[i].system_id, state=out.state,
+                            failsafe=out.failsafe)
 
     def _motors(self, t_us, pulses, outs, live):
         """Record each boat's pulse pair when it changes (NaN: no pulse, recorded as null)."""

@@ -34,23 +34,33 @@ class RunResult:
         return self.record.digest()
 
     def summary(self):
-        w = self.world
-        st = w.station.stats
-        return {
-            "mission": w.mission.name, "seed": w.seed, "agents": w.kinds,
-            "duration_s": w.time(), "wall_s": round(self.wall_s, 3),
-            "realtime_factor": round(w.time() / self.wall_s, 2) if self.wall_s else None,
-            "digest": self.digest,
-            "boats": {b.name: {"state": (b_last or {}).get("state"), "task": (b_last or {}).get("task"),
-                               "wall_contacts": int(w.physics.wall_contacts[i])}
-                      for i, (b, b_last) in enumerate((b, w.station.boats[b.name].last_status)
-                                                       for b in w.boats)},
-            "boat_contacts": int(w.physics.boat_contacts),
-            "station": {"relays": st.relays_sent, "heartbeats": st.heartbeats_sent,
-                        "commands": st.commands_sent, "retries": st.command_retries,
-                        "acked": st.commands_acked, "failed": st.commands_failed},
-            "air": w.air.stats(),
-        }
+        return dict(world_summary(self.world, self.wall_s), air=self.world.air.stats())
+
+
+def world_summary(w, wall_s):
+    """What either world (lockstep or wall-clock) says at the end of a run."""
+    st = w.station.stats
+    return {
+        "mission": w.mission.name, "seed": w.seed, "agents": w.kinds,
+        "duration_s": w.time(), "wall_s": round(wall_s, 3),
+        "realtime_factor": round(w.time() / wall_s, 2) if wall_s else None,
+        "digest": w.record.digest(),
+        "boats": {b.name: {"state": (w.station.boats[b.name].last_status or {}).get("state"),
+                           "task": (w.station.boats[b.name].last_status or {}).get("task"),
+                           "wall_contacts": int(w.physics.wall_contacts[i])}
+                  for i, b in enumerate(w.boats)},
+        "boat_contacts": int(w.physics.boat_contacts),
+        "station": {"relays": st.relays_sent, "heartbeats": st.heartbeats_sent,
+                    "commands": st.commands_sent, "retries": st.command_retries,
+                    "acked": st.commands_acked, "failed": st.commands_failed},
+    }
+
+
+def load_script(mission, script):
+    """(faults, commands) of ``script``: a path, plain data or None."""
+    if isinstance(script, (str, bytes)) or hasattr(script, "__fspath__"):
+        return script_for(mission, read_script(script), str(script))
+    return script_for(mission, script or {}, "script")
 
 
 def script_for(mission, data, where):
@@ -68,10 +78,7 @@ def run_mission(mission, script=None, seed=0, agents=None, duration_s=None, out=
     """Run ``mission`` (a path or a loaded Mission) with ``script`` (a path, plain data or None)."""
     if not hasattr(mission, "tasks"):
         mission = load_mission(mission)
-    if isinstance(script, (str, bytes)) or hasattr(script, "__fspath__"):
-        faults, commands = script_for(mission, read_script(script), str(script))
-    else:
-        faults, commands = script_for(mission, script or {}, "script")
+    faults, commands = load_script(mission, script)
     t0 = time.perf_counter()
     world = LockstepWorld(mission, seed=seed, agents=agents, faults=faults, script=commands,
                           truth_every=truth_every, ready_timeout_s=ready_timeout_s)

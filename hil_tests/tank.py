@@ -24,16 +24,16 @@ import math
 
 import numpy as np
 
+from ground_station.mission.simulation import SITES_M
 from ground_station.sim.jit_cache import njit_cached
 
 from . import current as _current
 
 HYSTERESIS_M = 0.001
 
-# site identifier (the mission's ``site``) -> (length_m along x, width_m along y)
-SITES = {
-    "mcoste_tank": (4.5, 3.0),     # the paper's tank (Silva, Edwards, Hsieh): 4.5 m x 3.0 m
-}
+# site identifier (the mission's ``site``) -> (length_m along x, width_m along y): the
+# mission loader's table, so a mission's simulation section and the tank agree
+SITES = SITES_M
 
 _njit = njit_cached(depends_on=(_current,), cache=True)
 

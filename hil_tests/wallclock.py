@@ -37,7 +37,6 @@ docs/hil_wallclock.md has the topology and what is real.
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -342,11 +341,7 @@ class WallClockWorld(WorldBookkeeping):
                 self.boat_serials[i].write(out.tx)
                 self.record.add("/uart", t1, node=self.boats[i].name, direction="host_tx", data=out.tx)
             pulses[i] = out.pulse_us
-            st = (out.state, out.failsafe)
-            if out.state is not None and self._states.get(i) != st:
-                self._states[i] = st
-                self.record.add("/boat/state", t1, boat=self.boats[i].system_id, state=out.state,
-                                failsafe=out.failsafe)
+            self._boat_state(i, t1, out)
         self._motors(t1, pulses, outs, live)
         self.physics.step(self.dt_s, t_us / 1e6, pulses)
         self.mocap.advance(t1 / 1e6, self.physics.hulls.eta)
@@ -394,26 +389,16 @@ class WallClockWorld(WorldBookkeeping):
             except Exception:   # noqa: BLE001 - close every resource whatever one does
                 pass
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.shutdown()
-
     # --- internals ----------------------------------------------------------
     def _read_boat(self, i):
         ser = self.boat_serials[i]
         n = ser.in_waiting
         return ser.read(min(n, SERIAL_READ_MAX)) if n else b""
 
-    def _boat_power(self, i, on, t_us):
-        if not on:
-            self.agents[i].close()
-            self.powered[i] = False
-        else:
-            self.agents[i] = self._new_agent(self.kinds[i], self.boats[i])
-            self.agents[i].start()
-            self.powered[i] = True
+    def _fresh_agent(self, i, t_us):
+        agent = self._new_agent(self.kinds[i], self.boats[i])
+        agent.start()
+        return agent
 
 
 class WallClockResult:
@@ -427,29 +412,21 @@ class WallClockResult:
         return self.record.digest()
 
     def summary(self):
+        from .run import world_summary
+
         w = self.world
-        st = w.station.stats
-        return {
-            "mission": w.mission.name, "seed": w.seed, "agents": w.kinds, "mode": "wall-clock",
-            "duration_s": w.time(), "wall_s": round(self.wall_s, 3),
-            "realtime_factor": round(w.time() / self.wall_s, 2) if self.wall_s else None,
-            "digest": self.digest,
-            "boats": {b.name: {"state": (w.station.boats[b.name].last_status or {}).get("state"),
-                               "task": (w.station.boats[b.name].last_status or {}).get("task"),
-                               "wall_contacts": int(w.physics.wall_contacts[i])}
-                      for i, b in enumerate(w.boats)},
-            "boat_contacts": int(w.physics.boat_contacts),
-            "station": {"relays": st.relays_sent, "heartbeats": st.heartbeats_sent,
-                        "commands": st.commands_sent, "retries": st.command_retries,
-                        "acked": st.commands_acked, "failed": st.commands_failed,
-                        "ready": w.station.ready},
+        out = world_summary(w, self.wall_s)
+        out["mode"] = "wall-clock"
+        out["station"]["ready"] = w.station.ready
+        out.update({
             "ptys": {"station": w.station_module.port,
                      **{b.name: m.port for b, m in zip(w.boats, w.modules)}},
             "natnet": {"transport": w.transport, "command_port": w.publisher.command_port,
                        "data_port": w.publisher.data_port},
             "pacing": w.pacing(),
             "air": {"packets": w.air.sent, "lost": w.air.lost},
-        }
+        })
+        return out
 
 
 def run_wall_clock(mission, script=None, seed=0, agents=None, duration_s=None, out=None,
@@ -457,15 +434,11 @@ def run_wall_clock(mission, script=None, seed=0, agents=None, duration_s=None, o
     """``hil_tests.run.run_mission`` on the wall clock (``python -m hil_tests ... --wall-clock``)."""
     from ground_station.mission.loader import load_mission
 
-    from .faults import read_script
-    from .run import script_for
+    from .run import load_script
 
     if not hasattr(mission, "tasks"):
         mission = load_mission(mission)
-    if isinstance(script, (str, bytes)) or hasattr(script, "__fspath__"):
-        faults, commands = script_for(mission, read_script(script), str(script))
-    else:
-        faults, commands = script_for(mission, script or {}, "script")
+    faults, commands = load_script(mission, script)
     world = WallClockWorld(mission, seed=seed, agents=agents, faults=faults, script=commands,
                            truth_every=truth_every, ready_timeout_s=ready_timeout_s,
                            free_ports=free_ports)

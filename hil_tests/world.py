@@ -251,6 +251,7 @@ class LockstepWorld(WorldBookkeeping):
         self._local_ms = [0] * n
         self._rx = [b""] * n
         self._last_pulse = {}
+        self._states = {}
 
         self.station_serial = RecordedSerial(self.station_module.serial(), self.record, self.clock,
                                              "station")
@@ -331,34 +332,12 @@ class LockstepWorld(WorldBookkeeping):
             except Exception:   # noqa: BLE001 - close every agent whatever one does
                 pass
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.shutdown()
-
     # --- internals ----------------------------------------------------------
-    def _boat_power(self, i, on, t_us):
-        if not on:
-            self.agents[i].close()
-            self.powered[i] = False
-        else:
-            self.agents[i] = self._reboot(i)
-            self.powered[i] = True
-            self.boot_us[i] = t_us
-            self._local_ms[i] = 0
-
-    def _reboot(self, i):
+    def _fresh_agent(self, i, t_us):
         from .agents import make_agent
 
         agent = make_agent(self.kinds[i], system_id=self.boats[i].system_id, key=self.key)
         agent.start()
+        self.boot_us[i] = t_us
+        self._local_ms[i] = 0
         return agent
-
-    def _boat_state(self, i, t_us, out):
-        st = (out.state, out.failsafe)
-        prev = getattr(self, "_states", {}).get(i)
-        if st != prev and out.state is not None:
-            self.__dict__.setdefault("_states", {})[i] = st
-            self.record.add("/boat/state", t_us, boat=self.boats[i].system_id, state=out.state,
-                            failsafe=out.failsafe)

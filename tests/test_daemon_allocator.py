@@ -11,7 +11,7 @@ from scipy.stats import chisquare, t as student_t
 from ground_station.daemon.allocator import Allocator
 from ground_station.daemon.fleet import Fleet
 from ground_station.mission.loader import load_mission
-from ground_station.mission.types import Task
+from ground_station.mission.synthetic import ring_mission
 from ground_station.model.gains import convergence_rate
 from ground_station.model.master import MasterEquation, enumerate_states
 from ground_station.model.rates import EdgeRates
@@ -255,22 +255,6 @@ def test_a_lost_boat_leaves_x_is_never_drawn_and_comes_back(tank):
     fleet.tick(t)
     assert fleet.team_size == 4 and fleet.counted_at("boat4") == 3
     assert np.allclose(alloc.rates, model.rates(fleet.counts()))
-
-
-def ring_mission(tank, n_tasks, n_boats, k=0.01):
-    """A ring of ``n_tasks`` tasks 2 m apart with gain ``k`` (1/s) both ways on every edge, no beta."""
-    radius = 2.0 / (2 * math.sin(math.pi / n_tasks))
-    ang = 2 * math.pi * np.arange(n_tasks) / n_tasks
-    tasks = tuple(Task(f"t{i + 1}", (float(radius * math.cos(a)), float(radius * math.sin(a))))
-                  for i, a in enumerate(ang))
-    edges = tuple(sorted(tuple(sorted((i, (i + 1) % n_tasks))) for i in range(n_tasks)))
-    K = np.zeros((n_tasks, n_tasks))
-    for i, j in edges:
-        K[i, j] = K[j, i] = k
-    K -= np.diag(K.sum(axis=0))
-    init = np.full(n_tasks, n_boats // n_tasks)
-    return dataclasses.replace(tank, tasks=tasks, edges=edges, K=K, beta=np.zeros_like(K), n_robots=n_boats,
-                               boats=(), initial=init, target=init, name=f"ring{n_tasks}")
 
 
 def test_a_change_at_one_task_recomputes_only_its_edges(tank, monkeypatch):

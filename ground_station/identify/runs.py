@@ -90,14 +90,18 @@ def _label_row(path, rows, upto, label):
     raise RunError(f"{path}: no '{label}' header row")
 
 
+def _csv_rows(path):
+    try:
+        with open(path, newline="") as f:
+            return list(csv.reader(f))
+    except OSError as err:
+        raise RunError(f"{path}: {err.strerror}") from None
+
+
 def read_motive_csv(path, body=None, up_axis="y"):
     """Poses of one rigid body. Returns (name, motive id, t_s, x, y, yaw, valid)."""
     path = str(path)
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.reader(f))
-    except OSError as err:
-        raise RunError(f"{path}: {err.strerror}") from None
+    rows = _csv_rows(path)
     meta, frame_row = _motive_header(path, rows)
     rot = meta.get("Rotation Type", "Quaternion")
     if rot.lower() != "quaternion":
@@ -166,11 +170,7 @@ THRUST_HEADERS = {
 def read_thrust_csv(path, boats):
     """(t_s, pulse_us (m, 2)) of the rows whose boat is one of ``boats`` (or the only boat)."""
     path = str(path)
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.reader(f))
-    except OSError as err:
-        raise RunError(f"{path}: {err.strerror}") from None
+    rows = _csv_rows(path)
     if not rows:
         raise RunError(f"{path}: empty")
     head = tuple(c.strip() for c in rows[0])

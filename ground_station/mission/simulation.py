@@ -28,12 +28,11 @@ without the section simulates the paper's tank with host agents::
 is really set to, against what the mission believes.
 """
 
-import math
 
 from . import fields as f
 
 AGENT_KINDS = ("host", "cpython", "micropython", "wasm", "firmware")
-SITES_M = {"mcoste_tank": (4.5, 3.0)}    # the paper's tank
+SITES_M = {"mcoste_tank": (4.5, 3.0)}    # length (x) x width (y), m: the paper's tank
 def _hull_fields():
     from hil_tests.hull_params import FIELDS
 
@@ -85,7 +84,7 @@ def read_simulation(node, site, boat_names, n_boats):
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in DEFAULTS.items()}
     out["site_size_m"] = SITES_M.get(site)
     if node is None:
-        return _finish(out, None, site)
+        return _finish(out, site)
     m = f.mapping(node, TOP, what="the simulation section")
     if "agents" in m:
         out["agents"] = f.string(m["agents"], choices=AGENT_KINDS)
@@ -162,16 +161,13 @@ def read_simulation(node, site, boat_names, n_boats):
             out["boats"][name] = entry
     if "station_radio" in m:
         out["station_radio"] = _radio(m["station_radio"])
-    return _finish(out, m, site)
+    return _finish(out, site)
 
 
-def _finish(out, m, site):
+def _finish(out, site):
+    """A site without a known size is a problem only when the mission is simulated
+    (``flotilla check`` accepts the paper's simulation-only missions): say it then."""
     if out["site_size_m"] is None:
-        where = m["site_size_m"] if m and "site_size_m" in m else None
-        problem = (f"site {site!r} has no known size: give simulation.site_size_m: [width, height] "
-                   f"(known sites: {', '.join(SITES_M)})")
-        out["site_problem"] = problem if where is None else None
-    for v in out["site_size_m"] or ():
-        if not math.isfinite(v):
-            raise ValueError("site size")
+        out["site_problem"] = (f"site {site!r} has no known size: give simulation.site_size_m: "
+                               f"[length, width] (known sites: {', '.join(SITES_M)})")
     return out
