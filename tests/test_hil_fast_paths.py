@@ -138,8 +138,6 @@ print(n, bad)
 @pytest.mark.parametrize("runtime", runtimes.RUNTIMES)
 def test_crc_table_equals_bitwise_on_every_runtime(runtime, tmp_path):
     runtimes.ensure_table()
-    if runtimes.tool_missing(runtime):
-        pytest.skip(runtimes.tool_missing(runtime))
     script = tmp_path / "crc_check.py"
     script.write_text(CRC_CHECK)
     rc, out, err = runtimes.run_script(runtime, script)

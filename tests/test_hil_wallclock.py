@@ -188,10 +188,6 @@ def test_an_error_while_building_closes_what_was_opened(tank):
 
 
 def test_micropython_agents_get_ready_and_ack_and_close_their_processes(tank):
-    from hil_tests.agents.process import tool_missing
-
-    if tool_missing("micropython-unix"):
-        pytest.skip(tool_missing("micropython-unix"))
     _, commands = script_for(tank, {"commands": [{"at_s": 1.0, "send": "go", "boat": "boat2",
                                                   "task": "t3"}]}, "test")
     before = _open_fds()
