@@ -256,3 +256,14 @@ def test_misconfigured_fleet_is_a_one_line_error(tmp_path, section, words):
 def test_correct_fleet_passes_readiness():
     res = run_mission(mission(), None, seed=1, agents="host", duration_s=6.0, ready_timeout_s=5.0)
     assert res.world.station.ready
+
+
+@pytest.mark.parametrize("kind", ("host", "micropython"))
+def test_record_follows_each_boats_own_state(kind):
+    """/boat/state holds every change a runtime reports: each boat boots IDLE,
+    goes GO on its command and CIRCLE on its circle, in that order."""
+    res = spread(kind)
+    for b in res.world.boats:
+        states = [m["state"] for t, m in res.record.topic("/boat/state") if m["boat"] == b.system_id]
+        firsts = [s for k, s in enumerate(states) if s in (0, 1, 2) and s not in states[:k]]
+        assert firsts[:3] == [0, 1, 2], f"{kind} {b.name}: states {states[:12]}"
