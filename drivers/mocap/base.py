@@ -8,10 +8,13 @@ in that frame.
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 
-@dataclass(frozen=True)
-class Pose:
+class Pose(NamedTuple):
+    """Immutable like a frozen dataclass; a named tuple because a 120 Hz frame of
+    50 bodies makes 6,000 of them a second and a frozen dataclass costs several
+    times more to build (``bench/hil_mocap.py``)."""
     x_m: float
     y_m: float
     yaw_rad: float
