@@ -298,3 +298,77 @@ def test_lazy_digest_equals_eager_digest_of_a_real_run(run):
             assert r.digest() == digest_eager(r.entries)
     assert r.digest() == digest_eager(rec.entries[:5000])
     assert json.dumps(r.entries) == json.dumps(rec.entries[:5000])
+
+
+# --- boats skip the pose relays that are all other boats' ---------------------------
+
+
+def _fleet(n_boats, tmp_path, signing=True):
+    """hil_fleet50 cut to its first ``n_boats`` boats (the relay then needs several messages)."""
+    from ground_station.mission.loader import load_mission
+
+    src = (runtimes.ROOT / "config" / "missions" / "hil_fleet50.yaml").read_text().splitlines()
+    keep = [ln for ln in src if not ln.strip().startswith("- {name: boat")
+            or int(ln.split("system_id:")[1].split(",")[0]) <= n_boats]
+    per_task = [n_boats // 10 + (1 if k < n_boats % 10 else 0) for k in range(10)]
+    text = "\n".join(keep).replace("initial: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5]", f"initial: {per_task}")
+    text = text.replace("target: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5]", f"target: {per_task}")
+    if not signing:
+        text = text.replace("radio:\n", "radio:\n  signing: false\n")
+    path = tmp_path / f"fleet{n_boats}-{signing}.yaml"
+    path.write_text(text)
+    return load_mission(path)
+
+
+def test_skipping_relays_for_other_boats_changes_nothing_else(tmp_path, monkeypatch):
+    """Every boat hears every relay message; the ones with none of its slots are dropped
+    before their CRC and signature are checked. The run is the same as when each is
+    checked and then ignored, and most relay messages are skipped by each boat. Signed,
+    the boats' signing clocks rise only on the frames they check (they may not rise on
+    unchecked ones), so their telemetry's timestamps differ but nothing they do does."""
+    from hil_tests.world import LockstepWorld
+
+    def run(mission):
+        with LockstepWorld(mission, seed=2, agents="host") as world:
+            world.run(4.0)
+            parsers = [a.boat.parser for a in world.agents]
+            return world.record, [p.skipped for p in parsers], [p.good for p in parsers]
+
+    signed, unsigned = _fleet(24, tmp_path), _fleet(24, tmp_path, signing=False)   # 3 relays a cycle
+    new, skipped, good = run(signed)
+    assert min(skipped) > max(good) / 3, (skipped, good)   # 2 of 3 relays skipped, beside HB and commands
+    new_unsigned, _, _ = run(unsigned)
+
+    from hil_tests.agents import inprocess
+
+    boat_cls = inprocess._onboard()["Boat"]
+    init = boat_cls.__init__
+
+    def checking_all(self, *a, **k):
+        init(self, *a, **k)
+        self.parser.for_others = None
+
+    monkeypatch.setattr(boat_cls, "__init__", checking_all)
+    ref, skipped, _ = run(signed)
+    assert skipped == [0] * 24
+    acts = ("/truth/pose", "/boat/motors", "/boat/state")
+    assert [e for e in ref.entries if e[0] in acts] == [e for e in new.entries if e[0] in acts]
+    assert run(unsigned)[0].entries == new_unsigned.entries
+
+
+def test_boats_past_the_first_relay_message_get_their_poses_on_micropython(tmp_path):
+    """On unix MicroPython, boats 9..12 find their slots in the second relay message of each
+    cycle (sysid_base 9) and circle; the first message is skipped, not counted as damage."""
+    from hil_tests.run import run_mission
+
+    mission = _fleet(12, tmp_path)
+    res = run_mission(mission, None, seed=3, agents="micropython", duration_s=3.0)
+    status = {}
+    for _t, m in res.record.topic("/station/rx"):
+        if m["message"] == "FLOTILLA_BOAT_STATUS":
+            status[m["boat"]] = m
+    assert sorted(status) == list(range(1, 13))
+    for sysid in range(1, 13):
+        s = status[sysid]
+        assert s["pose_age_ms"] < 500, s              # its own relay slot arrives at 5 Hz
+        assert s["rx_bad_crc"] == 0 and s["rx_bad_signature"] == 0, s

@@ -28,6 +28,7 @@ _COMMAND_INT = D.MESSAGES[D.MSG_ID_COMMAND_INT]
 _COMMAND_ACK = D.MESSAGES[D.MSG_ID_COMMAND_ACK]
 _POSE_RELAY = D.MESSAGES[D.MSG_ID_FLOTILLA_POSE_RELAY]
 _BOAT_STATUS = D.MESSAGES[D.MSG_ID_FLOTILLA_BOAT_STATUS]
+_RELAY_BASE_AT = [f[3] for f in _POSE_RELAY[5] if f[0] == "sysid_base"][0]   # byte offset
 
 
 class Boat:
@@ -42,7 +43,7 @@ class Boat:
         self.gcs64 = None
         self._rx_src = None
         self.enc = mavlink.Encoder(system_id, D.BOAT_COMPONENT_ID, key)
-        self.parser = mavlink.Parser(D.MESSAGES, key)
+        self.parser = mavlink.Parser(D.MESSAGES, key, self._relay_for_others)
         self.decoder = xbee.Decoder(self._on_xbee, C.XBEE_MAX_FRAME)
         now = clock.ticks_ms()
         self.last_now = now
@@ -167,6 +168,13 @@ class Boat:
         self._rx_src = rx[0]
         for msgid, sysid, compid, seq, payload in self.parser.parse(rx[3]):
             self._on_message(msgid, sysid, compid, seq, payload)
+
+    def _relay_for_others(self, msgid, buf, at, plen):
+        """A pose relay none of whose slots is this boat's (read before any check)."""
+        if msgid != D.MSG_ID_FLOTILLA_POSE_RELAY:
+            return False
+        base = buf[at + _RELAY_BASE_AT] if plen > _RELAY_BASE_AT else 0   # trailing zeros cut
+        return not 0 <= self.sysid - base < D.POSE_SLOTS
 
     def _on_message(self, msgid, sysid, compid, seq, payload):
         if sysid != D.GCS_SYSTEM_ID:

@@ -167,13 +167,22 @@ class Parser:
     of ``(msgid, sysid, compid, seq, payload)``; whatever cannot be checked is
     dropped and counted (``drops[reason]``); parsing stops at the first bad
     frame because its length cannot be trusted.
+
+    ``for_others(msgid, buf, payload_at, plen)``, when set, is asked before the
+    CRC and the signature are checked: True drops the frame unchecked and counts
+    it in ``skipped`` (a pose relay whose slots are all other boats': every boat
+    hears every broadcast, and checking what it would ignore is most of its
+    radio work in a big fleet).  The radio frame's own checksum has already
+    passed, so the length it skips by is the one that was sent.
     """
 
-    def __init__(self, table, key=None):
+    def __init__(self, table, key=None, for_others=None):
         self.table = table
         self.key = key
+        self.for_others = for_others
         self.drops = [0, 0, 0, 0, 0, 0]
         self.good = 0
+        self.skipped = 0
         self.last_ts = {}  # (sysid, compid, link id) -> last accepted timestamp
         self.timestamp = 0  # own signing clock: the newest valid timestamp seen (10 us)
 
@@ -204,6 +213,10 @@ class Parser:
                 i += flen  # length is framed by the radio payload: skip it
                 continue
             end = i + HEADER_LEN + plen
+            if self.for_others is not None and self.for_others(msgid, buf, i + HEADER_LEN, plen):
+                self.skipped += 1
+                i += flen
+                continue
             crc = crc16(buf[i + 1:end])
             crc = _crc_byte(msgdef[1], crc)
             if buf[end] != (crc & 0xFF) or buf[end + 1] != (crc >> 8):
