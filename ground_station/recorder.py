@@ -13,8 +13,9 @@ Topics (times ``t_s`` in simulated seconds; log time is the same in ns):
 ==================  =========================================================
 ``/truth/pose``     physics state per boat every ``truth_every`` steps:
                     boat, x_m, y_m, yaw_rad, u_mps, v_mps, r_radps
-``/mocap/pose``     what the motion capture delivered: boat, frame, x_m,
-                    y_m, yaw_rad, valid
+``/mocap/frame``    what the motion capture delivered, one entry a frame:
+                    frame, stamp_s, and per boat (lists in one order) boat,
+                    x_m, y_m, yaw_rad, valid
 ``/boat/motors``    boat, left_us, right_us (pulse widths; None: no pulse),
                     left_permille, right_permille
 ``/boat/state``     boat, state, failsafe (when the agent reports them)
@@ -51,6 +52,18 @@ def _clean(v):
     return v
 
 
+_NUMBER_TYPES = frozenset((int, float, bool))
+
+
+def _plain_numbers(v):
+    """A list of ints, floats and bools, all finite (sums of finite numbers can only
+    overflow to inf, which sends a plain list to the slow path: still right)."""
+    if not set(map(type, v)) <= _NUMBER_TYPES:
+        return False
+    s = sum(v)
+    return not s - s
+
+
 class Record:
     def __init__(self):
         self.entries = []                  # (topic, t_us, dict)
@@ -61,6 +74,9 @@ class Record:
         for v in fields.values():
             if type(v) is float:
                 if v - v:                  # NaN or infinite (finite: 0.0)
+                    break
+            elif type(v) is list:          # a column: plain numbers, all finite
+                if not _plain_numbers(v):
                     break
             elif type(v) not in _PLAIN_NOT_FLOAT:
                 break

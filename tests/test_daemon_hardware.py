@@ -68,6 +68,6 @@ def test_daemon_runs_the_fleet_through_a_serial_port_and_natnet(tank_hil, tmp_pa
     phases = [m["phase"] for t, _, m in entries if t == "/daemon/phase"]
     assert phases == ["started", "finished"]
     # the poses came through NatNet and the boats answered through the pty
-    assert any(t == "/mocap/pose" for t, _, _ in entries)
+    assert any(t == "/mocap/frame" and m["boat"] for t, _, m in entries)
     heard = {m["boat"] for t, _, m in entries if t == "/station/rx"}
     assert heard == {b.system_id for b in world.boats}

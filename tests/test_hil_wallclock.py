@@ -147,16 +147,16 @@ def test_go_is_acknowledged_and_the_boat_moves_to_its_task(run, tank):
 def test_station_frames_are_the_virtual_mocaps_frames_through_natnet(run):
     world, _ = run
     sent = {f.frame_number: f for f in world.mocap_log.sent}
-    got = _records(world, "/mocap/pose")
+    got = _records(world, "/mocap/frame")
     assert got and world.mocap_source.stats["frames"] > 0.9 * len(sent)
-    frames = []
     for r in got:
         f = sent[r["frame"]]                                # only frames the mocap made
         assert r["stamp_s"] == f.timestamp_s
-        p = f.poses[_body(world, r["boat"])]
-        assert abs(r["x_m"] - p.x_m) < 1e-6 and abs(r["y_m"] - p.y_m) < 1e-6   # float32 on the wire
-        if not frames or frames[-1] != r["frame"]:
-            frames.append(r["frame"])
+        assert sorted(r["boat"]) == sorted(b.system_id for b in world.boats)
+        for sid, x, y in zip(r["boat"], r["x_m"], r["y_m"]):
+            p = f.poses[_body(world, sid)]
+            assert abs(x - p.x_m) < 1e-6 and abs(y - p.y_m) < 1e-6   # float32 on the wire
+    frames = [r["frame"] for r in got]
     assert frames == sorted(set(frames))                    # in order, each once
 
 

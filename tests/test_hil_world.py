@@ -143,7 +143,7 @@ def test_record_round_trips_through_mcap(tmp_path):
                       out=tmp_path / "run.mcap")
     assert read_mcap(tmp_path / "run.mcap") == res.record.entries
     topics = {t for t, _, _ in res.record.entries}
-    assert {"/truth/pose", "/mocap/pose", "/boat/motors", "/uart", "/station/rx", "/station/tx"} <= topics
+    assert {"/truth/pose", "/mocap/frame", "/boat/motors", "/uart", "/station/rx", "/station/tx"} <= topics
 
 
 # --- failsafes: mocap dropout stops, heartbeat loss holds, e-stop latches ----------------

@@ -163,7 +163,7 @@ def test_bad_files(capsys, tmp_path, short_run, mcap_path):
         capsys, poses, "--thrust", thrust, "--body", "boat9")
     assert "needs the thrust log too" in _err(capsys, poses)
     assert "several boats (1, 2): choose one with --boat" in _err(capsys, mcap_path)
-    assert f"{mcap_path}: no /mocap/pose messages for boat 5" in _err(capsys, mcap_path, "--boat", 5)
+    assert f"{mcap_path}: no mocap poses for boat 5" in _err(capsys, mcap_path, "--boat", 5)
     bad = tmp_path / "bad.csv"
     bad.write_text("t,boat,l,r\n0,boat1,0,0\n")
     assert f"{bad}:1: columns must be" in _err(capsys, poses, "--thrust", bad)

@@ -16,7 +16,7 @@ snippet (the fields of hil_tests.hull_params.HullParams) to paste into the
 site's boat model. docs/identify.md has the method and the input formats.
 
 RUN is either
-  an MCAP recording (HIL or daemon) with /mocap/pose and /boat/motors
+  an MCAP recording (HIL or daemon) with /mocap/frame (or /mocap/pose) and /boat/motors
   (JSON messages); pick the boat with --boat ID when it holds several; or
   a Motive CSV export of rigid-body poses (quaternions, header on) with
   --thrust THRUST.csv: time_s,boat,left_us,right_us (pulse microseconds) or

@@ -176,18 +176,28 @@ class RadioBridge:
             frame = self.mocap.poll(0.0)
             if frame is None:
                 return
+            # one record a frame, columns per boat: a pose each would be 6,000
+            # records a second for 50 boats at 120 Hz
+            ids, xs, ys, yaws, valids = [], [], [], [], []
+            by_body, on_pose, seen, poses = self.by_body, self.on_pose, self.bodies_seen, self.poses
             for body_id, pose in frame.poses.items():
-                boat = self.by_body.get(body_id)
+                boat = by_body.get(body_id)
                 if boat is None:
                     continue
-                self.record.add("/mocap/pose", self.clock.now_us, boat=boat.system_id,
-                                frame=frame.frame_number, stamp_s=frame.timestamp_s, x_m=pose.x_m,
-                                y_m=pose.y_m, yaw_rad=pose.yaw_rad, valid=pose.valid)
-                self.on_pose(boat, pose, now)
+                ids.append(boat.system_id)
+                xs.append(pose.x_m)
+                ys.append(pose.y_m)
+                yaws.append(pose.yaw_rad)
+                valids.append(pose.valid)
+                on_pose(boat, pose, now)
                 if not pose.valid:
                     continue
-                self.bodies_seen.add(body_id)
-                self.poses[boat.system_id] = (pose.x_m, pose.y_m, pose.yaw_rad, now)
+                seen.add(body_id)
+                poses[boat.system_id] = (pose.x_m, pose.y_m, pose.yaw_rad, now)
+            if ids:
+                self.record.add("/mocap/frame", self.clock.now_us, frame=frame.frame_number,
+                                stamp_s=frame.timestamp_s, boat=ids, x_m=xs, y_m=ys, yaw_rad=yaws,
+                                valid=valids)
 
     def _relay(self, now):
         if self.suppress["poses"]:

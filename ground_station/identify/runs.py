@@ -7,9 +7,12 @@ Two inputs give one :class:`Run`:
   ``time_s,boat,left_permille,right_permille`` in the boats' per-mille
   commands; the header says which);
 * an MCAP recording (JSON messages, jsonschema schemas) with the topics
-  ``/mocap/pose`` ``{boat, x_m, y_m, yaw_rad, valid}`` plus ``stamp_s`` (the
-  frame's own mocap time: when the pose was true; the log time is when the
-  station received it, latency included, and is used only without a stamp)
+  ``/mocap/frame`` ``{frame, stamp_s, boat: [...], x_m: [...], y_m: [...],
+  yaw_rad: [...], valid: [...]}`` (one message a frame, a column per field;
+  what the station records) or ``/mocap/pose`` ``{boat, x_m, y_m, yaw_rad,
+  valid}`` (one message a pose) plus ``stamp_s`` (the frame's own mocap
+  time: when the pose was true; the log time is when the station received
+  it, latency included, and is used only without a stamp)
   and ``/boat/motors`` ``{boat, left_us, right_us}`` (``null``/NaN: no pulse;
   logged on change, each pair holds until the next), times ``t_s`` or else
   the message's log time.
@@ -34,6 +37,7 @@ from hil_tests.esc import permille_to_pulse_us
 from ..errors import UsageError
 
 POSE_TOPIC = "/mocap/pose"
+FRAME_TOPIC = "/mocap/frame"
 MOTORS_TOPIC = "/boat/motors"
 LENGTH_UNITS_M = {"meters": 1.0, "centimeters": 0.01, "millimeters": 0.001}
 
@@ -229,12 +233,20 @@ def read_mcap_run(path, boat=None):
     try:
         with open(path, "rb") as f:
             for _schema, channel, message in make_reader(f).iter_messages(
-                    topics=[POSE_TOPIC, MOTORS_TOPIC], log_time_order=True):
+                    topics=[FRAME_TOPIC, POSE_TOPIC, MOTORS_TOPIC], log_time_order=True):
                 if channel.message_encoding != "json":
                     raise RunError(f"{path}: topic {channel.topic} is {channel.message_encoding!r}, "
                                    "expected JSON messages")
                 try:
                     m = json.loads(message.data)
+                    if channel.topic == FRAME_TOPIC:
+                        t = float(m["stamp_s"]) if m.get("stamp_s") is not None else message.log_time / 1e9
+                        cols = (m["boat"], m["x_m"], m["y_m"], m["yaw_rad"], m["valid"])
+                        if len({len(c) for c in cols}) != 1:
+                            raise ValueError("boat, x_m, y_m, yaw_rad and valid differ in length")
+                        for b, x, y, a, ok in zip(*cols):
+                            poses.setdefault(str(b), []).append((t, _num(x), _num(y), _num(a), bool(ok)))
+                        continue
                     key = str(m["boat"])
                     logged = float(m["t_s"]) if m.get("t_s") is not None else message.log_time / 1e9
                     if channel.topic == POSE_TOPIC:
@@ -253,14 +265,14 @@ def read_mcap_run(path, boat=None):
     except McapError as err:
         raise RunError(f"{path}: not a readable MCAP file ({err})") from None
     if not poses:
-        raise RunError(f"{path}: no {POSE_TOPIC} messages")
+        raise RunError(f"{path}: no {FRAME_TOPIC} or {POSE_TOPIC} messages")
     if boat is None:
         if len(poses) > 1:
             raise RunError(f"{path}: several boats ({', '.join(sorted(poses))}): choose one with --boat")
         boat = next(iter(poses))
     boat = str(boat)
     if boat not in poses:
-        raise RunError(f"{path}: no {POSE_TOPIC} messages for boat {boat} (boats: {', '.join(sorted(poses))})")
+        raise RunError(f"{path}: no mocap poses for boat {boat} (boats: {', '.join(sorted(poses))})")
     if boat not in motors:
         raise RunError(f"{path}: no {MOTORS_TOPIC} messages for boat {boat}")
     p = np.asarray(sorted(poses[boat]), dtype=float)
