@@ -101,3 +101,22 @@ def test_boats_end_where_the_allocator_sent_them():
         assert link.last_status["task"] == daemon.fleet.commanded(name), name
     moved = {x["boat"] for x in decided}
     assert any(daemon.fleet.commanded(b) != 0 for b in moved)   # some boat left t1 for good
+
+
+def test_the_missions_daemon_section_sets_the_policy_and_flags_override_it(capsys, tmp_path):
+    text = open(TANK).read().replace(
+        "name: tank_experiment",
+        "name: tank_experiment\ndaemon: {policy: arrivals, transit_aware: true, pose_lost_s: 2.5, "
+        "capture_margin_m: 0.3}", 1)
+    path = tmp_path / "tank_daemon.yaml"
+    path.write_text(text)
+    world, daemon = run_sim(load_mission(path), seed=1, duration_s=5.0)
+    assert daemon.fleet.policy == "arrivals" and daemon.transit_aware is True
+    assert daemon.fleet.lost_s == 2.5 and daemon.fleet.stale_s == 0.1
+    assert daemon.fleet.capture_radius_m == pytest.approx(0.25 + 0.3)
+    assert daemon.allocator.transit_aware is True
+    s = run_json(capsys, path, "--sim", "--duration", 5, "--policy", "commanded", "--no-transit-aware",
+                 "--log", tmp_path / "o.mcap")
+    assert (s["policy"], s["transit_aware"]) == ("commanded", False)
+    s = run_json(capsys, path, "--sim", "--duration", 5, "--log", tmp_path / "m.mcap")
+    assert (s["policy"], s["transit_aware"]) == ("arrivals", True)

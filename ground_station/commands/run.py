@@ -1,5 +1,6 @@
 """``flotilla run MISSION --sim``: the daemon on the lockstep HIL, a summary at the end."""
 
+import argparse
 import json
 import sys
 import time
@@ -65,10 +66,12 @@ def add_arguments(parser):
     parser.add_argument("--seed", type=int, default=0, help="seed of the switching and the simulation (0)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="seconds of allocation (default: the mission's duration_s)")
-    parser.add_argument("--policy", choices=("commanded", "arrivals"), default="commanded",
-                        help="what X counts: the commanded task (the paper's, default) or arrivals only")
-    parser.add_argument("--transit-aware", action="store_true",
-                        help="a boat in transit is not eligible to switch until it arrives")
+    parser.add_argument("--policy", choices=("commanded", "arrivals"), default=None,
+                        help="what X counts: the commanded task (the paper's) or arrivals only "
+                             "(default: the mission's daemon.policy, else commanded)")
+    parser.add_argument("--transit-aware", action=argparse.BooleanOptionalAction, default=None,
+                        help="a boat in transit is not eligible to switch until it arrives "
+                             "(default: the mission's daemon.transit_aware, else off)")
     parser.add_argument("--log", metavar="PATH", default=None,
                         help="MCAP recording of the run (default runs/MISSION-UTCTIME.mcap)")
     parser.add_argument("--key", metavar="FILE", default=None,
@@ -93,7 +96,7 @@ def _log_path(args, mission):
     return path
 
 
-def run_sim(mission, seed=0, agents=None, duration_s=None, policy="commanded", transit_aware=False,
+def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_aware=None,
             progress=None):
     """The daemon on the lockstep HIL; returns (world, daemon)."""
     from hil_tests.world import LockstepWorld

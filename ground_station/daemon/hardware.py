@@ -65,8 +65,8 @@ def read_key(path):
     return key
 
 
-def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy="commanded",
-                 transit_aware=False, step_s=STEP_S, ready_timeout_s=10.0, settle_s=10.0,
+def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=None,
+                 transit_aware=None, step_s=STEP_S, ready_timeout_s=None, settle_s=10.0,
                  progress=None, stop=None):
     """Run the mission on the hardware; returns the DaemonStation when it ended.
 
@@ -86,7 +86,7 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy="
                                duration_s=duration_s, policy=policy, transit_aware=transit_aware,
                                ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
                                signing_clock=time.time)
-        limit_s = ready_timeout_s + daemon.duration_s + settle_s
+        limit_s = daemon.ready_timeout_s + daemon.duration_s + settle_s
         k = 0
         try:
             while not daemon.done and clock.monotonic() < limit_s:

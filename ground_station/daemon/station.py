@@ -37,7 +37,7 @@ from .commands import CommandManager
 from .fleet import Fleet
 from .radio_bridge import RadioBridge
 
-CAPTURE_MARGIN_M = 0.25       # a boat within circle radius + this of a task is at it
+from ..mission.sections import DAEMON_DEFAULTS
 
 
 class DaemonError(FlotillaError):
@@ -46,19 +46,26 @@ class DaemonError(FlotillaError):
 
 class DaemonStation(RadioBridge):
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
-                 duration_s=None, policy="commanded", transit_aware=False, ready_timeout_s=10.0,
+                 duration_s=None, policy=None, transit_aware=None, ready_timeout_s=None,
                  module="xbee-802.15.4", boats=None, signing_clock=None):
+        """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
+        ``daemon`` section (``flotilla run`` flags override it)."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
+        cfg = {**DAEMON_DEFAULTS, **(getattr(mission, "daemon", None) or {})}
+        if ready_timeout_s is None:
+            ready_timeout_s = cfg["ready_timeout_s"]
         super().__init__(mission, serial, mocap, clock, record, key=key,
                          ready_timeout_s=ready_timeout_s, module=module, boats=boats,
                          signing_clock=signing_clock)
         self.rng = rng
         self.duration_s = float(mission.duration_s if duration_s is None else duration_s)
-        self.transit_aware = bool(transit_aware)
+        self.policy = cfg["policy"] if policy is None else policy
+        self.transit_aware = bool(cfg["transit_aware"] if transit_aware is None else transit_aware)
         names = list(self.boats)
-        self.fleet = Fleet(mission, mission.circle_radius_m + CAPTURE_MARGIN_M, policy=policy,
-                           boats=names)
+        self.fleet = Fleet(mission, mission.circle_radius_m + cfg["capture_margin_m"],
+                           stale_s=cfg["pose_stale_s"], lost_s=cfg["pose_lost_s"],
+                           policy=self.policy, boats=names)
         self.cmds = CommandManager(self.send, clock.monotonic,
                                    first_id=int(rng.integers(1, 65536)))
         self.allocator = None
@@ -183,6 +190,8 @@ class DaemonStation(RadioBridge):
             "time_average": {n: {"mean": float(m), "variance": float(max(v, 0.0))}
                              for n, m, v in zip(names, mean, var)},
             "duration_s": float(span),
+            "policy": self.policy,
+            "transit_aware": self.transit_aware,
             "started_s": self.started_s,
             "commands": {"sent": self.cmds.stats.sent, "retries": self.cmds.stats.retries,
                          "acked": self.cmds.stats.acked, "failed": self.cmds.stats.failed},

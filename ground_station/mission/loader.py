@@ -12,7 +12,7 @@ from collections import deque
 from . import fields as f
 from .allocation import read_allocation
 from .coefficients import check_target_held, read_beta, read_gains
-from .sections import read_bus, read_mocap, read_radio
+from .sections import read_bus, read_daemon, read_mocap, read_radio
 from .simulation import read_simulation
 from .types import Boat, Mission, Task
 from .yamltree import parse_file
@@ -20,7 +20,7 @@ from .yamltree import parse_file
 TOP_KEYS = (
     "name", "site", "duration_s", "circle_radius_m", "tasks", "graph", "team",
     "initial", "target", "target_tolerance", "gains", "beta", "mocap", "radio", "bus",
-    "simulation",
+    "simulation", "daemon",
 )
 REQUIRED = ("name", "site", "duration_s", "tasks", "graph", "team", "initial", "target", "gains")
 DEFAULT_CIRCLE_RADIUS_M = 0.25
@@ -74,6 +74,7 @@ def load_mission(path):
         mocap=read_mocap(top.get("mocap")),
         radio=read_radio(top.get("radio")),
         bus=read_bus(top.get("bus")),
+        daemon=read_daemon(top.get("daemon")),
         simulation=read_simulation(top.get("simulation"), site, [b.name for b in boats],
                                    len(boats) or n_robots),
         raw=root.plain(),

@@ -1,4 +1,4 @@
-"""The optional ``mocap``, ``radio`` and ``bus`` sections: validation and defaults.
+"""The optional ``mocap``, ``radio``, ``bus`` and ``daemon`` sections: validation and defaults.
 
 Each reader returns a plain dict with every key present (defaults filled in).
 """
@@ -34,6 +34,16 @@ BUS_DEFAULTS = {
     "mode": "peer",
     "listen": ["tcp/127.0.0.1:7447"],
     "connect": [],
+}
+
+DAEMON_POLICIES = ("commanded", "arrivals")
+DAEMON_DEFAULTS = {
+    "policy": "commanded",           # X counts the commanded task (the paper's) or arrivals only
+    "transit_aware": False,          # a boat in transit is not eligible to switch until it arrives
+    "capture_margin_m": 0.25,        # at a task: within circle_radius_m + this of it
+    "pose_stale_s": 0.1,             # no valid pose for longer: stale (in X, not eligible)
+    "pose_lost_s": 1.0,              # no valid pose for longer: lost (out of the team)
+    "ready_timeout_s": 10.0,         # the fleet must be ready within this, or the run stops
 }
 
 _HOST = r"[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?"
@@ -131,3 +141,25 @@ def read_bus(node):
 
 __all__ = ["read_mocap", "read_radio", "read_bus", "MOCAP_DEFAULTS", "RADIO_DEFAULTS",
            "BUS_DEFAULTS", "XBEE_BAUDS", "RADIO_MODULES"]
+
+
+def read_daemon(node):
+    """The daemon's settings (``docs/missions.md``, ``daemon``); ``flotilla run`` flags override."""
+    out = dict(DAEMON_DEFAULTS)
+    if node is None:
+        return out
+    m = f.mapping(node, tuple(DAEMON_DEFAULTS))
+    if "policy" in m:
+        out["policy"] = f.string(m["policy"], choices=DAEMON_POLICIES)
+    if "transit_aware" in m:
+        out["transit_aware"] = f.boolean(m["transit_aware"])
+    if "capture_margin_m" in m:
+        out["capture_margin_m"] = f.number(m["capture_margin_m"], 0, lo_open=True, unit="m")
+    for key in ("pose_stale_s", "pose_lost_s", "ready_timeout_s"):
+        if key in m:
+            out[key] = f.number(m[key], 0, lo_open=True, unit="s")
+    if out["pose_stale_s"] > out["pose_lost_s"]:
+        node_at = m["pose_stale_s"] if "pose_stale_s" in m else m["pose_lost_s"]
+        raise node_at.error(f"pose_stale_s ({out['pose_stale_s']:g} s) must not exceed pose_lost_s "
+                            f"({out['pose_lost_s']:g} s)")
+    return out

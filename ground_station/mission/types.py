@@ -56,6 +56,7 @@ class Mission:
     raw: dict = field(default_factory=dict, repr=False)  # the parsed YAML, for later sections
     target_tolerance: float = 1.0  # robots; K's stationary mean is within this of target per task
     simulation: dict = field(default_factory=dict)  # the HIL's settings (mission.simulation)
+    daemon: dict = field(default_factory=dict)      # the daemon's settings (sections.DAEMON_DEFAULTS)
 
     @property
     def task_names(self):
