@@ -84,5 +84,5 @@ class PinMotor:
 
     def pulse_ns(self):
         """Pulse width on the pin, ns; -1 when none is set."""
-        ns = self.motor.pwm.duty_ns()
+        ns = self.motor.pwm.ns         # the pin's state (what duty_ns() returns)
         return -1 if ns is None else ns
