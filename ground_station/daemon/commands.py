@@ -55,6 +55,7 @@ ESTOP_COPIES = 15            # 0.3**15 = 1.4e-8
 ESTOP_SPACING_S = 0.005
 ESTOP_CONFIRM_S = 2.5        # two 1 Hz statuses and some
 _EPS = 1e-9
+ACK_HISTORY = 1024           # latest ACK latencies kept for the live status
 
 
 @dataclass
@@ -68,6 +69,7 @@ class Command:
     task: int | None = None
     sent_at_s: float | None = None
     attempts: int = 0
+    first_sent_at_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,11 @@ class CommandStats:
     superseded: int = 0
     stale_acks: int = 0
     estop_copies: int = 0
+    # ACK latency (first attempt sent -> its ACK, s): run totals, and the latest acks
+    # as (t_s, latency_s) for the live status's windows
+    ack_latency_total_s: float = 0.0
+    ack_latency_max_s: float = 0.0
+    recent_acks: deque = field(default_factory=lambda: deque(maxlen=ACK_HISTORY))
 
 
 @dataclass
@@ -198,6 +205,10 @@ class CommandManager:
         if q and q[0].sent_at_s is not None and q[0].command_id == command_ref and q[0].command == command:
             c = q.popleft()
             self.stats.acked += 1
+            latency = now - c.first_sent_at_s
+            self.stats.ack_latency_total_s += latency
+            self.stats.ack_latency_max_s = max(self.stats.ack_latency_max_s, latency)
+            self.stats.recent_acks.append((now, latency))
             self._events.append(CommandEvent("acked", boat, now, c.command_id, c.command, c.kind,
                                              int(result), c.attempts))
             if c.kind == "estop" and result == MAV_RESULT_ACCEPTED:
@@ -298,6 +309,8 @@ class CommandManager:
             self.stats.sent += 1
             if c.attempts:
                 self.stats.retries += 1
+            else:
+                c.first_sent_at_s = now
             c.attempts += 1
             c.sent_at_s = now
             return

@@ -67,6 +67,21 @@ class StationStats:
     commands_failed: int = 0
     rx16_frames: int = 0
     unknown_sources: dict = field(default_factory=dict)
+    # link statistics (the live status, ground_station/daemon/status.py)
+    bytes_out: int = 0               # bytes written to the station's serial port
+    bytes_in: int = 0                # bytes read from it
+    tx_status_failed: int = 0        # TX status reports of a unicast that was not delivered
+    mocap_frames: int = 0            # motion-capture frames taken
+    mocap_frames_lost: int = 0       # gaps in the mocap frame counter
+    last_mocap_frame: int | None = None
+
+    def mocap_frame(self, number):
+        """Count a mocap frame; a jump in its number counts the frames skipped as lost."""
+        last = self.last_mocap_frame
+        if last is not None and number > last + 1:
+            self.mocap_frames_lost += number - last - 1
+        self.last_mocap_frame = number
+        self.mocap_frames += 1
 
 
 class RadioBridge:
@@ -114,7 +129,9 @@ class RadioBridge:
 
     # --- wire ----------------------------------------------------------------
     def _write_frame(self, frame_data):
-        self.ser.write(XF.encode_frame(frame_data, self.escaped))
+        data = XF.encode_frame(frame_data, self.escaped)
+        self.ser.write(data)
+        self.stats.bytes_out += len(data)
 
     def _next_frame_id(self):
         self._frame_id = self._frame_id % 255 + 1
@@ -176,6 +193,7 @@ class RadioBridge:
             frame = self.mocap.poll(0.0)
             if frame is None:
                 return
+            self.stats.mocap_frame(frame.frame_number)
             # one record a frame, columns per boat: a pose each would be 6,000
             # records a second for 50 boats at 120 Hz
             ids, xs, ys, yaws, valids = [], [], [], [], []
@@ -214,7 +232,9 @@ class RadioBridge:
         n = self.ser.in_waiting
         if not n:
             return
-        for fr in self.decoder.feed(self.ser.read(n)):
+        data = self.ser.read(n)
+        self.stats.bytes_in += len(data)
+        for fr in self.decoder.feed(data):
             if isinstance(fr, XF.AtResponse):
                 self.at_answered = True
             elif isinstance(fr, (XF.TxStatus802, XF.TxStatus)):
@@ -228,6 +248,8 @@ class RadioBridge:
     def _tx_status(self, fr, now):
         name = self._frame_boat.pop(fr.frame_id, None)
         ok = fr.status == 0 if isinstance(fr, XF.TxStatus802) else fr.delivery == 0
+        if not ok:
+            self.stats.tx_status_failed += 1
         if name is not None and not ok:
             self.boats[name].no_ack_reports += 1
 
