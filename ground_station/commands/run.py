@@ -31,11 +31,26 @@ starts when every rigid body is seen and every boat is heard, runs
 duration_s, then holds every boat. --seed replays the switching and the
 simulation exactly.
 
-Prints switches (total and per boat), the final counts and the time
-averaged mean and variance per task; --json prints one object with
-switches, switches_per_boat, final_counts, time_average {task: {mean,
-variance}}, duration_s, wall_s, log. The whole run is recorded as MCAP
-(--log, default runs/MISSION-UTCTIME.mcap).
+While it runs, stderr shows the status: on a terminal a live table
+(refreshed once a second of wall time, also in a fast --sim run) of the
+counts per task against the target and the model's predicted band (the
+exact stationary mean +-2 sd for the mission's K, beta, N), the switches,
+each boat's state and pose age, and the link: mocap rate (a warning outside
+80-120% of mocap.rate_hz), radio load (a warning above 70% of the UART's
+baud/10 bytes per second), ACK latency (a warning above 200 ms) and lost
+frames (mocap frame-counter gaps, TX status failures). When stderr is not a
+terminal, or with --json, it prints plain lines instead (no escape codes):
+when the mission starts and ends and every 10 s of wall time between.
+--quiet prints no status.
+
+At the end it prints switches (total and per boat), the final counts, the
+time averaged and the predicted mean and variance per task and the link
+statistics; --json prints one object with switches, switches_per_boat,
+final_counts, time_average {task: {mean, variance}}, duration_s, wall_s,
+log, commands, link {mocap_rate_hz, mocap_frames_lost, load_out, load_in,
+tx_status_failed, ack_latency_s {n, mean, max}, warnings, ...} and predicted
+{method, band, tasks {task: {mean, variance, band}}}. The whole run is
+recorded as MCAP (--log, default runs/MISSION-UTCTIME.mcap).
 
 Without --sim the daemon talks to the hardware the mission names: the
 station's XBee on radio.port at radio.baud (pyserial), the Motive stream of
@@ -50,6 +65,7 @@ Examples:
   flotilla run config/missions/tank_experiment.yaml --sim
   flotilla run config/missions/tank_experiment.yaml --sim --agents micropython --seed 3 --json
   flotilla run config/missions/tank_experiment.yaml --sim --log runs/trial1.mcap
+  flotilla run config/missions/tank_experiment.yaml --sim --quiet > summary.txt
 """
 
 MAX_DURATION_S = 24 * 3600.0
@@ -77,6 +93,9 @@ def add_arguments(parser):
     parser.add_argument("--key", metavar="FILE", default=None,
                         help="the fleet's 32-byte signing key (hardware runs with radio.signing; mode 600)")
     parser.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no status while it runs (default: a live table on a terminal, "
+                             "else a plain line every 10 s of wall time on stderr)")
 
 
 def _log_path(args, mission):
@@ -98,7 +117,8 @@ def _log_path(args, mission):
 
 def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_aware=None,
             progress=None):
-    """The daemon on the lockstep HIL; returns (world, daemon)."""
+    """The daemon on the lockstep HIL; returns (world, daemon). ``progress(t_s, daemon)``
+    is called after every step (it decides itself how often to show anything)."""
     from hil_tests.world import LockstepWorld
 
     from ..daemon.station import DaemonStation
@@ -116,7 +136,7 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     try:
         while not daemon.done and world.time() < limit_s:
             world.step()
-            if progress is not None and world._steps % 100 == 0:
+            if progress is not None:
                 progress(world.time(), daemon)
     finally:
         world.shutdown()
@@ -130,14 +150,36 @@ def run(args):
     if args.duration is not None and not 0 < args.duration <= MAX_DURATION_S:
         raise UsageError(f"--duration must be in (0, {MAX_DURATION_S:g}] s, got {args.duration:g}")
     log = _log_path(args, mission)
-    tty = sys.stderr.isatty()
+    display, reporter = _status_display(args)
+    with display:
+        daemon, record, agents, world, wall = _run(args, mission, log, reporter)
+        if reporter is not None:
+            reporter.final(daemon)
+    return _report(args, mission, log, daemon, record, agents, world, wall)
 
-    def progress(t, daemon):
-        if tty:
-            phase = "waiting for the fleet" if daemon.started_s is None else \
-                f"{t - daemon.started_s:6.1f} s of {daemon.duration_s:g}, {sum(daemon.switches.values())} switches"
-            print(f"\rrun: {phase}   ", end="", file=sys.stderr, flush=True)
 
+def _status_display(args):
+    """(context manager, progress callback or None): the live rich status on a terminal
+    (not with --json); else plain lines on stderr, no escape codes: when the mission
+    starts and ends, every PLAIN_PERIOD_S of wall time between, and one at the end
+    (a fleet that never gets ready gives only its error line); nothing with --quiet."""
+    from contextlib import nullcontext
+
+    from ..daemon import status as S
+
+    if args.quiet:
+        return nullcontext(), None
+    if sys.stderr.isatty() and not args.json:
+        from rich.console import Console
+
+        live = S.LiveStatus(Console(file=sys.stderr))
+        return live, S.StatusReporter(live.show, S.LIVE_PERIOD_S)
+    plain = S.PlainStatus(sys.stderr)
+    return plain, S.StatusReporter(plain.show, S.PLAIN_PERIOD_S, at_first_call=False)
+
+
+def _run(args, mission, log, progress):
+    world = None
     t0 = time.perf_counter()
     if args.sim:
         if args.key:
@@ -160,14 +202,24 @@ def run(args):
         finally:
             record.write_mcap(log, metadata={"mission": mission.source, "seed": args.seed})
     wall = time.perf_counter() - t0
-    if tty:
-        print(file=sys.stderr)
+    return daemon, record, agents, world, wall
+
+
+def _report(args, mission, log, daemon, record, agents, world, wall):
+    from ..daemon.status import BAND_SIGMAS, link_summary, station_prediction
+
     if args.sim:
         record.write_mcap(log, metadata={"mission": mission.source, "seed": args.seed,
                                          "agents": ",".join(world.kinds)})
     summary = daemon.summary()
+    pred = station_prediction(daemon)
     summary.update({"wall_s": round(wall, 3), "log": str(log), "seed": args.seed,
-                    "agents": agents})
+                    "agents": agents, "link": link_summary(daemon),
+                    "predicted": None if pred is None else {
+                        "method": pred.method, "band": f"mean +-{BAND_SIGMAS:g} sd, clipped to [0, N]",
+                        "tasks": {n: {"mean": pred.mean[i], "variance": pred.variance[i],
+                                      "band": list(pred.band(i))}
+                                  for i, n in enumerate(mission.task_names)}}})
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -176,13 +228,25 @@ def run(args):
     print(f"  switches {summary['switches']} (per boat: "
           + ", ".join(f"{k} {v}" for k, v in summary["switches_per_boat"].items()) + ")")
     target = dict(zip(mission.task_names, (int(v) for v in mission.target)))
-    print("  task   final  target  time-average mean  variance")
+    p = summary["predicted"]
+    print("  task   final  target  time-average mean  variance  predicted mean  variance"
+          + (f" ({p['method']})" if p else ""))
     for name in mission.task_names:
         ta = summary["time_average"][name]
+        pt = f"{p['tasks'][name]['mean']:14.2f}  {p['tasks'][name]['variance']:8.2f}" if p else "    -"
         print(f"  {name:<6} {summary['final_counts'][name]:5d}  {target[name]:6d}  "
-              f"{ta['mean']:17.2f}  {ta['variance']:8.2f}")
+              f"{ta['mean']:17.2f}  {ta['variance']:8.2f}  {pt}")
     c = summary["commands"]
     print(f"  commands: {c['sent']} sent, {c['retries']} retries, {c['acked']} acknowledged, "
           f"{c['failed']} failed")
+    lk = summary["link"]
+    ack = lk["ack_latency_s"]
+    rate = "-" if lk["mocap_rate_hz"] is None else f"{lk['mocap_rate_hz']:.1f}"
+    load = "-" if lk["load_out"] is None else f"{100 * lk['load_out']:.0f}% out, {100 * lk['load_in']:.0f}% in"
+    print(f"  link: mocap {rate} of {lk['mocap_nominal_hz']:g} Hz, {lk['mocap_frames_lost']} frames lost; "
+          f"radio {load}; {lk['tx_status_failed']} TX status failures; ACK latency "
+          + ("-" if not ack["n"] else f"mean {1e3 * ack['mean']:.0f} ms, max {1e3 * ack['max']:.0f} ms"))
+    for w in lk["warnings"]:
+        print(f"  warning: {w}")
     print(f"  log {log}")
     return 0

@@ -94,7 +94,7 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
                     _hold_all(daemon)
                     break
                 daemon.step()
-                if progress is not None and k % 100 == 0:
+                if progress is not None:        # every pass: it decides how often to show
                     progress(clock.monotonic(), daemon)
                 k += 1
                 delay = k * step_s - clock.monotonic()

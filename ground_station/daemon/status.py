@@ -1,0 +1,485 @@
+"""The daemon's live status: a plain model of the running station, and its renderings.
+
+Three layers, so that the part that decides what is shown (and what warns)
+is tested without a terminal:
+
+* :class:`LinkMeter` turns the station's cumulative link counters (mocap
+  frames and counter gaps, serial bytes, TX status failures, ACK latencies)
+  into a :class:`LinkSample`: rates over the window since its last sample,
+  on the station's clock (simulated seconds in ``--sim``, so the mocap rate
+  is compared with the mission's nominal rate in the clock it runs on);
+* :func:`build_status` is a pure function from the station, a link sample
+  and the model's prediction to a :class:`Status` (plain data: task rows
+  with the count, the target and the predicted band, boat rows with state
+  and pose age, link rows each with its warning or None);
+* :func:`render` draws a Status as rich tables, :func:`plain_line` as one
+  line without escape codes; :class:`StatusReporter` calls either at most
+  every ``period_s`` of *wall* time (a sim run goes ~30x faster than real
+  time: refreshing by simulated time would flood the terminal).
+
+Warnings (each threshold a constant here, and nowhere else):
+
+* mocap rate outside ``MOCAP_RATE_BAND`` (80 % .. 120 %) of the mission's
+  ``mocap.rate_hz`` (80 % and 120 % themselves do not warn);
+* radio load: bytes per second in either direction of the station's UART
+  above ``LOAD_LIMIT`` (70 %, the link budget's ceiling,
+  ``drivers/mavlink/budget.py``) of its capacity, baud / 10 (8N1);
+* ACK latency (a command's first frame sent to its COMMAND_ACK; retries
+  included) above ``ACK_LATENCY_WARN_S`` (200 ms: a boat answers in
+  70-110 ms in the HIL, a retry is due after 300 ms) for the slowest ACK of
+  the window;
+* lost frames: any mocap frame skipped by the frame counter, or any TX
+  status of a unicast saying it was not delivered, in the window.
+
+The predicted band is the exact model's stationary law of the count at each
+task for the rates the allocator uses (the mission's K, beta, N): mean +-
+2 standard deviations, clipped to [0, N]. It comes from the master equation
+when the team fits its state limit, else from the closed second moments
+(``flotilla design`` does the same), else there is no band.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+from drivers.mavlink.budget import LOAD_LIMIT, UART_BITS_PER_BYTE
+
+MOCAP_RATE_BAND = (0.80, 1.20)    # fraction of the nominal mocap rate that does not warn
+ACK_LATENCY_WARN_S = 0.200        # slowest ACK of a window above this warns, s
+BAND_SIGMAS = 2.0                 # predicted band: mean +- this many standard deviations
+MIN_WINDOW_S = 0.5                # station-clock seconds before a window gives rates
+LIVE_PERIOD_S = 1.0               # terminal refresh, wall seconds
+PLAIN_PERIOD_S = 10.0             # one plain line this often when stderr is not a terminal
+MAX_BOAT_ROWS = 12                # boats listed in the live table (those needing attention first)
+
+
+# --- the model's prediction ------------------------------------------------------
+@dataclass(frozen=True)
+class Prediction:
+    """Stationary mean and variance (robots, robots^2) per task; ``method``: exact | moments."""
+
+    method: str
+    mean: tuple
+    variance: tuple
+    n_robots: int
+
+    def band(self, task):
+        """(low, high) robots: mean +- BAND_SIGMAS sd, clipped to [0, N]."""
+        m, sd = self.mean[task], math.sqrt(max(self.variance[task], 0.0))
+        return max(0.0, m - BAND_SIGMAS * sd), min(float(self.n_robots), m + BAND_SIGMAS * sd)
+
+
+def predict(edge_rates, n_robots, initial, target=None, names=None):
+    """The stationary law for ``edge_rates`` (an :class:`~ground_station.model.rates.EdgeRates`)
+    and ``n_robots``; None when neither the exact solver nor the moments can answer."""
+    import numpy as np
+
+    from ..errors import ModelError
+    from ..model.master import MAX_STATES, MasterEquation, n_states
+    from ..model.moments import stationary_moments
+
+    n = int(n_robots)
+    try:
+        if n_states(n, edge_rates.n_tasks) <= MAX_STATES:
+            me = MasterEquation(edge_rates, n)
+            pi = me.stationary(me.point_mass(initial))
+            mean, var, method = me.mean(pi), np.diag(me.covariance(pi)), "exact"
+        else:
+            mean, cov = stationary_moments(edge_rates, n, target=target, names=names)
+            var, method = np.diag(cov), "moments"
+    except ModelError:
+        return None
+    return Prediction(method, tuple(float(v) for v in mean), tuple(float(v) for v in var), n)
+
+
+def station_prediction(station):
+    """The prediction for the rates the station's allocator uses (None before the start)."""
+    if station.allocator is None:
+        return None
+    m = station.mission
+    return predict(station.allocator.edge_rates, m.n_robots, m.initial, m.target, m.task_names)
+
+
+# --- link statistics -----------------------------------------------------------------
+@dataclass(frozen=True)
+class LinkSample:
+    """Link health over ``window_s`` seconds of the station's clock; rates None when
+    the window is shorter than MIN_WINDOW_S."""
+
+    window_s: float
+    mocap_hz: float | None
+    mocap_nominal_hz: float
+    mocap_lost: int               # frames skipped by the mocap frame counter in the window
+    mocap_lost_total: int
+    out_bytes_per_s: float | None  # the station's UART, both directions
+    in_bytes_per_s: float | None
+    capacity_bytes_per_s: float
+    tx_failed: int                # TX status failures in the window
+    tx_failed_total: int
+    acks: int                     # ACKs in the window, and their latency (s)
+    ack_latency_mean_s: float | None
+    ack_latency_max_s: float | None
+
+
+def _counters(station):
+    s = station.stats
+    return (s.mocap_frames, s.mocap_frames_lost, s.bytes_out, s.bytes_in, s.tx_status_failed)
+
+
+class LinkMeter:
+    """Windows of the station's link counters: each :meth:`sample` covers the time since
+    the previous one (the first: since the station's clock read 0)."""
+
+    def __init__(self, station):
+        self.station = station
+        self._t = 0.0
+        self._c = (0, 0, 0, 0, 0)
+
+    def sample(self, now_s=None):
+        st = self.station
+        now = st.clock.monotonic() if now_s is None else float(now_s)
+        c = _counters(st)
+        d = [b - a for a, b in zip(self._c, c)]
+        window = now - self._t
+        lat = [x for t, x in st.cmds.stats.recent_acks if self._t < t <= now]
+        ok = window >= MIN_WINDOW_S
+        out = LinkSample(
+            window_s=window,
+            mocap_hz=d[0] / window if ok else None,
+            mocap_nominal_hz=float(st.mission.mocap["rate_hz"]),
+            mocap_lost=d[1], mocap_lost_total=c[1],
+            out_bytes_per_s=d[2] / window if ok else None,
+            in_bytes_per_s=d[3] / window if ok else None,
+            capacity_bytes_per_s=st.mission.radio["baud"] / UART_BITS_PER_BYTE,
+            tx_failed=d[4], tx_failed_total=c[4],
+            acks=len(lat),
+            ack_latency_mean_s=sum(lat) / len(lat) if lat else None,
+            ack_latency_max_s=max(lat) if lat else None)
+        if ok:
+            self._t, self._c = now, c
+        return out
+
+
+# --- the status model ------------------------------------------------------------------
+@dataclass(frozen=True)
+class TaskRow:
+    name: str
+    count: int
+    target: int
+    band: tuple | None            # (low, high) robots, or None without a prediction
+    predicted_mean: float | None
+    time_mean: float | None       # time average of the count since the start
+    outside: bool                 # count outside the band
+
+
+@dataclass(frozen=True)
+class BoatRow:
+    name: str
+    state: str                    # the fleet's: at_task, transit, stale, silent, estopped, lost
+    task: str | None              # where it counts in X
+    commanded: str | None
+    pose_age_s: float | None      # since its last valid mocap pose (None: never seen)
+    heard_age_s: float | None     # since its last telemetry
+    switches: int
+    pending: int                  # commands not acknowledged yet
+    unresponsive: bool
+
+
+@dataclass(frozen=True)
+class LinkRow:
+    name: str
+    value: str
+    warning: str | None
+
+
+@dataclass(frozen=True)
+class Status:
+    t_s: float                    # the station's clock
+    phase: str                    # waiting, running, holding, done
+    elapsed_s: float              # of allocation
+    duration_s: float
+    switches: int
+    team_size: int
+    n_robots: int
+    prediction_method: str | None
+    tasks: tuple
+    boats: tuple
+    links: tuple
+
+    @property
+    def warnings(self):
+        return [r.warning for r in self.links if r.warning]
+
+
+def _phase(st):
+    if st.started_s is None:
+        return "waiting"
+    if st.finished_s is None:
+        return "running"
+    return "done" if st.done else "holding"
+
+
+def _link_rows(link):
+    rows = []
+    lo, hi = MOCAP_RATE_BAND
+    nominal = link.mocap_nominal_hz
+    if link.mocap_hz is None:
+        rows.append(LinkRow("mocap rate", f"- of {nominal:g} Hz", None))
+    else:
+        ratio = link.mocap_hz / nominal
+        warn = None
+        if ratio < lo or ratio > hi:
+            warn = (f"mocap rate {link.mocap_hz:.1f} Hz is {100 * ratio:.0f}% of the nominal "
+                    f"{nominal:g} Hz (outside {100 * lo:.0f}-{100 * hi:.0f}%)")
+        rows.append(LinkRow("mocap rate", f"{link.mocap_hz:.1f} of {nominal:g} Hz ({100 * ratio:.0f}%)",
+                            warn))
+    cap = link.capacity_bytes_per_s
+    if link.out_bytes_per_s is None:
+        rows.append(LinkRow("radio load", f"- of {cap:.0f} B/s", None))
+    else:
+        fo, fi = link.out_bytes_per_s / cap, link.in_bytes_per_s / cap
+        warn = None
+        if max(fo, fi) > LOAD_LIMIT:
+            which = "out" if fo >= fi else "in"
+            warn = (f"radio load {which} {100 * max(fo, fi):.0f}% of {cap:.0f} B/s "
+                    f"(above {100 * LOAD_LIMIT:.0f}%)")
+        rows.append(LinkRow("radio load", f"out {link.out_bytes_per_s:.0f} B/s ({100 * fo:.0f}%), "
+                            f"in {link.in_bytes_per_s:.0f} B/s ({100 * fi:.0f}%) of {cap:.0f} B/s",
+                            warn))
+    if link.acks == 0:
+        rows.append(LinkRow("ACK latency", "no ACKs in the window", None))
+    else:
+        mx = link.ack_latency_max_s
+        warn = None
+        if mx > ACK_LATENCY_WARN_S:
+            warn = f"ACK latency {1e3 * mx:.0f} ms (above {1e3 * ACK_LATENCY_WARN_S:.0f} ms)"
+        rows.append(LinkRow("ACK latency", f"mean {1e3 * link.ack_latency_mean_s:.0f} ms, max "
+                            f"{1e3 * mx:.0f} ms ({link.acks} ACKs)", warn))
+    warn = []
+    if link.mocap_lost:
+        warn.append(f"{link.mocap_lost} mocap frames lost")
+    if link.tx_failed:
+        warn.append(f"{link.tx_failed} TX status failures")
+    rows.append(LinkRow("lost frames", f"mocap {link.mocap_lost} ({link.mocap_lost_total} in all), "
+                        f"TX status {link.tx_failed} ({link.tx_failed_total} in all)",
+                        ", ".join(warn) or None))
+    return tuple(rows)
+
+
+def build_status(station, link, prediction=None):
+    """The :class:`Status` of ``station`` now (its clock), with the link health ``link``
+    (a :class:`LinkSample`) and the model's ``prediction`` (or None)."""
+    m = station.mission
+    now = station.clock.monotonic()
+    names = m.task_names
+    counts = station.fleet.counts()
+    time_avg = station.summary()["time_average"] if station.started_s is not None else None
+    tasks = []
+    for i, name in enumerate(names):
+        band = prediction.band(i) if prediction is not None else None
+        tm = time_avg[name]["mean"] if time_avg else None
+        tasks.append(TaskRow(name, int(counts[i]), int(m.target[i]), band,
+                             prediction.mean[i] if prediction is not None else None,
+                             None if tm is None or math.isnan(tm) else tm,
+                             band is not None and not band[0] <= counts[i] <= band[1]))
+    fleet, cmds = station.fleet, station.cmds
+    states = fleet.states
+    boats = []
+    for name, link_ in station.boats.items():
+        pose = station.poses.get(link_.system_id)
+        where, cmd = fleet.counted_at(name), fleet.commanded(name)
+        boats.append(BoatRow(
+            name, states[name], None if where is None else names[where],
+            None if cmd is None else names[cmd],
+            None if pose is None else now - pose[3],
+            None if link_.heard_at_s is None else now - link_.heard_at_s,
+            station.switches[name], len(cmds.pending(link_.system_id)),
+            link_.system_id in cmds.unresponsive))
+    elapsed = 0.0 if station.started_s is None else min(now - station.started_s, station.duration_s)
+    return Status(now, _phase(station), elapsed, station.duration_s,
+                  int(sum(station.switches.values())), int(fleet.team_size), int(m.n_robots),
+                  prediction.method if prediction is not None else None,
+                  tuple(tasks), tuple(boats), _link_rows(link))
+
+
+def link_summary(station):
+    """Link statistics of the whole run (station clock 0 .. now), for ``--json``."""
+    link = LinkMeter(station).sample()
+    s, c = station.stats, station.cmds.stats
+    rows = _link_rows(link) if link.mocap_hz is not None else ()
+    return {
+        "window_s": link.window_s,
+        "mocap_rate_hz": link.mocap_hz,
+        "mocap_nominal_hz": link.mocap_nominal_hz,
+        "mocap_frames": s.mocap_frames,
+        "mocap_frames_lost": s.mocap_frames_lost,
+        "bytes_out": s.bytes_out,
+        "bytes_in": s.bytes_in,
+        "capacity_bytes_per_s": link.capacity_bytes_per_s,
+        "load_out": None if link.out_bytes_per_s is None else link.out_bytes_per_s / link.capacity_bytes_per_s,
+        "load_in": None if link.in_bytes_per_s is None else link.in_bytes_per_s / link.capacity_bytes_per_s,
+        "tx_status_failed": s.tx_status_failed,
+        "ack_latency_s": {"n": c.acked, "mean": c.ack_latency_total_s / c.acked if c.acked else None,
+                          "max": c.ack_latency_max_s if c.acked else None,
+                          "warn_above": ACK_LATENCY_WARN_S},
+        "warnings": [r.warning for r in rows if r.warning and r.name != "ACK latency"]
+                    + ([f"slowest ACK {1e3 * c.ack_latency_max_s:.0f} ms (above "
+                        f"{1e3 * ACK_LATENCY_WARN_S:.0f} ms)"]
+                       if c.acked and c.ack_latency_max_s > ACK_LATENCY_WARN_S else []),
+    }
+
+
+# --- renderings ------------------------------------------------------------------------
+def _age(s):
+    if s is None:
+        return "-"
+    return f"{1e3 * s:.0f} ms" if s < 10 else f"{s:.0f} s"
+
+
+def _headline(st):
+    if st.phase == "waiting":
+        what = "waiting for the fleet"
+    else:
+        what = f"{st.phase} {st.elapsed_s:.1f} of {st.duration_s:g} s"
+    return (f"t = {st.t_s:.1f} s: {what}, {st.switches} switches, team {st.team_size} of "
+            f"{st.n_robots}")
+
+
+def _table(title, columns, right=()):
+    from rich import box
+    from rich.table import Table
+
+    t = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, show_edge=False)
+    for col in columns:
+        t.add_column(col, justify="right" if col in right else "left")
+    return t
+
+
+def _boat_rows(boats):
+    """At most MAX_BOAT_ROWS rows, the boats needing attention first, and how many are left out."""
+    if len(boats) <= MAX_BOAT_ROWS:
+        return list(boats), 0
+    odd = [b for b in boats if b.state not in ("at_task", "transit") or b.unresponsive or b.pending]
+    rest = [b for b in boats if b not in odd]
+    shown = (odd + rest)[:MAX_BOAT_ROWS]
+    return shown, len(boats) - len(shown)
+
+
+def render(st):
+    """A rich renderable of the Status ``st``: the headline, then tables of the counts,
+    the link and the boats (the last, as it is the longest: a short terminal cuts it)."""
+    from rich.console import Group
+    from rich.text import Text
+
+    how = f"{st.prediction_method}: mean +-{BAND_SIGMAS:g} sd" if st.prediction_method else "none"
+    tasks = _table(f"counts (predicted band {how})", ("task", "X", "target", "band", "mean",
+                                                     "time avg"), right=("X", "target", "mean", "time avg"))
+    for r in st.tasks:
+        band = "-" if r.band is None else f"{r.band[0]:.1f}-{r.band[1]:.1f}"
+        tasks.add_row(r.name, Text(str(r.count), style="bold yellow" if r.outside else ""),
+                      str(r.target), band, "-" if r.predicted_mean is None else f"{r.predicted_mean:.2f}",
+                      "-" if r.time_mean is None else f"{r.time_mean:.2f}")
+    links = _table("link", ("", "value", "warning"))
+    for r in st.links:
+        links.add_row(r.name, r.value, Text(f"! {r.warning}" if r.warning else "ok",
+                                            style="bold red" if r.warning else "green"))
+    cols = ("boat", "state", "task", "commanded", "pose age", "heard", "switches", "pending")
+    boats = _table("boats", cols, right=cols[4:])
+    shown, left_out = _boat_rows(st.boats)
+    for b in shown:
+        state = b.state + (" (no ACKs)" if b.unresponsive else "")
+        style = "" if b.state in ("at_task", "transit") and not b.unresponsive else "bold red"
+        boats.add_row(b.name, Text(state, style=style), b.task or "-", b.commanded or "-",
+                      _age(b.pose_age_s), _age(b.heard_age_s), str(b.switches), str(b.pending))
+    if left_out:
+        boats.add_row(f"+{left_out} more", "at_task/transit", "", "", "", "", "", "")
+    n = len(st.warnings)
+    head = Text(_headline(st), style="bold")
+    if n:
+        head.append(f"  {n} warning{'s' if n > 1 else ''}", style="bold red")
+    return Group(head, tasks, links, boats)
+
+
+def plain_line(st):
+    """One line, no escape codes: the headline, X, and the link values or warnings."""
+    x = " ".join(f"{r.name}={r.count}" for r in st.tasks)
+    warn = st.warnings
+    return f"run: {_headline(st)}; X {x}; " + ("WARNING " + "; ".join(warn) if warn else "link ok")
+
+
+class StatusReporter:
+    """The ``progress(t_s, station)`` callback of a run: a status to ``show(status)`` at the
+    first call (unless ``at_first_call`` is False), when the mission starts or finishes,
+    and otherwise at most every ``period_s`` of ``wall`` time; :meth:`final` shows the
+    last one."""
+
+    def __init__(self, show, period_s, wall=time.monotonic, at_first_call=True):
+        self.show = show
+        self.period_s = float(period_s)
+        self.wall = wall
+        self.at_first_call = bool(at_first_call)
+        self._next = None
+        self._phase = None
+        self._meter = None
+        self._prediction = None
+
+    def __call__(self, t_s, station):
+        now = self.wall()
+        phase = (station.started_s is None, station.finished_s is None)
+        if self._next is None and not self.at_first_call:
+            self._next, self._phase = now + self.period_s, phase
+            return
+        if self._next is not None and now < self._next and phase == self._phase:
+            return
+        self._next = now + self.period_s
+        self._phase = phase
+        self.show(self.status(station))
+
+    def status(self, station):
+        if self._meter is None:
+            self._meter = LinkMeter(station)
+        if self._prediction is None:
+            self._prediction = station_prediction(station)
+        return build_status(station, self._meter.sample(), self._prediction)
+
+    def final(self, station):
+        self.show(self.status(station))
+
+
+class LiveStatus:
+    """rich.live.Live on ``console`` (stderr), drawn only when a status comes (no thread
+    reads the station)."""
+
+    def __init__(self, console):
+        from rich.live import Live
+
+        self.live = Live(console=console, auto_refresh=False, redirect_stdout=False,
+                         redirect_stderr=True, transient=False)
+
+    def __enter__(self):
+        self.live.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.live.stop()
+
+    def show(self, status):
+        self.live.update(render(status), refresh=True)
+
+
+class PlainStatus:
+    """One :func:`plain_line` per status to ``file``."""
+
+    def __init__(self, file):
+        self.file = file
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        pass
+
+    def show(self, status):
+        print(plain_line(status), file=self.file, flush=True)
