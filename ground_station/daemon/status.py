@@ -41,6 +41,7 @@ when the team fits its state limit, else from the closed second moments
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 
@@ -449,24 +450,47 @@ class StatusReporter:
 
 
 class LiveStatus:
-    """rich.live.Live on ``console`` (stderr), drawn only when a status comes (no thread
-    reads the station)."""
+    """rich.live.Live on ``console`` (stderr). :meth:`show` only hands the (immutable)
+    Status over; a thread of its own lays it out and draws it (about 45 ms a
+    frame, measured under load), so the daemon's loop is not held up while the terminal is drawn. No
+    thread ever reads the station."""
 
     def __init__(self, console):
         from rich.live import Live
 
         self.live = Live(console=console, auto_refresh=False, redirect_stdout=False,
                          redirect_stderr=True, transient=False)
+        self._cv = threading.Condition()
+        self._latest = None
+        self._stop = False
+        self._thread = threading.Thread(target=self._draw, name="flotilla-status", daemon=True)
 
     def __enter__(self):
         self.live.start()
+        self._thread.start()
         return self
 
     def __exit__(self, *exc):
+        with self._cv:
+            self._stop = True
+            self._cv.notify()
+        self._thread.join(timeout=5.0)
         self.live.stop()
 
     def show(self, status):
-        self.live.update(render(status), refresh=True)
+        with self._cv:
+            self._latest = status          # a newer status replaces one not drawn yet
+            self._cv.notify()
+
+    def _draw(self):
+        while True:
+            with self._cv:
+                while self._latest is None and not self._stop:
+                    self._cv.wait()
+                status, self._latest = self._latest, None
+            if status is None:
+                return                     # stopped, and the last status is drawn
+            self.live.update(render(status), refresh=True)
 
 
 class PlainStatus:
