@@ -451,9 +451,9 @@ class StatusReporter:
 
 class LiveStatus:
     """rich.live.Live on ``console`` (stderr). :meth:`show` only hands the (immutable)
-    Status over; a thread of its own lays it out and draws it (about 45 ms a
-    frame, measured under load), so the daemon's loop is not held up while the terminal is drawn. No
-    thread ever reads the station."""
+    Status over; a thread of its own lays it out and draws it (about 45 ms a frame,
+    measured under load), so the daemon's loop is not held up while the terminal is
+    drawn. No thread ever reads the station."""
 
     def __init__(self, console):
         from rich.live import Live
