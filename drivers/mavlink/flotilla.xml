@@ -43,6 +43,15 @@
         <description>The ground station's heartbeat has been missing longer than the heartbeat timeout (default 3 s); never set before the first heartbeat was seen.</description>
       </entry>
     </enum>
+    <enum name="FLOTILLA_COUNTS_FLAGS" bitmask="true">
+      <description>FLOTILLA_COUNTS.flags.</description>
+      <entry value="1" name="FLOTILLA_COUNTS_FLAGS_ENABLED">
+        <description>The mission runs: boats draw their own switches (clear before the start, after the end and while paused).</description>
+      </entry>
+      <entry value="2" name="FLOTILLA_COUNTS_FLAGS_SETTLED_ONLY">
+        <description>Transit-aware: a boat draws switches only while circling (CIRCLE), not in transit (GO).</description>
+      </entry>
+    </enum>
   </enums>
   <messages>
     <message id="44660" name="FLOTILLA_POSE_RELAY">
@@ -66,6 +75,42 @@
       <field type="uint8_t" name="task">Task index of the last go command, 255 if none yet.</field>
       <field type="uint8_t" name="last_command_seq">Low 8 bits of the command id (COMMAND_INT.z, 1..65535, echoed whole in COMMAND_ACK.result_param2) of the last command accepted; for a command without an id, the seq byte of its COMMAND_INT frame header.</field>
       <field type="uint8_t" name="failsafe" enum="FLOTILLA_FAILSAFE" display="bitmask">Failsafe causes active now.</field>
+    </message>
+    <message id="44662" name="FLOTILLA_SWITCH_TASKS">
+      <description>Onboard switching (mission switching: onboard), ground station -> boats, broadcast every few seconds: the task table of one switching configuration. With FLOTILLA_SWITCH_EDGES it gives each boat what it needs to draw its own switches from the live counts of FLOTILLA_COUNTS. A boat (re)seeds its switching generator from seed and its own system id whenever config changes. Slots n_tasks..7 are unused (0).</description>
+      <field type="uint32_t" name="seed">Seed of the boats' switching generators (each boat mixes in its system id).</field>
+      <field type="float" name="radius" units="m">Circle radius for a task the boat switches to: positive clockwise seen from above, negative counter-clockwise (as MAV_CMD_NAV_LOITER_UNLIM param3).</field>
+      <field type="int16_t[8]" name="x" units="mm">Task centre x, tank frame.</field>
+      <field type="int16_t[8]" name="y" units="mm">Task centre y, tank frame.</field>
+      <field type="uint8_t" name="n_tasks">Number of tasks, 1..8.</field>
+      <field type="uint8_t" name="n_edges">Number of undirected edges in the task graph, 1..8 (sent in FLOTILLA_SWITCH_EDGES).</field>
+      <field type="uint8_t" name="config">Configuration id, 1..255: the same in every FLOTILLA_SWITCH_TASKS, FLOTILLA_SWITCH_EDGES and FLOTILLA_COUNTS of one configuration.</field>
+    </message>
+    <message id="44663" name="FLOTILLA_SWITCH_EDGES">
+      <description>Onboard switching, ground station -> boats, broadcast with FLOTILLA_SWITCH_TASKS: up to 4 edges {i, j} of the task graph with their gains and beta (docs/protocol.md "Onboard switching"; the rates are a_ij = k_fwd X_i - beta X_i X_j for i -> j and a_ji = k_rev X_j - beta X_i X_j for j -> i, a negative one reversed). Slot s is edge edge_base + s; slots past n_edges are unused.</description>
+      <field type="float[4]" name="k_fwd" units="1/s">K[j, i]: gain of the flow from task i to task j.</field>
+      <field type="float[4]" name="k_rev" units="1/s">K[i, j]: gain of the flow from task j to task i.</field>
+      <field type="float[4]" name="beta">Edge coefficient beta_ij = beta_ji, 1/(s*robot).</field>
+      <field type="uint8_t[4]" name="i">First task of the edge (0-based).</field>
+      <field type="uint8_t[4]" name="j">Second task of the edge (0-based).</field>
+      <field type="uint8_t" name="edge_base">Edge index of slot 0.</field>
+      <field type="uint8_t" name="n_edges">Total number of edges of the configuration (as in FLOTILLA_SWITCH_TASKS).</field>
+      <field type="uint8_t" name="config">Configuration id, 1..255.</field>
+    </message>
+    <message id="44664" name="FLOTILLA_COUNTS">
+      <description>Onboard switching, ground station -> boats, broadcast at once when the counts X change and repeated at switching.counts_rate_hz: the live number of boats counted at each task. epoch increases (mod 65536) with every change; a boat redraws its switching clock when it changes and stops switching when no FLOTILLA_COUNTS of its configuration came for the counts timeout (2 s).</description>
+      <field type="uint16_t" name="epoch">Counts epoch, +1 (mod 65536) on every change of x.</field>
+      <field type="uint8_t[8]" name="x">Boats counted at task 0..7 (X).</field>
+      <field type="uint8_t" name="config">Configuration id these counts go with, 1..255.</field>
+      <field type="uint8_t" name="flags" enum="FLOTILLA_COUNTS_FLAGS" display="bitmask">Switching enabled, transit-aware.</field>
+    </message>
+    <message id="44665" name="FLOTILLA_SWITCH">
+      <description>Onboard switching, boat -> ground station: the boat switched from task src to task dst on its own draw. Sent at the switch and again with the next two telemetry cycles; switches counts every switch since boot, so the station counts lost reports too and ignores repeats.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Boat clock at the switch (ms since boot, wraps).</field>
+      <field type="uint16_t" name="switches">Switches this boat made since boot (wraps at 65536).</field>
+      <field type="uint16_t" name="epoch">Epoch of the FLOTILLA_COUNTS the decision was drawn on.</field>
+      <field type="uint8_t" name="src">Task left (0-based).</field>
+      <field type="uint8_t" name="dst">Task the boat now goes to (0-based).</field>
     </message>
   </messages>
 </mavlink>

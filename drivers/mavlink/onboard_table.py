@@ -20,6 +20,7 @@ Contents of the written module (``NAME`` = upper-case message name)::
     CRC_EXTRA               {msgid: crc_extra}
     <enum entries>          e.g. MAV_CMD_NAV_LOITER_UNLIM = 17, FLOTILLA_BOAT_STATE_GO = 1
     <protocol constants>    GCS_SYSTEM_ID, POSE_SLOTS, POSE_EMPTY, YAW_SCALE, ...
+    SWITCH_<constant>       onboard switching limits (SWITCH_MAX_TASKS, SWITCH_COUNTS_TIMEOUT_MS, ...)
 
 Unpacking on the boat: zero-pad the received payload to ``LEN_NAME`` (MAVLink 2
 truncates trailing zero bytes) and ``struct.unpack(FORMAT_NAME, payload)``;
@@ -34,8 +35,11 @@ from . import dialect, messages
 from .codegen import DIALECT_XML, cache_key, dialect_sources
 
 ONBOARD_MESSAGES = ("HEARTBEAT", "COMMAND_INT", "COMMAND_ACK",
-                    "FLOTILLA_POSE_RELAY", "FLOTILLA_BOAT_STATUS")
-ONBOARD_ENUMS = ("MAV_RESULT", "MAV_STATE", "FLOTILLA_BOAT_STATE", "FLOTILLA_FAILSAFE")
+                    "FLOTILLA_POSE_RELAY", "FLOTILLA_BOAT_STATUS",
+                    "FLOTILLA_SWITCH_TASKS", "FLOTILLA_SWITCH_EDGES", "FLOTILLA_COUNTS",
+                    "FLOTILLA_SWITCH")
+ONBOARD_ENUMS = ("MAV_RESULT", "MAV_STATE", "FLOTILLA_BOAT_STATE", "FLOTILLA_FAILSAFE",
+                 "FLOTILLA_COUNTS_FLAGS")
 ONBOARD_NAMES = (
     "MAV_CMD_NAV_LOITER_UNLIM", "MAV_CMD_DO_FLIGHTTERMINATION", "MAV_CMD_COMPONENT_ARM_DISARM",
     "MAV_CMD_DO_PAUSE_CONTINUE", "MAV_FRAME_LOCAL_ENU", "MAV_TYPE_SURFACE_BOAT", "MAV_TYPE_GCS",
@@ -47,6 +51,9 @@ PROTOCOL_CONSTANTS = (
     "YAW_SCALE", "COMMAND_XY_SCALE", "TASK_NONE", "CUSTOM_MODE_STATE_SHIFT",
     "CUSTOM_MODE_TASK_SHIFT", "CUSTOM_MODE_FAILSAFE_SHIFT",
 )
+# onboard switching (drivers/mavlink/switching.py), as SWITCH_<NAME>
+SWITCHING_CONSTANTS = ("MAX_TASKS", "MAX_EDGES", "EDGES_PER_MESSAGE", "COUNTS_TIMEOUT_MS",
+                       "SWITCH_REPORT_REPEATS")
 FRAMING = {"MAVLINK_STX": 0xFD, "MAVLINK_HEADER_LEN": 10, "MAVLINK_CRC_LEN": 2,
            "MAVLINK_SIGNATURE_LEN": 13, "MAVLINK_IFLAG_SIGNED": 1}
 
@@ -130,6 +137,10 @@ def build_table(names=ONBOARD_MESSAGES):
         table[name] = getattr(d, name)
     for name in PROTOCOL_CONSTANTS:
         table[name] = getattr(messages, name)
+    from . import switching
+
+    for name in SWITCHING_CONSTANTS:
+        table[name if name.startswith("SWITCH_") else "SWITCH_" + name] = getattr(switching, name)
     return table
 
 

@@ -21,6 +21,10 @@ It ends ``duration_s`` later with a hold to every boat. Everything the
 daemon decides goes to the record: ``/daemon/switch`` (boat, src, dst),
 ``/daemon/counts`` (X on every change), ``/daemon/command`` (what the
 command manager reports), ``/daemon/phase`` (ready, started, finished).
+
+Under the mission's ``switching: onboard`` the boats draw their own switches
+and :class:`~ground_station.daemon.onboard_switching.OnboardSwitching` takes
+the allocator's place: it broadcasts X and counts the boats' reports.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from ..errors import FlotillaError
 from .allocator import Allocator
 from .commands import CommandManager
 from .fleet import Fleet
+from .onboard_switching import OnboardSwitching
 from .radio_bridge import RadioBridge
 
 from ..mission.sections import DAEMON_DEFAULTS
@@ -69,6 +74,8 @@ class DaemonStation(RadioBridge):
         self.cmds = CommandManager(self.send, clock.monotonic,
                                    first_id=int(rng.integers(1, 65536)))
         self.allocator = None
+        self.onboard = (OnboardSwitching(self, rng, transit_aware)
+                        if mission.switching["mode"] == "onboard" else None)
         self.started_s = None
         self.finished_s = None
         self.switches = {name: 0 for name in names}
@@ -91,6 +98,8 @@ class DaemonStation(RadioBridge):
             self.cmds.on_status(boat.system_id, state)
         elif name == "COMMAND_ACK":
             self.cmds.on_ack(boat.system_id, msg.command, msg.result, msg.result_param2)
+        if self.onboard is not None:
+            self.onboard.on_message(boat, name, msg, fields, now)
 
     # --- the loop ---------------------------------------------------------------
     def step(self):
@@ -108,6 +117,8 @@ class DaemonStation(RadioBridge):
 
     def tick(self, now):
         self.fleet.tick(now)
+        if self.onboard is not None:
+            self.onboard.tick(now)
         if self.started_s is None:
             if not self.problems(now) and all(self.fleet.counted_at(n) is not None for n in self.boats):
                 self._start(now)
@@ -135,8 +146,12 @@ class DaemonStation(RadioBridge):
             task = self.fleet.counted_at(name)
             self.fleet.command_sent(name, task, now)
             self._go(name, task)
-        self.allocator = Allocator(self.mission, self.fleet, self.rng,
-                                   transit_aware=self.transit_aware, start_s=now)
+        if self.onboard is not None:
+            self.allocator = self.onboard
+            self.onboard.start(now)
+        else:
+            self.allocator = Allocator(self.mission, self.fleet, self.rng,
+                                       transit_aware=self.transit_aware, start_s=now)
         self._last_t = now
 
     def _switch(self, d):
@@ -156,6 +171,8 @@ class DaemonStation(RadioBridge):
 
     def _finish(self, now):
         self.finished_s = now
+        if self.onboard is not None:
+            self.onboard.finish(now)
         for name in self.boats:
             self.cmds.hold(self.boats[name].system_id)
         self.record.add("/daemon/phase", self.clock.now_us, phase="finished",
@@ -195,4 +212,6 @@ class DaemonStation(RadioBridge):
             "started_s": self.started_s,
             "commands": {"sent": self.cmds.stats.sent, "retries": self.cmds.stats.retries,
                          "acked": self.cmds.stats.acked, "failed": self.cmds.stats.failed},
+            "switching": self.mission.switching["mode"],
+            **({"onboard": dict(self.onboard.stats)} if self.onboard is not None else {}),
         }

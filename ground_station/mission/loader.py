@@ -14,13 +14,14 @@ from .allocation import read_allocation
 from .coefficients import check_target_held, read_beta, read_gains
 from .sections import read_bus, read_daemon, read_mocap, read_radio
 from .simulation import read_simulation
+from .switching import read_switching
 from .types import Boat, Mission, Task
 from .yamltree import parse_file
 
 TOP_KEYS = (
     "name", "site", "duration_s", "circle_radius_m", "tasks", "graph", "team",
     "initial", "target", "target_tolerance", "gains", "beta", "mocap", "radio", "bus",
-    "simulation", "daemon",
+    "simulation", "daemon", "switching",
 )
 REQUIRED = ("name", "site", "duration_s", "tasks", "graph", "team", "initial", "target", "gains")
 DEFAULT_CIRCLE_RADIUS_M = 0.25
@@ -79,6 +80,7 @@ def load_mission(path):
                                    len(boats) or n_robots),
         raw=root.plain(),
         target_tolerance=tolerance,
+        switching=read_switching(top.get("switching"), tasks, edges, n_robots),
     )
 
 

@@ -57,6 +57,8 @@ class Mission:
     target_tolerance: float = 1.0  # robots; K's stationary mean is within this of target per task
     simulation: dict = field(default_factory=dict)  # the HIL's settings (mission.simulation)
     daemon: dict = field(default_factory=dict)      # the daemon's settings (sections.DAEMON_DEFAULTS)
+    switching: dict = field(default_factory=lambda: {"mode": "station", "counts_rate_hz": 2.0,
+                                                     "setup_period_s": 2.0})  # mission.switching
 
     @property
     def task_names(self):

@@ -13,13 +13,16 @@ back the boat resumes its go command in GO, or idles if it had none), ESTOP
 (system 255) are obeyed; replies go to the XBee address it last sent from.
 A command carrying an id (COMMAND_INT z) is acted on once: a repeat of the
 last one (same id, same MAV_CMD) is answered with the first result.
+Onboard switching (flotboat/switching.py): from the station's switching
+configuration and counts the boat draws its own switches, goes to the new
+task as a go command would send it, and reports each switch.
 """
 
 
 
 import mavlink_table as D
 from flotboat import config as C
-from flotboat import guidance, mavlink, xbee
+from flotboat import guidance, mavlink, switching, xbee
 
 _INF = float("inf")
 
@@ -29,6 +32,10 @@ _COMMAND_ACK = D.MESSAGES[D.MSG_ID_COMMAND_ACK]
 _POSE_RELAY = D.MESSAGES[D.MSG_ID_FLOTILLA_POSE_RELAY]
 _BOAT_STATUS = D.MESSAGES[D.MSG_ID_FLOTILLA_BOAT_STATUS]
 _RELAY_BASE_AT = [f[3] for f in _POSE_RELAY[5] if f[0] == "sysid_base"][0]   # byte offset
+_SWITCH_TASKS = D.MESSAGES[D.MSG_ID_FLOTILLA_SWITCH_TASKS]
+_SWITCH_EDGES = D.MESSAGES[D.MSG_ID_FLOTILLA_SWITCH_EDGES]
+_COUNTS = D.MESSAGES[D.MSG_ID_FLOTILLA_COUNTS]
+_SWITCH = D.MESSAGES[D.MSG_ID_FLOTILLA_SWITCH]
 
 
 class Boat:
@@ -73,6 +80,7 @@ class Boat:
         self._guide_seq = 0
         self._guide_at = now
         self.ignored = 0     # well-formed messages that are not for this boat
+        self.switcher = switching.Switcher(system_id)
         self._set_motors(0, 0)
 
     # --- loop ------------------------------------------------------------------
@@ -92,6 +100,9 @@ class Boat:
         self.uptime_ms += diff(now, self.last_now)
         self.last_now = now
         self._update_failsafe(now)
+        dst = self.switcher.poll(now, self.task, self.state(), self.clock, self.uptime_ms)
+        if dst >= 0:
+            self._switch_to(dst, now)
         if diff(now, self.next_control) >= 0:
             self._control()
             nxt = self.clock.ticks_add(self.next_control, C.CONTROL_PERIOD_MS)
@@ -154,6 +165,17 @@ class Boat:
             self.mode = D.FLOTILLA_BOAT_STATE_CIRCLE
         self._set_motors(l, r)
 
+    def _switch_to(self, dst, now):
+        """Our own switch (onboard switching): go to task ``dst`` and report it."""
+        sw = self.switcher
+        cx, cy = sw.pos[dst]
+        self.task = dst
+        self.target = (cx, cy, abs(sw.radius), -1 if sw.radius > 0 else 1, 0.0)
+        self.guide.new_task()
+        self.mode = D.FLOTILLA_BOAT_STATE_GO
+        self.next_control = now
+        self._send(D.MSG_ID_FLOTILLA_SWITCH, _SWITCH, sw.report_values())
+
     def _set_motors(self, l, r):
         self.thrust = (l, r)
         self.left.set(l)
@@ -196,6 +218,15 @@ class Boat:
             if m["type"] == D.MAV_TYPE_GCS:
                 self.gcs_at = now
                 self.gcs_seen = True
+            return
+        if msgid == D.MSG_ID_FLOTILLA_COUNTS:
+            self.switcher.on_counts(mavlink.unpack(_COUNTS, payload), now)
+            return
+        if msgid == D.MSG_ID_FLOTILLA_SWITCH_TASKS:
+            self.switcher.on_tasks(mavlink.unpack(_SWITCH_TASKS, payload))
+            return
+        if msgid == D.MSG_ID_FLOTILLA_SWITCH_EDGES:
+            self.switcher.on_edges(mavlink.unpack(_SWITCH_EDGES, payload))
             return
         if msgid == D.MSG_ID_COMMAND_INT:
             m = mavlink.unpack(_COMMAND_INT, payload)
@@ -320,3 +351,6 @@ class Boat:
             "thrust_left": self.thrust[0], "thrust_right": self.thrust[1],
             "state": st, "task": self.task, "last_command_seq": self.last_seq,
             "failsafe": self.failsafe})
+        if self.switcher.repeats:        # the last switch report again (it may have been lost)
+            self.switcher.repeats -= 1
+            self._send(D.MSG_ID_FLOTILLA_SWITCH, _SWITCH, self.switcher.report_values())

@@ -1,0 +1,144 @@
+"""Onboard switching at the station: broadcast X, relay poses, count the boats' own switches.
+
+Under a mission's ``switching: onboard`` the daemon draws no switches. The
+boats draw them (onboard/flotboat/switching.py, the firmware's
+fb_switching.cpp) from the same per-robot rates the allocator uses
+(MODEL.md; the gains and beta go out as float32), and this module:
+
+* broadcasts the switching configuration (task centres, circle radius, the
+  seed of the boats' generators, the edge table; drivers/mavlink/switching.py)
+  every ``switching.setup_period_s``, from the first step, so a boat that
+  boots late or misses a copy gets it;
+* once the mission starts, broadcasts the live counts X (FLOTILLA_COUNTS)
+  at once on every change, with the epoch + 1, and again every
+  ``1 / switching.counts_rate_hz`` s; with the "enabled" flag while the
+  mission runs, without it after the end;
+* counts the switches from the boats' FLOTILLA_SWITCH reports by their
+  per-boat counter (a lost report is counted when the next arrives; a
+  repeat is ignored), records each on ``/daemon/switch`` and tells the fleet
+  (``Fleet.command_sent``), so X follows at once; a boat whose telemetry
+  names another task than the fleet's (every report of a switch lost) is
+  re-placed from it (``/daemon/onboard_resync``).
+
+The seed comes from the daemon's seeded generator, so a HIL run replays.
+The station side is the object the daemon holds as its allocator:
+:meth:`advance` yields no decisions.
+"""
+
+import math
+
+from drivers.mavlink import switching as SW
+
+REPORT = "FLOTILLA_SWITCH"
+
+
+class OnboardSwitching:
+    """See the module docstring. ``daemon``: the :class:`~ground_station.daemon.station.DaemonStation`."""
+
+    def __init__(self, daemon, rng, transit_aware=False):
+        mission = daemon.mission
+        if mission.beta_auto:
+            from ..model.beta_design import design_beta
+
+            beta = design_beta(mission).beta
+        else:
+            beta = mission.beta
+        self.daemon = daemon
+        self.settings = mission.switching
+        self.transit_aware = bool(transit_aware)
+        self.table = SW.edge_table(mission.K, beta, mission.edges)
+        positions = [t.position_m for t in mission.tasks]
+        self.seed = int(rng.integers(1, 2**32))
+        self.config = SW.config_id(positions, mission.circle_radius_m, self.seed, self.table)
+        self.setup = SW.setup_messages(positions, mission.circle_radius_m, False, self.seed,
+                                       self.table, self.config)
+        self.setup_period_s = float(self.settings["setup_period_s"])
+        self.counts_period_s = 1.0 / float(self.settings["counts_rate_hz"])
+        self.next_setup_s = -math.inf
+        self.next_counts_s = math.inf     # no counts before the start
+        self.enabled = False
+        self.epoch = 0
+        self._sent = None                 # counts of the last epoch
+        self._counter = {}                # boat name -> its last switch counter seen
+        self.stats = {"setup_sent": 0, "counts_sent": 0, "reports": 0, "repeats": 0,
+                      "lost_reports": 0, "resyncs": 0}
+
+    # --- what the daemon calls --------------------------------------------------
+    def advance(self, t_s):
+        """The allocator's interface: the station draws no switches."""
+        return []
+
+    def start(self, now):
+        self.enabled = True
+        self.next_counts_s = now
+
+    def finish(self, now):
+        self.enabled = False
+        self._broadcast_counts(self.daemon.fleet.counts())
+
+    def tick(self, now):
+        if now >= self.next_setup_s:
+            for msg in self.setup:
+                self.daemon.send(0, msg)
+            self.stats["setup_sent"] += 1
+            self.next_setup_s = now + self.setup_period_s
+        if not self.enabled:
+            return
+        counts = self.daemon.fleet.counts()
+        if self._sent is None or not (counts == self._sent).all():
+            self.epoch = (self.epoch + 1) % SW.EPOCH_MOD
+            self._sent = counts.copy()
+            self._broadcast_counts(counts)
+            self.next_counts_s = now + self.counts_period_s
+        elif now >= self.next_counts_s:
+            self._broadcast_counts(counts)
+            self.next_counts_s += self.counts_period_s
+            if self.next_counts_s <= now:
+                self.next_counts_s = now + self.counts_period_s
+
+    def _broadcast_counts(self, counts):
+        self.daemon.send(0, SW.counts_message(self.epoch, counts, self.config, self.enabled,
+                                              self.transit_aware))
+        self.stats["counts_sent"] += 1
+
+    def on_message(self, boat, name, msg, fields, now):
+        """A boat's telemetry: switch reports counted, a task that disagrees re-placed."""
+        d = self.daemon
+        if d.started_s is None or d.finished_s is not None:
+            return
+        if name == REPORT:
+            self._report(boat, fields, now)
+            return
+        if name == "FLOTILLA_BOAT_STATUS":
+            task = fields["task"]
+        elif name == "HEARTBEAT":
+            task = (msg.custom_mode >> 8) & 0xFF
+        else:
+            return
+        if task < d.mission.n_tasks and not d.cmds.pending(boat.system_id) \
+                and d.fleet.commanded(boat.name) not in (None, task):
+            self.stats["resyncs"] += 1
+            d.record.add("/daemon/onboard_resync", d.clock.now_us, boat=boat.name,
+                         was=d.fleet.commanded(boat.name), task=int(task))
+            d.fleet.command_sent(boat.name, task, now)
+
+    def _report(self, boat, fields, now):
+        d = self.daemon
+        n = fields["switches"]
+        last = self._counter.get(boat.name, 0)
+        delta = (n - last) % 65536
+        if delta == 0:
+            self.stats["repeats"] += 1
+            return
+        if delta >= 32768:            # the boat restarted: its counter began again
+            delta = n
+        self._counter[boat.name] = n
+        self.stats["reports"] += 1
+        self.stats["lost_reports"] += delta - 1
+        d.switches[boat.name] += delta
+        src, dst = int(fields["src"]), int(fields["dst"])
+        d.record.add("/daemon/switch", d.clock.now_us, boat=boat.name, src=src, dst=dst,
+                     source="onboard", epoch=int(fields["epoch"]), counted=int(delta),
+                     boat_ms=int(fields["time_boot_ms"]))
+        if dst < d.mission.n_tasks:
+            d.fleet.command_sent(boat.name, dst, now)
