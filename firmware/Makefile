@@ -56,9 +56,10 @@ ELF      := $(BUILD)/flotboat.elf
 HEX      := $(BUILD)/flotboat.hex
 SIM      := $(BUILD)/flotsim
 SHA_CHECK := $(BUILD)/sha256_check.elf
+SWITCH_CHECK := $(BUILD)/switch_check.elf
 
 .PHONY: all size check-size clean
-all: $(HEX) check-size $(SIM) $(SHA_CHECK)
+all: $(HEX) check-size $(SIM) $(SHA_CHECK) $(SWITCH_CHECK)
 
 # --- MAVLink C headers from the one dialect ------------------------------------
 $(MAV_STAMP): $(ROOT)/drivers/mavlink/flotilla.xml $(ROOT)/drivers/mavlink/codegen.py
@@ -111,6 +112,10 @@ size: check-size
 # SHA-256 check program (tests/test_firmware_build.py runs it in flotsim)
 $(SHA_CHECK): $(SIM_DIR)/sha256_check.cpp $(SKETCH)/fb_sha256.cpp $(SKETCH)/fb_sha256.h
 	$(CXX) -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -Wall -I$(SKETCH) -o $@ $(SIM_DIR)/sha256_check.cpp $(SKETCH)/fb_sha256.cpp
+
+# onboard switching check program (tests/test_onboard_switching_firmware.py runs it in flotsim)
+$(SWITCH_CHECK): $(SIM_DIR)/switch_check.cpp $(SKETCH)/fb_switching.cpp $(SKETCH)/fb_switching.h $(SKETCH)/config.h
+	$(CXX) -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -Wall -I$(SKETCH) -o $@ $(SIM_DIR)/switch_check.cpp $(SKETCH)/fb_switching.cpp -lm
 
 # --- simavr harness (host C, linked against libsimavr) -------------------------
 $(SIM): $(SIM_DIR)/flotsim.c

@@ -4,6 +4,7 @@
 #include "boat.h"
 #include "config.h"
 #include "fb_mavlink.h"
+#include "fb_switching.h"
 #include "guidance.h"
 #include "mav.h"
 #include "motors.h"
@@ -78,6 +79,7 @@ void fb_boat_init(const struct fb_identity *id, uint32_t now)
      * pose slot and commands (another boat's): latch it e-stopped for good */
     B.no_identity = !id->valid;
     B.estop = B.no_identity;
+    fb_sw_init(id->system_id);
     set_motors(0, 0);
 }
 
@@ -143,6 +145,33 @@ static void send_ack(uint16_t command, uint8_t result, uint16_t ref, uint8_t sys
     fb_mav_send_ack(&ack);
 }
 
+static void send_switch_report(void)
+{
+    mavlink_flotilla_switch_t m;
+    m.time_boot_ms = fb_sw_last.time_boot_ms;
+    m.switches = fb_sw_last.switches;
+    m.epoch = fb_sw_last.epoch;
+    m.src = fb_sw_last.src;
+    m.dst = fb_sw_last.dst;
+    fb_mav_send_switch(&m);
+}
+
+/* Our own switch (onboard switching): go to task dst as a go command would, report it. */
+static void switch_to(uint8_t dst, uint32_t now)
+{
+    float r = fb_sw_radius();
+    fb_sw_task_centre(dst, &B.cx, &B.cy);
+    B.task = dst;
+    B.direction = r > 0.0f ? -1 : 1;
+    B.radius = fabsf(r);
+    B.speed = 0.0f;
+    B.have_target = true;
+    fb_guidance_new_task(&B.guide);
+    B.mode = FLOTILLA_BOAT_STATE_GO;
+    B.next_control = now;
+    send_switch_report();
+}
+
 static void telemetry(uint32_t now)
 {
     uint8_t st = state();
@@ -190,6 +219,10 @@ static void telemetry(uint32_t now)
     s.last_command_seq = B.last_seq;
     s.failsafe = B.failsafe;
     fb_mav_send_status(&s);
+    if (fb_sw_repeats) {   /* the last switch report again (it may have been lost) */
+        fb_sw_repeats--;
+        send_switch_report();
+    }
 }
 
 /* --- loop ------------------------------------------------------------------------ */
@@ -199,6 +232,11 @@ void fb_boat_step(uint32_t now)
     B.uptime_ms += now - B.last_now;
     B.last_now = now;
     update_failsafe(now);
+    uint8_t st = state();
+    int16_t dst = fb_sw_poll(now, B.task, st == FLOTILLA_BOAT_STATE_GO, st == FLOTILLA_BOAT_STATE_CIRCLE,
+                             B.uptime_ms);
+    if (dst >= 0)
+        switch_to((uint8_t)dst, now);
     if (due(now, B.next_control)) {
         control();
         uint32_t nxt = B.next_control + FB_CONTROL_PERIOD_MS;
@@ -330,6 +368,24 @@ void boat_on_message(uint32_t msgid, uint8_t sysid, uint8_t compid, uint8_t seq,
             B.gcs_at = now;
             B.gcs_seen = true;
         }
+        return;
+    }
+    if (msgid == MAVLINK_MSG_ID_FLOTILLA_COUNTS) {
+        mavlink_flotilla_counts_t m;
+        unpack(&m, sizeof(m), payload, plen);
+        fb_sw_on_counts(m.config, m.epoch, m.x, m.flags, now);
+        return;
+    }
+    if (msgid == MAVLINK_MSG_ID_FLOTILLA_SWITCH_TASKS) {
+        mavlink_flotilla_switch_tasks_t m;
+        unpack(&m, sizeof(m), payload, plen);
+        fb_sw_on_tasks(m.config, m.n_tasks, m.n_edges, m.seed, m.radius, m.x, m.y);
+        return;
+    }
+    if (msgid == MAVLINK_MSG_ID_FLOTILLA_SWITCH_EDGES) {
+        mavlink_flotilla_switch_edges_t m;
+        unpack(&m, sizeof(m), payload, plen);
+        fb_sw_on_edges(m.config, m.n_edges, m.edge_base, m.i, m.j, m.k_fwd, m.k_rev, m.beta);
         return;
     }
     if (msgid == MAVLINK_MSG_ID_COMMAND_INT) {

@@ -125,3 +125,12 @@
 #define FB_CUSTOM_MODE_TASK_SHIFT     8
 #define FB_CUSTOM_MODE_FAILSAFE_SHIFT 16
 #define FB_HEARTBEAT_MAVLINK_VERSION  3
+
+/* --- onboard switching (fb_switching.cpp = onboard/flotboat/switching.py;
+ *     limits = drivers/mavlink/switching.py, checked by tests/test_onboard_switching_firmware.py) */
+#define FB_SWITCH_MAX_TASKS          8         /* FLOTILLA_SWITCH_TASKS / FLOTILLA_COUNTS slots */
+#define FB_SWITCH_MAX_EDGES          8         /* edges kept: 8 x 14 B of SRAM */
+#define FB_SWITCH_EDGES_PER_MESSAGE  4         /* FLOTILLA_SWITCH_EDGES slots */
+#define FB_SWITCH_COUNTS_TIMEOUT_MS  2000      /* no switching when no counts came this long */
+#define FB_SWITCH_REPORT_REPEATS     2         /* a switch report is repeated with this many telemetry cycles */
+#define FB_SWITCH_MAX_DELAY_MS       268435456 /* 2**28: a clock further out only schedules a redraw */

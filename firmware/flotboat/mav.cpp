@@ -191,3 +191,10 @@ void fb_mav_send_status(const mavlink_flotilla_boat_status_t *m)
         return;
     mavlink_msg_flotilla_boat_status_send_struct(MAVLINK_COMM_0, m);
 }
+
+void fb_mav_send_switch(const mavlink_flotilla_switch_t *m)
+{
+    if (!may_send())
+        return;
+    mavlink_msg_flotilla_switch_send_struct(MAVLINK_COMM_0, m);
+}

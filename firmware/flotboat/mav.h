@@ -37,6 +37,8 @@ void fb_mav_parse(const uint8_t *buf, uint8_t n);
 struct __mavlink_heartbeat_t;
 struct __mavlink_command_ack_t;
 struct __mavlink_flotilla_boat_status_t;
+struct __mavlink_flotilla_switch_t;
 void fb_mav_send_heartbeat(const struct __mavlink_heartbeat_t *m);
 void fb_mav_send_ack(const struct __mavlink_command_ack_t *m);
 void fb_mav_send_status(const struct __mavlink_flotilla_boat_status_t *m);
+void fb_mav_send_switch(const struct __mavlink_flotilla_switch_t *m);

@@ -1,0 +1,242 @@
+"""Onboard switching: the dialect's new messages, the boats' rate and draw code on every
+MicroPython runtime against the station's one rate function, and the mission setting.
+
+The firmware's twin is in test_onboard_switching_firmware.py, the closed loop
+in test_onboard_switching_hil.py.
+"""
+
+import json
+import math
+import struct
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers.mavlink import dialect
+from drivers.mavlink import switching as SW
+from drivers.mavlink.link import MavlinkEndpoint
+from drivers.mavlink.onboard_table import build_table
+from ground_station.errors import MissionError
+from ground_station.mission.loader import load_mission
+from ground_station.model.rates import edge_rate_pair
+
+sys.path.insert(0, str(Path(__file__).parent))
+from scenarios import runtimes  # noqa: E402
+
+TANK = Path("config/missions/tank_experiment.yaml")
+RUNTIMES = ("cpython", "micropython-unix", "micropython-wasm")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def table():
+    runtimes.ensure_table()
+
+
+# --- dialect -----------------------------------------------------------------------
+
+def _round_trip(msg, key=None):
+    a = MavlinkEndpoint(255, 190, signing_key=key, clock=lambda: 1.8e9)
+    b = MavlinkEndpoint(1, 1, signing_key=key, clock=lambda: 1.8e9)
+    wire = a.encode(msg)
+    got = b.feed(wire)
+    assert len(got) == 1, wire.hex()
+    return wire, got[0]
+
+
+def test_setup_counts_and_report_round_trip_signed_within_one_rf_payload():
+    m = load_mission(TANK)
+    table = SW.edge_table(m.K, m.beta, m.edges)
+    pos = [t.position_m for t in m.tasks]
+    msgs = SW.setup_messages(pos, 0.25, False, 0xDEADBEEF, table, 77)
+    assert [x.get_type() for x in msgs] == ["FLOTILLA_SWITCH_TASKS", "FLOTILLA_SWITCH_EDGES"]
+    key = bytes(range(32))
+    wire, t = _round_trip(msgs[0], key)
+    assert (t.seed, t.n_tasks, t.n_edges, t.config) == (0xDEADBEEF, 4, 4, 77)
+    assert t.radius == -0.25                      # counter-clockwise: negative (MAVLink's rule)
+    assert list(t.x[:4]) == [1000, 3500, 3500, 1000] and list(t.y[:4]) == [750, 750, 2250, 2250]
+    wire_e, e = _round_trip(msgs[1], key)
+    assert [(e.i[s], e.j[s]) for s in range(4)] == list(m.edges)
+    assert list(e.k_fwd) == pytest.approx([0.01] * 4) and list(e.beta) == pytest.approx([0.005] * 4)
+    assert (e.edge_base, e.n_edges, e.config) == (0, 4, 77)
+    wire_c, c = _round_trip(SW.counts_message(65537, [4, 0, 0, 0], 77, settled_only=True), key)
+    assert (c.epoch, list(c.x[:4]), c.config, c.flags) == (1, [4, 0, 0, 0], 77, 3)
+    wire_s, s = _round_trip(SW.switch_message(123456, 7, 9, 0, 3), key)
+    assert (s.time_boot_ms, s.switches, s.epoch, s.src, s.dst) == (123456, 7, 9, 0, 3)
+    # every frame fits one 802.15.4 RF payload (100 B) and a Zigbee broadcast (92 B)
+    assert max(len(w) for w in (wire, wire_e, wire_c, wire_s)) <= 92
+    assert len(wire_e) == 10 + 59 + 2 + 13
+
+
+def test_edges_split_over_messages_and_limits_refused():
+    table = [(k, k + 1, 0.1 * k, 0.2, 0.0) for k in range(7)]
+    pos = [(float(k), 0.0) for k in range(8)]
+    msgs = SW.setup_messages(pos, 0.3, True, 1, table, 5)
+    assert len(msgs) == 3 and msgs[0].radius == pytest.approx(0.3)
+    assert [m.edge_base for m in msgs[1:]] == [0, 4]
+    assert list(msgs[2].i[:3]) == [4, 5, 6] and msgs[2].n_edges == 7
+    with pytest.raises(SW.ProtocolError, match="9 edges"):
+        SW.setup_messages(pos, 0.3, True, 1, table + [(0, 7, 1, 1, 0)] * 2, 5)
+    with pytest.raises(SW.ProtocolError, match="outside"):
+        SW.setup_messages([(40.0, 0.0)], 0.3, True, 1, table[:1], 5)
+    with pytest.raises(SW.ProtocolError, match="counts"):
+        SW.counts_message(0, [256], 1)
+
+
+def test_onboard_table_knows_the_messages_and_limits():
+    t = build_table()
+    d = dialect()
+    for name in ("FLOTILLA_SWITCH_TASKS", "FLOTILLA_SWITCH_EDGES", "FLOTILLA_COUNTS", "FLOTILLA_SWITCH"):
+        assert t[f"MSG_ID_{name}"] == getattr(d, f"MAVLINK_MSG_ID_{name}")
+    assert (t["SWITCH_MAX_TASKS"], t["SWITCH_MAX_EDGES"], t["SWITCH_COUNTS_TIMEOUT_MS"]) == \
+        (SW.MAX_TASKS, SW.MAX_EDGES, SW.COUNTS_TIMEOUT_MS)
+    assert t["FLOTILLA_COUNTS_FLAGS_ENABLED"] == SW.FLAG_ENABLED
+
+
+# --- the boats' rates and draws against the station ----------------------------------
+
+def random_cases(rng, n):
+    """Random graphs (up to 8 tasks and 8 edges), float32 gains and betas (what the boats get),
+    random X and a task; betas large enough that Remark 1's reversal happens often."""
+    cases = []
+    for _ in range(n):
+        m = int(rng.integers(2, 9))
+        pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
+        pick = rng.choice(len(pairs), size=min(len(pairs), int(rng.integers(1, 9))), replace=False)
+        edges = sorted(pairs[k] for k in pick)
+        table = [(i, j, SW._f32(rng.uniform(0, 0.5)), SW._f32(rng.uniform(0, 0.5)),
+                  SW._f32(rng.choice([0.0, rng.uniform(0, 0.1)]))) for i, j in edges]
+        x = [int(v) for v in rng.integers(0, 30, m)]
+        task = int(rng.choice([a for e in edges for a in e]))
+        cases.append((table, x, task))
+    return cases
+
+
+def station_rates(table, x, task):
+    """Per-robot rates of leaving ``task`` from ground_station.model.rates (the allocator's function)."""
+    xi = float(max(x[task], 1))
+    out = []
+    for a, b, kf, kr, beta in table:
+        if task not in (a, b):
+            continue
+        if a == task:
+            r, _ = edge_rate_pair(kf, kr, beta, xi, float(x[b]))
+            out.append((b, r / xi))
+        else:
+            _, r = edge_rate_pair(kf, kr, beta, float(x[a]), xi)
+            out.append((a, r / xi))
+    return out
+
+
+def _unhex(h):
+    return struct.unpack("<d", bytes.fromhex(h))[0]
+
+
+def run_check(runtime, reqs):
+    rc, out, err = runtimes.run_script(runtime, runtimes.HOST / "switch_check.py", json.dumps(reqs).encode())
+    assert rc == 0, err.decode(errors="replace")
+    return json.loads(out)
+
+
+def reference_draws(seed, sysid, total, n):
+    """The draws as the docstring of flotboat/switching.py defines them, written again here."""
+    mask = 0xFFFFFFFF
+    h = (seed ^ ((sysid * 0x9E3779B9) & mask)) & mask
+    h ^= h >> 16
+    h = (h * 0x85EBCA6B) & mask
+    h ^= h >> 13
+    h = (h * 0xC2B2AE35) & mask
+    h ^= h >> 16
+    s = h or 0x6D2B79F5
+    out = []
+    for _ in range(n):
+        s ^= (s << 13) & mask
+        s ^= s >> 17
+        s ^= (s << 5) & mask
+        out.append((s, -math.log(((s >> 8) + 1) / 2**24) / total * 1000.0))
+    return out
+
+
+@pytest.mark.parametrize("runtime", RUNTIMES)
+def test_onboard_rates_equal_the_stations_for_random_counts(runtime):
+    rng = np.random.default_rng(9)
+    cases = random_cases(rng, 300)
+    got = run_check(runtime, [{"op": "rates", "table": [list(e) for e in t], "x": x, "task": i}
+                              for t, x, i in cases])
+    reversed_seen = 0
+    for (t, x, i), g in zip(cases, got):
+        want = station_rates(t, x, i)
+        assert [j for j, _ in g] == [j for j, _ in want]
+        assert [_unhex(r) for _, r in g] == [r for _, r in want], (t, x, i)   # bit for bit (doubles)
+        reversed_seen += any(kf * x[a] < beta * x[a] * x[b] or kr * x[b] < beta * x[a] * x[b]
+                             for a, b, kf, kr, beta in t if i in (a, b))
+    assert reversed_seen > 30       # the reversal of negative rates was exercised
+
+
+@pytest.mark.parametrize("runtime", RUNTIMES)
+def test_draws_are_the_same_xorshift_and_exponential_on_every_runtime(runtime):
+    reqs = [{"op": "draws", "seed": seed, "sysid": sysid, "total": total, "n": 200}
+            for seed, sysid, total in ((1, 1, 0.02), (0xFFFFFFFF, 254, 3.5), (123456789, 7, 0.08))]
+    reqs.append({"op": "pick", "states": [k << 22 for k in range(1024)],    # uniforms k / 1024
+                 "rates": [[1, 0.25], [3, 0.0], [2, 0.75]]})
+    got = run_check(runtime, reqs)
+    for req, g in zip(reqs[:3], got[:3]):
+        want = reference_draws(req["seed"], req["sysid"], req["total"], req["n"])
+        assert [s for s, _ in g] == [s for s, _ in want]
+        assert [_unhex(d) for _, d in g] == pytest.approx([d for _, d in want], rel=1e-15)
+    picks = got[3]
+    assert picks == [1] * 256 + [2] * 768      # 1/4 of the uniforms, exactly; never the zero rate
+
+
+def test_draws_are_exponential_with_the_rate():
+    """Over 20,000 draws the mean delay is 1/total within 3 standard errors and the
+    fraction above the median is 1/2 (the uniform is 24 bits: no visible bias)."""
+    got = run_check("cpython", [{"op": "draws", "seed": 42, "sysid": 3, "total": 0.5, "n": 20000}])[0]
+    d = np.array([_unhex(h) for _, h in got]) / 1000.0
+    assert abs(d.mean() - 2.0) < 3 * 2.0 / math.sqrt(d.size)
+    assert abs((d > 2.0 * math.log(2)).mean() - 0.5) < 3 * 0.5 / math.sqrt(d.size)
+
+
+# --- the mission setting ---------------------------------------------------------------
+
+def _mission(tmp_path, text):
+    p = tmp_path / "m.yaml"
+    p.write_text(TANK.read_text() + text)
+    return p
+
+
+def test_switching_setting_default_scalar_and_mapping(tmp_path):
+    assert load_mission(TANK).switching["mode"] == "station"
+    assert load_mission(_mission(tmp_path, "switching: onboard\n")).switching == \
+        {"mode": "onboard", "counts_rate_hz": 2.0, "setup_period_s": 2.0}
+    s = load_mission(_mission(tmp_path, "switching: {mode: onboard, counts_rate_hz: 5}\n")).switching
+    assert s["counts_rate_hz"] == 5.0 and s["mode"] == "onboard"
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("switching: boats\n", "must be one of station, onboard"),
+    ("switching: {mode: onboard, counts_rate_hz: 0}\n", "counts_rate_hz: must be > 0 Hz"),
+    ("switching: {mode: onboard, rate: 2}\n", "unknown key 'rate'"),
+    ("switching: {setup_period_s: 0.01}\n", "setup_period_s: must be >= 0.1 s"),
+])
+def test_switching_setting_errors_are_one_line(tmp_path, text, problem):
+    with pytest.raises(MissionError) as err:
+        load_mission(_mission(tmp_path, text))
+    msg = str(err.value)
+    assert problem in msg and "\n" not in msg and "m.yaml:" in msg
+
+
+def test_onboard_refuses_a_graph_larger_than_the_boats_tables(tmp_path):
+    tasks = "".join(f"  - {{name: t{k}, position_m: [{k}.0, 0.0]}}\n" for k in range(9))
+    ring = "".join(f"  - [t{k}, t{(k + 1) % 9}]\n" for k in range(9))
+    text = (f"name: big\nsite: mcoste_tank\nduration_s: 10\ntasks:\n{tasks}graph:\n{ring}"
+            "team: {N: 9}\ninitial: [1, 1, 1, 1, 1, 1, 1, 1, 1]\ntarget: [1, 1, 1, 1, 1, 1, 1, 1, 1]\n"
+            "gains: {explicit: {" + ", ".join(f'"t{k}->t{(k + 1) % 9}": 0.1, "t{(k + 1) % 9}->t{k}": 0.1'
+                                             for k in range(9)) + "}}\n")
+    p = tmp_path / "big.yaml"
+    p.write_text(text)
+    assert load_mission(p).switching["mode"] == "station"
+    p.write_text(text + "switching: onboard\n")
+    with pytest.raises(MissionError, match="9 tasks, the boats' switching table holds 8"):
+        load_mission(p)
