@@ -8,6 +8,7 @@ import pytest
 
 from drivers.mavlink import DIALECT_XML, dialect
 from drivers.mavlink import messages as M
+from drivers.mavlink import switching as SW
 from drivers.mavlink.codegen import pymavlink_dialect_dir
 from drivers.mavlink.link import MavlinkEndpoint
 
@@ -39,6 +40,9 @@ def _all_messages():
                        3, 4, 5, -1000, 1000),
          M.boat_status(0, d.FLOTILLA_BOAT_STATE_IDLE)]
         + M.pose_relay_messages(poses, 70001)
+        + SW.setup_messages([(1.0, 0.75), (3.5, 2.25), (-2.0, 0.0)], 0.25, False, 99,
+                            [(0, 1, 0.5, 0.25, 0.125), (1, 2, 0.375, 0.0, 0.0), (0, 2, 1.5, 0.0625, 0.75)], 42)
+        + [SW.counts_message(300, [2, 1, 0], 42), SW.switch_message(5000, 3, 300, 1, 2)]
     )
 
 
@@ -93,7 +97,8 @@ def test_crc_extra_of_dialect_messages_matches_the_xml_and_the_c_headers(tmp_pat
     d = dialect()
     xml = mavparse.MAVXML(str(DIALECT_XML), "2.0")
     ours = {m.name: m for m in xml.message}
-    assert set(ours) == {"FLOTILLA_POSE_RELAY", "FLOTILLA_BOAT_STATUS"}
+    assert set(ours) == {"FLOTILLA_POSE_RELAY", "FLOTILLA_BOAT_STATUS", "FLOTILLA_SWITCH_TASKS",
+                         "FLOTILLA_SWITCH_EDGES", "FLOTILLA_COUNTS", "FLOTILLA_SWITCH"}
     generate_c(tmp_path)
     for name, m in ours.items():
         cls = d.mavlink_map[m.id]

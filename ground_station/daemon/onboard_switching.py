@@ -16,7 +16,9 @@ fb_switching.cpp) from the same per-robot rates the allocator uses
 * counts the switches from the boats' FLOTILLA_SWITCH reports by their
   per-boat counter (a lost report is counted when the next arrives; a
   repeat is ignored), records each on ``/daemon/switch`` and tells the fleet
-  (``Fleet.command_sent``), so X follows at once; a boat whose telemetry
+  (``Fleet.command_sent``), so X follows at once (a switch reported after the
+  end, drawn before the boat heard it, moves the fleet but is not counted:
+  ``/daemon/switch_late``); a boat whose telemetry
   names another task than the fleet's (every report of a switch lost) is
   re-placed from it (``/daemon/onboard_resync``).
 
@@ -61,7 +63,7 @@ class OnboardSwitching:
         self._sent = None                 # counts of the last epoch
         self._counter = {}                # boat name -> its last switch counter seen
         self.stats = {"setup_sent": 0, "counts_sent": 0, "reports": 0, "repeats": 0,
-                      "lost_reports": 0, "resyncs": 0}
+                      "lost_reports": 0, "resyncs": 0, "late": 0}
 
     # --- what the daemon calls --------------------------------------------------
     def advance(self, t_s):
@@ -104,7 +106,7 @@ class OnboardSwitching:
     def on_message(self, boat, name, msg, fields, now):
         """A boat's telemetry: switch reports counted, a task that disagrees re-placed."""
         d = self.daemon
-        if d.started_s is None or d.finished_s is not None:
+        if d.started_s is None:
             return
         if name == REPORT:
             self._report(boat, fields, now)
@@ -135,10 +137,14 @@ class OnboardSwitching:
         self._counter[boat.name] = n
         self.stats["reports"] += 1
         self.stats["lost_reports"] += delta - 1
-        d.switches[boat.name] += delta
         src, dst = int(fields["src"]), int(fields["dst"])
-        d.record.add("/daemon/switch", d.clock.now_us, boat=boat.name, src=src, dst=dst,
-                     source="onboard", epoch=int(fields["epoch"]), counted=int(delta),
+        late = d.finished_s is not None      # drawn before the boat heard the end: not the mission's
+        if late:
+            self.stats["late"] += delta
+        else:
+            d.switches[boat.name] += delta
+        d.record.add("/daemon/switch_late" if late else "/daemon/switch", d.clock.now_us, boat=boat.name,
+                     src=src, dst=dst, source="onboard", epoch=int(fields["epoch"]), counted=int(delta),
                      boat_ms=int(fields["time_boot_ms"]))
         if dst < d.mission.n_tasks:
             d.fleet.command_sent(boat.name, dst, now)
