@@ -240,3 +240,110 @@ def test_onboard_refuses_a_graph_larger_than_the_boats_tables(tmp_path):
     p.write_text(text + "switching: onboard\n")
     with pytest.raises(MissionError, match="9 tasks, the boats' switching table holds 8"):
         load_mission(p)
+
+
+# --- the station side: counting the boats' reports ------------------------------------
+
+class _Rec:
+    def __init__(self):
+        self.items = []
+
+    def add(self, topic, t_us, **fields):
+        self.items.append((topic, fields))
+
+
+class _Daemon:
+    """What OnboardSwitching uses of the DaemonStation: mission, fleet, cmds, send, record, clock."""
+
+    def __init__(self, mission):
+        from types import SimpleNamespace
+
+        from ground_station.daemon.fleet import Fleet
+
+        self.mission = mission
+        self.fleet = Fleet(mission, 0.5)
+        self.sent = []
+        self.record = _Rec()
+        self.clock = SimpleNamespace(now_us=0)
+        self.cmds = SimpleNamespace(pending=lambda sysid: False)
+        self.switches = {b.name: 0 for b in mission.boats}
+        self.started_s = 0.0
+        self.finished_s = None
+
+    def send(self, target, msg):
+        self.sent.append(msg)
+
+
+def _station(tmp_path):
+    from ground_station.daemon.onboard_switching import OnboardSwitching
+
+    d = _Daemon(load_mission(_mission(tmp_path, "switching: onboard\n")))
+    for k, b in enumerate(d.mission.boats):
+        d.fleet.command_sent(b.name, 0, 0.0)
+    return d, OnboardSwitching(d, np.random.default_rng(1))
+
+
+def _report(sw, d, boat, n, src, dst, t):
+    f = {"switches": n, "src": src, "dst": dst, "epoch": 1, "time_boot_ms": 0}
+    sw.on_message(d.mission.boats[boat], "FLOTILLA_SWITCH", None, f, t)
+
+
+def test_station_counts_reports_by_the_boats_counter(tmp_path):
+    d, sw = _station(tmp_path)
+    _report(sw, d, 0, 1, 0, 1, 1.0)
+    _report(sw, d, 0, 1, 0, 1, 1.5)            # a repeat: not counted again
+    _report(sw, d, 0, 3, 1, 2, 2.0)            # report 2 was lost: counted from the counter
+    _report(sw, d, 1, 1, 0, 3, 2.5)
+    assert d.switches == {"boat1": 3, "boat2": 1, "boat3": 0, "boat4": 0}
+    assert sw.stats["repeats"] == 1 and sw.stats["lost_reports"] == 1
+    assert d.fleet.commanded("boat1") == 2 and d.fleet.commanded("boat2") == 3
+    _report(sw, d, 0, 1, 2, 1, 3.0)            # boat1 rebooted: its counter starts again
+    assert d.switches["boat1"] == 4
+    d.finished_s = 10.0
+    _report(sw, d, 1, 2, 3, 2, 10.1)           # drawn before the end reached the boat
+    assert d.switches["boat2"] == 1 and sw.stats["late"] == 1 and d.fleet.commanded("boat2") == 2
+
+
+def test_station_re_places_a_boat_whose_reports_were_all_lost(tmp_path):
+    d, sw = _station(tmp_path)
+    b = d.mission.boats[2]
+    sw.on_message(b, "FLOTILLA_BOAT_STATUS", None, {"task": 3}, 5.0)
+    assert d.fleet.commanded(b.name) == 3 and sw.stats["resyncs"] == 1
+    sw.on_message(b, "FLOTILLA_BOAT_STATUS", None, {"task": 255}, 6.0)    # no task yet: left alone
+    assert d.fleet.commanded(b.name) == 3 and sw.stats["resyncs"] == 1
+    d.cmds.pending = lambda sysid: True                                  # a go on its way: wait for it
+    sw.on_message(b, "FLOTILLA_BOAT_STATUS", None, {"task": 1}, 7.0)
+    assert d.fleet.commanded(b.name) == 3
+
+
+def test_station_broadcasts_setup_always_and_counts_once_started(tmp_path):
+    d, sw = _station(tmp_path)
+
+    def alive(t):          # every boat seen and heard at t (else the fleet counts it lost)
+        for b in d.mission.boats:
+            d.fleet.update_pose(b.name, 1.0, 0.75, 0.0, t)
+            d.fleet.update_telemetry(b.name, {"state": 2}, t)
+        d.fleet.tick(t)
+
+    alive(0.0)
+    sw.tick(0.0)
+    assert [m.get_type() for m in d.sent] == ["FLOTILLA_SWITCH_TASKS", "FLOTILLA_SWITCH_EDGES"]
+    alive(1.0)
+    sw.tick(1.0)
+    assert len(d.sent) == 2                     # no counts before the start, setup every 2 s
+    sw.start(1.0)
+    sw.tick(1.0)
+    c = d.sent[-1]
+    assert c.get_type() == "FLOTILLA_COUNTS" and list(c.x[:4]) == [4, 0, 0, 0] and c.flags == 1
+    alive(1.2)
+    sw.tick(1.2)
+    assert len(d.sent) == 3                     # unchanged: repeated only at 2 Hz
+    d.fleet.command_sent("boat1", 1, 1.3)
+    sw.tick(1.3)                                # changed: at once, next epoch
+    assert list(d.sent[-1].x[:4]) == [3, 1, 0, 0] and d.sent[-1].epoch == c.epoch + 1
+    alive(1.8)
+    sw.tick(1.8)
+    assert d.sent[-1].epoch == c.epoch + 1 and len(d.sent) == 5
+    sw.finish(2.0)
+    assert d.sent[-1].flags == 0                # the end: switching off
+    assert len({m.config for m in d.sent}) == 1
