@@ -347,3 +347,82 @@ def test_station_broadcasts_setup_always_and_counts_once_started(tmp_path):
     sw.finish(2.0)
     assert d.sent[-1].flags == 0                # the end: switching off
     assert len({m.config for m in d.sent}) == 1
+
+
+# --- the boat's clock: when it may switch ----------------------------------------------
+
+def _switcher(flags=1, rate=0.5):
+    from hil_tests.agents.inprocess import _onboard
+
+    _onboard()                       # onboard/ and the generated table on sys.path, the CPython shims
+    from cpython_shim import ticks_add, ticks_diff
+    from flotboat import switching
+    from types import SimpleNamespace
+
+    import mavlink_table as D
+
+    sw = switching.Switcher(3)
+    sw.on_tasks({"config": 9, "n_tasks": 2, "n_edges": 1, "x": [0, 2000] + [0] * 6, "y": [0] * 8,
+                 "radius": -0.25, "seed": 77})
+    sw.on_edges({"config": 9, "n_edges": 1, "edge_base": 0, "i": [0, 0, 0, 0], "j": [1, 0, 0, 0],
+                 "k_fwd": [rate, 0, 0, 0], "k_rev": [rate, 0, 0, 0], "beta": [0.0] * 4})
+    clock = SimpleNamespace(ticks_add=ticks_add, ticks_diff=ticks_diff)
+    return sw, clock, D
+
+
+def _counts(sw, now, epoch=1, x=(2, 0), flags=1):
+    sw.on_counts({"config": 9, "epoch": epoch, "x": list(x) + [0] * 6, "flags": flags}, now)
+
+
+def _first_switch(sw, clock, state, start, end, task=0, counts_every=None):
+    for now in range(start, end, 10):
+        if counts_every and now % counts_every == 0:
+            _counts(sw, now)
+        dst = sw.poll(now, task, state, clock, now)
+        if dst >= 0:
+            return now, dst
+    return None
+
+
+def test_boat_switches_only_on_fresh_enabled_counts_in_go_or_circle():
+    sw, clock, D = _switcher()
+    circle, go, idle = D.FLOTILLA_BOAT_STATE_CIRCLE, D.FLOTILLA_BOAT_STATE_GO, D.FLOTILLA_BOAT_STATE_IDLE
+    assert _first_switch(sw, clock, circle, 0, 20000) is None          # no counts yet
+    _counts(sw, 0)
+    assert _first_switch(sw, clock, idle, 0, 20000, counts_every=1000) is None    # held: never
+    hit = _first_switch(sw, clock, circle, 20000, 60000, counts_every=1000)
+    assert hit and hit[1] == 1 and sw.switches == 1 and sw.x == [1, 1]    # applied to its copy of X
+    assert sw.report_values()["src"] == 0 and sw.repeats == D.SWITCH_REPORT_REPEATS
+    # counts stop coming: no switch after the timeout, however long it waits
+    sw, clock, D = _switcher(rate=50.0)
+    _counts(sw, 0)
+    sw.poll(0, 0, circle, clock, 0)
+    assert _first_switch(sw, clock, circle, D.SWITCH_COUNTS_TIMEOUT_MS + 10, 100000) is None
+    # disabled (before the start, after the end) and transit-aware (GO not eligible)
+    sw, clock, D = _switcher(rate=50.0)
+    _counts(sw, 0, flags=0)
+    assert _first_switch(sw, clock, circle, 0, 1500) is None
+    _counts(sw, 0, flags=3)
+    assert _first_switch(sw, clock, go, 0, 1500) is None
+    assert _first_switch(sw, clock, circle, 0, 1500) is not None
+
+
+def test_boat_clock_is_exponential_with_the_per_robot_rate_and_replays():
+    """Delays to the first switch at 0.5 /s per robot over 400 seeds: mean 2 s within
+    3 standard errors; the same seed and inputs give the same delay."""
+    delays = []
+    for seed in range(400):
+        sw, clock, D = _switcher()
+        sw.config = 0
+        sw.on_tasks({"config": 9, "n_tasks": 2, "n_edges": 1, "x": [0] * 8, "y": [0] * 8,
+                     "radius": 0.25, "seed": seed})
+        sw.on_edges({"config": 9, "n_edges": 1, "edge_base": 0, "i": [0] * 4, "j": [1, 0, 0, 0],
+                     "k_fwd": [0.5, 0, 0, 0], "k_rev": [0.5, 0, 0, 0], "beta": [0.0] * 4})
+        hit = _first_switch(sw, clock, D.FLOTILLA_BOAT_STATE_CIRCLE, 0, 60000, counts_every=500)
+        delays.append(hit[0] / 1000.0 if hit else 60.0)
+    d = np.array(delays)
+    assert abs(d.mean() - 2.0) < 3 * 2.0 / np.sqrt(d.size)
+    sw, clock, D = _switcher()
+    again = _first_switch(sw, clock, D.FLOTILLA_BOAT_STATE_CIRCLE, 0, 60000, counts_every=500)
+    sw, clock, D = _switcher()
+    assert _first_switch(sw, clock, D.FLOTILLA_BOAT_STATE_CIRCLE, 0, 60000, counts_every=500) == again
