@@ -426,3 +426,20 @@ def test_boat_clock_is_exponential_with_the_per_robot_rate_and_replays():
     again = _first_switch(sw, clock, D.FLOTILLA_BOAT_STATE_CIRCLE, 0, 60000, counts_every=500)
     sw, clock, D = _switcher()
     assert _first_switch(sw, clock, D.FLOTILLA_BOAT_STATE_CIRCLE, 0, 60000, counts_every=500) == again
+
+
+def test_link_budget_counts_the_onboard_streams_instead_of_commands(tmp_path):
+    from drivers.mavlink.budget import link_budget
+
+    station = link_budget(load_mission(TANK), n_boats=16, sample_frames=32)
+    onboard = link_budget(load_mission(_mission(tmp_path, "switching: onboard\n")), n_boats=16, sample_frames=32)
+    rates = {s["name"]: s["frames_per_s"] for s in onboard["streams"]}
+    switches = 16 * 0.02                                    # N x the largest per-robot outflow
+    assert rates["command"] == rates["command_ack"] == 0.0
+    assert rates["switch_setup"] == pytest.approx(2 / 2.0)  # tasks + one edges message every 2 s
+    assert rates["switch_counts"] == pytest.approx(2.0 + switches)
+    assert rates["switch_report"] == pytest.approx(3 * switches)
+    assert not onboard["frames_over_rf_limit"] and onboard["fits"]
+    extra = onboard["directions"]["uplink"]["bytes_per_s"] - station["directions"]["uplink"]["bytes_per_s"]
+    assert 150 < extra < 250      # setup ~91 B/s + counts ~121 B/s - the commands ~24 B/s: 3 % more uplink
+    assert {s["name"] for s in station["streams"]}.isdisjoint({"switch_setup", "switch_counts"})

@@ -53,6 +53,7 @@ from drivers.xbee.link import RF_PAYLOAD_LIMIT, rx_frame_data, tx_frame_data, tx
 from drivers.errors import FlotillaError
 
 from . import messages as M
+from . import switching as SW
 from .link import MavlinkEndpoint
 
 UART_BITS_PER_BYTE = 10
@@ -180,6 +181,33 @@ class _Sampler:
     def command_ack(self, n):
         return self._from_boat(lambda: M.command_ack(16, 0, int(self.rng.integers(256))), n)
 
+    # onboard switching (mission switching: onboard)
+    def _switch_table(self):
+        m = self.mission
+        beta = m.beta if m.beta is not None else np.zeros_like(m.K)
+        return SW.edge_table(m.K, beta, m.edges)
+
+    def switch_setup(self, n):
+        m = self.mission
+        msgs = SW.setup_messages([t.position_m for t in m.tasks], m.circle_radius_m, False,
+                                 int(self.rng.integers(1, 2**32)), self._switch_table(), 1)
+        mav = [self.gcs.encode(msgs[i % len(msgs)]) for i in range(n)]
+        return [self.framer.tx(0, xf.BROADCAST64, b) for b in mav], mav
+
+    def switch_counts(self, n):
+        m = self.mission
+        mav = []
+        for i in range(n):
+            x = self.rng.multinomial(len(self.boats), np.full(m.n_tasks, 1.0 / m.n_tasks))
+            mav.append(self.gcs.encode(SW.counts_message(i, np.minimum(x, 255), 1)))
+        return [self.framer.tx(0, xf.BROADCAST64, b) for b in mav], mav
+
+    def switch_report(self, n):
+        t = self.mission.n_tasks
+        return self._from_boat(lambda: SW.switch_message(
+            int(self.rng.integers(0, 2**31)), int(self.rng.integers(1, 100)), int(self.rng.integers(65536)),
+            int(self.rng.integers(t)), int(self.rng.integers(t))), n)
+
 
 def _worst_length(frame, escaped):
     """Bytes of ``frame`` if every byte after the 0x7E had to be escaped (API mode 2).
@@ -242,14 +270,22 @@ def max_outflow(mission):
     return float(np.max(-np.diag(np.asarray(mission.K, dtype=float)))) if mission.n_tasks else 0.0
 
 
-def _rates(n_boats, sysids, pose_hz, hb_hz, outflow):
+def _rates(n_boats, sysids, pose_hz, hb_hz, outflow, onboard=None):
+    """Frames per second of each stream. ``onboard``: the mission's switching section when it
+    says onboard (the station sends no switch commands; setup, counts and reports instead)."""
     windows = len(M.pose_windows(sysids))
-    cmd = n_boats * outflow
-    return {
+    switches = n_boats * outflow
+    cmd = 0.0 if onboard else switches
+    out = {
         "pose_relay": pose_hz * windows, "gcs_heartbeat": hb_hz, "command": cmd,
         "boat_heartbeat": n_boats * hb_hz, "boat_status": n_boats * hb_hz,
         "command_ack": cmd, "tx_status": cmd,
     }
+    if onboard:
+        out["switch_setup"] = onboard["setup_frames"] / onboard["setup_period_s"]
+        out["switch_counts"] = onboard["counts_rate_hz"] + switches   # repeats + one per change
+        out["switch_report"] = (1 + SW.SWITCH_REPORT_REPEATS) * switches
+    return out
 
 
 _STREAMS = (  # name, direction, cast
@@ -261,6 +297,19 @@ _STREAMS = (  # name, direction, cast
     ("command_ack", "downlink", "unicast"),
     ("tx_status", "downlink", "local"),
 )
+_ONBOARD_STREAMS = (
+    ("switch_setup", "uplink", "broadcast"),
+    ("switch_counts", "uplink", "broadcast"),
+    ("switch_report", "downlink", "unicast"),
+)
+
+
+def _onboard(mission):
+    """The switching section with the setup's frame count, or None under station switching."""
+    sw = getattr(mission, "switching", None) or {}
+    if sw.get("mode") != "onboard":
+        return None
+    return dict(sw, setup_frames=1 + -(-len(mission.edges) // SW.EDGES_PER_MESSAGE))
 
 
 def _loads(streams, baud):
@@ -315,9 +364,11 @@ def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=S
         n = int(n_boats)
         sysids = list(range(1, n + 1))
     outflow = max_outflow(mission)
-    rates = _rates(n, sysids, pose_hz, hb_hz, outflow)
+    onboard = _onboard(mission)
+    kinds = _STREAMS + (_ONBOARD_STREAMS if onboard else ())
+    rates = _rates(n, sysids, pose_hz, hb_hz, outflow, onboard)
     streams = []
-    for name, direction, cast in _STREAMS:
+    for name, direction, cast in kinds:
         frames, mav = getattr(sampler, name)(sample_frames)
         streams.append(_stream(name, direction, rates[name], frames, mav, cast, framer.escaped,
                                module, rn))
@@ -326,14 +377,14 @@ def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=S
     air_per_frame = {s["name"]: s["air_time_us_per_frame"] * 1e-6 for s in streams}
 
     def load_for(k):
-        r = _rates(k, range(1, k + 1), pose_hz, hb_hz, outflow)
-        up = sum(r[s] * per_frame[s] for s, d, _ in _STREAMS if d == "uplink")
-        down = sum(r[s] * per_frame[s] for s, d, _ in _STREAMS if d == "downlink")
+        r = _rates(k, range(1, k + 1), pose_hz, hb_hz, outflow, onboard)
+        up = sum(r[s] * per_frame[s] for s, d, _ in kinds if d == "uplink")
+        down = sum(r[s] * per_frame[s] for s, d, _ in kinds if d == "downlink")
         return max(up, down) * UART_BITS_PER_BYTE / baud
 
     def air_for(k):
-        r = _rates(k, range(1, k + 1), pose_hz, hb_hz, outflow)
-        return sum(r[s] * air_per_frame[s] for s, _, _ in _STREAMS)
+        r = _rates(k, range(1, k + 1), pose_hz, hb_hz, outflow, onboard)
+        return sum(r[s] * air_per_frame[s] for s, _, _ in kinds)
 
     largest = 0
     for k in range(1, 255):
@@ -352,6 +403,7 @@ def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=S
         "uart_bits_per_byte": UART_BITS_PER_BYTE,
         "pose_messages_per_cycle": len(M.pose_windows(sysids)), "boats_per_pose_message": M.POSE_SLOTS,
         "max_outflow_per_s": outflow, "commands_per_s": rates["command"],
+        "switching": "onboard" if onboard else "station",
         "streams": streams, "directions": loads, "load": load, "limit": limit,
         "fits": load <= limit and not too_big and air_totals["fits"],
         "uart_fits": load <= limit,

@@ -70,8 +70,11 @@ def render(b):
         f"{b['baud']} baud 8N1 ({b['uart_bits_per_byte']} bits/byte), MAVLink 2 {sign}",
         f"pose relay {b['pose_rate_hz']:g} Hz: {b['pose_messages_per_cycle']} message(s) per cycle, "
         f"up to {b['boats_per_pose_message']} boats each",
-        f"commands: {b['n_boats']} boats x max outflow {b['max_outflow_per_s']:g}/s = "
-        f"{b['commands_per_s']:.3g}/s (upper bound), each with an ack and a TX status",
+        (f"commands: {b['n_boats']} boats x max outflow {b['max_outflow_per_s']:g}/s = "
+         f"{b['commands_per_s']:.3g}/s (upper bound), each with an ack and a TX status"
+         if b.get("switching") != "onboard" else
+         f"switching: onboard: no switch commands; setup and counts broadcasts, and per switch "
+         f"(at most {b['n_boats']} x {b['max_outflow_per_s']:g}/s) one counts broadcast and a report sent 3 times"),
         "",
         f"{'stream':<15} {'dir':<8} {'frames/s':>9} {'MAVLink B':>9} {'wire B':>7} {'worst':>6} {'B/s':>8} {'load':>7} {'air us':>7} {'air':>6}",
     ]
