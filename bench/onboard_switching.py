@@ -11,7 +11,7 @@ station, how many reports were lost, and how often two boats left the same
 task on the same counts (both drawn before either report came back).
 
     .venv/bin/python bench/onboard_switching.py [--mission config/missions/tank_experiment.yaml]
-        [--seeds 8] [--agents host] [--duration 240] [--json]
+        [--seeds 8] [--agents host] [--duration 240] [--json] [--jsonl FILE]
 """
 
 import argparse
@@ -103,6 +103,7 @@ def main(argv=None):
     ap.add_argument("--agents", default="host")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: the mission's)")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--jsonl", metavar="FILE", help="append each run's figures to FILE as it ends")
     args = ap.parse_args(argv)
     mission = load_mission(args.mission)
     duration = args.duration or mission.duration_s
@@ -118,6 +119,9 @@ def main(argv=None):
         for mode in MODES:
             r = run_one(mission, mode, seed, args.agents, duration)
             runs[mode].append(r)
+            if args.jsonl:
+                with open(args.jsonl, "a") as fh:
+                    fh.write(json.dumps({"seed": seed, "mode": mode, **r}) + "\n")
             print(f"seed {seed} {mode:8s} switches {r['switches']:3d}  wall {r['wall_s']:.1f} s",
                   file=sys.stderr, flush=True)
     summary = {"mission": mission.name, "agents": args.agents, "seeds": args.seeds, "duration_s": duration,
