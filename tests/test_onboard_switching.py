@@ -344,7 +344,15 @@ def test_station_broadcasts_setup_always_and_counts_once_started(tmp_path):
     alive(1.8)
     sw.tick(1.8)
     assert d.sent[-1].epoch == c.epoch + 1 and len(d.sent) == 5
-    sw.finish(2.0)
+    sw.pause(1.9)
+    assert d.sent[-1].flags == 0 and len(d.sent) == 6          # paused: at once, switching off
+    alive(2.4)
+    sw.tick(2.4)
+    assert d.sent[-1].flags == 0 and d.sent[-2].get_type() == "FLOTILLA_SWITCH_EDGES"   # ... repeated
+    assert len(d.sent) == 9                                    # so, after the setup's 2 s repeat
+    sw.resume(2.5)
+    assert d.sent[-1].flags == 1
+    sw.finish(2.6)
     assert d.sent[-1].flags == 0                # the end: switching off
     assert len({m.config for m in d.sent}) == 1
 

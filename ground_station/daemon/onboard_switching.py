@@ -58,7 +58,8 @@ class OnboardSwitching:
         self.counts_period_s = 1.0 / float(self.settings["counts_rate_hz"])
         self.next_setup_s = -math.inf
         self.next_counts_s = math.inf     # no counts before the start
-        self.enabled = False
+        self.active = False               # between the start and the end
+        self.enabled = False              # the ENABLED flag: active and not paused
         self.epoch = 0
         self._sent = None                 # counts of the last epoch
         self._counter = {}                # boat name -> its last switch counter seen
@@ -71,12 +72,23 @@ class OnboardSwitching:
         return []
 
     def start(self, now):
-        self.enabled = True
+        self.active = self.enabled = True
         self.next_counts_s = now
 
     def finish(self, now):
-        self.enabled = False
+        self.active = self.enabled = False
         self._broadcast_counts(self.daemon.fleet.counts())
+
+    def pause(self, now):
+        """Operator pause: counts go on (every boat hears it within one repeat), ENABLED clear."""
+        if self.active and self.enabled:
+            self.enabled = False
+            self._broadcast_counts(self.daemon.fleet.counts())
+
+    def resume(self, now):
+        if self.active and not self.enabled:
+            self.enabled = True
+            self._broadcast_counts(self.daemon.fleet.counts())
 
     def tick(self, now):
         if now >= self.next_setup_s:
@@ -84,7 +96,7 @@ class OnboardSwitching:
                 self.daemon.send(0, msg)
             self.stats["setup_sent"] += 1
             self.next_setup_s = now + self.setup_period_s
-        if not self.enabled:
+        if not self.active:
             return
         counts = self.daemon.fleet.counts()
         if self._sent is None or not (counts == self._sent).all():
