@@ -74,7 +74,7 @@ class DaemonStation(RadioBridge):
         self.cmds = CommandManager(self.send, clock.monotonic,
                                    first_id=int(rng.integers(1, 65536)))
         self.allocator = None
-        self.onboard = (OnboardSwitching(self, rng, transit_aware)
+        self.onboard = (OnboardSwitching(self, rng, self.transit_aware)
                         if mission.switching["mode"] == "onboard" else None)
         self.started_s = None
         self.finished_s = None
