@@ -55,11 +55,18 @@ recorded as MCAP (--log, default runs/MISSION-UTCTIME.mcap).
 Without --sim the daemon talks to the hardware the mission names: the
 station's XBee on radio.port at radio.baud (pyserial), the Motive stream of
 the mocap section (NatNet), on the wall clock; --key FILE gives the fleet's
-32-byte signing key when radio.signing (the file must be mode 600). Ctrl-C
-holds every boat, then writes the log.
+32-byte signing key when radio.signing (the file must be mode 600). A
+serial port that goes away (the USB adapter pulled out) or a Motive stream
+that stops is reopened with backoff, one line on stderr per attempt; while
+poses are stale no switch is drawn, and the boats stop on their own 3 s
+after the last heartbeat. Ctrl-C or SIGTERM ends the mission early: every
+boat is held, the summary printed and the log written. Under systemd
+(config/flotilla.service, Type=notify) it sends READY=1 when the mission
+starts and STATUS= lines; in a terminal nothing changes.
 
-Exit status 0 when the mission ran, 2 for bad input or a fleet that is not
-ready (one line names each problem), 1 otherwise.
+Exit status 0 when the mission ran (also after SIGTERM and a clean stop),
+130 after Ctrl-C (SIGINT) and a clean stop, 2 for bad input or a fleet that
+is not ready (one line names each problem), 1 otherwise.
 
 Examples:
   flotilla run config/missions/tank_experiment.yaml --sim
@@ -152,10 +159,10 @@ def run(args):
     log = _log_path(args, mission)
     display, reporter = _status_display(args)
     with display:
-        daemon, record, agents, world, wall = _run(args, mission, log, reporter)
+        daemon, record, agents, world, wall, stopped_by = _run(args, mission, log, reporter)
         if reporter is not None:
             reporter.final(daemon)
-    return _report(args, mission, log, daemon, record, agents, world, wall)
+    return _report(args, mission, log, daemon, record, agents, world, wall, stopped_by)
 
 
 def _status_display(args):
@@ -179,7 +186,7 @@ def _status_display(args):
 
 
 def _run(args, mission, log, progress):
-    world = None
+    world = stopped_by = None
     t0 = time.perf_counter()
     if args.sim:
         if args.key:
@@ -195,17 +202,23 @@ def _run(args, mission, log, progress):
             raise UsageError("--agents picks the boat code of the HIL: it goes with --sim")
         key = read_key(args.key) if args.key else None
         record, agents = Record(), ["hardware"]
+
+        def say(line):          # sys.stderr now: the live status redirects it above its table
+            print(f"flotilla run: {line}", file=sys.stderr, flush=True)
+
         try:
-            daemon = run_hardware(mission, record, key=key, seed=args.seed, duration_s=args.duration,
-                                  policy=args.policy, transit_aware=args.transit_aware,
-                                  progress=progress)
+            sup = run_hardware(mission, record, key=key, seed=args.seed, duration_s=args.duration,
+                               policy=args.policy, transit_aware=args.transit_aware,
+                               progress=progress, say=say)
         finally:
             record.write_mcap(log, metadata={"mission": mission.source, "seed": args.seed})
+        daemon, stopped_by = sup.daemon, sup.stopped_by
     wall = time.perf_counter() - t0
-    return daemon, record, agents, world, wall
+    return daemon, record, agents, world, wall, stopped_by
 
 
-def _report(args, mission, log, daemon, record, agents, world, wall):
+def _report(args, mission, log, daemon, record, agents, world, wall, stopped_by=None):
+    """Print the summary; the exit status: 130 after Ctrl-C (SIGINT), else 0."""
     from ..daemon.status import BAND_SIGMAS, link_summary, station_prediction
 
     if args.sim:
@@ -220,9 +233,12 @@ def _report(args, mission, log, daemon, record, agents, world, wall):
                         "tasks": {n: {"mean": pred.mean[i], "variance": pred.variance[i],
                                       "band": list(pred.band(i))}
                                   for i, n in enumerate(mission.task_names)}}})
+    if not args.sim:
+        summary["stopped_by"] = stopped_by
+    status = 130 if stopped_by == "SIGINT" else 0
     if args.json:
         print(json.dumps(summary, indent=2))
-        return 0
+        return status
     print(f"{mission.name}: {summary['duration_s']:.1f} s of allocation in {wall:.1f} s wall "
           f"({', '.join(summary['agents'])} agents, seed {args.seed})")
     print(f"  switches {summary['switches']} (per boat: "
@@ -248,5 +264,7 @@ def _report(args, mission, log, daemon, record, agents, world, wall):
           + ("-" if not ack["n"] else f"mean {1e3 * ack['mean']:.0f} ms, max {1e3 * ack['max']:.0f} ms"))
     for w in lk["warnings"]:
         print(f"  warning: {w}")
+    if summary.get("stopped_by"):
+        print(f"  stopped early by {summary['stopped_by']}")
     print(f"  log {log}")
-    return 0
+    return status

@@ -2,10 +2,13 @@
 
 ``flotilla run MISSION`` (no ``--sim``): the station's XBee is opened with
 pyserial at ``radio.port`` / ``radio.baud``, the poses come from the real
-NatNet client (``mocap`` section), and :class:`~ground_station.daemon.station.DaemonStation`
-is stepped every ``step_s`` of ``time.monotonic`` (deadlines k * step_s from
-the start, so a late pass never turns into drift). Signing timestamps come
-from ``time.time`` so that they never go backwards across restarts.
+NatNet client (``mocap`` section), both behind links that reconnect when
+the hardware goes away (``links.py``), and :class:`~ground_station.daemon.station.DaemonStation`
+is stepped every ``step_s`` of ``time.monotonic`` by the supervisor
+(``supervisor.py``: one asyncio task per link and one for the loop,
+SIGINT/SIGTERM end the mission with every boat held, systemd readiness).
+Signing timestamps come from ``time.time`` so that they never go backwards
+across restarts.
 
 Nothing here is HIL-specific: the wall-clock HIL (``hil_tests.wallclock``,
 ``external_station=True``) puts a pty and a loopback NatNet server where
@@ -15,6 +18,7 @@ against it unchanged.
 
 from __future__ import annotations
 
+import asyncio
 import os
 import stat
 import time
@@ -22,13 +26,15 @@ import time
 import numpy as np
 
 from drivers.mocap import open_mocap
-from drivers.xbee.serial_link import open_serial
 
-from ..errors import FlotillaError, UsageError
+from ..errors import UsageError
+from .links import Backoff, ReconnectingMocap, ReconnectingSerial
+from .sdnotify import Notifier
 from .station import DaemonStation
+from .supervisor import STEP_S, Supervisor
 
-STEP_S = 0.01
 KEY_BYTES = 32
+LINK_STREAM = 0x11E5             # the links' backoff draws: SeedSequence([seed, LINK_STREAM])
 
 
 class WallClock:
@@ -67,58 +73,43 @@ def read_key(path):
 
 def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=None,
                  transit_aware=None, step_s=STEP_S, ready_timeout_s=None, settle_s=10.0,
-                 progress=None, stop=None):
-    """Run the mission on the hardware; returns the DaemonStation when it ended.
+                 progress=None, stop=None, say=None, environ=None):
+    """Run the mission on the hardware under the supervisor; returns the
+    :class:`~ground_station.daemon.supervisor.Supervisor` when it ended (``.daemon``,
+    ``.stopped_by``: None when the mission ran out, ``"SIGINT"``, ``"SIGTERM"``, ``"stop"``).
 
     ``stop``: an optional callable; when it returns True the mission ends early
-    (every boat is held first). Ctrl-C does the same.
+    (every boat is held first), as SIGINT and SIGTERM do. ``progress(t_s, daemon)``
+    is called after every pass (it decides how often to show). ``say(line)``: the
+    operator's log (one line each: link outages, reconnect attempts, the
+    start, the stop). ``environ``: where ``NOTIFY_SOCKET`` is read (default
+    ``os.environ``). Link reconnection delays draw from their own stream of
+    ``seed``, so they never shift the switching draws.
     """
     if mission.radio.get("signing") and key is None:
         raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
     rng = np.random.default_rng(seed)        # seed None: fresh entropy, printed by the caller
-    ser = open_serial(mission.radio["port"], mission.radio["baud"], read_timeout_s=0)
-    src = None
+    link_rng = np.random.default_rng(None if seed is None else [int(seed), LINK_STREAM])
+    say = say or (lambda line: None)
+    notifier = Notifier(environ, warn=say)
+
+    def tell(line):
+        say(line)
+        notifier.status(line)
+
+    clock = WallClock()
+    ser = ReconnectingSerial(mission.radio["port"], mission.radio["baud"], Backoff(link_rng),
+                             record, clock, log=tell)
+    src = ReconnectingMocap(lambda: open_mocap("natnet", **mission.mocap), Backoff(link_rng),
+                            record, clock, log=tell, name=f"mocap {mission.mocap.get('server', '127.0.0.1')}")
+    daemon = DaemonStation(mission, ser, src, clock, record, key=key, rng=rng,
+                           duration_s=duration_s, policy=policy, transit_aware=transit_aware,
+                           ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
+                           signing_clock=time.time)
+    limit_s = daemon.ready_timeout_s + daemon.duration_s + settle_s
+    sup = Supervisor(daemon, [ser, src], clock, limit_s, notifier, say=say, progress=progress,
+                     stop=stop, step_s=step_s)
     try:
-        src = open_mocap("natnet", **mission.mocap)
-        src.connect()
-        clock = WallClock()
-        daemon = DaemonStation(mission, ser, src, clock, record, key=key, rng=rng,
-                               duration_s=duration_s, policy=policy, transit_aware=transit_aware,
-                               ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
-                               signing_clock=time.time)
-        limit_s = daemon.ready_timeout_s + daemon.duration_s + settle_s
-        k = 0
-        try:
-            while not daemon.done and clock.monotonic() < limit_s:
-                if stop is not None and stop() and daemon.finished_s is None:
-                    _hold_all(daemon)
-                    break
-                daemon.step()
-                if progress is not None:        # every pass: it decides how often to show
-                    progress(clock.monotonic(), daemon)
-                k += 1
-                delay = k * step_s - clock.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-        except KeyboardInterrupt:
-            _hold_all(daemon)
-            raise
-        return daemon
+        return asyncio.run(sup.run())
     finally:
-        if src is not None:
-            src.close()
-        ser.close()
-
-
-def _hold_all(daemon, passes=50, step_s=STEP_S):
-    """Hold every boat (motors off, task kept) and give the holds a few passes to go out."""
-    for link in daemon.boats.values():
-        daemon.cmds.hold(link.system_id)
-    for _ in range(passes):
-        try:
-            daemon.step()
-        except FlotillaError:
-            break
-        if not any(daemon.cmds.pending(b.system_id) for b in daemon.boats.values()):
-            break
-        time.sleep(step_s)
+        notifier.close()
