@@ -37,6 +37,7 @@ docs/hil_wallclock.md has the topology and what is real.
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -111,9 +112,12 @@ class _SentLog:
     def __init__(self, mocap):
         self._mocap = mocap
         self.sent = []
+        self.muted_until_s = 0.0        # time.monotonic(): frames due before then are never sent
 
     def take_due(self, now_s=None):
         frames = self._mocap.take_due(now_s)
+        if time.monotonic() < self.muted_until_s:
+            return []
         self.sent.extend(frames)        # list.extend: one step, safe across threads
         return frames
 
@@ -133,12 +137,16 @@ class WallClockWorld(WorldBookkeeping):
     ``external_station=True`` runs no station here: the station's pty
     (``station_module.port``) and the NatNet server (``publisher.command_port``)
     wait for another process, the daemon, to open them (station and boat
-    faults need the scripted station and are refused).
+    faults need the scripted station and are refused); ``station_link``: a
+    path made a symlink to the station's pty, the name a mission gives as
+    ``radio.port`` when the pty is replaced (:meth:`unplug_station`,
+    :meth:`replug_station`: a USB adapter pulled out and plugged back).
     """
 
     def __init__(self, mission, seed=0, agents=None, faults=(), script=(), record=None,
                  ready_timeout_s=5.0, truth_every=10, signing_key=None, free_ports=False,
-                 transport=None, connect_timeout_s=2.0, external_station=False):
+                 transport=None, connect_timeout_s=2.0, external_station=False, station_link=None):
+        self.station_link = None if station_link is None else str(station_link)
         self._cleanup = []
         self._closed = False
         try:
@@ -242,8 +250,13 @@ class WallClockWorld(WorldBookkeeping):
         radio = mission.radio
         self.air = VirtualAir()
         sr = sim.get("station_radio", {})
-        self.station_module = self._module(VirtualXBeeModule, sr.get("address", STATION64),
-                                           radio, sr, radio["api_mode"])
+        self._station_args = (VirtualXBeeModule, sr.get("address", STATION64), radio, sr,
+                              radio["api_mode"])
+        self.station_module = self._module(*self._station_args)
+        if self.station_link is not None:
+            self._link_station()
+            self._cleanup.append(lambda: os.path.lexists(self.station_link)
+                                 and os.unlink(self.station_link))
         self.modules, self.kinds = [], []
         for b in self.boats:
             bs = sim.get("boats", {}).get(b.name, {})
@@ -304,6 +317,30 @@ class WallClockWorld(WorldBookkeeping):
         ser = serial.Serial(port, baud, timeout=0, write_timeout=1.0)
         self._cleanup.append(ser.close)
         return ser
+
+    def mute_mocap(self, seconds):
+        """Motive stops streaming for ``seconds`` of wall time from now: the frames made
+        meanwhile are never sent (its command port still answers)."""
+        self.mocap_log.muted_until_s = time.monotonic() + float(seconds)
+
+    def unplug_station(self):
+        """The station's USB radio pulled out: its module and pty close (the host's
+        reads fail, as on a hung-up tty) and ``station_link`` vanishes."""
+        self.station_module.close()
+        if self.station_link is not None:
+            os.unlink(self.station_link)
+
+    def replug_station(self):
+        """Plugged back: a fresh module (same address and settings) on a new pty, named
+        again by ``station_link``. For an external station (it opens the link itself)."""
+        self.station_module = self._module(*self._station_args)
+        if self.station_link is not None:
+            self._link_station()
+
+    def _link_station(self):
+        tmp = self.station_link + ".new"
+        os.symlink(self.station_module.port, tmp)
+        os.replace(tmp, self.station_link)
 
     def _new_agent(self, kind, boat):
         # the firmware's UART is flotsim's own pty (opened with pyserial by its runner)
