@@ -211,6 +211,11 @@ class ReconnectingSerial(_Reconnecting):
     def close(self):
         self._teardown()
 
+    @property
+    def stats(self):
+        return {"outages": self.outages, "attempts": self.attempts, "tx_dropped": self.tx_dropped,
+                "rx_dropped": self.rx_dropped}
+
     # --- opening ------------------------------------------------------------------
     def open(self):
         """The first open (before the mission, in the event loop): raises the opener's
@@ -337,34 +342,44 @@ class ReconnectingMocap(_Reconnecting, MocapSource):
     @property
     def stats(self):
         s = self._src.stats if self._src is not None else {"frames": 0, "dropped": {}}
-        return {"frames": self.frames, "dropped": dict(s.get("dropped", {})),
-                "outages": self.outages, "attempts": self.attempts}
+        return {"outages": self.outages, "attempts": self.attempts, "frames": self.frames,
+                "dropped": dict(s.get("dropped", {}))}
 
     # --- the task -------------------------------------------------------------------
-    async def _serve_until_down(self):
-        last_s = self.clock.monotonic()
-        src = self._src
+    async def _poll_once(self):
+        work = asyncio.ensure_future(asyncio.to_thread(self._src.poll, self.poll_s))
+        try:
+            return await asyncio.shield(work)
+        except asyncio.CancelledError:
+            with contextlib.suppress(Exception):
+                await asyncio.wait({work})     # let the worker's poll end before closing
+            raise
+
+    async def _next_frame(self):
+        """Poll until a frame came (queued; returns None) or, without one for ``quiet_s``
+        or on an error, return the reason."""
+        start_s = self.clock.monotonic()
         while True:
-            work = asyncio.ensure_future(asyncio.to_thread(src.poll, self.poll_s))
             try:
-                frame = await asyncio.shield(work)
-            except asyncio.CancelledError:
-                with contextlib.suppress(Exception):
-                    await asyncio.wait({work})     # let the worker's poll end before closing
-                raise
+                frame = await self._poll_once()
             except (FlotillaError, OSError) as err:
-                self.up = False
                 return f"poll failed: {err}"
-            now = self.clock.monotonic()
             if frame is not None:
-                last_s = now
                 self.frames += 1
                 self._frames.append(frame)
-            elif now - last_s > self.quiet_s:
-                self.up = False
+                return None
+            if self.clock.monotonic() - start_s > self.quiet_s:
                 return f"no frame in {self.quiet_s:g} s"
 
+    async def _serve_until_down(self):
+        while True:
+            why = await self._next_frame()
+            if why is not None:
+                self.up = False
+                return why
+
     async def _reopen(self):
+        """Connect a new source; up only once a frame comes through it."""
         src = self._make()
         try:
             await asyncio.to_thread(src.connect)
@@ -374,6 +389,10 @@ class ReconnectingMocap(_Reconnecting, MocapSource):
             return str(err)
         self._src = src
         self._names = dict(src.rigid_body_names) or self._names
+        why = await self._next_frame()
+        if why is not None:
+            self._teardown()
+            return f"connected, but {why}"
         return None
 
     def _teardown(self):

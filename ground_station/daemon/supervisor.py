@@ -126,6 +126,11 @@ class Supervisor:
                     tg.create_task(self._steps(tasks), name="station loop")
             except BaseExceptionGroup as group:
                 raise _leaf(group) from None
+            for link in self.links:
+                st = link.stats
+                if st["outages"]:
+                    self.say(f"{link.name}: {st['outages']} outage(s), {st['attempts']} reconnect "
+                             f"attempt(s) in the run")
             return self
         finally:
             for link in self.links:
