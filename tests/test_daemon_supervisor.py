@@ -29,7 +29,7 @@ from drivers.natnet.client import NatNetError
 from drivers.xbee.serial_link import open_serial
 from ground_station.cli import main
 from ground_station.daemon.links import Backoff, ReconnectingMocap, ReconnectingSerial
-from ground_station.daemon.sdnotify import Notifier
+from ground_station.daemon.sdnotify import Notifier, NotifyError
 from ground_station.mission.loader import load_mission
 from ground_station.recorder import Record
 from hil_tests.record import read_mcap
@@ -237,6 +237,8 @@ def test_notifier_is_a_no_op_without_notify_socket_and_sends_datagrams_with_it(t
     assert gone.status("a") is False and gone.status("b") is False and len(warned) == 1
     assert Notifier({"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "1", "WATCHDOG_PID": "1"}).watchdog_s \
         is None                                                       # someone else's watchdog
+    with pytest.raises(NotifyError, match="NOTIFY_SOCKET='run/notify': not a unix socket path"):
+        Notifier({"NOTIFY_SOCKET": "run/notify"})
 
 
 # --- the hardware path against the wall-clock HIL -------------------------------------------------
@@ -336,7 +338,6 @@ def test_station_radio_pulled_out_mid_mission_and_plugged_back(hil_factory, tmp_
     rc = _run(hil, log, 6.5)
     th.join(timeout=20)
     out = capsys.readouterr()
-    print(out.err, marks, json.loads(out.out)["wall_s"])
     assert rc == 0, out.err
     assert "on_us" in marks, "the mission ended before the radio was plugged back"
     s = json.loads(out.out)
@@ -396,8 +397,8 @@ def test_mocap_stream_silent_for_two_seconds_no_switch_in_the_gap(hil_factory, t
 def test_a_signal_holds_every_boat_writes_the_log_and_systemd_hears_the_run(hil_factory, tmp_path,
                                                                            sig, status):
     """`flotilla run` as a subprocess with a unix datagram socket as NOTIFY_SOCKET: STATUS
-    lines while it waits for the fleet, READY=1 once the mission started, STATUS as it
-    runs; then SIGTERM (exit 0) or SIGINT (exit 130): STOPPING=1, every boat held in the
+    lines while it waits for the fleet, READY=1 once the mission started, STATUS and
+    WATCHDOG=1 as it runs; then SIGTERM (exit 0) or SIGINT (exit 130): STOPPING=1, every boat held in the
     HIL, the log written and readable."""
     hil = hil_factory()
     w = hil.world
@@ -415,7 +416,7 @@ def test_a_signal_holds_every_boat_writes_the_log_and_systemd_hears_the_run(hil_
                 assert proc.poll() is None, proc.stderr.read()
 
     log = tmp_path / "signal.mcap"
-    env = dict(os.environ, NOTIFY_SOCKET=path, PYTHONPATH=str(ROOT))
+    env = dict(os.environ, NOTIFY_SOCKET=path, WATCHDOG_USEC="400000", PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "ground_station.cli", "run", str(hil.mission),
                              "--key", str(hil.key), "--duration", "60", "--seed", "4",
                              "--log", str(log), "--json"], env=env, cwd=tmp_path,
@@ -440,9 +441,11 @@ def test_a_signal_holds_every_boat_writes_the_log_and_systemd_hears_the_run(hil_
     # systemd heard: opening, waiting, READY=1 after those, running, STOPPING=1
     ready = next(i for i, m in enumerate(got) if m.startswith("READY=1"))
     assert got[0].startswith("STATUS=opening the links")
-    assert any(m.startswith("STATUS=waiting for the fleet") for m in got[:ready])
+    waiting = [i for i, m in enumerate(got) if m.startswith("STATUS=waiting for the fleet: ")]
+    assert waiting and max(waiting) < ready          # the readiness problems, all before READY
     assert got[ready] == "READY=1\nSTATUS=fleet ready, mission started (4 boats, 60 s)"
     assert any(m.startswith("STATUS=running: ") for m in got[ready:])
+    assert got.count("WATCHDOG=1") >= 3                # every 0.2 s: half of WatchdogSec
     assert f"STOPPING=1\nSTATUS={sig.name}: holding every boat" in got[ready:]
     # every boat held: the HIL saw each go from its task to IDLE after the signal and never
     # move again (once the daemon is gone its relays stop: 1 s later the boat's own failsafe)
@@ -465,3 +468,19 @@ def _pending(srv):
             out.append(srv.recv(4096).decode())
         except (BlockingIOError, socket.timeout):
             return out
+
+
+def test_the_systemd_unit_verifies_and_waits_for_readiness(tmp_path):
+    """config/flotilla.service passes systemd-analyze verify (ExecStart pointed at this
+    venv's flotilla) and is Type=notify with a watchdog the daemon's loop can feed."""
+    text = (ROOT / "config" / "flotilla.service").read_text()
+    settings = dict(line.split("=", 1) for line in text.splitlines()
+                    if "=" in line and not line.startswith("#"))
+    assert settings["Type"] == "notify" and settings["NotifyAccess"] == "main"
+    assert settings["ExecStart"].split()[1:3] == ["run", "/etc/flotilla/mission.yaml"]
+    assert float(settings["WatchdogSec"]) >= 1.0 and settings["KillSignal"] == "SIGTERM"
+    exe = Path(sys.executable).with_name("flotilla")
+    unit = tmp_path / "flotilla.service"
+    unit.write_text(text.replace("/opt/flotilla/.venv/bin/flotilla", str(exe)))
+    done = subprocess.run(["systemd-analyze", "verify", str(unit)], capture_output=True, text=True)
+    assert done.returncode == 0 and not done.stdout.strip() and not done.stderr.strip(), done

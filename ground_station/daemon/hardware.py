@@ -34,7 +34,7 @@ from .station import DaemonStation
 from .supervisor import STEP_S, Supervisor
 
 KEY_BYTES = 32
-LINK_STREAM = 0x11E5             # the links' backoff draws: SeedSequence([seed, LINK_STREAM])
+LINK_STREAM = 0x11E5             # backoff draws: SeedSequence([seed, LINK_STREAM, link])
 
 
 class WallClock:
@@ -89,7 +89,8 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
     if mission.radio.get("signing") and key is None:
         raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
     rng = np.random.default_rng(seed)        # seed None: fresh entropy, printed by the caller
-    link_rng = np.random.default_rng(None if seed is None else [int(seed), LINK_STREAM])
+    serial_rng, mocap_rng = (np.random.default_rng(None if seed is None else
+                                                   [int(seed), LINK_STREAM, i]) for i in (0, 1))
     say = say or (lambda line: None)
     notifier = Notifier(environ, warn=say)
 
@@ -98,10 +99,11 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
         notifier.status(line)
 
     clock = WallClock()
-    ser = ReconnectingSerial(mission.radio["port"], mission.radio["baud"], Backoff(link_rng),
+    ser = ReconnectingSerial(mission.radio["port"], mission.radio["baud"], Backoff(serial_rng),
                              record, clock, log=tell)
-    src = ReconnectingMocap(lambda: open_mocap("natnet", **mission.mocap), Backoff(link_rng),
-                            record, clock, log=tell, name=f"mocap {mission.mocap.get('server', '127.0.0.1')}")
+    server = mission.mocap.get("server", "127.0.0.1")
+    src = ReconnectingMocap(lambda: open_mocap("natnet", **mission.mocap), Backoff(mocap_rng),
+                            record, clock, log=tell, name=f"mocap {server}")
     daemon = DaemonStation(mission, ser, src, clock, record, key=key, rng=rng,
                            duration_s=duration_s, policy=policy, transit_aware=transit_aware,
                            ready_timeout_s=ready_timeout_s, module=mission.radio["module"],

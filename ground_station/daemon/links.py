@@ -137,7 +137,8 @@ class _Reconnecting:
                 reason = await self._serve_until_down()
                 self._teardown()
                 self.outages += 1
-                if self.up_since_s is not None and self.clock.monotonic() - self.up_since_s >= self.stable_s:
+                up_s = self.clock.monotonic() - (self.up_since_s or 0.0)
+                if self.up_since_s is not None and up_s >= self.stable_s:
                     self.backoff.reset()
                 self._event("down", f"{self.name}: down ({reason}); reconnecting", reason=reason)
                 n = 0
@@ -147,9 +148,9 @@ class _Reconnecting:
                     delay = self.backoff.next_s()
                     await asyncio.sleep(delay)
                     why = await self._reopen()
-                    self._event("attempt", f"{self.name}: reconnect attempt {n} after {delay:.2f} s: "
-                                f"{why or 'connected'}", attempt=n, delay_s=round(delay, 4),
-                                ok=why is None, error=why or "")
+                    self._event("attempt", f"{self.name}: reconnect attempt {n} after "
+                                f"{delay:.2f} s: {why or 'connected'}", attempt=n,
+                                delay_s=round(delay, 4), ok=why is None, error=why or "")
                     if why is None:
                         self._went_up(n)
                         break

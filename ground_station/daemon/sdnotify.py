@@ -20,6 +20,14 @@ from __future__ import annotations
 import os
 import socket
 
+from ..errors import FlotillaError
+
+
+class NotifyError(FlotillaError):
+    """$NOTIFY_SOCKET or $WATCHDOG_USEC is not what systemd sets."""
+
+    exit_status = 2
+
 
 class Notifier:
     """``notify("READY=1", "STATUS=...")``; a no-op without ``NOTIFY_SOCKET``.
@@ -35,7 +43,7 @@ class Notifier:
         if path is not None and path.startswith("@"):
             path = "\0" + path[1:]               # abstract namespace
         if path is not None and not path.startswith(("/", "\0")):
-            raise ValueError(f"NOTIFY_SOCKET={path!r}: not a unix socket path or @abstract name")
+            raise NotifyError(f"NOTIFY_SOCKET={path!r}: not a unix socket path or @abstract name")
         self.address = path
         self.watchdog_s = None                     # how often to send WATCHDOG=1, seconds
         usec, pid = env.get("WATCHDOG_USEC"), env.get("WATCHDOG_PID")
@@ -43,7 +51,7 @@ class Notifier:
             try:
                 self.watchdog_s = int(usec) / 2e6
             except ValueError:
-                raise ValueError(f"WATCHDOG_USEC={usec!r}: not a whole number of microseconds") \
+                raise NotifyError(f"WATCHDOG_USEC={usec!r}: not a whole number of microseconds") \
                     from None
         self._warn = warn
         self._warned = False
