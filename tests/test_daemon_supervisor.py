@@ -379,7 +379,7 @@ def test_mocap_stream_silent_for_two_seconds_no_switch_in_the_gap(hil_factory, t
     assert rc == 0, out.err
     entries = read_mcap(log)
     assert [m["phase"] for t, _, m in entries if t == "/daemon/phase"] == ["started", "finished"]
-    poses = sorted(us for t, us, _ in entries if t == "/mocap/pose")
+    poses = sorted(us for t, us, _ in entries if t == "/mocap/frame")
     gaps = [(a, b) for a, b in zip(poses, poses[1:]) if b - a > 1_500_000]
     assert len(gaps) == 1, gaps
     last_us, first_us = gaps[0]
@@ -425,8 +425,8 @@ def test_a_signal_holds_every_boat_writes_the_log_and_systemd_hears_the_run(hil_
         end = time.monotonic() + 20
         drain(lambda: any(m.startswith("READY=1") for m in got) or time.monotonic() > end)
         hil.wait_all((GO, CIRCLE))
-        ready_at = len(got)
-        drain(lambda: len(got) > ready_at + 1)           # a running STATUS line or two
+        end = time.monotonic() + 5
+        drain(lambda: any(m.startswith("STATUS=running: ") for m in got) or time.monotonic() > end)
         sig_us = w._k * w.step_us
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=15)
