@@ -347,8 +347,19 @@ class ReconnectingMocap(_Reconnecting, MocapSource):
                 "dropped": dict(s.get("dropped", {}))}
 
     # --- the task -------------------------------------------------------------------
+    def _poll_batch(self):
+        """In the worker thread: the first frame waited for up to ``poll_s``, then every
+        frame already waiting (one thread hand-off for a burst, not one a frame)."""
+        out = []
+        while len(out) < FRAMES_KEPT:
+            frame = self._src.poll(0.0 if out else self.poll_s)
+            if frame is None:
+                break
+            out.append(frame)
+        return out
+
     async def _poll_once(self):
-        work = asyncio.ensure_future(asyncio.to_thread(self._src.poll, self.poll_s))
+        work = asyncio.ensure_future(asyncio.to_thread(self._poll_batch))
         try:
             return await asyncio.shield(work)
         except asyncio.CancelledError:
@@ -357,17 +368,17 @@ class ReconnectingMocap(_Reconnecting, MocapSource):
             raise
 
     async def _next_frame(self):
-        """Poll until a frame came (queued; returns None) or, without one for ``quiet_s``
+        """Poll until frames came (queued; returns None) or, without one for ``quiet_s``
         or on an error, return the reason."""
         start_s = self.clock.monotonic()
         while True:
             try:
-                frame = await self._poll_once()
+                frames = await self._poll_once()
             except (FlotillaError, OSError) as err:
                 return f"poll failed: {err}"
-            if frame is not None:
-                self.frames += 1
-                self._frames.append(frame)
+            if frames:
+                self.frames += len(frames)
+                self._frames.extend(frames)
                 return None
             if self.clock.monotonic() - start_s > self.quiet_s:
                 return f"no frame in {self.quiet_s:g} s"
