@@ -135,18 +135,22 @@ def test_serial_link_goes_down_when_the_pty_closes_and_reopens_at_the_same_path(
 # --- the mocap link on a fake source ------------------------------------------------------------
 
 class _Stream(MocapSource):
-    """Frames every 10 ms while ``world['on']``; counts connects."""
+    """A frame every 10 ms of wall time while ``world['on']``; counts connects."""
 
     def __init__(self, world):
         self.world = world
+        self.next_s = time.monotonic()
 
     def connect(self):
         self.world["connects"] += 1
 
     def poll(self, timeout_s=0.1):
-        time.sleep(0.01)
-        if not self.world["on"]:
+        wait = self.next_s - time.monotonic()
+        if wait > timeout_s or not self.world["on"]:
+            time.sleep(timeout_s)
             return None
+        time.sleep(max(0.0, wait))
+        self.next_s = max(self.next_s + 0.01, time.monotonic() - 0.05)
         self.world["n"] += 1
         return Frame(self.world["n"], self.world["n"] / 100, {1: Pose(1.0, 1.0, 0.0, 0.0, True)})
 
