@@ -16,14 +16,21 @@ Each sub-command has its own --help with examples.
 """
 
 
-def _command_modules():
-    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
-        if info.name.startswith("_"):
-            continue
-        yield importlib.import_module(f"{commands.__name__}.{info.name}")
+def _command_modules(only=None):
+    names = [info.name for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name)
+             if not info.name.startswith("_")]
+    if only is not None and only.replace("-", "_") in names:
+        # `flotilla ctl ...` imports ctl alone, not every command's libraries (an
+        # e-stop must not wait for scipy); `flotilla --help` still lists them all
+        module = importlib.import_module(f"{commands.__name__}.{only.replace('-', '_')}")
+        if module.NAME == only:
+            yield module
+            return
+    for name in names:
+        yield importlib.import_module(f"{commands.__name__}.{name}")
 
 
-def build_parser():
+def build_parser(only=None):
     parser = argparse.ArgumentParser(
         prog="flotilla",
         description="Flotilla: stochastic task allocation for a fleet of small boats "
@@ -34,7 +41,7 @@ def build_parser():
     parser.add_argument("--version", action="version", version=f"flotilla {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for module in _command_modules():
+    for module in _command_modules(only):
         p = sub.add_parser(
             module.NAME,
             help=module.HELP,
@@ -47,7 +54,9 @@ def build_parser():
 
 
 def main(argv=None):
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    first = argv[0] if argv and not argv[0].startswith("-") else None
+    parser = build_parser(only=first)
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)

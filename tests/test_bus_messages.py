@@ -25,7 +25,16 @@ commands = st.builds(m.Command, seq=u32, task=st.integers(0, 65535), x_m=finite,
 counters = st.dictionaries(label, u32, max_size=m.MAX_COUNTERS).map(lambda d: tuple(d.items()))
 telemetry = st.builds(m.Telemetry, t_s=finite, state=label, task=st.integers(-1, 32767),
                       last_seq=u32, counters=counters)
-any_message = st.one_of(frames, allocs, commands, telemetry)
+name = st.from_regex(r"[A-Za-z0-9_-]{1,64}", fullmatch=True)
+line = st.text(st.characters(blacklist_categories=("Cc", "Cs", "Zl", "Zp")), max_size=60).filter(
+    str.isprintable)
+requests = st.builds(m.CtlRequest, request_id=u32, action=label, target=name,
+                     sender=line.filter(lambda t: 1 <= len(t.encode()) <= 255), pid=u32,
+                     sent_unix_s=finite, timeout_s=st.floats(min_value=1e-6, max_value=1e6))
+outcomes = st.builds(m.BoatOutcome, boat=name, outcome=label, after_s=finite)
+replies = st.builds(m.CtlReply, request_id=u32, status=label, t_s=finite, detail=line,
+                    boats=st.lists(outcomes, max_size=20).map(tuple))
+any_message = st.one_of(frames, allocs, commands, telemetry, requests, replies)
 
 
 def example_messages():
@@ -36,6 +45,10 @@ def example_messages():
         m.Command(seq=9, task=2, x_m=1.5, y_m=0.75, radius_m=0.25),
         m.Telemetry(4.0, "circling", 2, 9, (("rx", 10), ("crc_errors", 1))),
         m.Telemetry(4.0, "idle", -1, 0, ()),
+        m.CtlRequest(7, "estop", "all", "ana@tank-pc", 4242, 1.75e9, 5.0),
+        m.CtlReply(7, "done", 12.5, "every boat confirmed",
+                   (m.BoatOutcome("boat1", "confirmed", 0.04), m.BoatOutcome("Boat-2", "timeout", 4.7))),
+        m.CtlReply(8, "refused", 0.0, "unknown boat 'boat9' — é", ()),
     ]
 
 
@@ -54,7 +67,7 @@ def test_round_trip_generated(msg):
 
 def test_every_type_has_a_round_trip_example():
     assert {type(x) for x in example_messages()} == {m.MocapFrame, m.AllocationState,
-                                                     m.Command, m.Telemetry}
+                                                     m.Command, m.Telemetry, m.CtlRequest, m.CtlReply}
     assert {m.encode(x)[3] for x in example_messages()} == set(m.MessageType)
 
 
@@ -65,6 +78,12 @@ def test_layout_is_the_documented_one():
     assert len(m.encode(frame)) == 4 + 14 + 16 * 29
     assert m.encode(m.AllocationState(2.0, (4, 0))) == (
         b"FB\x01\x02" + struct.pack("<dH", 2.0, 2) + struct.pack("<HH", 4, 0))
+    assert m.encode(m.CtlRequest(9, "hold", "boat2", "a@b", 77, 1.5, 5.0)) == (
+        b"FB\x01\x05" + struct.pack("<I", 9) + b"\x04hold" + b"\x05boat2" + b"\x03a@b"
+        + struct.pack("<Idd", 77, 1.5, 5.0))
+    assert m.encode(m.CtlReply(9, "done", 2.0, "ok", (m.BoatOutcome("boat2", "held", 0.25),))) == (
+        b"FB\x01\x06" + struct.pack("<I", 9) + b"\x04done" + struct.pack("<d", 2.0)
+        + struct.pack("<H", 2) + b"ok" + b"\x01" + b"\x05boat2" + b"\x04held" + struct.pack("<d", 0.25))
 
 
 @pytest.mark.parametrize("data, words", [
@@ -82,6 +101,19 @@ def test_layout_is_the_documented_one():
     (b"FB\x01\x01" + struct.pack("<dIH", 0.0, 0, 5000), "at most"),
     (b"FB\x01\x04" + struct.pack("<d", 0.0) + b"\x03AB!", "not a label"),
     (bytes(m.MAX_MESSAGE_BYTES + 1), "exceeds"),
+    (b"FB\x01\x05" + struct.pack("<I", 1) + b"\x04hold" + b"\x05boat/" + b"\x01a"
+     + struct.pack("<Idd", 1, 0.0, 1.0), "target .* is not a bus name"),
+    (b"FB\x01\x05" + struct.pack("<I", 1) + b"\x04hold" + b"\x03all" + b"\x00"
+     + struct.pack("<Idd", 1, 0.0, 1.0), "sender of 0 bytes"),
+    (b"FB\x01\x05" + struct.pack("<I", 1) + b"\x04hold" + b"\x03all" + b"\x02a\n"
+     + struct.pack("<Idd", 1, 0.0, 1.0), "sender is not one line"),
+    (b"FB\x01\x05" + struct.pack("<I", 1) + b"\x04hold" + b"\x03all" + b"\x01a"
+     + struct.pack("<Idd", 1, 0.0, 0.0), "timeout_s"),
+    (b"FB\x01\x06" + struct.pack("<I", 1) + b"\x04done" + struct.pack("<d", 0.0)
+     + struct.pack("<H", 2) + b"\xff\xfe" + b"\x00", "detail is not UTF-8"),
+    (b"FB\x01\x06" + struct.pack("<I", 1) + b"\x04done" + struct.pack("<d", 0.0)
+     + struct.pack("<H", 0) + b"\x02" + b"\x05boat1" + b"\x02ok" + struct.pack("<d", 0.0),
+     "truncated"),
 ])
 def test_decode_rejects_with_a_clear_reason(data, words):
     with pytest.raises(DecodeError, match=words):
@@ -112,6 +144,16 @@ def test_decode_rejects_non_bytes():
     (m.MocapFrame(0.0, 0, (m.Pose(True, 0.0, 0.0, 0.0, True),)), "body_id"),
     (m.Command(1, 0, 0.0, 10**400, 1.0), "y_m"),
     ("not a message", "not a bus message"),
+    (m.CtlRequest(1, "Hold", "all", "a@b", 1, 0.0, 1.0), "action"),
+    (m.CtlRequest(1, "hold", "boat 2", "a@b", 1, 0.0, 1.0), "target"),
+    (m.CtlRequest(1, "hold", "all", "", 1, 0.0, 1.0), "sender: 0 bytes"),
+    (m.CtlRequest(1, "hold", "all", "a\nb", 1, 0.0, 1.0), "sender.*one line"),
+    (m.CtlRequest(1, "hold", "all", "x" * 256, 1, 0.0, 1.0), "256 bytes"),
+    (m.CtlRequest(1, "hold", "all", "a@b", -1, 0.0, 1.0), "pid"),
+    (m.CtlRequest(1, "hold", "all", "a@b", 1, 0.0, 0.0), "timeout_s"),
+    (m.CtlReply(1, "done", 0.0, "d" * 1025), "detail: 1025 bytes"),
+    (m.CtlReply(1, "done", 0.0, "", (("boat1", "ok", 0.0),)), "BoatOutcome"),
+    (m.CtlReply(1, "done", 0.0, "", (m.BoatOutcome("boat1", "ok", math.nan),)), "after_s"),
 ])
 def test_encode_rejects_unrepresentable(msg, words):
     with pytest.raises(EncodeError, match=words):
@@ -135,8 +177,7 @@ def test_fuzz_random_bytes(data):
 
 
 @settings(max_examples=500, deadline=200)
-@given(st.sampled_from([m.MessageType.MOCAP_FRAME, m.MessageType.ALLOCATION_STATE,
-                        m.MessageType.COMMAND, m.MessageType.TELEMETRY]),
+@given(st.sampled_from(list(m.MessageType)),
        st.binary(max_size=300))
 def test_fuzz_valid_header_random_body(mtype, body):
     _only_decode_error(b"FB\x01" + bytes([mtype]) + body)

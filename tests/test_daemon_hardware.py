@@ -11,6 +11,7 @@ import threading
 
 import pytest
 
+from drivers.bus import free_loopback_endpoint
 from ground_station.cli import main
 from ground_station.mission.loader import load_mission
 from hil_tests.record import read_mcap
@@ -39,6 +40,7 @@ def tank_hil(tmp_path):
     text = text.replace("port: /dev/ttyUSB0", f"port: {world.station_module.port}")
     text = text.replace("transport: multicast", "transport: unicast")
     text = text.replace("command_port: 1510", f"command_port: {world.publisher.command_port}")
+    text += f"\nbus:\n  listen: [\"{free_loopback_endpoint()}\"]\n"   # the daemon's ctl queryable
     mission = tmp_path / "tank_here.yaml"
     mission.write_text(text)
     key = tmp_path / "fleet.key"

@@ -10,6 +10,7 @@ key                             payload (drivers.bus.messages)   published by
 ``flotilla/<site>/cmd/<boat>``  Command                          allocation daemon
 ``flotilla/<site>/telemetry/<boat>``  Telemetry                  radio daemon
 ``flotilla/<site>/alive/<node>`` liveliness token (no payload)   every daemon
+``flotilla/<site>/ctl``         CtlRequest -> CtlReply (query)   answered by the daemon
 ==============================  ===============================  ==========================
 
 Site, boat and node names must be single key-expression chunks; we accept only
@@ -23,6 +24,7 @@ from .errors import BusNameError
 
 ROOT = "flotilla"
 _NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
+NAME_PATTERN = _NAME            # also the schema's rule for boat names in messages
 
 
 def check_name(name, what="name"):
@@ -56,6 +58,11 @@ def telemetry(site, boat):
 
 def alive(site, node):
     return f"{_base(site)}/alive/{check_name(node, 'node')}"
+
+
+def ctl(site):
+    """The daemon's operator-control queryable: a CtlRequest query, CtlReply replies."""
+    return f"{_base(site)}/ctl"
 
 
 def cmd_all(site):

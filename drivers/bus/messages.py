@@ -14,6 +14,17 @@ Body per type (``f64`` IEEE double, ``str`` = u8 length + ASCII bytes):
     COMMAND (3)           seq u32, task u16, x_m f64, y_m f64, radius_m f64
     TELEMETRY (4)         t_s f64, state str, task i16 (-1 = none), last_seq u32,
                           n u8, n x (name str, value u32)
+    CTL_REQUEST (5)       request_id u32, action str, target str, sender text8,
+                          pid u32, sent_unix_s f64, timeout_s f64
+    CTL_REPLY (6)         request_id u32, status str, t_s f64, detail text16,
+                          n u8, n x (boat str, outcome str, after_s f64)
+
+``str`` is a label ``[a-z0-9_]{1,32}`` except ``target`` and ``boat``, which
+are bus names ``[A-Za-z0-9_-]{1,64}`` (a boat or ``all``); ``text8`` / ``text16``
+are a u8 / u16 byte length + UTF-8, one line (no control characters), at most
+255 / 1024 bytes. Types 5 and 6 were added without a version change: no
+existing layout changed, and a reader of version 1 that predates them refuses
+them as an unknown type.
 
 Why binary and not JSON: the mocap frame is the hot message (120 Hz, every
 boat); a 16-boat frame is 18 + 16 * 29 = 482 bytes here against 1.5-2 kB as
@@ -38,6 +49,7 @@ from math import isfinite
 from typing import NamedTuple
 
 from .errors import DecodeError, EncodeError
+from .keys import NAME_PATTERN
 
 MAGIC = b"FB"
 SCHEMA_VERSION = 1
@@ -45,7 +57,11 @@ MAX_MESSAGE_BYTES = 65536
 MAX_POSES = 1024
 MAX_TASKS = 1024
 MAX_COUNTERS = 32
+MAX_SENDER_BYTES = 255
+MAX_DETAIL_BYTES = 1024
+MAX_OUTCOMES = 255
 _LABEL = re.compile(r"[a-z0-9_]{1,32}")
+_NAME = NAME_PATTERN
 
 _HEADER = struct.Struct("<2sBB")
 _FRAME_HEAD = struct.Struct("<dIH")
@@ -57,6 +73,7 @@ _U16 = struct.Struct("<H")
 _I16 = struct.Struct("<h")
 _U32 = struct.Struct("<I")
 _F64 = struct.Struct("<d")
+_CTL_TAIL = struct.Struct("<Idd")
 
 
 class MessageType(enum.IntEnum):
@@ -64,6 +81,8 @@ class MessageType(enum.IntEnum):
     ALLOCATION_STATE = 2
     COMMAND = 3
     TELEMETRY = 4
+    CTL_REQUEST = 5
+    CTL_REPLY = 6
 
 
 class Pose(NamedTuple):
@@ -116,8 +135,41 @@ class Telemetry:
         return dict(self.counters).get(name, default)
 
 
+@dataclass(frozen=True)
+class CtlRequest:
+    """An operator's request to the daemon (``flotilla ctl``, the dashboard): who, what, when."""
+
+    request_id: int         # uint32, chosen by the sender; every reply carries it
+    action: str             # label: pause, resume, hold, estop, release (the daemon checks)
+    target: str             # a boat name or "all" ([A-Za-z0-9_-]{1,64})
+    sender: str             # who: "user@host", one line of UTF-8, 1..255 bytes
+    pid: int                # uint32, the sender's process id
+    sent_unix_s: float      # when, on the sender's clock (Unix seconds)
+    timeout_s: float        # how long the sender waits for the last reply, seconds (> 0)
+
+
+class BoatOutcome(NamedTuple):
+    """What became of one boat of an action: ``outcome`` label, ``after_s`` seconds after it was applied."""
+
+    boat: str               # [A-Za-z0-9_-]{1,64}
+    outcome: str            # label: confirmed, held, released, denied, failed, timeout ...
+    after_s: float
+
+
+@dataclass(frozen=True)
+class CtlReply:
+    """The daemon's answer to a CtlRequest; ``status`` accepted means a final reply follows."""
+
+    request_id: int         # uint32, the request's
+    status: str             # label: accepted, done, incomplete, refused
+    t_s: float              # the daemon's clock when it answered, seconds
+    detail: str = ""        # one line of UTF-8, at most 1024 bytes
+    boats: tuple = ()       # of BoatOutcome
+
+
 _TYPE_OF = {MocapFrame: MessageType.MOCAP_FRAME, AllocationState: MessageType.ALLOCATION_STATE,
-            Command: MessageType.COMMAND, Telemetry: MessageType.TELEMETRY}
+            Command: MessageType.COMMAND, Telemetry: MessageType.TELEMETRY,
+            CtlRequest: MessageType.CTL_REQUEST, CtlReply: MessageType.CTL_REPLY}
 
 
 # ---------------------------------------------------------------- encoding
@@ -146,6 +198,21 @@ def _label(value, field):
         raise EncodeError(f"{field}: {value!r} is not a label ([a-z0-9_]{{1,32}})")
     raw = value.encode("ascii")
     return _U8.pack(len(raw)) + raw
+
+
+def _name(value, field):
+    if not isinstance(value, str) or not _NAME.fullmatch(value):
+        raise EncodeError(f"{field}: {value!r} is not a bus name ([A-Za-z0-9_-]{{1,64}})")
+    return _U8.pack(len(value)) + value.encode("ascii")
+
+
+def _text(value, field, size, low, high):
+    if not isinstance(value, str) or not value.isprintable():
+        raise EncodeError(f"{field}: {value!r} is not one line of text")
+    raw = value.encode("utf-8")
+    if not low <= len(raw) <= high:
+        raise EncodeError(f"{field}: {len(raw)} bytes of UTF-8, allowed {low}..{high}")
+    return size.pack(len(raw)) + raw
 
 
 def _pack_poses(poses):
@@ -197,6 +264,26 @@ def encode(msg):
             raise EncodeError(f"radius_m: {radius} is not > 0")
         parts.append(_COMMAND.pack(_uint(msg.seq, 32, "seq"), _uint(msg.task, 16, "task"),
                                    _finite(msg.x_m, "x_m"), _finite(msg.y_m, "y_m"), radius))
+    elif mtype is MessageType.CTL_REQUEST:
+        timeout = _finite(msg.timeout_s, "timeout_s")
+        if timeout <= 0:
+            raise EncodeError(f"timeout_s: {timeout} is not > 0")
+        parts += [_U32.pack(_uint(msg.request_id, 32, "request_id")), _label(msg.action, "action"),
+                  _name(msg.target, "target"), _text(msg.sender, "sender", _U8, 1, MAX_SENDER_BYTES),
+                  _CTL_TAIL.pack(_uint(msg.pid, 32, "pid"), _finite(msg.sent_unix_s, "sent_unix_s"),
+                                 timeout)]
+    elif mtype is MessageType.CTL_REPLY:
+        boats = tuple(msg.boats)
+        if len(boats) > MAX_OUTCOMES:
+            raise EncodeError(f"boats: {len(boats)} outcomes, at most {MAX_OUTCOMES}")
+        parts += [_U32.pack(_uint(msg.request_id, 32, "request_id")), _label(msg.status, "status"),
+                  _F64.pack(_finite(msg.t_s, "t_s")), _text(msg.detail, "detail", _U16, 0, MAX_DETAIL_BYTES),
+                  _U8.pack(len(boats))]
+        for i, b in enumerate(boats):
+            if not isinstance(b, BoatOutcome):
+                raise EncodeError(f"boats[{i}]: not a BoatOutcome")
+            parts += [_name(b.boat, f"boats[{i}].boat"), _label(b.outcome, f"boats[{i}].outcome"),
+                      _F64.pack(_finite(b.after_s, f"boats[{i}].after_s"))]
     else:
         counters = tuple(msg.counters)
         if len(counters) > MAX_COUNTERS:
@@ -257,6 +344,35 @@ class _Reader:
         if text is None or not _LABEL.fullmatch(text):
             raise DecodeError(f"{self.what}: {field} {raw!r} is not a label")
         return text
+
+    def name(self, field):
+        (n,) = self.take(_U8, field)
+        raw = self.raw(n, field)
+        text = raw.decode("ascii", "replace")
+        if not _NAME.fullmatch(text):
+            raise DecodeError(f"{self.what}: {field} {raw!r} is not a bus name")
+        return text
+
+    def text(self, size, field, low, high):
+        (n,) = self.take(size, field)
+        if not low <= n <= high:
+            raise DecodeError(f"{self.what}: {field} of {n} bytes, allowed {low}..{high}")
+        raw = self.raw(n, field)
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise DecodeError(f"{self.what}: {field} is not UTF-8") from None
+        if not text.isprintable():
+            raise DecodeError(f"{self.what}: {field} is not one line of text")
+        return text
+
+    def raw(self, n, field):
+        end = self.pos + n
+        if end > len(self.data):
+            raise DecodeError(f"{self.what}: truncated in {field}")
+        raw = bytes(self.data[self.pos:end])
+        self.pos = end
+        return raw
 
     def finish(self):
         if self.pos != len(self.data):
@@ -322,6 +438,23 @@ def decode(data):
         if radius <= 0:
             raise DecodeError(f"{r.what}: radius_m {radius} is not > 0")
         msg = Command(seq, task, x, y, radius)
+    elif mtype is MessageType.CTL_REQUEST:
+        (request_id,) = r.take(_U32, "request_id")
+        action, target = r.label("action"), r.name("target")
+        sender = r.text(_U8, "sender", 1, MAX_SENDER_BYTES)
+        pid, sent, timeout = r.take(_CTL_TAIL, "pid, sent_unix_s, timeout_s")
+        _check_finite(sent, r.what, "sent_unix_s")
+        if not (math.isfinite(timeout) and timeout > 0):
+            raise DecodeError(f"{r.what}: timeout_s {timeout} is not a finite number > 0")
+        msg = CtlRequest(request_id, action, target, sender, pid, sent, timeout)
+    elif mtype is MessageType.CTL_REPLY:
+        (request_id,) = r.take(_U32, "request_id")
+        status, t_s = r.label("status"), r.f64("t_s")
+        detail = r.text(_U16, "detail", 0, MAX_DETAIL_BYTES)
+        (n,) = r.take(_U8, "outcome count")
+        boats = tuple(BoatOutcome(r.name(f"boats[{i}].boat"), r.label(f"boats[{i}].outcome"),
+                                  r.f64(f"boats[{i}].after_s")) for i in range(n))
+        msg = CtlReply(request_id, status, t_s, detail, boats)
     else:
         t_s = r.f64("t_s")
         state = r.label("state")

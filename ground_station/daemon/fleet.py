@@ -8,6 +8,8 @@ rules; in short, per boat:
 * **lost**: no valid pose for more than ``lost_s`` (1 s) or no telemetry for
   more than ``silent_lost_s`` (5 s). Out of the team: not in X.
 * **estopped**: its last telemetry says ESTOP. Out of the team: not in X.
+* **held**: the operator holds or e-stopped it (:meth:`set_held`, until
+  released). Out of the team: not in X, so never chosen to switch.
 * **silent**: no telemetry for more than ``silent_s`` (3 s: three missed
   1 Hz statuses). In X where it counts, but not eligible to switch.
 * **stale**: no valid pose for more than ``stale_s`` (100 ms). In X, not eligible.
@@ -33,8 +35,8 @@ import math
 import numpy as np
 
 POLICIES = ("commanded", "arrivals")
-STATES = ("at_task", "transit", "stale", "silent", "estopped", "lost")
-AT_TASK, TRANSIT, STALE, SILENT, ESTOPPED, LOST = range(len(STATES))
+STATES = ("at_task", "transit", "stale", "silent", "estopped", "lost", "held")
+AT_TASK, TRANSIT, STALE, SILENT, ESTOPPED, LOST, HELD = range(len(STATES))
 ESTOP_STATE = 4  # FLOTILLA_BOAT_STATE ESTOP (docs/protocol.md)
 
 
@@ -94,6 +96,7 @@ class Fleet:
         self._xy_m = np.full((n, 2), np.nan)      # last valid position, m
         self._yaw_rad = np.full(n, np.nan)
         self._estop = np.zeros(n, dtype=bool)
+        self._held = np.zeros(n, dtype=bool)           # held by the operator (set_held)
         self._cmd = np.full(n, -1, dtype=np.int64)     # commanded task, -1 none yet
         self._home = np.full(n, -1, dtype=np.int64)    # last task arrived at (or found at), -1 none
         self._arrived = np.zeros(n, dtype=bool)        # at its commanded task since the command
@@ -159,6 +162,13 @@ class Fleet:
         self._arrived[i] = False
         self._apply(np.array([i]), t_s)
 
+    def set_held(self, boat, held, t_s):
+        """The operator holds (or e-stops) ``boat``, or releases it, at ``t_s``: a held
+        boat is out of X until released. Takes effect at once, like :meth:`command_sent`."""
+        i = self._ix(boat)
+        self._held[i] = bool(held)
+        self._apply(np.array([i]), t_s)
+
     def tick(self, t_s):
         """Arrivals, placements and timeouts at ``t_s``; updates X and the eligible sets.
 
@@ -194,19 +204,21 @@ class Fleet:
         silent = age_tel > self.silent_s
         lost = (age_pose > self.lost_s) | (age_tel > self.silent_lost_s)
         estop = self._estop[sel]
+        held = self._held[sel]
         arrived = self._arrived[sel]
         where = self._home[sel]
         if self.policy == "commanded":
             cmd = self._cmd[sel]
             where = np.where(cmd >= 0, cmd, where)
-        where = np.where(lost | estop, -1, where)
+        where = np.where(lost | estop | held, -1, where)
         unfit = stale | silent
         elig = np.where(unfit, -1, where)
         settled = np.where(arrived, elig, -1)
-        # precedence, lowest first: transit < at_task < stale < silent < estopped < lost
+        # precedence, lowest first: transit < at_task < stale < silent < held < estopped < lost
         code = np.where(arrived, AT_TASK, TRANSIT)
         code = np.where(stale, STALE, code)
         code = np.where(silent, SILENT, code)
+        code = np.where(held, HELD, code)
         code = np.where(estop, ESTOPPED, code)
         code = np.where(lost, LOST, code)
         return where, elig, settled, code

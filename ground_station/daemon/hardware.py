@@ -5,7 +5,9 @@ pyserial at ``radio.port`` / ``radio.baud``, the poses come from the real
 NatNet client (``mocap`` section), and :class:`~ground_station.daemon.station.DaemonStation`
 is stepped every ``step_s`` of ``time.monotonic`` (deadlines k * step_s from
 the start, so a late pass never turns into drift). Signing timestamps come
-from ``time.time`` so that they never go backwards across restarts.
+from ``time.time`` so that they never go backwards across restarts. The
+daemon answers operator requests (``flotilla ctl``) on the mission's bus
+(``bus`` section; ``flotilla/<site>/ctl``, :mod:`~ground_station.daemon.operator`).
 
 Nothing here is HIL-specific: the wall-clock HIL (``hil_tests.wallclock``,
 ``external_station=True``) puts a pty and a loopback NatNet server where
@@ -21,10 +23,12 @@ import time
 
 import numpy as np
 
+from drivers.bus import Bus
 from drivers.mocap import open_mocap
 from drivers.xbee.serial_link import open_serial
 
 from ..errors import FlotillaError, UsageError
+from .operator import OperatorServer
 from .station import DaemonStation
 
 STEP_S = 0.01
@@ -77,8 +81,9 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
         raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
     rng = np.random.default_rng(seed)        # seed None: fresh entropy, printed by the caller
     ser = open_serial(mission.radio["port"], mission.radio["baud"], read_timeout_s=0)
-    src = None
+    src = bus = server = daemon = None
     try:
+        bus = Bus.for_mission(mission).open()        # a busy port or no router: one line
         src = open_mocap("natnet", **mission.mocap)
         src.connect()
         clock = WallClock()
@@ -86,6 +91,8 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
                                duration_s=duration_s, policy=policy, transit_aware=transit_aware,
                                ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
                                signing_clock=time.time)
+        server = OperatorServer(bus, daemon.operator)
+        bus.announce("daemon")
         limit_s = daemon.ready_timeout_s + daemon.duration_s + settle_s
         k = 0
         try:
@@ -105,6 +112,12 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
             raise
         return daemon
     finally:
+        if daemon is not None:
+            daemon.operator.close()                  # answer what is still open
+        if server is not None:
+            server.close()
+        if bus is not None:
+            bus.close()
         if src is not None:
             src.close()
         ser.close()

@@ -20,7 +20,9 @@ task it counts at, so it circles there, and the allocator's clock starts.
 It ends ``duration_s`` later with a hold to every boat. Everything the
 daemon decides goes to the record: ``/daemon/switch`` (boat, src, dst),
 ``/daemon/counts`` (X on every change), ``/daemon/command`` (what the
-command manager reports), ``/daemon/phase`` (ready, started, finished).
+command manager reports), ``/daemon/phase`` (ready, started, finished),
+``/daemon/operator`` (every operator request, its answer and its sender;
+:mod:`~ground_station.daemon.operator`, drained once per step).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from ..errors import FlotillaError
 from .allocator import Allocator
 from .commands import CommandManager
 from .fleet import Fleet
+from .operator import OperatorDesk
 from .radio_bridge import RadioBridge
 
 from ..mission.sections import DAEMON_DEFAULTS
@@ -76,6 +79,8 @@ class DaemonStation(RadioBridge):
         self._x2_area = np.zeros(mission.n_tasks)     # integral of X^2 dt
         self._last_counts = None
         self._last_t = None
+        self.paused_s = 0.0                           # time the operator paused the switching
+        self.operator = OperatorDesk(self)
 
     # --- inputs from the bridge -----------------------------------------------
     def on_pose(self, boat, pose, now):
@@ -100,10 +105,12 @@ class DaemonStation(RadioBridge):
         if self.started_s is not None and self.finished_s is None:
             self._accumulate(now)
             end = self.started_s + self.duration_s
-            for d in self.allocator.advance(min(now, end)):
-                self._switch(d)
+            if not self.operator.paused:
+                for d in self.allocator.advance(min(now, end)):
+                    self._switch(d)
             if now >= end:
                 self._finish(now)
+        self.operator.apply(now)        # after the switches due by now: actions take effect at now
         super().step()
 
     def tick(self, now):
@@ -116,11 +123,13 @@ class DaemonStation(RadioBridge):
             self.record.add("/daemon/command", self.clock.now_us, event=ev.kind, boat=ev.boat,
                             command_id=ev.command_id, command=ev.command_kind, result=ev.result,
                             attempts=ev.attempts)
+            self.operator.on_event(ev)
         counts = self.fleet.counts()
         if self._last_counts is None or not np.array_equal(counts, self._last_counts):
             self._last_counts = counts.copy()
             self.record.add("/daemon/counts", self.clock.now_us, x=[int(c) for c in counts],
                             team=int(self.fleet.team_size))
+        self.operator.poll(now)
 
     def _go(self, name, task):
         x, y = self.mission.tasks[task].position_m
@@ -134,7 +143,8 @@ class DaemonStation(RadioBridge):
         for name in self.boats:
             task = self.fleet.counted_at(name)
             self.fleet.command_sent(name, task, now)
-            self._go(name, task)
+            if name not in self.operator.stopped:       # a boat the operator stopped waits for release
+                self._go(name, task)
         self.allocator = Allocator(self.mission, self.fleet, self.rng,
                                    transit_aware=self.transit_aware, start_s=now)
         self._last_t = now
@@ -148,7 +158,10 @@ class DaemonStation(RadioBridge):
         end = self.started_s + self.duration_s
         t = min(now, end)
         dt = t - self._last_t
-        if dt > 0:
+        if dt > 0 and self.operator.paused:
+            self.paused_s += dt
+            self._last_t = t
+        elif dt > 0:
             x = self.fleet.counts().astype(float)
             self._x_area += x * dt
             self._x2_area += x * x * dt
@@ -179,7 +192,7 @@ class DaemonStation(RadioBridge):
 
     # --- what it says at the end ---------------------------------------------
     def summary(self):
-        span = (self._last_t - self.started_s) if self.started_s is not None else 0.0
+        span = (self._last_t - self.started_s - self.paused_s) if self.started_s is not None else 0.0
         mean = self._x_area / span if span > 0 else np.full(self.mission.n_tasks, math.nan)
         var = self._x2_area / span - mean * mean if span > 0 else mean
         names = self.mission.task_names
@@ -189,7 +202,8 @@ class DaemonStation(RadioBridge):
             "final_counts": dict(zip(names, (int(c) for c in self.fleet.counts()))),
             "time_average": {n: {"mean": float(m), "variance": float(max(v, 0.0))}
                              for n, m, v in zip(names, mean, var)},
-            "duration_s": float(span),
+            "duration_s": float(span),                  # of switching: paused time left out
+            "paused_s": float(self.paused_s),
             "policy": self.policy,
             "transit_aware": self.transit_aware,
             "started_s": self.started_s,
