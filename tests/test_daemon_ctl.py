@@ -11,17 +11,20 @@ Lockstep: the same OperatorDesk queue is fed at scripted simulated times,
 so pause, hold, e-stop and release are checked without any Zenoh timing.
 """
 
+import contextlib
 import json
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from drivers.bus import CtlReply, CtlRequest, free_loopback_endpoint
+from ground_station.daemon.fleet import Fleet
 from ground_station.daemon.hardware import run_hardware
 from ground_station.daemon.station import DaemonStation
 from ground_station.mission.loader import load_mission
@@ -55,11 +58,14 @@ def ctl_json(*argv):
     return json.loads(out), wall
 
 
-@pytest.fixture
-def daemon_on_hil(tmp_path):
-    """(mission path, world, holder) with the daemon running; holder['daemon'] once it steps."""
-    tank = load_mission(TANK)
-    world = WallClockWorld(tank, seed=4, free_ports=True, external_station=True, transport="unicast")
+@contextlib.contextmanager
+def running_daemon(tmp_path, seed=4):
+    """(mission path, world, holder): the daemon's hardware path (run_hardware) running the
+    fast mission in a thread against the wall-clock HIL stepping in another, its bus on a
+    free loopback port (holder['endpoint']), the mission started; holder['daemon'] is the
+    DaemonStation and holder['record'] its record. Also used by bench/ctl_latency.py."""
+    world = WallClockWorld(load_mission(TANK), seed=seed, free_ports=True, external_station=True,
+                           transport="unicast")
     done = threading.Event()
     text = fast_mission_text()
     text = text.replace("port: /dev/ttyUSB0", f"port: {world.station_module.port}")
@@ -67,7 +73,7 @@ def daemon_on_hil(tmp_path):
     text = text.replace("command_port: 1510", f"command_port: {world.publisher.command_port}")
     endpoint = free_loopback_endpoint()
     text += f"\nbus:\n  listen: [\"{endpoint}\"]\n"
-    mission_path = tmp_path / "tank_here.yaml"
+    mission_path = Path(tmp_path) / "tank_here.yaml"
     mission_path.write_text(text)
     mission = load_mission(mission_path)
     holder = {"record": Record(), "endpoint": endpoint}
@@ -75,7 +81,7 @@ def daemon_on_hil(tmp_path):
     def steps():
         world.start()
         k = 0
-        while not done.is_set() and k < 6000:          # 60 s at most
+        while not done.is_set() and k < 12000:         # 120 s at most
             world.pacer.wait(k)
             world.step()
             k += 1
@@ -83,9 +89,9 @@ def daemon_on_hil(tmp_path):
     def daemon():
         try:
             holder["result"] = run_hardware(
-                mission, holder["record"], key=world.key, seed=3, duration_s=60.0,
+                mission, holder["record"], key=world.key, seed=3, duration_s=110.0,
                 progress=lambda t, d: holder.setdefault("daemon", d), stop=done.is_set)
-        except BaseException as err:     # noqa: BLE001 - reported by the test
+        except BaseException as err:     # noqa: BLE001 - reported by the caller
             holder["error"] = err
 
     th = threading.Thread(target=steps, daemon=True)
@@ -105,6 +111,12 @@ def daemon_on_hil(tmp_path):
         td.join(timeout=10)
         th.join(timeout=10)
         world.shutdown()
+
+
+@pytest.fixture
+def daemon_on_hil(tmp_path):
+    with running_daemon(tmp_path) as running:
+        yield running
 
 
 def driving(entries, sysid, lo_us, hi_us):
@@ -210,6 +222,28 @@ def test_ctl_bad_input_is_one_line_exit_2():
                          "--timeout must be in")]:
         rc, out, err, _ = ctl(*argv)
         assert rc == 2 and err.count("\n") == 1 and words in err, (argv, err)
+
+
+def test_a_held_boat_leaves_x_and_is_never_eligible():
+    m = load_mission(TANK)
+    f = Fleet(m, 0.5)
+    x, y = m.tasks[0].position_m
+    for b in f.boats:
+        f.update_pose(b, x, y, 0.0, 0.0)
+        f.update_telemetry(b, {"state": CIRCLE}, 0.0)
+    f.tick(0.0)
+    assert list(f.counts()) == [4, 0, 0, 0] and f.n_eligible(0) == 4
+    f.set_held("boat2", True, 0.01)
+    assert list(f.counts()) == [3, 0, 0, 0] and f.team_size == 3
+    assert "boat2" not in f.eligible(0) and f.state("boat2") == "held"
+    f.tick(0.02)
+    assert f.state("boat2") == "held" and f.counted_at("boat2") is None
+    f.update_telemetry("boat2", {"state": ESTOP}, 0.03)
+    f.tick(0.03)
+    assert f.state("boat2") == "estopped"                 # the boat's own word comes first
+    f.update_telemetry("boat2", {"state": CIRCLE}, 0.04)
+    f.set_held("boat2", False, 0.04)
+    assert list(f.counts()) == [4, 0, 0, 0] and "boat2" in f.eligible(0)
 
 
 # --- lockstep: the same desk, scripted at simulated times ---------------------------------------

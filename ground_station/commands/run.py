@@ -41,7 +41,8 @@ Without --sim the daemon talks to the hardware the mission names: the
 station's XBee on radio.port at radio.baud (pyserial), the Motive stream of
 the mocap section (NatNet), on the wall clock; --key FILE gives the fleet's
 32-byte signing key when radio.signing (the file must be mode 600). Ctrl-C
-holds every boat, then writes the log.
+holds every boat, then writes the log. While it runs, `flotilla ctl` pauses
+the switching, holds, e-stops and releases boats over the mission's bus.
 
 Exit status 0 when the mission ran, 2 for bad input or a fleet that is not
 ready (one line names each problem), 1 otherwise.
