@@ -3,9 +3,9 @@
 Wall clock: the daemon's hardware path (run_hardware: pyserial on a pty, the
 NatNet client, the wall clock, the bus on a free loopback port) runs against
 the wall-clock HIL (external_station=True) in a thread; `flotilla ctl` runs
-as a subprocess and talks to it over real Zenoh. The gains are 50 times the
-tank experiment's (0.5/s a direction) so that switches come about 4 a second
-and "none while paused" says something.
+as a subprocess and talks to it over real Zenoh. The gains are 100 times the
+tank experiment's (1/s a direction) so that switches come about 8 a second
+and "none while paused" says something (a second without one: e^-8).
 
 Lockstep: the same OperatorDesk queue is fed at scripted simulated times,
 so pause, hold, e-stop and release are checked without any Zenoh timing.
@@ -23,7 +23,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.bus import CtlReply, CtlRequest, free_loopback_endpoint
+from drivers.bus import (Bus, BusConfig, CtlReply, CtlRequest, decode, encode, free_loopback_endpoint,
+                         keys, open_listening)
+from ground_station.daemon.operator import OperatorServer
 from ground_station.daemon.fleet import Fleet
 from ground_station.daemon.hardware import run_hardware
 from ground_station.daemon.station import DaemonStation
@@ -38,8 +40,8 @@ IDLE, GO, CIRCLE, ESTOP = 0, 1, 2, 4          # FLOTILLA_BOAT_STATE
 
 def fast_mission_text():
     text = open(TANK).read()
-    fast = text.replace(": 0.01\n", ": 0.5\n")
-    assert fast.count(": 0.5\n") == 8
+    fast = text.replace('": 0.01\n', '": 1.0\n')                 # the eight "src->dst" gains
+    assert fast.count('": 1.0\n') == 8
     return fast
 
 
@@ -142,12 +144,12 @@ def applied_at(record, action, target):
 def test_ctl_pauses_holds_estops_and_releases_a_running_daemon(daemon_on_hil):
     mission, world, holder = daemon_on_hil
     d, record = holder["daemon"], holder["record"]
-    where = ["--mission", mission]
+    where = ["--site", "mcoste_tank", "--connect", holder["endpoint"]]   # quick: no mission loading
 
     time.sleep(1.0)                                      # some switches before the pause
-    s, _ = ctl_json("pause", *where)
+    s, _ = ctl_json("pause", "--mission", mission)       # the site and endpoint from the mission
     assert s["status"] == "done" and "paused" in s["detail"]
-    time.sleep(1.5)
+    time.sleep(1.0)
     s, _ = ctl_json("resume", "all", *where)
     assert s["status"] == "done"
     time.sleep(1.0)
@@ -174,7 +176,7 @@ def test_ctl_pauses_holds_estops_and_releases_a_running_daemon(daemon_on_hil):
     holder["estop"] = (wall, s["elapsed_s"], max(v["after_s"] for v in s["boats"].values()))
     print(f"\ne-stop all: ctl process {wall:.3f} s, ctl request to the last confirmation "
           f"{s['elapsed_s']:.3f} s, daemon applied to last confirmation {holder['estop'][2]:.3f} s")
-    time.sleep(1.2)                                      # one boat status at 1 Hz
+    time.sleep(0.3)
     last_state = {}
     for topic, _, m in world.record.entries:
         if topic == "/boat/state":
@@ -184,14 +186,18 @@ def test_ctl_pauses_holds_estops_and_releases_a_running_daemon(daemon_on_hil):
     s, _ = ctl_json("release", "all", *where)
     assert s["status"] == "done"
     assert {b: v["outcome"] for b, v in s["boats"].items()} == {b.name: "released" for b in world.boats}
-    time.sleep(1.2)
+    time.sleep(0.3)
     for topic, _, m in world.record.entries:
         if topic == "/boat/state":
             last_state[m["boat"]] = m["state"]
     assert all(last_state[b.system_id] not in (ESTOP, IDLE) for b in world.boats), last_state
-    assert d.fleet.team_size == 4 and not d.operator.stopped
+    assert not d.operator.stopped
+    deadline = time.monotonic() + 2.5          # the fleet hears each boat's new state at 1 Hz
+    while d.fleet.team_size < 4 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert d.fleet.team_size == 4, d.fleet.states
 
-    rc, out, err, _ = ctl("hold", "boat9", "--site", "mcoste_tank", "--connect", holder["endpoint"])
+    rc, out, err, _ = ctl("hold", "boat9", *where)
     assert rc == 2 and out == ""
     assert err.count("\n") == 1 and "unknown boat 'boat9'" in err and err.startswith("flotilla ctl:")
 
@@ -212,6 +218,14 @@ def test_ctl_without_a_daemon_names_the_key_and_endpoint():
     assert "flotilla/nowhere/ctl" in err and endpoint in err and "within 0.5 s" in err
 
 
+def test_ctl_help_teaches():
+    rc, out, _, _ = ctl("--help")
+    assert rc == 0
+    for words in ("estop BOAT|all", "release BOAT|all", "--site S --connect", "Exit status", "Examples:",
+                  "flotilla ctl estop all --mission"):
+        assert words in out, words
+
+
 def test_ctl_bad_input_is_one_line_exit_2():
     for argv, words in [(["jump", "all"], "ACTION 'jump'"), (["hold"], "hold needs a target"),
                         (["hold", "boat/1", "--site", "s", "--connect", "tcp/127.0.0.1:1"], "BOAT 'boat/1'"),
@@ -222,6 +236,49 @@ def test_ctl_bad_input_is_one_line_exit_2():
                          "--timeout must be in")]:
         rc, out, err, _ = ctl(*argv)
         assert rc == 2 and err.count("\n") == 1 and words in err, (argv, err)
+
+
+def test_the_server_hands_requests_over_and_refuses_garbage_on_the_callers_line():
+    """The queryable over real Zenoh, with a desk that only collects what it is handed:
+    a CtlRequest goes to the desk with a replier whose last answer ends the query; an
+    undecodable payload is answered with an error at once and handed over as its reason."""
+    import zenoh
+
+    class Desk:
+        def __init__(self):
+            self.got = []
+
+        def submit(self, request, reply=None):
+            self.got.append((request, reply))
+            if reply is not None:                    # answer from another thread, as the daemon does
+                threading.Thread(target=lambda: (
+                    reply(CtlReply(request.request_id, "accepted", 1.0), False),
+                    reply(CtlReply(request.request_id, "done", 2.0, "ok"), True))).start()
+
+    desk = Desk()
+    with open_listening("srv") as daemon_bus:
+        server = OperatorServer(daemon_bus, desk)
+        cfg = BusConfig.from_section({"mode": "peer", "listen": [], "connect": list(daemon_bus.config.listen)})
+        with Bus(cfg, site="srv") as bus:
+            q = bus.session.declare_querier(keys.ctl("srv"), consolidation=zenoh.ConsolidationMode.NONE,
+                                            timeout=5.0)
+            deadline = time.monotonic() + 5
+            while not q.matching_status.matching and time.monotonic() < deadline:
+                time.sleep(0.005)
+            req = CtlRequest(11, "pause", "all", "a@b", 5, 0.0, 5.0)
+            t0 = time.monotonic()
+            got = [decode(r.ok.payload.to_bytes()) for r in q.get(payload=encode(req))]
+            assert time.monotonic() - t0 < 2.0                 # ended by the last reply, not the timeout
+            assert [r.status for r in got] == ["accepted", "done"] and got[1].request_id == 11
+            bad = list(q.get(payload=b"FB\x01\x05junk"))
+            assert len(bad) == 1 and bad[0].ok is None
+            assert "not a CtlRequest" in bad[0].err.payload.to_string()
+            other = list(q.get(payload=encode(CtlReply(1, "done", 0.0))))
+            assert other[0].ok is None and "a CtlReply, not a CtlRequest" in other[0].err.payload.to_string()
+            q.undeclare()
+        server.close()
+    assert desk.got[0][0] == req
+    assert [type(r).__name__ for r, _ in desk.got] == ["CtlRequest", "str", "str"]
 
 
 def test_a_held_boat_leaves_x_and_is_never_eligible():
@@ -285,15 +342,22 @@ def scripted():
                          (12.5, "hold", "boat9"), (13.0, "pause", "boat1")])
 
 
+def applied(replies, action, target):
+    """Daemon time (s) an action was applied: its first answer's."""
+    return next(r.t_s for _, a, tg, r in replies if (a, tg) == (action, target))
+
+
 def test_lockstep_pause_draws_nothing_and_resume_redraws(scripted):
-    world, d, _ = scripted
+    world, d, replies = scripted
+    tp, tr = applied(replies, "pause", "all"), applied(replies, "resume", "all")
+    assert 3.0 < tp < 3.02 and 6.0 < tr < 6.02                # at the step after the submission
     sw = [(t / 1e6, m) for t, m in world.record.topic("/daemon/switch")]
-    assert not [t for t, _ in sw if 3.0 <= t <= 6.0]          # none while paused ...
-    assert any(2.0 < t < 3.0 for t, _ in sw) and any(6.0 < t < 7.0 for t, _ in sw)
+    assert not [t for t, _ in sw if tp <= t <= tr]            # none while paused ...
+    assert any(tp - 1 < t < tp for t, _ in sw) and any(tr < t < tr + 1 for t, _ in sw)
     # ... and none drawn at a paused instant on resume: the first is after the resume, by a fresh clock
-    assert min(t for t, _ in sw if t > 3.0) > 6.0
+    assert min(t for t, _ in sw if t > tp) > tr
     s = d.summary()
-    assert s["paused_s"] == pytest.approx(3.0, abs=0.02)
+    assert s["paused_s"] == pytest.approx(tr - tp, abs=1e-9)
     assert s["duration_s"] == pytest.approx(16.0 - 3.0, abs=0.02)
     # boats kept circling (or going to their task) while paused
     assert all(driving(world.record.entries, b.system_id, 3.0e6, 6.0e6) for b in world.boats)
@@ -309,7 +373,8 @@ def test_lockstep_hold_stops_the_motors_and_release_brings_the_boat_back(scripte
     after = [m for t, m in motors if 9.0 < t < 10.0]
     assert any(m["left_permille"] != 0 for m in after)          # driving again after release
     sw = [(t / 1e6, m) for t, m in world.record.topic("/daemon/switch")]
-    assert not [m for t, m in sw if 7.0 <= t <= 9.0 and m["boat"] == "boat2"]   # held: never chosen
+    th, trel = applied(replies, "hold", "boat2"), applied(replies, "release", "boat2")
+    assert not [m for t, m in sw if th <= t <= trel and m["boat"] == "boat2"]   # held: never chosen
     held = [r for t, a, tg, r in replies if a == "hold" and tg == "boat2"]
     assert [r.status for r in held] == ["accepted", "done"] and held[-1].boats[0].outcome == "held"
 
@@ -327,7 +392,8 @@ def test_lockstep_estop_is_confirmed_for_every_boat_and_release_undoes_it(script
             states[m["boat"]] = m["state"]
     assert all(states[b.system_id] == ESTOP for b in world.boats), states
     sw = [t / 1e6 for t, m in world.record.topic("/daemon/switch")]
-    assert not [t for t in sw if 10.0 <= t <= 12.0]               # X was empty
+    te, trel = applied(replies, "estop", "all"), applied(replies, "release", "all")
+    assert not [t for t in sw if te <= t <= trel]                 # X was empty
     rel = [r for t, a, tg, r in replies if a == "release" and tg == "all"]
     assert rel[-1].status == "done" and {b.outcome for b in rel[-1].boats} == {"released"}
     for b in world.boats:
@@ -348,8 +414,8 @@ def test_lockstep_refusals_and_the_record(scripted):
 
 
 def test_lockstep_operator_run_replays():
-    script = [(2.0, "pause", "all"), (3.0, "resume", "all"), (4.0, "estop", "all"),
-              (5.0, "release", "all")]
-    a = lockstep_run(script, seed=2, duration_s=7.0)[0].record.digest()
-    b = lockstep_run(script, seed=2, duration_s=7.0)[0].record.digest()
+    script = [(1.5, "pause", "all"), (2.5, "resume", "all"), (3.0, "estop", "all"),
+              (4.0, "release", "all")]
+    a = lockstep_run(script, seed=2, duration_s=5.0)[0].record.digest()
+    b = lockstep_run(script, seed=2, duration_s=5.0)[0].record.digest()
     assert a == b

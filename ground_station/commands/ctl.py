@@ -37,7 +37,8 @@ Where the daemon is: --mission MISSION takes the site and the bus section of
 the mission the daemon runs (this command dials the daemon's listen
 endpoints, or the router a client-mode mission names); --site S --connect
 ENDPOINT say it directly (--connect may repeat; either overrides the
-mission's).
+mission's). For the quickest e-stop use --site and --connect: --mission reads
+the whole mission file first (over a second on a busy machine).
 
 Exit status 0 when the action is done, 1 when the daemon did not answer or
 some boat did not do it (each named), 2 for bad input (also when the daemon
