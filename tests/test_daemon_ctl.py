@@ -32,6 +32,7 @@ from ground_station.daemon.station import DaemonStation
 from ground_station.mission.loader import load_mission
 from ground_station.recorder import Record
 from hil_tests.wallclock import WallClockWorld
+from hil_tests.run import script_for
 from hil_tests.world import LockstepWorld
 
 TANK = "config/missions/tank_experiment.yaml"
@@ -305,7 +306,7 @@ def test_a_held_boat_leaves_x_and_is_never_eligible():
 
 # --- lockstep: the same desk, scripted at simulated times ---------------------------------------
 
-def lockstep_run(script, seed=1, duration_s=16.0):
+def lockstep_run(script, seed=1, duration_s=16.0, faults=None, timeout_s=3.0):
     """The fast mission in the lockstep HIL with ``script`` [(t_s, action, target)] submitted
     to the daemon's operator desk; returns (world, daemon, replies [(t_s, action, target, CtlReply)])."""
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as fh:
@@ -318,14 +319,15 @@ def lockstep_run(script, seed=1, duration_s=16.0):
                              rng=np.random.default_rng(seq), duration_s=duration_s,
                              module=mission.radio["module"])
 
-    world = LockstepWorld(mission, seed=seed, station=station)
+    world = LockstepWorld(mission, seed=seed, station=station,
+                          faults=script_for(mission, {"faults": faults or []}, "test")[0])
     d = world.station
     replies, k = [], 0
     try:
         while not d.done and world.time() < duration_s + 10:
             while k < len(script) and world.time() >= script[k][0]:
                 _, action, target = script[k]
-                d.operator.submit(CtlRequest(k + 1, action, target, "test@lockstep", 1, 0.0, 3.0),
+                d.operator.submit(CtlRequest(k + 1, action, target, "test@lockstep", 1, 0.0, timeout_s),
                                   lambda r, final, a=(action, target): replies.append(
                                       (world.time(), *a, r)))
                 k += 1
@@ -419,3 +421,15 @@ def test_lockstep_operator_run_replays():
     a = lockstep_run(script, seed=2, duration_s=5.0)[0].record.digest()
     b = lockstep_run(script, seed=2, duration_s=5.0)[0].record.digest()
     assert a == b
+
+
+def test_lockstep_a_boat_that_does_not_answer_is_named_before_the_sender_gives_up():
+    """boat3 is powered off: its hold is never acknowledged, so the answer (due 0.3 s before
+    the sender's 1 s run out) is incomplete and names it; boat1's hold is done."""
+    _, d, replies = lockstep_run([(3.0, "hold", "boat3"), (3.0, "hold", "boat1")], duration_s=5.0,
+                                 faults=[{"at_s": 2.0, "until_s": 9.0, "kind": "boat_off", "boat": "boat3"}],
+                                 timeout_s=1.0)
+    final = {tg: r for _, a, tg, r in replies if r.status != "accepted"}
+    assert final["boat3"].status == "incomplete" and final["boat3"].detail == "boat3 timeout"
+    assert final["boat3"].boats[0].after_s == pytest.approx(0.7, abs=0.011)
+    assert final["boat1"].status == "done"

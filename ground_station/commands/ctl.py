@@ -1,5 +1,6 @@
 """``flotilla ctl ACTION [TARGET]``: operator control of a running daemon over the bus."""
 
+import dataclasses
 import getpass
 import json
 import os
@@ -139,22 +140,26 @@ def ask(site, cfg, request):
     key = keys.ctl(site)
     at = ", ".join(cfg.connect)
     t0 = time.monotonic()
-    deadline = t0 + request.timeout_s
+    timeout = request.timeout_s
+    deadline = t0 + timeout
     try:
         bus = Bus(cfg, site=site).open()
     except BusError as err:
         raise NoAnswer(f"no daemon answering on {key}: cannot reach {at} ({err})") from None
     querier = None
     try:
-        querier = bus.session.declare_querier(key, consolidation=zenoh.ConsolidationMode.NONE,
-                                              timeout=max(0.05, deadline - time.monotonic()))
+        querier = bus.session.declare_querier(key)          # for its matching status only
         while not querier.matching_status.matching:
             if time.monotonic() >= deadline:
                 raise NoAnswer(f"no daemon answering on {key} at {at} within "
-                               f"{request.timeout_s:g} s (is `flotilla run` up with this site and bus?)")
+                               f"{timeout:g} s (is `flotilla run` up with this site and bus?)")
             time.sleep(0.005)
+        # what is left of the timeout goes in the request: the daemon answers before it runs out
+        left = deadline - time.monotonic()
+        request = dataclasses.replace(request, timeout_s=max(left, 0.05))
         replies = []
-        for reply in querier.get(payload=encode(request)):
+        for reply in bus.session.get(key, payload=encode(request), timeout=max(left, 0.05),
+                                     consolidation=zenoh.ConsolidationMode.NONE):
             if reply.ok is None:
                 raise NoAnswer(f"{key}: the daemon answered with an error: "
                                f"{reply.err.payload.to_string()}")
@@ -169,7 +174,7 @@ def ask(site, cfg, request):
         if not replies or replies[-1][1].status not in FINAL:
             raise NoAnswer(f"{request.action} {request.target}: "
                            + ("accepted, but " if replies else "") + f"no final answer on {key} "
-                           f"at {at} within {request.timeout_s:g} s")
+                           f"at {at} within {timeout:g} s")
         return replies, replies[-1][0]
     finally:
         if querier is not None:

@@ -112,10 +112,10 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
             raise
         return daemon
     finally:
+        if server is not None:
+            server.close()                           # no new requests, then
         if daemon is not None:
             daemon.operator.close()                  # answer what is still open
-        if server is not None:
-            server.close()
         if bus is not None:
             bus.close()
         if src is not None:

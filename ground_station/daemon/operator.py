@@ -275,7 +275,8 @@ class OperatorDesk:
                       request_id=r.request_id, sent_unix_s=r.sent_unix_s,
                       boats=[[b.boat, b.outcome, round(b.after_s, 6)] for b in boats])
         if reply is not None:
-            reply(CtlReply(r.request_id, status, st.clock.monotonic(), detail[:1000], boats), final)
+            detail = detail.encode("utf-8")[:1000].decode("utf-8", "ignore")   # the schema's bound
+            reply(CtlReply(r.request_id, status, st.clock.monotonic(), detail, boats), final)
 
 
 class OperatorServer:
