@@ -63,6 +63,8 @@ after the last heartbeat. Ctrl-C or SIGTERM ends the mission early: every
 boat is held, the summary printed and the log written. Under systemd
 (config/flotilla.service, Type=notify) it sends READY=1 when the mission
 starts and STATUS= lines; in a terminal nothing changes.
+While it runs, `flotilla ctl` pauses the switching, holds, e-stops and
+releases boats over the mission's bus.
 
 Exit status 0 when the mission ran (also after SIGTERM and a clean stop),
 130 after Ctrl-C (SIGINT) and a clean stop, 2 for bad input or a fleet that

@@ -9,6 +9,8 @@ is stepped every ``step_s`` of ``time.monotonic`` by the supervisor
 SIGINT/SIGTERM end the mission with every boat held, systemd readiness).
 Signing timestamps come from ``time.time`` so that they never go backwards
 across restarts.
+The daemon answers operator requests (``flotilla ctl``) on the mission's bus
+(``bus`` section; ``flotilla/<site>/ctl``, :mod:`~ground_station.daemon.operator`).
 
 Nothing here is HIL-specific: the wall-clock HIL (``hil_tests.wallclock``,
 ``external_station=True``) puts a pty and a loopback NatNet server where
@@ -25,10 +27,12 @@ import time
 
 import numpy as np
 
+from drivers.bus import Bus
 from drivers.mocap import open_mocap
 
 from ..errors import UsageError
 from .links import Backoff, ReconnectingMocap, ReconnectingSerial
+from .operator import OperatorServer
 from .sdnotify import Notifier
 from .station import DaemonStation
 from .supervisor import STEP_S, Supervisor
@@ -98,20 +102,29 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
         say(line)
         notifier.status(line)
 
-    clock = WallClock()
-    ser = ReconnectingSerial(mission.radio["port"], mission.radio["baud"], Backoff(serial_rng),
-                             record, clock, log=tell)
-    server = mission.mocap.get("server", "127.0.0.1")
-    src = ReconnectingMocap(lambda: open_mocap("natnet", **mission.mocap), Backoff(mocap_rng),
-                            record, clock, log=tell, name=f"mocap {server}")
-    daemon = DaemonStation(mission, ser, src, clock, record, key=key, rng=rng,
-                           duration_s=duration_s, policy=policy, transit_aware=transit_aware,
-                           ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
-                           signing_clock=time.time)
-    limit_s = daemon.ready_timeout_s + daemon.duration_s + settle_s
-    sup = Supervisor(daemon, [ser, src], clock, limit_s, notifier, say=say, progress=progress,
-                     stop=stop, step_s=step_s)
+    bus = Bus.for_mission(mission).open()        # a busy port or no router: one line
+    server = daemon = None
     try:
+        clock = WallClock()
+        ser = ReconnectingSerial(mission.radio["port"], mission.radio["baud"], Backoff(serial_rng),
+                                 record, clock, log=tell)
+        server_host = mission.mocap.get("server", "127.0.0.1")
+        src = ReconnectingMocap(lambda: open_mocap("natnet", **mission.mocap), Backoff(mocap_rng),
+                                record, clock, log=tell, name=f"mocap {server_host}")
+        daemon = DaemonStation(mission, ser, src, clock, record, key=key, rng=rng,
+                               duration_s=duration_s, policy=policy, transit_aware=transit_aware,
+                               ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
+                               signing_clock=time.time)
+        server = OperatorServer(bus, daemon.operator)
+        bus.announce("daemon")
+        limit_s = daemon.ready_timeout_s + daemon.duration_s + settle_s
+        sup = Supervisor(daemon, [ser, src], clock, limit_s, notifier, say=say, progress=progress,
+                         stop=stop, step_s=step_s)
         return asyncio.run(sup.run())
     finally:
+        if server is not None:
+            server.close()                           # no new requests, then
+        if daemon is not None:
+            daemon.operator.close()                  # answer what is still open
+        bus.close()
         notifier.close()
