@@ -31,6 +31,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
+import struct
+
+from . import foxglove_poses as _fox
 
 SCHEMA_VERSION = 1
 
@@ -108,40 +112,274 @@ class Record:
     def events(self, kind=None):
         return [(t, m) for t, m in self.topic("/events") if kind is None or m.get("kind") == kind]
 
-    def write_mcap(self, path, metadata=None):
-        """Write the record as an MCAP file; returns the path."""
-        from mcap.writer import Writer
 
+    def poll(self, t_us):
+        """The loop's clock reached ``t_us`` (µs): nothing to do in memory
+        (:class:`StreamingRecord` closes a chunk when one is due)."""
+
+    def operator_action(self, t_us, action, boat, sender, **details):
+        """One operator action on ``/daemon/operator`` (``flotilla ctl``, the dashboard):
+        ``action`` one of :data:`OPERATOR_ACTIONS`, ``boat`` a boat name or ``"all"``,
+        ``sender`` who sent it (e.g. ``"ctl alice@laptop pid 4242"``), ``details`` any
+        other plain values (the outcome, a reason)."""
+        if action not in OPERATOR_ACTIONS:
+            raise ValueError(f"operator action {action!r}: not one of {', '.join(OPERATOR_ACTIONS)}")
+        if not isinstance(boat, str) or not boat:
+            raise ValueError(f"operator action {action}: boat must be a boat name or 'all', got {boat!r}")
+        if not isinstance(sender, str) or not sender:
+            raise ValueError(f"operator action {action}: sender must name who sent it, got {sender!r}")
+        self.add(OPERATOR_TOPIC, t_us, action=action, boat=boat, sender=sender, **details)
+
+    def write_mcap(self, path, metadata=None, names=None):
+        """Write the record as an MCAP file; returns the path."""
         with open(path, "wb") as fh:
-            w = Writer(fh)
-            w.start(profile="", library=f"flotilla-hil/{SCHEMA_VERSION}")
-            channels = {}
-            for topic, t_us, msg in self.entries:
-                if topic not in channels:
-                    schema = w.register_schema(
-                        name="flotilla" + topic.replace("/", "."), encoding="jsonschema",
-                        data=json.dumps({"type": "object"}).encode())
-                    channels[topic] = w.register_channel(topic=topic, message_encoding="json",
-                                                         schema_id=schema)
-                data = json.dumps({"t_s": t_us / 1e6, **msg}, sort_keys=True).encode()
-                w.add_message(channel_id=channels[topic], log_time=t_us * 1000, data=data,
-                              publish_time=t_us * 1000)
+            sink = McapSink(fh, names=names)
+            sink.write(self.entries)
             if metadata:
-                w.add_metadata("flotilla", {k: str(v) for k, v in metadata.items()})
-            w.finish()
+                sink.metadata(metadata)
+            sink.finish()
         return path
 
 
-def read_mcap(path):
-    """``[(topic, t_us, msg)]`` from an MCAP written by :meth:`Record.write_mcap`, in the
-    order they were recorded (a boat's bytes are stamped where in the step its loop
-    ran, so the record is not strictly sorted by time)."""
-    from mcap.reader import make_reader
+OPERATOR_TOPIC = "/daemon/operator"
+OPERATOR_ACTIONS = ("pause", "resume", "hold", "estop", "release")
+FLUSH_EVERY_S = 0.05          # a chunk closed at least this often (record clock), < the 100 ms promise
 
-    out = []
+
+class McapSink:
+    """Record entries to an MCAP stream: JSON messages, one JSON schema per topic
+    (``flotilla.<topic with dots>``), plus Foxglove pose messages
+    (:mod:`ground_station.foxglove_poses`) beside each pose. ``names``: boat system
+    id -> name for the Foxglove frames (default ``boat<id>``)."""
+
+    def __init__(self, fh, names=None):
+        from mcap.writer import CompressionType, Writer
+
+        self._w = Writer(fh, chunk_size=1 << 30, compression=CompressionType.ZSTD)
+        self._w.start(profile="", library=f"flotilla/{SCHEMA_VERSION}")
+        self._channels = {}
+        self._names = dict(names or {})
+
+    def _name(self, system_id):
+        name = self._names.get(system_id)
+        if name is None:
+            name = self._names[system_id] = f"boat{system_id}"
+        return name
+
+    def _channel(self, topic, schema_name=None):
+        w = self._w
+        if schema_name is None:
+            schema = w.register_schema(name="flotilla" + topic.replace("/", "."), encoding="jsonschema",
+                                       data=b'{"type": "object"}')
+        else:
+            schema = w.register_schema(name=schema_name, encoding="jsonschema",
+                                       data=_fox.SCHEMA_BYTES[schema_name])
+        ch = self._channels[topic] = w.register_channel(topic=topic, message_encoding="json",
+                                                        schema_id=schema)
+        return ch
+
+    def write(self, entries):
+        add, channels, dumps = self._w.add_message, self._channels, json.dumps
+        for topic, t_us, msg in entries:
+            ch = channels.get(topic)
+            if ch is None:
+                ch = self._channel(topic)
+            ns = t_us * 1000
+            add(channel_id=ch, log_time=ns, data=dumps({"t_s": t_us / 1e6, **msg}, sort_keys=True).encode(),
+                publish_time=ns)
+            if topic in _fox.POSE_TOPICS:
+                for ftopic, schema, data in _fox.derived(topic, t_us, msg, self._name):
+                    fch = channels.get(ftopic)
+                    if fch is None:
+                        fch = self._channel(ftopic, schema)
+                    add(channel_id=fch, log_time=ns, data=data, publish_time=ns)
+
+    def metadata(self, metadata, name="flotilla"):
+        self._w.add_metadata(name, {k: str(v) for k, v in metadata.items()})
+
+    def flush(self):
+        """Close the chunk in progress and hand everything to the OS (no fsync)."""
+        self._w.flush()
+
+    def finish(self):
+        self._w.finish()
+
+
+class StreamingRecord(Record):
+    """A :class:`Record` that goes to disk as it is made.
+
+    Entries are kept in memory as in a plain Record (``keep=True``: the digest,
+    ``topic()`` and the HIL's checks work unchanged) and written to the MCAP at
+    ``path`` in chunks: whenever an entry's time (or :meth:`poll`'s) is
+    ``flush_every_s`` past the last flush, the entries not written yet become one
+    closed chunk and the file is flushed to the OS. A process killed at record
+    time T (SIGKILL, a crash) leaves a file holding every entry made before
+    T - ``flush_every_s`` - one loop pass; :func:`read_mcap` reads such an
+    unfinished file, :func:`recover_mcap` (``flotilla recover``) rewrites it as
+    a finished, indexed one. ``fsync=True`` also forces each chunk to the disk
+    (a power cut then loses at most the same; without it the OS holds it).
+
+    ``keep=False`` (long tank runs): entries are hashed into the digest and
+    dropped once written, so memory stays bounded; ``digest()`` still covers
+    every entry, ``topic()`` sees only the ones not written yet.
+    """
+
+    def __init__(self, path, metadata=None, names=None, flush_every_s=FLUSH_EVERY_S, keep=True,
+                 fsync=False):
+        super().__init__()
+        self.path = path
+        self._fh = open(path, "wb")
+        self._sink = McapSink(self._fh, names=names)
+        if metadata:
+            self._sink.metadata(metadata)
+        self._period_us = int(round(flush_every_s * 1e6))
+        self._next_us = self._period_us
+        self._written = 0
+        self._keep = bool(keep)
+        self._fsync = bool(fsync)
+        self.chunks = 0
+        self.closed = False
+
+    def add(self, topic, t_us, **fields):
+        Record.add(self, topic, t_us, **fields)
+        if t_us >= self._next_us:
+            self.flush(t_us)
+
+    def poll(self, t_us):
+        if t_us >= self._next_us:
+            self.flush(t_us)
+
+    def flush(self, t_us=None):
+        """Write the entries not written yet as one chunk and flush the file."""
+        if self.closed:
+            return
+        entries = self.entries
+        if self._written < len(entries):
+            self._sink.write(entries[self._written:])
+            self._written = len(entries)
+            self._sink.flush()
+            self.chunks += 1
+            if self._fsync:
+                os.fsync(self._fh.fileno())
+            if not self._keep:
+                self.digest()                 # hash them, then let them go
+                del entries[:]
+                self._hashed = self._written = 0
+        if t_us is not None:
+            self._next_us = int(t_us) + self._period_us
+
+    def add_metadata(self, metadata, name="flotilla"):
+        self.flush()
+        self._sink.metadata(metadata, name)
+
+    def close(self, metadata=None):
+        """Write what is left, the metadata, the summary and the index; close the file."""
+        if self.closed:
+            return self.path
+        self.flush()
+        if metadata:
+            self._sink.metadata(metadata)
+        self._sink.finish()
+        self._fh.close()
+        self.closed = True
+        return self.path
+
+    def write_mcap(self, path, metadata=None, names=None):
+        if os.path.abspath(path) == os.path.abspath(self.path):
+            return self.close(metadata)
+        if not self._keep:
+            raise ValueError("write_mcap: this record keeps nothing in memory (keep=False); "
+                             f"it is in {self.path}")
+        return super().write_mcap(path, metadata, names)
+
+    def __del__(self):
+        fh = getattr(self, "_fh", None)
+        if fh is not None and not self.closed:
+            try:
+                self.flush()
+            except Exception:
+                pass
+
+
+def iter_mcap(path, derived=False):
+    """``(topic, schema name, log_time_ns, data bytes)`` of every message of an MCAP file in
+    file order, finished or not: a file whose writer was killed is read up to its last whole
+    record (mcap's ``StreamReader``; the truncated tail is ignored). ``derived``: also the
+    Foxglove pose messages."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    schemas, channels = {}, {}
     with open(path, "rb") as fh:
-        for _schema, channel, message in make_reader(fh).iter_messages(log_time_order=False):
-            msg = json.loads(message.data)
-            msg.pop("t_s", None)
-            out.append((channel.topic, message.log_time // 1000, msg))
+        records = StreamReader(fh, skip_magic=False).records
+        try:
+            for rec in records:
+                if isinstance(rec, Message):
+                    topic, schema = channels[rec.channel_id]
+                    if derived or not schema.startswith("foxglove."):
+                        yield topic, schema, rec.log_time, rec.data
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+        except (McapError, struct.error, EOFError, ValueError):
+            return                            # an unfinished file ends here
+
+
+def read_mcap(path):
+    """``[(topic, t_us, msg)]`` from an MCAP written by :meth:`Record.write_mcap` or a
+    :class:`StreamingRecord` (finished or not), in the order they were recorded (a boat's
+    bytes are stamped where in the step its loop ran, so the record is not strictly sorted
+    by time). The Foxglove pose messages are left out: they repeat ``/mocap/pose``."""
+    out = []
+    for topic, _schema, log_ns, data in iter_mcap(path):
+        msg = json.loads(data)
+        msg.pop("t_s", None)
+        out.append((topic, log_ns // 1000, msg))
     return out
+
+
+def read_metadata(path):
+    """``{name: {key: value}}`` of the metadata records of an MCAP file (finished or not)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Metadata
+    from mcap.stream_reader import StreamReader
+
+    out = {}
+    with open(path, "rb") as fh:
+        try:
+            for rec in StreamReader(fh).records:
+                if isinstance(rec, Metadata):
+                    out.setdefault(rec.name, {}).update(rec.metadata)
+        except (McapError, struct.error, EOFError, ValueError):
+            pass
+    return out
+
+
+def recover_mcap(src, dst):
+    """Rewrite the readable part of a (possibly unfinished) MCAP ``src`` as a finished,
+    indexed file ``dst``; returns ``(messages, last log time in µs or None)``."""
+    from mcap.writer import CompressionType, Writer
+
+    n, last = 0, None
+    meta = read_metadata(src)
+    with open(dst, "wb") as fh:
+        w = Writer(fh, compression=CompressionType.ZSTD)
+        w.start(profile="", library=f"flotilla/{SCHEMA_VERSION} recovered")
+        channels = {}
+        for topic, schema, log_ns, data in iter_mcap(src, derived=True):
+            ch = channels.get(topic)
+            if ch is None:
+                sid = w.register_schema(
+                    name=schema, encoding="jsonschema",
+                    data=_fox.SCHEMA_BYTES.get(schema, b'{"type": "object"}'))
+                ch = channels[topic] = w.register_channel(topic=topic, message_encoding="json",
+                                                          schema_id=sid)
+            w.add_message(channel_id=ch, log_time=log_ns, data=data, publish_time=log_ns)
+            n += 1
+            last = log_ns // 1000 if last is None else max(last, log_ns // 1000)
+        for name, values in meta.items():
+            w.add_metadata(name, values)
+        w.finish()
+    return n, last

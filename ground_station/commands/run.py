@@ -12,6 +12,8 @@ import numpy as np
 from ..errors import UsageError
 from ..mission.loader import load_mission
 from ..mission.simulation import AGENT_KINDS
+from ..recorder import StreamingRecord
+from ..daemon.tlog import tlog_path
 
 NAME = "run"
 HELP = "run a mission: live stochastic allocation of the fleet (--sim: in the HIL harness)"
@@ -125,9 +127,11 @@ def _log_path(args, mission):
 
 
 def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_aware=None,
-            progress=None):
+            progress=None, record=None, tlog=None):
     """The daemon on the lockstep HIL; returns (world, daemon). ``progress(t_s, daemon)``
-    is called after every step (it decides itself how often to show anything)."""
+    is called after every step (it decides itself how often to show anything).
+    ``record``: the record to fill (a :class:`~ground_station.recorder.StreamingRecord`
+    streams it to disk); ``tlog``: a path for the radio's .tlog."""
     from hil_tests.world import LockstepWorld
 
     from ..daemon.station import DaemonStation
@@ -137,9 +141,9 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     def station(mission, serial, mocap, clock, record, key):
         return DaemonStation(mission, serial, mocap, clock, record, key=key,
                              rng=np.random.default_rng(seq), duration_s=duration_s, policy=policy,
-                             transit_aware=transit_aware, module=mission.radio["module"])
+                             transit_aware=transit_aware, module=mission.radio["module"], tlog=tlog)
 
-    world = LockstepWorld(mission, seed=seed, agents=agents, station=station)
+    world = LockstepWorld(mission, seed=seed, agents=agents, station=station, record=record)
     daemon = world.station
     limit_s = daemon.ready_timeout_s + daemon.duration_s + SETTLE_S
     try:
@@ -149,6 +153,7 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
                 progress(world.time(), daemon)
     finally:
         world.shutdown()
+        daemon.recording.close()
     return world, daemon
 
 
@@ -190,31 +195,35 @@ def _status_display(args):
 def _run(args, mission, log, progress):
     world = stopped_by = None
     t0 = time.perf_counter()
-    if args.sim:
-        if args.key:
-            raise UsageError("--key is for hardware runs: the HIL draws the fleet key from --seed")
-        world, daemon = run_sim(mission, args.seed, args.agents, args.duration, args.policy,
-                                args.transit_aware, progress)
-        record, agents = world.record, sorted(set(world.kinds))
-    else:
-        from ..daemon.hardware import read_key, run_hardware
-        from ..recorder import Record
+    if args.sim and args.key:
+        raise UsageError("--key is for hardware runs: the HIL draws the fleet key from --seed")
+    if not args.sim and args.agents:
+        raise UsageError("--agents picks the boat code of the HIL: it goes with --sim")
+    # streamed as it is made (docs/daemon.md, "Recording"); a hardware run keeps nothing in memory
+    record = StreamingRecord(str(log), metadata={"mission": mission.source, "seed": args.seed,
+                                                 "clock": "simulated" if args.sim else "wall"},
+                             names={b.system_id: b.name for b in mission.boats}, keep=args.sim)
+    try:
+        if args.sim:
+            world, daemon = run_sim(mission, args.seed, args.agents, args.duration, args.policy,
+                                    args.transit_aware, progress, record=record, tlog=tlog_path(log))
+            agents = sorted(set(world.kinds))
+            record.close(metadata={"agents": ",".join(world.kinds)})
+        else:
+            from ..daemon.hardware import read_key, run_hardware
 
-        if args.agents:
-            raise UsageError("--agents picks the boat code of the HIL: it goes with --sim")
-        key = read_key(args.key) if args.key else None
-        record, agents = Record(), ["hardware"]
+            key = read_key(args.key) if args.key else None
+            agents = ["hardware"]
 
-        def say(line):          # sys.stderr now: the live status redirects it above its table
-            print(f"flotilla run: {line}", file=sys.stderr, flush=True)
+            def say(line):      # sys.stderr now: the live status redirects it above its table
+                print(f"flotilla run: {line}", file=sys.stderr, flush=True)
 
-        try:
             sup = run_hardware(mission, record, key=key, seed=args.seed, duration_s=args.duration,
                                policy=args.policy, transit_aware=args.transit_aware,
-                               progress=progress, say=say)
-        finally:
-            record.write_mcap(log, metadata={"mission": mission.source, "seed": args.seed})
-        daemon, stopped_by = sup.daemon, sup.stopped_by
+                               progress=progress, say=say, tlog=tlog_path(log))
+            daemon, stopped_by = sup.daemon, sup.stopped_by
+    finally:
+        record.close()
     wall = time.perf_counter() - t0
     return daemon, record, agents, world, wall, stopped_by
 
@@ -223,9 +232,6 @@ def _report(args, mission, log, daemon, record, agents, world, wall, stopped_by=
     """Print the summary; the exit status: 130 after Ctrl-C (SIGINT), else 0."""
     from ..daemon.status import BAND_SIGMAS, link_summary, station_prediction
 
-    if args.sim:
-        record.write_mcap(log, metadata={"mission": mission.source, "seed": args.seed,
-                                         "agents": ",".join(world.kinds)})
     summary = daemon.summary()
     pred = station_prediction(daemon)
     summary.update({"wall_s": round(wall, 3), "log": str(log), "seed": args.seed,
@@ -268,5 +274,5 @@ def _report(args, mission, log, daemon, record, agents, world, wall, stopped_by=
         print(f"  warning: {w}")
     if summary.get("stopped_by"):
         print(f"  stopped early by {summary['stopped_by']}")
-    print(f"  log {log}")
+    print(f"  log {log} (and {tlog_path(log).name})")
     return status

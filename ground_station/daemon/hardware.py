@@ -77,7 +77,7 @@ def read_key(path):
 
 def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=None,
                  transit_aware=None, step_s=STEP_S, ready_timeout_s=None, settle_s=10.0,
-                 progress=None, stop=None, say=None, environ=None):
+                 progress=None, stop=None, say=None, environ=None, tlog=None):
     """Run the mission on the hardware under the supervisor; returns the
     :class:`~ground_station.daemon.supervisor.Supervisor` when it ended (``.daemon``,
     ``.stopped_by``: None when the mission ran out, ``"SIGINT"``, ``"SIGTERM"``, ``"stop"``).
@@ -88,7 +88,8 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
     operator's log (one line each: link outages, reconnect attempts, the
     start, the stop). ``environ``: where ``NOTIFY_SOCKET`` is read (default
     ``os.environ``). Link reconnection delays draw from their own stream of
-    ``seed``, so they never shift the switching draws.
+    ``seed``, so they never shift the switching draws. ``tlog``: a path for the
+    radio's .tlog (:mod:`.tlog`).
     """
     if mission.radio.get("signing") and key is None:
         raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
@@ -114,7 +115,7 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
         daemon = DaemonStation(mission, ser, src, clock, record, key=key, rng=rng,
                                duration_s=duration_s, policy=policy, transit_aware=transit_aware,
                                ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
-                               signing_clock=time.time)
+                               signing_clock=time.time, tlog=tlog)
         server = OperatorServer(bus, daemon.operator)
         bus.announce("daemon")
         limit_s = daemon.ready_timeout_s + daemon.duration_s + settle_s
@@ -126,5 +127,6 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
             server.close()                           # no new requests, then
         if daemon is not None:
             daemon.operator.close()                  # answer what is still open
+            daemon.recording.close()
         bus.close()
         notifier.close()

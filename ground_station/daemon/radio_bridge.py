@@ -71,6 +71,8 @@ class StationStats:
     bytes_out: int = 0               # bytes written to the station's serial port
     bytes_in: int = 0                # bytes read from it
     tx_status_failed: int = 0        # TX status reports of a unicast that was not delivered
+    frames_in: int = 0               # XBee API frames decoded (the recording's /daemon/link)
+    frames_out: int = 0              # XBee API frames written
     mocap_frames: int = 0            # motion-capture frames taken
     mocap_frames_lost: int = 0       # gaps in the mocap frame counter
     last_mocap_frame: int | None = None
@@ -107,6 +109,8 @@ class RadioBridge:
                 return SIGNING_EPOCH_S + clock.monotonic()
         self.mav = MavlinkEndpoint(P.GCS_SYSTEM_ID, P.GCS_COMPONENT_ID, signing_key=key,
                                    clock=signing_clock)
+        self.unix_clock = signing_clock
+        self.mav_tap = None      # optional: .tx(frame), .rx(source64, payload) (the .tlog writer)
         self.decoder = FrameDecoder(escaped=self.escaped)
         self.boats = {b.name: BoatLink(b.name, b.system_id, b.xbee_address, b.rigid_body_id)
                       for b in (boats if boats is not None else mission.boats)}
@@ -132,16 +136,23 @@ class RadioBridge:
         data = XF.encode_frame(frame_data, self.escaped)
         self.ser.write(data)
         self.stats.bytes_out += len(data)
+        self.stats.frames_out += 1
 
     def _next_frame_id(self):
         self._frame_id = self._frame_id % 255 + 1
         return self._frame_id
 
     def _broadcast(self, msg):
-        self._write_frame(tx_frame_data(self.module, 0, XF.BROADCAST64, self.mav.encode(msg)))
+        data = self.mav.encode(msg)
+        if self.mav_tap is not None:
+            self.mav_tap.tx(data)
+        self._write_frame(tx_frame_data(self.module, 0, XF.BROADCAST64, data))
 
     def _unicast(self, boat, msg, frame_id):
-        self._write_frame(tx_frame_data(self.module, frame_id, boat.address64, self.mav.encode(msg)))
+        data = self.mav.encode(msg)
+        if self.mav_tap is not None:
+            self.mav_tap.tx(data)
+        self._write_frame(tx_frame_data(self.module, frame_id, boat.address64, data))
 
     def send(self, target_system, msg):
         """One new MAVLink frame: unicast to a boat (by system id) with a tracked frame
@@ -235,6 +246,7 @@ class RadioBridge:
         data = self.ser.read(n)
         self.stats.bytes_in += len(data)
         for fr in self.decoder.feed(data):
+            self.stats.frames_in += 1
             if isinstance(fr, XF.AtResponse):
                 self.at_answered = True
             elif isinstance(fr, (XF.TxStatus802, XF.TxStatus)):
@@ -254,6 +266,8 @@ class RadioBridge:
             self.boats[name].no_ack_reports += 1
 
     def _telemetry(self, source64, payload, now):
+        if self.mav_tap is not None:
+            self.mav_tap.rx(source64, payload)
         for msg in self.mav.feed(payload):
             boat = self.by_sysid.get(msg.get_srcSystem())
             if boat is None:

@@ -22,7 +22,9 @@ daemon decides goes to the record: ``/daemon/switch`` (boat, src, dst),
 ``/daemon/counts`` (X on every change), ``/daemon/command`` (what the
 command manager reports), ``/daemon/phase`` (ready, started, finished),
 ``/daemon/operator`` (every operator request, its answer and its sender;
-:mod:`~ground_station.daemon.operator`, drained once per step).
+:mod:`~ground_station.daemon.operator`, drained once per step), and through
+:class:`~ground_station.daemon.recording.DaemonRecording` ``/daemon/rates`` and
+``/daemon/link`` (and the radio's ``.tlog``).
 
 Under the mission's ``switching: onboard`` the boats draw their own switches
 and :class:`~ground_station.daemon.onboard_switching.OnboardSwitching` takes
@@ -44,6 +46,7 @@ from .fleet import Fleet
 from .onboard_switching import OnboardSwitching
 from .operator import OperatorDesk
 from .radio_bridge import RadioBridge
+from .recording import DaemonRecording
 
 from ..mission.sections import DAEMON_DEFAULTS
 
@@ -55,9 +58,10 @@ class DaemonError(FlotillaError):
 class DaemonStation(RadioBridge):
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
                  duration_s=None, policy=None, transit_aware=None, ready_timeout_s=None,
-                 module="xbee-802.15.4", boats=None, signing_clock=None):
+                 module="xbee-802.15.4", boats=None, signing_clock=None, tlog=None):
         """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
-        ``daemon`` section (``flotilla run`` flags override it)."""
+        ``daemon`` section (``flotilla run`` flags override it). ``tlog``: a path for the radio's raw
+        MAVLink stream (:mod:`.tlog`), or None."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         cfg = {**DAEMON_DEFAULTS, **(getattr(mission, "daemon", None) or {})}
@@ -88,6 +92,7 @@ class DaemonStation(RadioBridge):
         self._last_t = None
         self.paused_s = 0.0                           # time the operator paused the switching
         self.operator = OperatorDesk(self)
+        self.recording = DaemonRecording(self, tlog)     # rates, link statistics, the .tlog
 
     # --- inputs from the bridge -----------------------------------------------
     def on_pose(self, boat, pose, now):
@@ -141,6 +146,7 @@ class DaemonStation(RadioBridge):
             self.record.add("/daemon/counts", self.clock.now_us, x=[int(c) for c in counts],
                             team=int(self.fleet.team_size))
         self.operator.poll(now)
+        self.recording.tick(now)
 
     def _go(self, name, task):
         x, y = self.mission.tasks[task].position_m

@@ -1,0 +1,92 @@
+"""What the daemon records beside its decisions: rates, link statistics, the radio's .tlog.
+
+:class:`DaemonRecording` is ticked at the end of every daemon pass
+(:meth:`DaemonStation.tick`) and adds to the run's record:
+
+* ``/daemon/rates`` when the allocator's rates change (X or eligibility
+  changed, or a decision; not under onboard switching, where each boat draws
+  its own from the X the station broadcasts): ``rates_per_s`` (one per directed transition, as
+  the scheduler uses them: 1/s), ``src`` and ``dst`` (0-based task indices of
+  each transition), ``total_per_s``;
+* ``/daemon/link`` every ``link_period_s`` (1 s): the radio's totals since
+  the start, ``bytes_in`` / ``bytes_out`` (serial bytes), ``frames_in`` /
+  ``frames_out`` (XBee API frames), ``tx_failures`` (TX status reports other
+  than success), ``no_ack`` per boat, the MAVLink counters (``mav_frames_in``,
+  ``mav_bad_crc``, ``mav_bad_signature``, ``mav_dropped``), ``mocap_frames``;
+  and over the last period ``period_s``, ``bytes_in_per_s``,
+  ``bytes_out_per_s``, ``mocap_hz`` (frames per second);
+
+``/daemon/clock`` once at the first pass: ``unix_s``, the Unix time (the
+clock of the ``.tlog`` and of MAVLink signing) at that record time; and it
+gives the streaming record (:meth:`Record.poll`) and the ``.tlog``
+writer (:mod:`ground_station.daemon.tlog`, hooked into the bridge as its
+``mav_tap``) their turn to flush, on the daemon's clock.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .tlog import TlogWriter
+
+LINK_PERIOD_S = 1.0
+
+
+class DaemonRecording:
+    def __init__(self, station, tlog_path=None, link_period_s=LINK_PERIOD_S):
+        self.st = station
+        self.link_period_s = float(link_period_s)
+        self._next_link_s = None
+        self._last = None             # (t_s, bytes_in, bytes_out, mocap_frames) at the last /daemon/link
+        self._rates = None
+        self.tlog = None
+        if tlog_path is not None:
+            self.tlog = TlogWriter(tlog_path, station.unix_clock)
+            station.mav_tap = self.tlog
+
+    def tick(self, now):
+        st = self.st
+        a = st.allocator
+        if a is not None and hasattr(a, "rates"):     # onboard switching: the boats draw
+            rates = a.rates
+            if self._rates is None or not np.array_equal(rates, self._rates):
+                self._rates = rates
+                st.record.add("/daemon/rates", st.clock.now_us, rates_per_s=rates.tolist(),
+                              src=list(a.src), dst=list(a.dst), total_per_s=float(rates.sum()))
+        if self._next_link_s is None:
+            # the record's clock against Unix time (the .tlog's), once
+            st.record.add("/daemon/clock", st.clock.now_us, unix_s=st.unix_clock())
+            self._next_link_s = now + self.link_period_s
+            self._last = (now,) + self._totals()
+        elif now >= self._next_link_s:
+            self._link(now)
+            self._next_link_s += self.link_period_s
+            if self._next_link_s <= now:
+                self._next_link_s = now + self.link_period_s
+        st.record.poll(st.clock.now_us)
+        if self.tlog is not None:
+            self.tlog.poll()
+
+    def _totals(self):
+        s = self.st.stats
+        return s.bytes_in, s.bytes_out, s.mocap_frames
+
+    def _link(self, now):
+        st = self.st
+        s, m = st.stats, st.mav.stats
+        t0, b_in0, b_out0, mocap0 = self._last
+        b_in, b_out, mocap = self._totals()
+        dt = now - t0
+        st.record.add("/daemon/link", st.clock.now_us, bytes_in=b_in, bytes_out=b_out,
+                      frames_in=s.frames_in, frames_out=s.frames_out, tx_failures=s.tx_status_failed,
+                      no_ack={b.name: b.no_ack_reports for b in st.boats.values()},
+                      mav_frames_in=m.frames_received, mav_bad_crc=m.bad_crc,
+                      mav_bad_signature=m.bad_signature, mav_dropped=m.dropped,
+                      mocap_frames=mocap, mocap_frames_lost=s.mocap_frames_lost, period_s=dt,
+                      bytes_in_per_s=(b_in - b_in0) / dt, bytes_out_per_s=(b_out - b_out0) / dt,
+                      mocap_hz=(mocap - mocap0) / dt)
+        self._last = (now, b_in, b_out, mocap)
+
+    def close(self):
+        if self.tlog is not None:
+            self.tlog.close()
