@@ -159,6 +159,7 @@ class McapSink:
         self._w.start(profile="", library=f"flotilla/{SCHEMA_VERSION}")
         self._channels = {}
         self._names = dict(names or {})
+        self._view = _fox.FoxgloveView(self._name)
 
     def _name(self, system_id):
         name = self._names.get(system_id)
@@ -178,8 +179,17 @@ class McapSink:
                                                         schema_id=schema)
         return ch
 
+    def _derived(self, messages):
+        add, channels = self._w.add_message, self._channels
+        for topic, schema, data, t_us in messages:
+            ch = channels.get(topic)
+            if ch is None:
+                ch = self._channel(topic, schema)
+            add(channel_id=ch, log_time=t_us * 1000, data=data, publish_time=t_us * 1000)
+
     def write(self, entries):
         add, channels, dumps = self._w.add_message, self._channels, json.dumps
+        view, pose_topics = self._view, _fox.POSE_TOPICS
         for topic, t_us, msg in entries:
             ch = channels.get(topic)
             if ch is None:
@@ -187,12 +197,9 @@ class McapSink:
             ns = t_us * 1000
             add(channel_id=ch, log_time=ns, data=dumps({"t_s": t_us / 1e6, **msg}, sort_keys=True).encode(),
                 publish_time=ns)
-            if topic in _fox.POSE_TOPICS:
-                for ftopic, schema, data in _fox.derived(topic, t_us, msg, self._name):
-                    fch = channels.get(ftopic)
-                    if fch is None:
-                        fch = self._channel(ftopic, schema)
-                    add(channel_id=fch, log_time=ns, data=data, publish_time=ns)
+            if topic in pose_topics or view._truth:
+                self._derived(view.entry(topic, t_us, msg))
+        self._derived(view.flush())
 
     def metadata(self, metadata, name="flotilla"):
         self._w.add_metadata(name, {k: str(v) for k, v in metadata.items()})

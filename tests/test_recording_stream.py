@@ -46,7 +46,8 @@ def test_an_unfinished_file_holds_everything_but_the_last_100_ms(tmp_path):
     rec = StreamingRecord(str(path))
     for k in range(1000):                      # 10 s of 10 ms steps, a boat's bytes out of order
         t = k * 10_000
-        rec.add("/mocap/pose", t, boat=1, frame=k, x_m=0.01 * k, y_m=1.0, yaw_rad=0.5, valid=True)
+        rec.add("/mocap/frame", t, frame=k, stamp_s=k / 100, boat=[1, 2], x_m=[0.01 * k, 1.0],
+                y_m=[1.0, 2.0], yaw_rad=[0.5, -0.5], valid=[True, k % 3 > 0])
         rec.add("/uart", t + 3_000, node="boat1", direction="host_tx", data=b"\x01\x02")
         rec.add("/daemon/counts", t, x=[k % 4, 4 - k % 4], team=4)
         if k % 89 == 0:
@@ -138,7 +139,7 @@ def test_flotilla_run_killed_with_sigkill_leaves_all_but_its_last_100_ms(tmp_pat
 def test_poses_are_in_foxglove_schemas(sim_run):
     """Foxglove recognises a JSON channel by its schema name; the fields are those of its
     message-schema pages (FrameTransform: timestamp, parent_frame_id, child_frame_id,
-    translation, rotation; PoseInFrame: timestamp, frame_id, pose{position, orientation})."""
+    translation, rotation; PosesInFrame: timestamp, frame_id, poses[{position, orientation}])."""
     from mcap.reader import make_reader
 
     log, entries = sim_run
@@ -147,32 +148,44 @@ def test_poses_are_in_foxglove_schemas(sim_run):
         summary = reader.get_summary()
         schemas = {s.id: s for s in summary.schemas.values()}
         by_topic = {c.topic: (c, schemas[c.schema_id]) for c in summary.channels.values()}
-        tf_ch, tf_schema = by_topic["/foxglove/tf"]
-        assert (tf_schema.name, tf_schema.encoding, tf_ch.message_encoding) == \
-            ("foxglove.FrameTransforms", "jsonschema", "json")
-        for name in ("boat1", "boat2", "boat3", "boat4"):
-            ch, sc = by_topic["/foxglove/pose/" + name]
-            assert (sc.name, sc.encoding, ch.message_encoding) == ("foxglove.PoseInFrame", "jsonschema", "json")
-        assert json.loads(tf_schema.data)["properties"]["transforms"]["items"]["required"] == \
+        for topic, name in (("/foxglove/tf", "foxglove.FrameTransforms"),
+                            ("/foxglove/poses", "foxglove.PosesInFrame")):
+            ch, sc = by_topic[topic]
+            assert (sc.name, sc.encoding, ch.message_encoding) == (name, "jsonschema", "json")
+        tf_schema = json.loads(by_topic["/foxglove/tf"][1].data)
+        assert tf_schema["properties"]["transforms"]["items"]["required"] == \
             ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"]
         tfs = [(m.log_time, json.loads(m.data)) for _, _, m in reader.iter_messages(topics=["/foxglove/tf"])]
-        poses = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/foxglove/pose/boat2"])]
-    mocap = [(t, m) for tp, t, m in entries if tp == "/mocap/pose" and m["valid"]]
-    boat2 = [m for _, m in mocap if m["boat"] == 2]
-    assert len(poses) == len(boat2) > 100
-    for p, m in zip(poses, boat2):
-        assert set(p) == {"timestamp", "frame_id", "pose"} and p["frame_id"] == "tank"
-        q = p["pose"]["orientation"]
-        assert set(q) == set("xyzw") and set(p["pose"]["position"]) == set("xyz")
-        assert (p["pose"]["position"]["x"], p["pose"]["position"]["y"]) == (m["x_m"], m["y_m"])
-        assert math.atan2(math.sin(2 * math.atan2(q["z"], q["w"]) - m["yaw_rad"]),
-                          math.cos(2 * math.atan2(q["z"], q["w"]) - m["yaw_rad"])) == pytest.approx(0, abs=1e-9)
+        poses = [(m.log_time, json.loads(m.data)) for _, _, m in reader.iter_messages(topics=["/foxglove/poses"])]
+    # at most 30 frames a second for the viewer: a frame 1/30 s after the last one shown
+    frames, due = [], None
+    for tp, t, m in entries:
+        if tp == "/mocap/frame" and (due is None or t >= due):
+            due = due + 33_333 if due is not None and t < due + 33_333 else t + 33_333
+            if any(m["valid"]):
+                frames.append((t, m))
+    assert len(poses) == len(frames) > 20 * 29
+    for (ns, p), (t, m) in zip(poses, frames):
+        assert ns == t * 1000 and set(p) == {"timestamp", "frame_id", "poses"} and p["frame_id"] == "tank"
+        assert p["timestamp"]["sec"] * 10**9 + p["timestamp"]["nsec"] == ns
+        valid = [i for i, ok in enumerate(m["valid"]) if ok]
+        assert len(p["poses"]) == len(valid)
+        for pose, i in zip(p["poses"], valid):
+            pos, q = pose["position"], pose["orientation"]
+            assert set(q) == set("xyzw") and set(pos) == set("xyz")
+            assert (pos["x"], pos["y"], pos["z"]) == (m["x_m"][i], m["y_m"][i], 0.0)
+            d = 2 * math.atan2(q["z"], q["w"]) - m["yaw_rad"][i]
+            assert math.atan2(math.sin(d), math.cos(d)) == pytest.approx(0, abs=1e-9)
     mocap_tfs = [(ns, d) for ns, d in tfs if "/" not in d["transforms"][0]["child_frame_id"]]
-    assert len(mocap_tfs) == len(mocap)
+    assert len(mocap_tfs) == len(frames)
     ns, d = mocap_tfs[-1]
-    tf = d["transforms"][0]
-    assert set(tf) == {"timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"}
-    assert tf["timestamp"]["sec"] * 10**9 + tf["timestamp"]["nsec"] == ns
+    t, m = frames[-1]
+    assert [tf["child_frame_id"] for tf in d["transforms"]] == \
+        [f"boat{b}" for b, ok in zip(m["boat"], m["valid"]) if ok]
+    for tf in d["transforms"]:
+        assert set(tf) == {"timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"}
+        assert tf["parent_frame_id"] == "tank"
+        assert tf["timestamp"]["sec"] * 10**9 + tf["timestamp"]["nsec"] == ns
     assert any(d["transforms"][0]["child_frame_id"] == "boat1/truth" for _, d in tfs)
 
 
