@@ -1,4 +1,4 @@
-"""The record of a HIL run: every pose, byte, frame, motor output and event.
+"""The record of a run (HIL or tank): every pose, byte, frame, motor output, decision and event.
 
 A record is a time-ordered list of ``(topic, t_us, message)`` with
 ``message`` a flat dict of JSON values. ``digest()`` is a SHA-256 over a
@@ -24,6 +24,15 @@ Topics (times ``t_s`` in simulated seconds; log time is the same in ns):
 ``/station/tx``     what the station sent: kind, target, seq
 ``/events``         fault starts and ends, contacts, errors: kind + details
 ==================  =========================================================
+
+The daemon adds its ``/daemon/*`` topics (docs/daemon.md, "Recording"),
+among them ``/daemon/operator`` (:meth:`Record.operator_action`).
+
+:class:`StreamingRecord` is a Record that also goes to disk as it is made, in
+MCAP chunks closed every 50 ms of the record's clock (a killed process loses
+at most the last 100 ms); :func:`read_mcap` reads finished and unfinished
+files alike, :func:`recover_mcap` finishes an unfinished one. The MCAP also
+carries the poses in Foxglove's schemas (:mod:`ground_station.foxglove_poses`).
 """
 
 from __future__ import annotations
@@ -146,6 +155,11 @@ OPERATOR_ACTIONS = ("pause", "resume", "hold", "estop", "release")
 FLUSH_EVERY_S = 0.05          # a chunk closed at least this often (record clock), < the 100 ms promise
 
 
+# JSON of one entry: keys in the recording code's order (a fixed order: the digest hashes the
+# entries, not this text); entries hold no cycles (check_circular off: a fifth less time)
+_ENCODE = json.JSONEncoder(check_circular=False).encode
+
+
 class McapSink:
     """Record entries to an MCAP stream: JSON messages, one JSON schema per topic
     (``flotilla.<topic with dots>``), plus Foxglove pose messages
@@ -188,14 +202,14 @@ class McapSink:
             add(channel_id=ch, log_time=t_us * 1000, data=data, publish_time=t_us * 1000)
 
     def write(self, entries):
-        add, channels, dumps = self._w.add_message, self._channels, json.dumps
+        add, channels, encode = self._w.add_message, self._channels, _ENCODE
         view, pose_topics = self._view, _fox.POSE_TOPICS
         for topic, t_us, msg in entries:
             ch = channels.get(topic)
             if ch is None:
                 ch = self._channel(topic)
             ns = t_us * 1000
-            add(channel_id=ch, log_time=ns, data=dumps({"t_s": t_us / 1e6, **msg}, sort_keys=True).encode(),
+            add(channel_id=ch, log_time=ns, data=encode({"t_s": t_us / 1e6, **msg}).encode(),
                 publish_time=ns)
             if topic in pose_topics or view._truth:
                 self._derived(view.entry(topic, t_us, msg))

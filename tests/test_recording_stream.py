@@ -293,3 +293,35 @@ def test_tlog_cuts_radio_payloads_into_whole_frames(tmp_path):
     assert (w.frames_in, w.frames_out, w.skipped_bytes) == (2, 1, 2)
     raw = (tmp_path / "x.tlog").read_bytes()
     assert raw[:8] == int(1_700_000_000.25e6).to_bytes(8, "big") and raw[8:8 + len(hb)] == hb
+
+
+# --- hardware path -------------------------------------------------------------------------
+
+from test_daemon_hardware import tank_hil  # noqa: E402,F401  (the wall-clock HIL behind a pty)
+
+
+def test_a_hardware_run_streams_its_record_and_tlog_on_unix_time(tank_hil, tmp_path, capsys):
+    """`flotilla run` without --sim against the wall-clock HIL: the .tlog is stamped with
+    Unix time, /daemon/clock ties the record's clock to it, and the link statistics count
+    what came through the pty."""
+    import time
+
+    mission, key, world = tank_hil
+    log = tmp_path / "hw.mcap"
+    t0 = time.time()
+    rc = main(["run", str(mission), "--key", str(key), "--duration", "3", "--seed", "1",
+               "--log", str(log), "--json"])
+    t1 = time.time()
+    assert rc == 0, capsys.readouterr().err
+    entries = read_mcap(log)
+    (clock,) = [(t, m["unix_s"]) for tp, t, m in entries if tp == "/daemon/clock"]
+    assert t0 <= clock[1] <= t1
+    links = [m for tp, _, m in entries if tp == "/daemon/link"]
+    assert len(links) >= 3 and links[-1]["bytes_in"] > 0 and links[-1]["mocap_frames"] > 100
+    frames = read_tlog(tlog_path(log))
+    assert t0 <= frames[0][0] and frames[-1][0] <= t1
+    acks = [t for t, m in frames if m.get_type() == "COMMAND_ACK"]
+    rx = [t for tp, t, m in entries if tp == "/station/rx" and m["message"] == "COMMAND_ACK"]
+    assert len(acks) == len(rx) >= 8
+    origin = clock[1] - clock[0] / 1e6           # Unix time at record time 0
+    assert all(abs((a - origin) - r / 1e6) < 0.02 for a, r in zip(acks, rx))
