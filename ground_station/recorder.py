@@ -26,7 +26,7 @@ Topics (times ``t_s`` in simulated seconds; log time is the same in ns):
 ==================  =========================================================
 
 The daemon adds its ``/daemon/*`` topics (docs/daemon.md, "Recording"),
-among them ``/daemon/operator`` (:meth:`Record.operator_action`).
+among them ``/daemon/operator`` (:mod:`ground_station.daemon.operator`).
 
 :class:`StreamingRecord` is a Record that also goes to disk as it is made, in
 MCAP chunks closed every 50 ms of the record's clock (a killed process loses
@@ -126,19 +126,6 @@ class Record:
         """The loop's clock reached ``t_us`` (µs): nothing to do in memory
         (:class:`StreamingRecord` closes a chunk when one is due)."""
 
-    def operator_action(self, t_us, action, boat, sender, **details):
-        """One operator action on ``/daemon/operator`` (``flotilla ctl``, the dashboard):
-        ``action`` one of :data:`OPERATOR_ACTIONS`, ``boat`` a boat name or ``"all"``,
-        ``sender`` who sent it (e.g. ``"ctl alice@laptop pid 4242"``), ``details`` any
-        other plain values (the outcome, a reason)."""
-        if action not in OPERATOR_ACTIONS:
-            raise ValueError(f"operator action {action!r}: not one of {', '.join(OPERATOR_ACTIONS)}")
-        if not isinstance(boat, str) or not boat:
-            raise ValueError(f"operator action {action}: boat must be a boat name or 'all', got {boat!r}")
-        if not isinstance(sender, str) or not sender:
-            raise ValueError(f"operator action {action}: sender must name who sent it, got {sender!r}")
-        self.add(OPERATOR_TOPIC, t_us, action=action, boat=boat, sender=sender, **details)
-
     def write_mcap(self, path, metadata=None, names=None):
         """Write the record as an MCAP file; returns the path."""
         with open(path, "wb") as fh:
@@ -150,8 +137,6 @@ class Record:
         return path
 
 
-OPERATOR_TOPIC = "/daemon/operator"
-OPERATOR_ACTIONS = ("pause", "resume", "hold", "estop", "release")
 FLUSH_EVERY_S = 0.05          # a chunk closed at least this often (record clock), < the 100 ms promise
 
 

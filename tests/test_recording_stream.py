@@ -1,5 +1,5 @@
 """The run record streamed to disk (MCAP, Foxglove poses), the radio's .tlog, and what the
-daemon records beside its decisions (rates, link statistics, operator actions)."""
+daemon records beside its decisions (rates, link statistics)."""
 
 import json
 import math
@@ -16,8 +16,7 @@ from ground_station.commands.run import run_sim
 from ground_station.daemon.radio_bridge import SIGNING_EPOCH_S
 from ground_station.daemon.tlog import TlogWriter, read_tlog, tlog_path
 from ground_station.mission.loader import load_mission
-from ground_station.recorder import (OPERATOR_TOPIC, Record, StreamingRecord, read_mcap,
-                                     read_metadata, recover_mcap)
+from ground_station.recorder import Record, StreamingRecord, read_mcap, read_metadata
 
 TANK = "config/missions/tank_experiment.yaml"
 ROOT = Path(__file__).resolve().parents[1]
@@ -221,21 +220,6 @@ def test_the_daemon_records_link_statistics_every_second(sim_run):
     rx = sum(len(m["data"]) // 2 for tt, m in uart if m["direction"] == "host_rx" and tt <= t)
     assert (last["bytes_out"], last["bytes_in"]) == (tx, rx)
     assert last["frames_out"] > last["mav_frames_in"] > 0
-
-
-def test_operator_actions_go_to_their_topic(tmp_path):
-    rec = StreamingRecord(str(tmp_path / "op.mcap"))
-    rec.operator_action(1_500_000, "estop", "all", "ctl alice@laptop pid 42", confirmed=["boat1"])
-    rec.operator_action(2_000_000, "release", "boat1", "dashboard")
-    with pytest.raises(ValueError, match="not one of"):
-        rec.operator_action(2_100_000, "launch", "all", "ctl")
-    with pytest.raises(ValueError, match="sender"):
-        rec.operator_action(2_100_000, "hold", "all", "")
-    rec.close()
-    got = [(t, m) for tp, t, m in read_mcap(tmp_path / "op.mcap") if tp == OPERATOR_TOPIC]
-    assert got == [(1_500_000, {"action": "estop", "boat": "all", "sender": "ctl alice@laptop pid 42",
-                                "confirmed": ["boat1"]}),
-                   (2_000_000, {"action": "release", "boat": "boat1", "sender": "dashboard"})]
 
 
 # --- .tlog -------------------------------------------------------------------------------
