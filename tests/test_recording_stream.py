@@ -207,7 +207,7 @@ def test_the_daemon_records_its_rates_when_they_change(sim_run):
 
 def test_the_daemon_records_link_statistics_every_second(sim_run):
     _, entries = sim_run
-    links = [(t, m) for tp, t, m in entries if tp == "/daemon/link"]
+    links = [(t, m) for tp, t, m in entries if tp == "/daemon/link_stats"]
     assert len(links) >= 19
     assert all(abs((b - a) - 1_000_000) <= 10_000 for (a, _), (b, _) in zip(links, links[1:]))
     for t, m in links[1:]:
@@ -300,7 +300,7 @@ def test_a_hardware_run_streams_its_record_and_tlog_on_unix_time(tank_hil, tmp_p
     entries = read_mcap(log)
     (clock,) = [(t, m["unix_s"]) for tp, t, m in entries if tp == "/daemon/clock"]
     assert t0 <= clock[1] <= t1
-    links = [m for tp, _, m in entries if tp == "/daemon/link"]
+    links = [m for tp, _, m in entries if tp == "/daemon/link_stats"]
     assert len(links) >= 3 and links[-1]["bytes_in"] > 0 and links[-1]["mocap_frames"] > 100
     frames = read_tlog(tlog_path(log))
     assert t0 <= frames[0][0] and frames[-1][0] <= t1

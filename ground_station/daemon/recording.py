@@ -8,7 +8,7 @@
   its own from the X the station broadcasts): ``rates_per_s`` (one per directed transition, as
   the scheduler uses them: 1/s), ``src`` and ``dst`` (0-based task indices of
   each transition), ``total_per_s``;
-* ``/daemon/link`` every ``link_period_s`` (1 s): the radio's totals since
+* ``/daemon/link_stats`` every ``link_period_s`` (1 s): the radio's totals since
   the start, ``bytes_in`` / ``bytes_out`` (serial bytes), ``frames_in`` /
   ``frames_out`` (XBee API frames), ``tx_failures`` (TX status reports other
   than success), ``no_ack`` per boat, the MAVLink counters (``mav_frames_in``,
@@ -37,7 +37,7 @@ class DaemonRecording:
         self.st = station
         self.link_period_s = float(link_period_s)
         self._next_link_s = None
-        self._last = None             # (t_s, bytes_in, bytes_out, mocap_frames) at the last /daemon/link
+        self._last = None             # (t_s, bytes_in, bytes_out, mocap_frames) at the last /daemon/link_stats
         self._rates = None
         self.tlog = None
         if tlog_path is not None:
@@ -77,7 +77,7 @@ class DaemonRecording:
         t0, b_in0, b_out0, mocap0 = self._last
         b_in, b_out, mocap = self._totals()
         dt = now - t0
-        st.record.add("/daemon/link", st.clock.now_us, bytes_in=b_in, bytes_out=b_out,
+        st.record.add("/daemon/link_stats", st.clock.now_us, bytes_in=b_in, bytes_out=b_out,
                       frames_in=s.frames_in, frames_out=s.frames_out, tx_failures=s.tx_status_failed,
                       no_ack={b.name: b.no_ack_reports for b in st.boats.values()},
                       mav_frames_in=m.frames_received, mav_bad_crc=m.bad_crc,

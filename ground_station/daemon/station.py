@@ -24,7 +24,7 @@ command manager reports), ``/daemon/phase`` (ready, started, finished),
 ``/daemon/operator`` (every operator request, its answer and its sender;
 :mod:`~ground_station.daemon.operator`, drained once per step), and through
 :class:`~ground_station.daemon.recording.DaemonRecording` ``/daemon/rates`` and
-``/daemon/link`` (and the radio's ``.tlog``).
+``/daemon/link_stats`` (and the radio's ``.tlog``).
 
 Under the mission's ``switching: onboard`` the boats draw their own switches
 and :class:`~ground_station.daemon.onboard_switching.OnboardSwitching` takes
