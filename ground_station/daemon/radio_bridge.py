@@ -71,7 +71,7 @@ class StationStats:
     bytes_out: int = 0               # bytes written to the station's serial port
     bytes_in: int = 0                # bytes read from it
     tx_status_failed: int = 0        # TX status reports of a unicast that was not delivered
-    frames_in: int = 0               # XBee API frames decoded (the recording's /daemon/link)
+    frames_in: int = 0               # XBee API frames decoded (the recording's /daemon/link_stats)
     frames_out: int = 0              # XBee API frames written
     mocap_frames: int = 0            # motion-capture frames taken
     mocap_frames_lost: int = 0       # gaps in the mocap frame counter
