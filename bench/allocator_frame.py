@@ -5,8 +5,9 @@ every edge, no beta, boats spread evenly. The boats are simulated
 kinematically (straight to their commanded task at 0.2 m/s, no physics),
 so arrivals, transits and re-tasking happen as in the tank; telemetry at
 1 Hz per boat, staggered. Per frame, in the daemon's order: allocator
-``advance(t)``, then the frame's poses (one ``update_poses``) and
-telemetry, then ``fleet.tick(t)``. Timed: ``advance`` alone, and the whole
+``advance(t)``, then the frame's poses (one ``update_poses``; and, in a
+second run of the same configuration, one ``update_pose`` per boat, the
+daemon's call today) and telemetry, then ``fleet.tick(t)``. Timed: ``advance`` alone, and the whole
 middle of the data path (poses -> X -> decisions), both as this thread's CPU
 time (``time.thread_time_ns``: the work, free of preemption by other jobs on
 a shared machine) and the frame's wall time (what preemption adds; the load
@@ -40,7 +41,9 @@ TASKS = (4, 20, 100)
 TARGET_US = 1000.0
 
 
-def run(template, n_boats, n_tasks, seconds, k, seed):
+def run(template, n_boats, n_tasks, seconds, k, seed, per_boat=False):
+    """One configuration; ``per_boat``: the frame's poses go in as one ``update_pose`` call per
+    boat (what the daemon's ``on_pose`` does today) instead of one ``update_poses``."""
     mission = ring_mission(template, n_tasks, n_boats, k)
     fleet = Fleet(mission, CAPTURE_M)
     task_xy = fleet.task_xy_m
@@ -48,6 +51,7 @@ def run(template, n_boats, n_tasks, seconds, k, seed):
     pos = task_xy[home].copy()
     goal = home.copy()
     ids = np.arange(n_boats)
+    id_list = ids.tolist()
     tel_phase = (ids * FRAME_HZ) // n_boats            # staggered 1 Hz telemetry
     status = {"state": 2}
     step = SPEED_MPS / FRAME_HZ
@@ -75,7 +79,11 @@ def run(template, n_boats, n_tasks, seconds, k, seed):
         t0 = clock()
         decisions = alloc.advance(t)
         t1 = clock()
-        fleet.update_poses(ids, pos[:, 0], pos[:, 1], t)
+        if per_boat:
+            for b, x, y in zip(id_list, pos[:, 0].tolist(), pos[:, 1].tolist()):
+                fleet.update_pose(b, x, y, 0.0, t)
+        else:
+            fleet.update_poses(ids, pos[:, 0], pos[:, 1], t)
         for b in heard:
             fleet.update_telemetry(b, status, t)
         fleet.tick(t)
@@ -104,24 +112,33 @@ def main(argv=None):
     a = ap.parse_args(argv)
     template = load_mission(Path(__file__).resolve().parents[1] / "config" / "missions" / "tank_experiment.yaml")
     print(f"{FRAME_HZ} Hz frames, {a.seconds:g} s simulated per row, ring gains k = {a.k:g} 1/s, no beta; "
-          "CPU microseconds per frame (wall p99 last); load average "
+          "CPU microseconds per frame (wall p99: the same frames on the wall clock); load average "
           + " ".join(f"{v:.1f}" for v in os.getloadavg()) + f" on {os.cpu_count()} cores")
+    print("frame = allocator advance + the frame's poses into the fleet (one update_poses call) + telemetry + "
+          "tick; per-boat = the same with one update_pose call per boat, as the daemon's on_pose does today")
     print(f"{'boats':>6} {'tasks':>5} {'switch/s':>9} {'chg/frm':>8} {'adv p50':>8} {'adv p99':>8} "
-          f"{'frame p50':>9} {'frame p99':>9} {'max':>8} {'p99/boat':>9} {'wall p99':>9}")
+          f"{'frame p50':>9} {'frame p99':>9} {'max':>8} {'p99/boat':>9} {'wall p99':>9} {'per-boat p99':>12}")
     rows = []
     for n in BOATS:
         for m in TASKS:
             r = run(template, n, m, a.seconds, a.k, a.seed)
+            r["per_boat_p99"] = run(template, n, m, a.seconds, a.k, a.seed, per_boat=True)["p99"]
             rows.append(r)
             print(f"{n:>6} {m:>5} {r['switch_per_s']:>9.2f} {r['changes_per_frame']:>8.3f} {r['adv_p50']:>8.1f} "
                   f"{r['adv_p99']:>8.1f} {r['p50']:>9.1f} {r['p99']:>9.1f} {r['max']:>8.0f} "
-                  f"{r['p99'] / n:>9.3f} {r['wall_p99']:>9.0f}")
-    big = [r for r in rows if r["boats"] == 1000 and r["tasks"] == 100][0]
-    print(f"1,000 boats, 100 tasks: frame p99 {big['p99']:.0f} us CPU = {big['p99'] / TARGET_US:.2f} x the 1 ms target "
-          f"(wall p99 {big['wall_p99']:.0f} us)")
+                  f"{r['p99'] / n:>9.3f} {r['wall_p99']:>9.0f} {r['per_boat_p99']:>12.1f}", flush=True)
+    at = {(r["boats"], r["tasks"]): r for r in rows}
+    big = at[(1000, 100)]
+    print(f"1,000 boats, 100 tasks: frame p99 {big['p99']:.0f} us CPU = {big['p99'] / TARGET_US:.2f} x the 1 ms "
+          f"target (wall p99 {big['wall_p99']:.0f} us; per-boat pose calls {big['per_boat_p99']:.0f} us)")
+    print("growth of the frame p99 (linear in the boats would be 10x per step of 10x boats):")
     for m in TASKS:
-        r10, r1000 = (next(r for r in rows if r["boats"] == n and r["tasks"] == m) for n in (10, 1000))
-        print(f"{m:>3} tasks: p99 at 1,000 boats / at 10 boats = {r1000['p99'] / r10['p99']:.1f} (100x boats)")
+        g = [at[(n, m)]["p99"] for n in BOATS]
+        print(f"  {m:>3} tasks: 10 -> 100 boats x{g[1] / g[0]:.1f}, 100 -> 1,000 boats x{g[2] / g[1]:.1f}, "
+              f"10 -> 1,000 x{g[2] / g[0]:.1f}")
+    for n in BOATS:
+        g = [at[(n, m)]["p99"] for m in TASKS]
+        print(f"  {n:>5} boats: 4 -> 100 tasks x{g[2] / g[0]:.2f}")
 
 
 if __name__ == "__main__":

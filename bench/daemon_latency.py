@@ -1,0 +1,210 @@
+"""Mocap frame in to pose-relay bytes on the serial port: the daemon's hardware path, wall clock.
+
+``flotilla run MISSION`` without ``--sim`` (``ground_station.daemon.hardware.run_hardware``)
+runs unchanged against the wall-clock HIL (``hil_tests.wallclock``,
+``external_station=True``, as tests/test_daemon_hardware.py does): the virtual
+OptiTrack sends NatNet 4.1 frames over UDP on loopback, the daemon reads them with
+the real client, and writes its FLOTILLA_POSE_RELAY broadcasts with pyserial to
+the station XBee's pty, whose other end is the virtual module. Four timestamps
+(``time.monotonic``, one clock for every thread):
+
+* **sent**: the virtual NatNet server sends frame n (its ``send_frame``);
+* **taken**: the daemon's pass takes frame n from the NatNet client (its mocap ``poll``,
+  wrapped here; the daemon's code is not changed);
+* **written**: the daemon writes a relay carrying the newest frame it has taken;
+* **on pty**: the virtual module has read that relay's XBee frame from the pty
+  master (the chunk that completed the frame: an upper bound on its first byte).
+
+A relay goes out every 1 / ``radio.pose_rate_hz`` (50 ms), carrying the newest
+frame, so the latency of interest is per relay: sent -> on pty (end to end),
+split into sent -> taken (UDP plus the wait for the daemon's next pass, which
+polls every ``step_s``) and taken -> on pty (the pass's own work, the write and
+the pty). The HIL runs in a thread of the same process (as in
+tests/test_daemon_hardware.py), so the daemon shares the interpreter lock
+with the simulated tank: the wall-clock figures are an upper bound on a
+daemon with a machine of its own; the pass's CPU time is not. Target (issue 9): end to end <= 2 ms p99. Run at the daemon's default
+10 ms step and at 1 ms (``run_hardware(step_s=...)``), so the pass's polling
+period and its work show apart. The load average is printed: on a shared
+machine preemption lands in the tail.
+
+    .venv/bin/python bench/daemon_latency.py [--seconds 20] [--steps-ms 10,1]
+"""
+
+import argparse
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import ground_station.daemon.hardware as hw  # noqa: E402
+from ground_station.daemon.station import DaemonStation  # noqa: E402
+from ground_station.mission.loader import load_mission  # noqa: E402
+from ground_station.recorder import Record  # noqa: E402
+from hil_tests.wallclock import WallClockWorld  # noqa: E402
+
+TANK = ROOT / "config" / "missions" / "tank_experiment.yaml"
+POSE_RELAY_ID = (44660).to_bytes(3, "little")     # FLOTILLA_POSE_RELAY msgid in a MAVLink 2 header
+TARGET_MS = 2.0
+
+
+class _Probe:
+    """The four timestamp logs, filled from the server thread, the daemon and the module thread."""
+
+    def __init__(self):
+        self.sent = {}          # frame number -> s
+        self.taken = {}         # frame number -> s (first time the daemon took it)
+        self.last_taken = None
+        self.written = []       # (s, frame number carried)
+        self.on_pty = []        # s
+
+
+class _TimedSerial:
+    """The daemon's pyserial port, timestamping each write that carries a pose relay."""
+
+    def __init__(self, ser, probe):
+        self._ser, self._probe = ser, probe
+
+    def write(self, data):
+        if POSE_RELAY_ID in bytes(data):
+            self._probe.written.append((time.monotonic(), self._probe.last_taken))
+        return self._ser.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self._ser, name)
+
+
+class _TimedMocap:
+    """The daemon's NatNet source, timestamping each frame as the daemon's pass takes it."""
+
+    def __init__(self, src, probe):
+        self._src, self._probe = src, probe
+
+    def poll(self, timeout_s=0.1):
+        frame = self._src.poll(timeout_s)
+        if frame is not None:
+            self._probe.taken.setdefault(frame.frame_number, time.monotonic())
+            self._probe.last_taken = frame.frame_number
+        return frame
+
+    def __getattr__(self, name):
+        return getattr(self._src, name)
+
+
+def _instrument_world(world, probe):
+    server = world.publisher.server
+    send = server.send_frame
+
+    def send_frame(*args, **kw):
+        probe.sent[kw["frame_number"]] = time.monotonic()
+        return send(*args, **kw)
+
+    server.send_frame = send_frame
+    core = world.station_module.core
+    handle = core.handle
+
+    def handle_frame(frame):
+        reply, job = handle(frame)
+        if job is not None and POSE_RELAY_ID in bytes(job.payload[7:10]):
+            probe.on_pty.append(time.monotonic())
+        return reply, job
+
+    core.handle = handle_frame
+
+
+def measure(seconds, step_s, seed=3):
+    """One hardware-path run of ``seconds`` against a fresh wall-clock HIL; latencies in ms."""
+    tank = load_mission(TANK)
+    world = WallClockWorld(tank, seed=seed, free_ports=True, external_station=True, transport="unicast")
+    probe = _Probe()
+    _instrument_world(world, probe)
+    done = threading.Event()
+
+    def steps():
+        world.start()
+        k = 0
+        while not done.is_set():
+            world.pacer.wait(k)
+            world.step()
+            k += 1
+
+    th = threading.Thread(target=steps, daemon=True)
+    th.start()
+    tmp = Path(tempfile.mkdtemp(prefix="flotilla-latency-"))
+    text = TANK.read_text()
+    text = text.replace("port: /dev/ttyUSB0", f"port: {world.station_module.port}")
+    text = text.replace("transport: multicast", "transport: unicast")
+    text = text.replace("command_port: 1510", f"command_port: {world.publisher.command_port}")
+    (tmp / "tank_here.yaml").write_text(text)
+    mission = load_mission(tmp / "tank_here.yaml")
+    real_serial, real_mocap, real_step = hw.open_serial, hw.open_mocap, DaemonStation.step
+    hw.open_serial = lambda *a, **k: _TimedSerial(real_serial(*a, **k), probe)
+    hw.open_mocap = lambda *a, **k: _TimedMocap(real_mocap(*a, **k), probe)
+    pass_cpu = []
+
+    def timed_step(self):
+        n, c0 = len(probe.written), time.thread_time_ns()
+        real_step(self)
+        if len(probe.written) > n:                       # a pass that relayed
+            pass_cpu.append((time.thread_time_ns() - c0) / 1e6)
+
+    DaemonStation.step = timed_step
+    try:
+        daemon = hw.run_hardware(mission, Record(), key=world.key, seed=seed, duration_s=seconds,
+                                 step_s=step_s)
+    finally:
+        hw.open_serial, hw.open_mocap, DaemonStation.step = real_serial, real_mocap, real_step
+        done.set()
+        th.join(timeout=10)
+        overruns = world.pacer.overruns if world.pacer else 0
+        world.shutdown()
+    time.sleep(0.05)
+    n = min(len(probe.written), len(probe.on_pty))
+    rows = []
+    for (t_w, frame), t_p in zip(probe.written[:n], probe.on_pty[:n]):
+        if frame is None or frame not in probe.sent:
+            continue
+        rows.append((probe.sent[frame], probe.taken[frame], t_w, t_p))
+    a = np.array(rows) * 1e3
+    return {"step_ms": step_s * 1e3, "relays": len(rows), "written": len(probe.written),
+            "on_pty": len(probe.on_pty), "frames_sent": len(probe.sent), "frames_taken": len(probe.taken),
+            "end_to_end": a[:, 3] - a[:, 0], "wait": a[:, 1] - a[:, 0], "work": a[:, 3] - a[:, 1],
+            "write_to_pty": a[:, 3] - a[:, 2], "pass_cpu": np.array(pass_cpu),
+            "acked": daemon.cmds.stats.acked, "hil_overruns": overruns}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="mission seconds per step setting (20)")
+    ap.add_argument("--steps-ms", default="10,1", help="daemon pass periods to run, ms (10,1)")
+    a = ap.parse_args(argv)
+    print(f"tank experiment, 4 host boats, wall clock, NatNet unicast on loopback, station XBee on a pty; "
+          f"{a.seconds:g} s per row; load average " + " ".join(f"{v:.1f}" for v in os.getloadavg())
+          + f" on {os.cpu_count()} cores")
+    print("ms per relay: end to end = NatNet frame sent -> relay on the pty; wait = sent -> taken by "
+          "the daemon's pass; work = taken -> on the pty; pass CPU = the relaying pass's own CPU time "
+          "(thread time: free of preemption)")
+    print(f"{'step ms':>7} {'relays':>6} {'e2e p50':>8} {'e2e p99':>8} {'e2e max':>8} {'wait p50':>8} "
+          f"{'wait p99':>8} {'work p50':>8} {'work p99':>8} {'work max':>8} {'wr->pty p99':>11} {'pass CPU p99':>12}")
+    for step in (float(s) for s in a.steps_ms.split(",")):
+        r = measure(a.seconds, step / 1e3)
+        p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
+        print(f"{step:>7g} {r['relays']:>6d} {p(r['end_to_end'], 50):>8.2f} {p(r['end_to_end'], 99):>8.2f} "
+              f"{r['end_to_end'].max():>8.2f} {p(r['wait'], 50):>8.2f} {p(r['wait'], 99):>8.2f} "
+              f"{p(r['work'], 50):>8.2f} {p(r['work'], 99):>8.2f} {r['work'].max():>8.2f} "
+              f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 99):>12.2f}", flush=True)
+        if r["relays"] < 0.9 * r["written"]:
+            print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
+        print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays written, "
+              f"{r['on_pty']} on the pty; HIL step overruns {r['hil_overruns']}")
+    print(f"target: end to end <= {TARGET_MS:g} ms p99")
+
+
+if __name__ == "__main__":
+    main()
