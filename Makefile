@@ -9,7 +9,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.flotilla-installed
 MISSION ?= config/missions/tank_experiment.yaml
 
-.PHONY: run test venv bench hil clean
+.PHONY: run test venv bench hil trials clean
 
 # Each area that needs tools beyond the venv (MicroPython, simavr, avr-gcc,
 # node) adds a fragment mk/AREA.mk that defines its setup target and appends
@@ -43,6 +43,14 @@ bench: venv
 hil: venv $(TEST_DEPS)
 	$(BIN)/python bench/hil_mission.py
 	$(BIN)/python -m hil_tests config/missions/hil_fleet50.yaml --duration 60
+
+# The daemon's HIL trials against the paper and the exact model (docs/daemon_trials.md):
+# the 240 s tank experiment five times per setting (no beta, the paper's beta, beta: auto)
+# on the firmware and MicroPython agents, the counting-policy and transit-aware variants
+# on host agents, Example 1 at 30 boats. Resumable: results go to runs/daemon_trials.jsonl
+# and a trial already there is not run again. About 50 min of CPU (the firmware's is most).
+trials: venv $(TEST_DEPS)
+	$(BIN)/python bench/daemon_trials.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

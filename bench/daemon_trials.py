@@ -22,7 +22,7 @@ Trials append one JSON object a line to ``--out`` (default
 runs/daemon_trials.jsonl) and a trial already there is not run again, so a
 long run can be stopped and resumed; the report is printed from the file.
 
-    .venv/bin/python bench/daemon_trials.py                        # everything (about 40 min CPU)
+    .venv/bin/python bench/daemon_trials.py                        # everything (about 50 min of CPU)
     .venv/bin/python bench/daemon_trials.py --kinds firmware --trials 5
     .venv/bin/python bench/daemon_trials.py --kinds host --variants all --trials 10
     .venv/bin/python bench/daemon_trials.py --report-only --markdown
@@ -161,6 +161,7 @@ def model(path, runs=MODEL_RUNS, seed=0, duration_s=None, level=0.95):
             "beta_edges": {f"{mission.task_names[i]}-{mission.task_names[j]}": float(beta[i, j])
                            for i, j in mission.edges},
             "expected_switches": me.expected_switches(p0, T),
+            "scaled_switches": lambda c: me.expected_switches(p0, T * c),   # every rate x c
             "level": level,
             "switches_one_trial_range": np.percentile(sw, q).tolist(),
             "switches_five_trial_mean_range": np.percentile(groups, q).tolist(),
@@ -270,6 +271,15 @@ def report(results, models, markdown=False):
             row([label, kind, str(len(rs)), f"{mean:.1f} ({sd:.1f})", " ".join(str(r["switches"]) for r in rs),
                  "-" if paper is None else f"{paper:g}", f"{m['expected_switches']:.2f}",
                  _fmt_range(m["switches_five_trial_mean_range"]), _fmt_range(m["switches_one_trial_range"], 0)])
+    if {"nobeta", "beta"} <= {k for k, v in SCENARIOS.items() if v[0] in models}:
+        nb, b = models[SCENARIOS["nobeta"][0]], models[SCENARIOS["beta"][0]]
+        c = SCENARIOS["nobeta"][2] / nb["expected_switches"]
+        lines.append("")
+        lines.append(f"The paper's counts against the model's: x{c:.3f} without beta, "
+                     f"x{SCENARIOS['beta'][2] / b['expected_switches']:.3f} with beta. One time factor "
+                     f"c = {c:.3f} (every rate x c, or a {240 * c:.0f} s run) that gives the paper's "
+                     f"{SCENARIOS['nobeta'][2]:g} without beta gives {b['scaled_switches'](c):.2f} with beta "
+                     f"(paper {SCENARIOS['beta'][2]:g}).")
     lines.append("")
     lines.append("Allocation reached (mean over trials of each trial's time-averaged mean and variance "
                  "per task over the 240 s; final counts summed over trials), against the model:")
