@@ -191,14 +191,14 @@ def main(argv=None):
           "the daemon's pass; work = taken -> on the pty; pass CPU = the relaying pass's own CPU time "
           "(thread time: free of preemption)")
     print(f"{'step ms':>7} {'relays':>6} {'e2e p50':>8} {'e2e p99':>8} {'e2e max':>8} {'wait p50':>8} "
-          f"{'wait p99':>8} {'work p50':>8} {'work p99':>8} {'work max':>8} {'wr->pty p99':>11} {'pass CPU p99':>12}")
+          f"{'wait p99':>8} {'work p50':>8} {'work p99':>8} {'work max':>8} {'wr->pty p99':>11} {'pass CPU p50':>12} {'p99':>6}")
     for step in (float(s) for s in a.steps_ms.split(",")):
         r = measure(a.seconds, step / 1e3)
         p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
         print(f"{step:>7g} {r['relays']:>6d} {p(r['end_to_end'], 50):>8.2f} {p(r['end_to_end'], 99):>8.2f} "
               f"{r['end_to_end'].max():>8.2f} {p(r['wait'], 50):>8.2f} {p(r['wait'], 99):>8.2f} "
               f"{p(r['work'], 50):>8.2f} {p(r['work'], 99):>8.2f} {r['work'].max():>8.2f} "
-              f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 99):>12.2f}", flush=True)
+              f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 50):>12.2f} {p(r['pass_cpu'], 99):>6.2f}", flush=True)
         if r["relays"] < 0.9 * r["written"]:
             print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
         print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays written, "
