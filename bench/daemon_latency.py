@@ -9,9 +9,10 @@ the station XBee's pty, whose other end is the virtual module. Four timestamps
 (``time.monotonic``, one clock for every thread):
 
 * **sent**: the virtual NatNet server sends frame n (its ``send_frame``);
-* **taken**: the daemon's pass takes frame n from the NatNet client (its mocap ``poll``,
-  wrapped here; the daemon's code is not changed);
-* **written**: the daemon writes a relay carrying the newest frame it has taken;
+* **taken**: the daemon's pass takes frame n from its mocap source (the station's
+  ``mocap.poll``, wrapped here; the daemon's code is not changed);
+* **written**: the daemon hands a relay carrying the newest frame it has taken to
+  its serial port (the station's ``ser.write``, wrapped);
 * **on pty**: the virtual module has read that relay's XBee frame from the pty
   master (the chunk that completed the frame: an upper bound on its first byte).
 
@@ -66,7 +67,7 @@ class _Probe:
 
 
 class _TimedSerial:
-    """The daemon's pyserial port, timestamping each write that carries a pose relay."""
+    """The station's serial port, timestamping each write that carries a pose relay."""
 
     def __init__(self, ser, probe):
         self._ser, self._probe = ser, probe
@@ -81,7 +82,7 @@ class _TimedSerial:
 
 
 class _TimedMocap:
-    """The daemon's NatNet source, timestamping each frame as the daemon's pass takes it."""
+    """The station's mocap source, timestamping each frame as the daemon's pass takes it."""
 
     def __init__(self, src, probe):
         self._src, self._probe = src, probe
@@ -143,12 +144,13 @@ def measure(seconds, step_s, seed=3):
     text = text.replace("command_port: 1510", f"command_port: {world.publisher.command_port}")
     (tmp / "tank_here.yaml").write_text(text)
     mission = load_mission(tmp / "tank_here.yaml")
-    real_serial, real_mocap, real_step = hw.open_serial, hw.open_mocap, DaemonStation.step
-    hw.open_serial = lambda *a, **k: _TimedSerial(real_serial(*a, **k), probe)
-    hw.open_mocap = lambda *a, **k: _TimedMocap(real_mocap(*a, **k), probe)
+    real_step = DaemonStation.step
     pass_cpu = []
 
     def timed_step(self):
+        # the station's own port and mocap source, whatever the hardware path wraps them in
+        if not isinstance(self.ser, _TimedSerial):
+            self.ser, self.mocap = _TimedSerial(self.ser, probe), _TimedMocap(self.mocap, probe)
         n, c0 = len(probe.written), time.thread_time_ns()
         real_step(self)
         if len(probe.written) > n:                       # a pass that relayed
@@ -159,7 +161,7 @@ def measure(seconds, step_s, seed=3):
         daemon = hw.run_hardware(mission, Record(), key=world.key, seed=seed, duration_s=seconds,
                                  step_s=step_s)
     finally:
-        hw.open_serial, hw.open_mocap, DaemonStation.step = real_serial, real_mocap, real_step
+        DaemonStation.step = real_step
         done.set()
         th.join(timeout=10)
         overruns = world.pacer.overruns if world.pacer else 0
