@@ -36,7 +36,9 @@ test: venv $(TEST_DEPS)
 
 bench: venv
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
-	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	@# daemon_trials.py is about 50 CPU-minutes: it is `make trials`
+	@for b in bench/*.py; do [ $$b = bench/daemon_trials.py ] && continue; \
+	  echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 # Long HIL trials (not in `make test`, which runs short ones): the 240 s tank
 # mission on every agent kind, timed, and the 50-boat fleet.
