@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from ground_station.commands.run import run_sim  # noqa: E402
-from ground_station.daemon.station import CAPTURE_MARGIN_M  # noqa: E402
+from ground_station.mission.sections import DAEMON_DEFAULTS  # noqa: E402
 from ground_station.mission.loader import load_mission  # noqa: E402
 from ground_station.model.master import MasterEquation  # noqa: E402
 from ground_station.model.rates import EdgeRates  # noqa: E402
@@ -65,6 +65,11 @@ TRIALS_PER_MEAN = 5         # the paper's five trials
 
 
 # ---- one trial ---------------------------------------------------------------
+
+def capture_margin_m(mission):
+    """The mission's daemon.capture_margin_m (what the fleet calls an arrival)."""
+    return {**DAEMON_DEFAULTS, **(mission.daemon or {})}["capture_margin_m"]
+
 def transit_stats(record, mission, started_s, duration_s):
     """Travel as the record shows it: per go command, the seconds from the command to
     the first mocap pose inside the capture radius of its task (what the fleet calls
@@ -75,13 +80,14 @@ def transit_stats(record, mission, started_s, duration_s):
     (mean, median, max of the arrived ones) and ``transit_fraction`` (boat-seconds
     in transit over boat-seconds of the mission).
     """
-    capture = mission.circle_radius_m + CAPTURE_MARGIN_M
+    capture = mission.circle_radius_m + capture_margin_m(mission)
     task_xy = np.array([t.position_m for t in mission.tasks])
     names = {b.rigid_body_id: b.name for b in mission.boats}
     poses = {n: [] for n in names.values()}
-    for t_us, m in record.topic("/mocap/pose"):
-        if m.get("valid", True) and m["boat"] in names:
-            poses[names[m["boat"]]].append((t_us / 1e6, m["x_m"], m["y_m"]))
+    for t_us, m in record.topic("/mocap/frame"):          # one record a frame, columns per boat
+        for sid, x, y, ok in zip(m["boat"], m["x_m"], m["y_m"], m["valid"]):
+            if ok and sid in names:
+                poses[names[sid]].append((t_us / 1e6, x, y))
     poses = {n: np.array(v).reshape(-1, 3) for n, v in poses.items()}
     switches = {n: [] for n in names.values()}
     for t_us, m in record.topic("/daemon/switch"):

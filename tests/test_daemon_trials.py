@@ -86,7 +86,7 @@ def test_travel_in_the_record_is_physical(runs, fast_tank, kind):
     assert t["arrived"] > 0
     xy = np.array([task.position_m for task in m.tasks])
     shortest = min(math.dist(xy[i], xy[j]) for i, j in m.edges)
-    capture = m.circle_radius_m + trials.CAPTURE_MARGIN_M
+    capture = m.circle_radius_m + trials.capture_margin_m(m)
     assert t["transit_s"]["mean"] >= (shortest - 2 * capture) / MAX_SPEED_MPS
     assert 0 < t["transit_fraction"] < 1
 
