@@ -25,7 +25,9 @@ commands = st.builds(m.Command, seq=u32, task=st.integers(0, 65535), x_m=finite,
 counters = st.dictionaries(label, u32, max_size=m.MAX_COUNTERS).map(lambda d: tuple(d.items()))
 telemetry = st.builds(m.Telemetry, t_s=finite, state=label, task=st.integers(-1, 32767),
                       last_seq=u32, counters=counters)
-any_message = st.one_of(frames, allocs, commands, telemetry)
+heartbeats = st.builds(m.Heartbeat, t_s=finite, seq=u32, ready=st.booleans())
+orders = st.builds(m.Order, seq=u32, kind=st.sampled_from(m.ORDER_KINDS))
+any_message = st.one_of(frames, allocs, commands, telemetry, heartbeats, orders)
 
 
 def example_messages():
@@ -36,6 +38,8 @@ def example_messages():
         m.Command(seq=9, task=2, x_m=1.5, y_m=0.75, radius_m=0.25),
         m.Telemetry(4.0, "circling", 2, 9, (("rx", 10), ("crc_errors", 1))),
         m.Telemetry(4.0, "idle", -1, 0, ()),
+        m.Heartbeat(5.5, 12, True),
+        m.Order(10, "hold"),
     ]
 
 
@@ -54,7 +58,8 @@ def test_round_trip_generated(msg):
 
 def test_every_type_has_a_round_trip_example():
     assert {type(x) for x in example_messages()} == {m.MocapFrame, m.AllocationState,
-                                                     m.Command, m.Telemetry}
+                                                     m.Command, m.Telemetry,
+                                                     m.Heartbeat, m.Order}
     assert {m.encode(x)[3] for x in example_messages()} == set(m.MessageType)
 
 
@@ -80,6 +85,8 @@ def test_layout_is_the_documented_one():
     (b"FB\x01\x01" + struct.pack("<dIH", 0.0, 0, 1) + struct.pack("<idddB", 1, 0, 0, 0, 2),
      "valid is 2"),
     (b"FB\x01\x01" + struct.pack("<dIH", 0.0, 0, 5000), "at most"),
+    (b"FB\x01\x05" + struct.pack("<dIB", 1.0, 3, 2), "ready is 2"),
+    (b"FB\x01\x06" + struct.pack("<I", 3) + b"\x04jump", "not one of hold"),
     (b"FB\x01\x04" + struct.pack("<d", 0.0) + b"\x03AB!", "not a label"),
     (bytes(m.MAX_MESSAGE_BYTES + 1), "exceeds"),
 ])
@@ -111,6 +118,8 @@ def test_decode_rejects_non_bytes():
     (m.MocapFrame(0.0, 0, (m.Pose(1, 0.0, 0.0, math.nan, True),)), r"poses\[0\].yaw_rad"),
     (m.MocapFrame(0.0, 0, (m.Pose(True, 0.0, 0.0, 0.0, True),)), "body_id"),
     (m.Command(1, 0, 0.0, 10**400, 1.0), "y_m"),
+    (m.Order(1, "jump"), "kind"),
+    (m.Heartbeat(0.0, 1, 1), "ready"),
     ("not a message", "not a bus message"),
 ])
 def test_encode_rejects_unrepresentable(msg, words):
@@ -136,7 +145,8 @@ def test_fuzz_random_bytes(data):
 
 @settings(max_examples=500, deadline=200)
 @given(st.sampled_from([m.MessageType.MOCAP_FRAME, m.MessageType.ALLOCATION_STATE,
-                        m.MessageType.COMMAND, m.MessageType.TELEMETRY]),
+                        m.MessageType.COMMAND, m.MessageType.TELEMETRY,
+                        m.MessageType.HEARTBEAT, m.MessageType.ORDER]),
        st.binary(max_size=300))
 def test_fuzz_valid_header_random_body(mtype, body):
     _only_decode_error(b"FB\x01" + bytes([mtype]) + body)

@@ -9,14 +9,14 @@ Publisher, Subscriber with readiness and a blocking ``recv(timeout_s)``).
 from . import keys
 from .config import BusConfig, bus_config_from_mission
 from .errors import BusConfigError, BusError, BusNameError, BusTimeout, DecodeError, EncodeError
-from .messages import (SCHEMA_VERSION, AllocationState, Command, MessageType, MocapFrame, Pose,
-                       Telemetry, decode, encode)
+from .messages import (ORDER_KINDS, SCHEMA_VERSION, AllocationState, Command, Heartbeat,
+                       MessageType, MocapFrame, Order, Pose, Telemetry, decode, encode)
 from .session import Bus, Publisher, Received, Subscriber, free_loopback_endpoint, open_listening
 
 __all__ = [
     "keys", "BusConfig", "bus_config_from_mission",
     "BusConfigError", "BusError", "BusNameError", "BusTimeout", "DecodeError", "EncodeError",
-    "SCHEMA_VERSION", "AllocationState", "Command", "MessageType", "MocapFrame", "Pose",
-    "Telemetry", "decode", "encode",
+    "ORDER_KINDS", "SCHEMA_VERSION", "AllocationState", "Command", "Heartbeat", "MessageType",
+    "MocapFrame", "Order", "Pose", "Telemetry", "decode", "encode",
     "Bus", "Publisher", "Received", "Subscriber", "free_loopback_endpoint", "open_listening",
 ]

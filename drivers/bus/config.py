@@ -19,6 +19,12 @@ What is always set, whatever the section says:
   in some opens only). Readiness is still checked explicitly (see session).
 * the default listen endpoint is loopback only; listening elsewhere must be
   written in the mission.
+* the transport lease is ``LEASE_MS`` (1 s, zenoh's default is 10 s) with
+  ``KEEP_ALIVE`` (4) keep-alives per lease: a peer that stops talking (a
+  frozen process, a pulled cable) has its link closed, and its liveliness
+  tokens dropped, about 1 s later instead of 10 s. Both ends use the same
+  value (every Flotilla process builds its config here); on a lossy Wi-Fi
+  link 250 ms keep-alives are still few bytes.
 
 ``client`` mode is for a multi-host deployment around a ``zenohd`` router:
 the process only dials ``connect`` (at least one endpoint) and does not
@@ -41,6 +47,8 @@ from drivers.errors import MissionError
 from .errors import BusConfigError
 
 DEFAULT_PORT = 7447
+LEASE_MS = 1000           # transport/link/tx/lease: a silent link is closed after this
+KEEP_ALIVE = 4            # transport/link/tx/keep_alive: keep-alives per lease period
 DEFAULT_LISTEN = (f"tcp/127.0.0.1:{DEFAULT_PORT}",)
 MODES = ("peer", "client")
 _HOSTPORT = re.compile(r"(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(?P<port>[0-9]{1,5})")
@@ -98,6 +106,8 @@ class BusConfig:
             ("listen/endpoints", json.dumps(list(self.listen)), f"{where}.listen"),
             ("connect/endpoints", json.dumps(list(self.connect)), f"{where}.connect"),
             ("scouting/multicast/enabled", "false", None),
+            ("transport/link/tx/lease", str(LEASE_MS), None),
+            ("transport/link/tx/keep_alive", str(KEEP_ALIVE), None),
         ]
         if self.listen:
             # A busy port must fail the open, not leave a session nobody can reach.

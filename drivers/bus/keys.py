@@ -10,6 +10,7 @@ key                             payload (drivers.bus.messages)   published by
 ``flotilla/<site>/cmd/<boat>``  Command                          allocation daemon
 ``flotilla/<site>/telemetry/<boat>``  Telemetry                  radio daemon
 ``flotilla/<site>/alive/<node>`` liveliness token (no payload)   every daemon
+``flotilla/<site>/heartbeat/<node>``  Heartbeat                  every daemon
 ==============================  ===============================  ==========================
 
 Site, boat and node names must be single key-expression chunks; we accept only
@@ -56,6 +57,19 @@ def telemetry(site, boat):
 
 def alive(site, node):
     return f"{_base(site)}/alive/{check_name(node, 'node')}"
+
+
+def heartbeat(site, node):
+    return f"{_base(site)}/heartbeat/{check_name(node, 'node')}"
+
+
+def heartbeat_all(site):
+    return f"{_base(site)}/heartbeat/*"
+
+
+def all_keys(site):
+    """Matches every key of the site (the recorder's subscription)."""
+    return f"{_base(site)}/**"
 
 
 def cmd_all(site):

@@ -14,6 +14,8 @@ Body per type (``f64`` IEEE double, ``str`` = u8 length + ASCII bytes):
     COMMAND (3)           seq u32, task u16, x_m f64, y_m f64, radius_m f64
     TELEMETRY (4)         t_s f64, state str, task i16 (-1 = none), last_seq u32,
                           n u8, n x (name str, value u32)
+    HEARTBEAT (5)         t_s f64, seq u32, ready u8 (0 or 1)
+    ORDER (6)             seq u32, kind str (hold, continue, resume, estop)
 
 Why binary and not JSON: the mocap frame is the hot message (120 Hz, every
 boat); a 16-boat frame is 18 + 16 * 29 = 482 bytes here against 1.5-2 kB as
@@ -52,6 +54,7 @@ _FRAME_HEAD = struct.Struct("<dIH")
 _POSE = struct.Struct("<idddB")
 _ALLOC_HEAD = struct.Struct("<dH")
 _COMMAND = struct.Struct("<IHddd")
+_HEARTBEAT = struct.Struct("<dIB")
 _U8 = struct.Struct("<B")
 _U16 = struct.Struct("<H")
 _I16 = struct.Struct("<h")
@@ -64,6 +67,8 @@ class MessageType(enum.IntEnum):
     ALLOCATION_STATE = 2
     COMMAND = 3
     TELEMETRY = 4
+    HEARTBEAT = 5
+    ORDER = 6
 
 
 class Pose(NamedTuple):
@@ -116,8 +121,30 @@ class Telemetry:
         return dict(self.counters).get(name, default)
 
 
+@dataclass(frozen=True)
+class Heartbeat:
+    """A component's sign of life, several times a second (its node is in the key)."""
+
+    t_s: float              # the publisher's clock, seconds
+    seq: int                # uint32, +1 per heartbeat
+    ready: bool = False     # the component's own readiness (the radio bridge: its fleet checks)
+
+
+ORDER_KINDS = ("hold", "continue", "resume", "estop")
+
+
+@dataclass(frozen=True)
+class Order:
+    """A command without a destination for one boat: hold (motors off, task kept),
+    continue, resume (clear an e-stop) or estop."""
+
+    seq: int                # uint32, the same counter as the boat's Command seq
+    kind: str               # one of ORDER_KINDS
+
+
 _TYPE_OF = {MocapFrame: MessageType.MOCAP_FRAME, AllocationState: MessageType.ALLOCATION_STATE,
-            Command: MessageType.COMMAND, Telemetry: MessageType.TELEMETRY}
+            Command: MessageType.COMMAND, Telemetry: MessageType.TELEMETRY,
+            Heartbeat: MessageType.HEARTBEAT, Order: MessageType.ORDER}
 
 
 # ---------------------------------------------------------------- encoding
@@ -197,6 +224,16 @@ def encode(msg):
             raise EncodeError(f"radius_m: {radius} is not > 0")
         parts.append(_COMMAND.pack(_uint(msg.seq, 32, "seq"), _uint(msg.task, 16, "task"),
                                    _finite(msg.x_m, "x_m"), _finite(msg.y_m, "y_m"), radius))
+    elif mtype is MessageType.HEARTBEAT:
+        if not isinstance(msg.ready, bool):
+            raise EncodeError(f"ready: {msg.ready!r} is not a bool")
+        parts.append(_HEARTBEAT.pack(_finite(msg.t_s, "t_s"), _uint(msg.seq, 32, "seq"),
+                                     1 if msg.ready else 0))
+    elif mtype is MessageType.ORDER:
+        if msg.kind not in ORDER_KINDS:
+            raise EncodeError(f"kind: {msg.kind!r} is not one of {', '.join(ORDER_KINDS)}")
+        parts.append(_U32.pack(_uint(msg.seq, 32, "seq")))
+        parts.append(_label(msg.kind, "kind"))
     else:
         counters = tuple(msg.counters)
         if len(counters) > MAX_COUNTERS:
@@ -322,6 +359,18 @@ def decode(data):
         if radius <= 0:
             raise DecodeError(f"{r.what}: radius_m {radius} is not > 0")
         msg = Command(seq, task, x, y, radius)
+    elif mtype is MessageType.HEARTBEAT:
+        t_s, seq, ready = r.take(_HEARTBEAT, "body")
+        _check_finite(t_s, r.what, "t_s")
+        if ready > 1:
+            raise DecodeError(f"{r.what}: ready is {ready}, not 0 or 1")
+        msg = Heartbeat(t_s, seq, ready == 1)
+    elif mtype is MessageType.ORDER:
+        (seq,) = r.take(_U32, "seq")
+        kind = r.label("kind")
+        if kind not in ORDER_KINDS:
+            raise DecodeError(f"{r.what}: kind {kind!r} is not one of {', '.join(ORDER_KINDS)}")
+        msg = Order(seq, kind)
     else:
         t_s = r.f64("t_s")
         state = r.label("state")

@@ -1,0 +1,236 @@
+"""The allocation: mocap and telemetry in, commands and the live counts out.
+
+In: ``flotilla/<site>/mocap`` (where each boat is), ``telemetry/*`` (which
+boats talk, which are e-stopped, which commands were acknowledged), the
+radio bridge's heartbeat (``ready``: its fleet checks pass). Out:
+``cmd/<boat>`` (:class:`~drivers.bus.Command` to go to a task,
+:class:`~drivers.bus.Order` hold at the end), ``state``
+(:class:`~drivers.bus.AllocationState`: X on every change).
+
+Inside, the fleet (:class:`~ground_station.daemon.fleet.Fleet`, the live X
+and the eligible boats) and the allocator
+(:class:`~ground_station.daemon.allocator.Allocator`, seeded): per step,
+the decisions due by now under the rates that held until now, then the
+step's poses and telemetry to the fleet (the allocator's call order).
+
+The mission starts when the radio bridge is ready and every boat is within
+``circle_radius_m + CAPTURE_MARGIN_M`` of a task: each boat is sent to the
+task it counts at and the allocator's clock starts; ``duration_s`` later
+every boat is sent a hold. :attr:`done` when every hold was acknowledged
+(or given up) as the radio's telemetry reports. Records ``/daemon/phase``,
+``/daemon/switch``, ``/daemon/counts``.
+
+Safe reaction: while the radio bridge or the mocap bridge is lost
+(:mod:`.liveness`) no switch is issued (a decision could not reach its boat,
+or would be drawn on poses nobody updates); the boats keep their last
+command. When both are back the allocator's clock is redrawn from that
+instant (exponential clocks are memoryless, so this is still the exact law).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drivers.bus import keys as K
+from drivers.bus.messages import AllocationState, Command, MocapFrame, Order, Telemetry
+
+from ...errors import FlotillaError
+from ..allocator import Allocator
+from ..fleet import Fleet
+from .liveness import SILENT_S, Presence
+
+NODE = "allocation"
+CAPTURE_MARGIN_M = 0.25       # a boat within circle radius + this of a task is at it
+NEEDS = ("radio", "mocap")    # peers without which no switch is issued
+
+
+class DaemonError(FlotillaError):
+    exit_status = 2
+
+
+class AllocationComponent:
+    def __init__(self, mission, bus, clock, record, rng, duration_s=None, policy="commanded",
+                 transit_aware=False, ready_timeout_s=10.0, boats=None, node=NODE):
+        if not isinstance(rng, np.random.Generator):
+            raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
+        self.mission = mission
+        self.clock = clock
+        self.record = record
+        self.rng = rng
+        self.duration_s = float(mission.duration_s if duration_s is None else duration_s)
+        self.transit_aware = bool(transit_aware)
+        self.ready_timeout_s = float(ready_timeout_s)
+        team = list(boats if boats is not None else mission.boats)
+        names = [b.name for b in team]
+        self.boat_of_body = {b.rigid_body_id: b.name for b in team}
+        self.fleet = Fleet(mission, mission.circle_radius_m + CAPTURE_MARGIN_M, policy=policy,
+                           boats=names)
+        site = bus.site
+        self._mocap = bus.subscriber(K.mocap(site))
+        self._tel = bus.subscriber(K.telemetry_all(site))
+        self._cmd = {n: bus.publisher(K.cmd(site, n)) for n in names}
+        self._state = bus.publisher(K.state(site))
+        self.presence = Presence(bus, node, watch=NEEDS)
+        self.allocator = None
+        self.started_s = None
+        self.finished_s = None
+        self.paused = False
+        self.switches = {n: 0 for n in names}
+        self._seq = {n: 0 for n in names}
+        self._hold_seq = {}
+        self.acked_seq = {n: 0 for n in names}
+        self.failed_seq = {n: 0 for n in names}
+        self._x_area = np.zeros(mission.n_tasks)      # integral of X dt since the start
+        self._x2_area = np.zeros(mission.n_tasks)     # integral of X^2 dt
+        self._last_counts = None
+        self._last_t = None
+
+    # --- the loop ---------------------------------------------------------------
+    def step(self):
+        now = self.clock.monotonic()
+        running = self.started_s is not None and self.finished_s is None
+        if running:
+            self._accumulate(now)
+            end = self.started_s + self.duration_s
+            if not self.paused:
+                for d in self.allocator.advance(min(now, end)):
+                    self._switch(d)
+            if now >= end:
+                self._finish(now)
+        self._inputs(now)
+        self._peers(now)
+        self.fleet.tick(now)
+        if self.started_s is None:
+            radio = self.presence.peers["radio"]
+            if radio.alive and radio.ready and all(self.fleet.counted_at(n) is not None
+                                                   for n in self.fleet.boats):
+                self._start(now)
+            elif now >= self.ready_timeout_s:
+                self.check_ready(now)
+        counts = self.fleet.counts()
+        if self._last_counts is None or not np.array_equal(counts, self._last_counts):
+            self._last_counts = counts.copy()
+            x = [int(c) for c in counts]
+            self.record.add("/daemon/counts", self.clock.now_us, x=x, team=int(self.fleet.team_size))
+            self._state.put(AllocationState(float(now), tuple(x)))
+
+    def _inputs(self, now):
+        fleet, body = self.fleet, self.boat_of_body
+        for _key, msg in self._mocap.drain():
+            if type(msg) is not MocapFrame:
+                continue
+            for p in msg.poses:
+                name = body.get(p.body_id)
+                if name is not None:
+                    fleet.update_pose(name, p.x_m, p.y_m, p.yaw_rad, now, p.valid)
+        for key, msg in self._tel.drain():
+            name = K.boat_of(key)
+            if name not in self.switches or type(msg) is not Telemetry:
+                continue
+            fleet.update_telemetry(name, {"state": msg.state}, now)
+            self.acked_seq[name] = max(self.acked_seq[name], msg.last_seq)
+            self.failed_seq[name] = max(self.failed_seq[name], msg.counter("failed_seq", 0))
+
+    def _peers(self, now):
+        for ch in self.presence.step(now, ready=self.started_s is not None):
+            self.record.add("/daemon/peer", self.clock.now_us, node=self.presence.node,
+                            peer=ch.node, alive=ch.alive, why=ch.why)
+        if self.started_s is None or self.finished_s is not None:
+            return
+        lost = [n for n in NEEDS if not self.presence.peers[n].alive]
+        if lost and not self.paused:
+            self.paused = True
+            self.record.add("/daemon/phase", self.clock.now_us, phase="paused",
+                            reason=",".join(lost) + " lost", x=[int(c) for c in self.fleet.counts()])
+        elif not lost and self.paused:
+            self.paused = False
+            self.allocator.on_change(now)       # redraw the clock from now
+            self.record.add("/daemon/phase", self.clock.now_us, phase="resumed",
+                            x=[int(c) for c in self.fleet.counts()])
+
+    # --- what goes out ------------------------------------------------------------
+    def _next_seq(self, name):
+        self._seq[name] = s = self._seq[name] % 0xFFFFFFFF + 1
+        return s
+
+    def _go(self, name, task):
+        x, y = self.mission.tasks[task].position_m
+        self._cmd[name].put(Command(self._next_seq(name), int(task), float(x), float(y),
+                                    float(self.mission.circle_radius_m)))
+
+    def _start(self, now):
+        self.started_s = now
+        self.record.add("/daemon/phase", self.clock.now_us, phase="started",
+                        x=[int(c) for c in self.fleet.counts()])
+        for name in self.fleet.boats:
+            task = self.fleet.counted_at(name)
+            self.fleet.command_sent(name, task, now)
+            self._go(name, task)
+        self.allocator = Allocator(self.mission, self.fleet, self.rng,
+                                   transit_aware=self.transit_aware, start_s=now)
+        self._last_t = now
+
+    def _switch(self, d):
+        self.switches[d.boat] += 1
+        self.record.add("/daemon/switch", int(round(d.t_s * 1e6)), boat=d.boat, src=d.src, dst=d.dst)
+        self._go(d.boat, d.dst)
+
+    def _accumulate(self, now):
+        t = min(now, self.started_s + self.duration_s)
+        dt = t - self._last_t
+        if dt > 0:
+            x = self.fleet.counts().astype(float)
+            self._x_area += x * dt
+            self._x2_area += x * x * dt
+            self._last_t = t
+
+    def _finish(self, now):
+        self.finished_s = now
+        for name in self.fleet.boats:
+            seq = self._hold_seq[name] = self._next_seq(name)
+            self._cmd[name].put(Order(seq, "hold"))
+        self.record.add("/daemon/phase", self.clock.now_us, phase="finished",
+                        x=[int(c) for c in self.fleet.counts()])
+
+    @property
+    def done(self):
+        """The mission ran its duration and every hold was acknowledged (or given up)."""
+        return self.finished_s is not None and all(
+            max(self.acked_seq[n], self.failed_seq[n]) >= s for n, s in self._hold_seq.items())
+
+    def check_ready(self, now):
+        """At the readiness timeout: one line naming why the mission did not start."""
+        if self.started_s is not None:
+            return
+        radio = self.presence.peers["radio"]
+        if radio.alive and radio.ready:
+            away = [n for n in self.fleet.boats if self.fleet.counted_at(n) is None]
+            if away:
+                raise DaemonError("; ".join(
+                    f"{n}: not within {self.fleet.capture_radius_m:g} m of any task at the start "
+                    f"(fleet state {self.fleet.state(n)})" for n in away))
+        elif now >= self.ready_timeout_s + 2 * SILENT_S:
+            raise DaemonError(f"allocation: no ready radio bridge on the bus in {now:.1f} s "
+                              f"({'not heard' if not radio.alive else 'its fleet checks fail'}: "
+                              "is `flotilla component radio` running on this site?)")
+
+    # --- what it says at the end ---------------------------------------------
+    def summary(self):
+        span = (self._last_t - self.started_s) if self.started_s is not None else 0.0
+        mean = self._x_area / span if span > 0 else np.full(self.mission.n_tasks, math.nan)
+        var = self._x2_area / span - mean * mean if span > 0 else mean
+        names = self.mission.task_names
+        return {
+            "switches": int(sum(self.switches.values())),
+            "switches_per_boat": dict(self.switches),
+            "final_counts": dict(zip(names, (int(c) for c in self.fleet.counts()))),
+            "time_average": {n: {"mean": float(m), "variance": float(max(v, 0.0))}
+                             for n, m, v in zip(names, mean, var)},
+            "duration_s": float(span),
+            "started_s": self.started_s,
+        }
+
+    def close(self):
+        self.presence.close()
