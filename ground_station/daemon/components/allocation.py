@@ -25,6 +25,8 @@ Safe reaction: while the radio bridge or the mocap bridge is lost
 or would be drawn on poses nobody updates); the boats keep their last
 command. When both are back the allocator's clock is redrawn from that
 instant (exponential clocks are memoryless, so this is still the exact law).
+Likewise after a stall of its own (no step for ``STALL_S``: the process
+was stopped): the switches that fell due meanwhile are not sent in a burst.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from .liveness import SILENT_S, Presence
 NODE = "allocation"
 CAPTURE_MARGIN_M = 0.25       # a boat within circle radius + this of a task is at it
 NEEDS = ("radio", "mocap")    # peers without which no switch is issued
+STALL_S = SILENT_S            # a gap between two steps longer than this: this process stalled
 
 
 class DaemonError(FlotillaError):
@@ -65,6 +68,10 @@ class AllocationComponent:
         team = list(boats if boats is not None else mission.boats)
         names = [b.name for b in team]
         self.boat_of_body = {b.rigid_body_id: b.name for b in team}
+        # rigid body id -> boat index, as an array: a frame's poses go to the fleet in one call
+        bodies = [b.rigid_body_id for b in team]
+        self._body_lut = np.full(max([0, *bodies]) + 1, -1, dtype=np.int64)
+        self._body_lut[[i for i in bodies if i >= 0]] = [k for k, i in enumerate(bodies) if i >= 0]
         self.fleet = Fleet(mission, mission.circle_radius_m + CAPTURE_MARGIN_M, policy=policy,
                            boats=names)
         site = bus.site
@@ -86,14 +93,23 @@ class AllocationComponent:
         self._x2_area = np.zeros(mission.n_tasks)     # integral of X^2 dt
         self._last_counts = None
         self._last_t = None
+        self._last_step_s = None
 
     # --- the loop ---------------------------------------------------------------
     def step(self):
         now = self.clock.monotonic()
         running = self.started_s is not None and self.finished_s is None
+        stalled = self._last_step_s is not None and now - self._last_step_s > STALL_S
+        self._last_step_s = now
         if running:
             self._accumulate(now)
             end = self.started_s + self.duration_s
+            if stalled and not self.paused:
+                # this process did not run for a while (SIGSTOP, a swap storm): the switches
+                # due meanwhile are not sent in a burst; the clock is redrawn from now
+                self.allocator.on_change(now)
+                self.record.add("/daemon/phase", self.clock.now_us, phase="stalled",
+                                x=[int(c) for c in self.fleet.counts()])
             if not self.paused:
                 for d in self.allocator.advance(min(now, end)):
                     self._switch(d)
@@ -117,14 +133,17 @@ class AllocationComponent:
             self._state.put(AllocationState(float(now), tuple(x)))
 
     def _inputs(self, now):
-        fleet, body = self.fleet, self.boat_of_body
+        fleet, lut = self.fleet, self._body_lut
         for _key, msg in self._mocap.drain():
-            if type(msg) is not MocapFrame:
+            if type(msg) is not MocapFrame or not msg.poses:
                 continue
-            for p in msg.poses:
-                name = body.get(p.body_id)
-                if name is not None:
-                    fleet.update_pose(name, p.x_m, p.y_m, p.yaw_rad, now, p.valid)
+            a = np.array(msg.poses, dtype=float)          # body_id, x_m, y_m, yaw_rad, valid
+            body = a[:, 0].astype(np.int64)
+            inside = (body >= 0) & (body < len(lut))
+            ix = np.where(inside, lut[np.where(inside, body, 0)], -1)
+            keep = (ix >= 0) & (a[:, 4] > 0)
+            if keep.any():
+                fleet.update_poses(ix[keep], a[keep, 1], a[keep, 2], now)
         for key, msg in self._tel.drain():
             name = K.boat_of(key)
             if name not in self.switches or type(msg) is not Telemetry:

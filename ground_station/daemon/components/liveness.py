@@ -36,7 +36,7 @@ SILENT_S = 0.5
 @dataclass
 class Peer:
     node: str
-    heard_s: float = -math.inf       # receiver's clock at its last heartbeat
+    heard_s: float = -math.inf       # receiver's clock at its last heartbeat (kept when lost)
     ready: bool = False              # its last heartbeat's readiness
     alive: bool = False
     lost_s: float | None = None      # when it was last found lost
@@ -92,7 +92,6 @@ class Presence:
 
     def _lose(self, p, now, why, changes):
         p.alive, p.lost_s, p.why, p.ready = False, now, why, False
-        p.heard_s = -math.inf
         changes.append(PeerChange(p.node, False, now, why))
 
     def beat(self, now, ready=False):

@@ -38,12 +38,13 @@ class MocapBridge:
 
     def step(self):
         now = self.clock.monotonic()
+        new, P = tuple.__new__, Pose        # the hot path: a frame of every body at 120 Hz
         while True:
             frame = self.source.poll(0.0)
             if frame is None:
                 break
             self.pub.put(MocapFrame(float(frame.timestamp_s), int(frame.frame_number) & 0xFFFFFFFF,
-                                    tuple([Pose(int(b), p.x_m, p.y_m, p.yaw_rad, True) if p.valid
+                                    tuple([new(P, (b, p.x_m, p.y_m, p.yaw_rad, True)) if p.valid
                                            else _untracked(b, p) for b, p in frame.poses.items()])))
             self.frames += 1
         self.presence.step(now, ready=self.frames > 0)

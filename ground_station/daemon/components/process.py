@@ -1,0 +1,141 @@
+"""One component in its own process, on the wall clock and the Zenoh bus.
+
+:func:`build` makes the component a name asks for, with the hardware the
+mission names (``mocap``: the NatNet client of the ``mocap`` section;
+``radio``: pyserial on ``radio.port`` at ``radio.baud``); :func:`run`
+steps it every ``step_s`` of ``time.monotonic`` (deadlines from the start;
+after a stall, such as a SIGSTOP, it skips the missed steps instead of
+running them in a burst) until it is done (the allocation: its mission
+ended and the holds were answered) or told to stop (SIGTERM, SIGINT, or
+``stop()``). A radio bridge told to stop holds every boat first.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import numpy as np
+
+from ...errors import FlotillaError, UsageError
+from ..hardware import WallClock
+from .allocation import AllocationComponent
+from .mocap_bridge import MocapBridge
+from .radio import RadioComponent
+from .recorder import BusRecorder
+
+NAMES = ("mocap", "radio", "allocation", "recorder")
+STEP_S = 0.01
+SETTLE_S = 10.0
+RESYNC_S = 0.5          # later than this behind its deadlines, a loop skips the missed steps
+
+
+class Built:
+    """A component and what must be closed after it."""
+
+    def __init__(self, name, component, closers=()):
+        self.name, self.component, self.closers = name, component, list(closers)
+
+    def close(self):
+        for close in [self.component.close, *self.closers]:
+            try:
+                close()
+            except Exception:   # noqa: BLE001 - close everything whatever one does
+                pass
+
+
+def build(name, mission, bus, clock, record, key=None, seed=None, duration_s=None,
+          policy="commanded", transit_aware=False, ready_timeout_s=10.0):
+    """The component ``name`` (one of NAMES) on ``bus`` with the mission's hardware."""
+    if name not in NAMES:
+        raise UsageError(f"component {name!r}: not one of {', '.join(NAMES)}")
+    rng = np.random.default_rng(seed)        # seed None: fresh entropy
+    if name == "mocap":
+        from drivers.mocap import open_mocap
+
+        src = open_mocap("natnet", **mission.mocap)
+        src.connect()
+        return Built(name, MocapBridge(bus, src, clock), [src.close])
+    if name == "radio":
+        from drivers.xbee.serial_link import open_serial
+
+        if mission.radio.get("signing") and key is None:
+            raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
+        ser = open_serial(mission.radio["port"], mission.radio["baud"], read_timeout_s=0)
+        try:
+            comp = RadioComponent(mission, bus, ser, clock, record, key=key,
+                                  first_id=int(rng.integers(1, 65536)),
+                                  ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
+                                  signing_clock=time.time)
+        except Exception:
+            ser.close()
+            raise
+        return Built(name, comp, [ser.close])
+    if name == "allocation":
+        return Built(name, AllocationComponent(mission, bus, clock, record, rng,
+                                               duration_s=duration_s, policy=policy,
+                                               transit_aware=transit_aware,
+                                               ready_timeout_s=ready_timeout_s))
+    return Built(name, BusRecorder(bus, clock, record))
+
+
+class StopFlag:
+    """Set by SIGTERM or SIGINT (installed for the duration of a ``with``)."""
+
+    def __init__(self):
+        self.set_by = None
+
+    def __call__(self):
+        return self.set_by is not None
+
+    def _handler(self, signum, _frame):
+        self.set_by = signal.Signals(signum).name
+
+    def __enter__(self):
+        self._old = {s: signal.signal(s, self._handler) for s in (signal.SIGTERM, signal.SIGINT)}
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def run(built, clock, step_s=STEP_S, stop=None, limit_s=None, progress=None):
+    """Step ``built.component`` on the wall clock until done, ``stop()`` or ``limit_s``."""
+    comp = built.component
+    k = 0
+    while True:
+        if stop is not None and stop():
+            break
+        if getattr(comp, "done", False):
+            break
+        if limit_s is not None and clock.monotonic() >= limit_s:
+            break
+        comp.step()
+        if progress is not None and k % 100 == 0:
+            progress(clock.monotonic(), comp)
+        k += 1
+        delay = k * step_s - clock.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -RESYNC_S:
+            k = int(clock.monotonic() / step_s) + 1
+    if built.name == "radio":
+        hold_all(comp, clock, step_s)
+
+
+def hold_all(radio, clock, step_s=STEP_S, passes=50):
+    """Hold every boat of a radio bridge and give the holds a few passes to be answered."""
+    for link in radio.boats.values():
+        radio.cmds.hold(link.system_id)
+    for _ in range(passes):
+        try:
+            radio.step()
+        except FlotillaError:
+            break
+        if not any(radio.cmds.pending(b.system_id) for b in radio.boats.values()):
+            break
+        time.sleep(step_s)
+
+
+__all__ = ["NAMES", "Built", "StopFlag", "WallClock", "build", "hold_all", "run"]

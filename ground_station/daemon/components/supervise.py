@@ -1,0 +1,140 @@
+"""``flotilla run MISSION --processes``: every component in its own child process.
+
+The supervisor opens the mission's bus (``bus.listen``, loopback
+``tcp/127.0.0.1:7447`` by default) as the hub; each child
+(``flotilla component NAME``) dials it and listens on a port of its own
+(``tcp/127.0.0.1:0``), so the children find each other through the hub's
+gossip and talk directly. It watches their heartbeats like any component
+(and says on stderr when one is lost or back), waits for the allocation to
+finish, then stops the radio bridge (which holds every boat), the mocap
+bridge and last the recorder, each with SIGTERM (SIGKILL 15 s later).
+A child that exits with an error stops the whole run with its message.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from ...errors import FlotillaError
+from .liveness import Presence
+from .process import NAMES
+from .zenoh_bus import ZenohBus
+
+STOP_ORDER = ("radio", "mocap", "recorder")
+KILL_AFTER_S = 15.0
+
+
+class SupervisorError(FlotillaError):
+    exit_status = 1
+
+
+def hub_endpoint(config):
+    """The endpoint children dial: the hub's first listen endpoint (0.0.0.0 as loopback)."""
+    ep = config.listen[0]
+    return ep.replace("/0.0.0.0:", "/127.0.0.1:")
+
+
+class Supervisor:
+    def __init__(self, mission_path, mission, bus_config, log, key=None, seed=0, duration_s=None,
+                 policy="commanded", transit_aware=False, ready_timeout_s=10.0,
+                 python=sys.executable, out=sys.stderr):
+        self.mission_path, self.mission = str(mission_path), mission
+        self.config = bus_config
+        self.log = Path(log)
+        self.key, self.seed, self.duration_s = key, seed, duration_s
+        self.policy, self.transit_aware = policy, transit_aware
+        self.ready_timeout_s = float(ready_timeout_s)
+        self.python = python
+        self.out = out
+        self.children = {}
+        self.logs = {}
+        self.bus = None
+        self.presence = None
+        self.changes = []          # (wall monotonic s, PeerChange) the supervisor saw
+
+    def argv(self, name):
+        a = [self.python, "-m", "ground_station.cli", "component", name, self.mission_path,
+             "--connect", hub_endpoint(self.config), "--listen", "tcp/127.0.0.1:0",
+             "--ready-timeout", f"{self.ready_timeout_s:g}"]
+        log = self.log if name == "recorder" else self.log.with_suffix(f".{name}.mcap")
+        self.logs[name] = log
+        a += ["--log", str(log)]
+        if name == "radio" and self.key:
+            a += ["--key", str(self.key)]
+        if name == "radio":
+            a += ["--seed", str(self.seed + 1)]
+        if name == "allocation":
+            a += ["--seed", str(self.seed), "--policy", self.policy, "--json"]
+            if self.duration_s is not None:
+                a += ["--duration", f"{self.duration_s:g}"]
+            if self.transit_aware:
+                a.append("--transit-aware")
+        return a
+
+    def start(self):
+        self.bus = ZenohBus.for_mission(self.mission, self.config)
+        self.presence = Presence(self.bus, "supervisor", watch=NAMES)
+        for name in ("recorder", "mocap", "radio", "allocation"):
+            self.children[name] = subprocess.Popen(
+                self.argv(name), stdout=subprocess.PIPE if name == "allocation" else subprocess.DEVNULL,
+                stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+        return self
+
+    def poll(self):
+        """Watch the children once; returns the allocation's exit status once it has one."""
+        now = time.monotonic()
+        for ch in self.presence.step(now, ready=True):
+            self.changes.append((now, ch))
+            print(f"supervisor: {ch.node} {'back' if ch.alive else 'lost'} ({ch.why})",
+                  file=self.out, flush=True)
+        for name, p in self.children.items():
+            rc = p.poll()
+            if rc is not None and rc != 0:
+                err = (p.stderr.read() or "").strip().splitlines()
+                raise SupervisorError(f"component {name} exited with status {rc}: "
+                                      f"{err[-1] if err else 'no message'}")
+        return self.children["allocation"].poll()
+
+    def wait(self, limit_s=None, step_s=0.05):
+        """Until the allocation ends; then stop the others. Returns its summary (dict)."""
+        t0 = time.monotonic()
+        while self.poll() is None:
+            if limit_s is not None and time.monotonic() - t0 > limit_s:
+                raise SupervisorError(f"the allocation did not finish in {limit_s:g} s")
+            time.sleep(step_s)
+        out = self.children["allocation"].stdout.read()
+        self.stop()
+        try:
+            return json.loads(out)
+        except ValueError:
+            raise SupervisorError(f"the allocation printed no summary: {out[-200:]!r}") from None
+
+    def stop(self):
+        for name in STOP_ORDER + ("allocation",):
+            p = self.children.get(name)
+            if p is None or p.poll() is not None:
+                continue
+            p.send_signal(signal.SIGCONT)          # a stopped child cannot act on SIGTERM
+            p.terminate()
+            try:
+                p.wait(timeout=KILL_AFTER_S)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        if self.presence is not None:
+            self.presence.close()
+        if self.bus is not None:
+            self.bus.close()
+            self.bus = None
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
