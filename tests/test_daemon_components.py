@@ -325,3 +325,12 @@ def test_components_as_processes_run_the_fleet_and_notice_a_frozen_one(wallclock
     topics = {t for t, _, _ in bus}
     assert {"/bus/mocap", "/bus/state", "/bus/heartbeat/radio", "/bus/telemetry/boat1",
             "/bus/cmd/boat1"} <= topics, topics
+
+
+def test_processes_is_for_hardware_runs(capsys):
+    from ground_station.cli import main
+
+    assert main(["run", TANK, "--sim", "--processes"]) == 2
+    assert "--processes is for hardware runs" in capsys.readouterr().err
+    assert main(["component", "recorder", TANK]) == 2
+    assert "needs --log" in capsys.readouterr().err

@@ -56,7 +56,10 @@ Without --sim the daemon talks to the hardware the mission names: the
 station's XBee on radio.port at radio.baud (pyserial), the Motive stream of
 the mocap section (NatNet), on the wall clock; --key FILE gives the fleet's
 32-byte signing key when radio.signing (the file must be mode 600). Ctrl-C
-holds every boat, then writes the log.
+holds every boat, then writes the log. --processes runs each component
+(mocap bridge, radio bridge, allocation, recorder) in its own child process
+on the mission's Zenoh bus instead of all in this one (`flotilla component`
+runs one of them, on this host or another; docs/daemon.md "Processes").
 
 Exit status 0 when the mission ran, 2 for bad input or a fleet that is not
 ready (one line names each problem), 1 otherwise.
@@ -66,6 +69,7 @@ Examples:
   flotilla run config/missions/tank_experiment.yaml --sim --agents micropython --seed 3 --json
   flotilla run config/missions/tank_experiment.yaml --sim --log runs/trial1.mcap
   flotilla run config/missions/tank_experiment.yaml --sim --quiet > summary.txt
+  flotilla run config/missions/tank_experiment.yaml --key fleet.key --processes
 """
 
 MAX_DURATION_S = 24 * 3600.0
@@ -92,6 +96,8 @@ def add_arguments(parser):
                         help="MCAP recording of the run (default runs/MISSION-UTCTIME.mcap)")
     parser.add_argument("--key", metavar="FILE", default=None,
                         help="the fleet's 32-byte signing key (hardware runs with radio.signing; mode 600)")
+    parser.add_argument("--processes", action="store_true",
+                        help="hardware runs: each component in its own process on the Zenoh bus")
     parser.add_argument("--json", action="store_true", help="print one JSON object at the end")
     parser.add_argument("--quiet", action="store_true",
                         help="no status while it runs (default: a live table on a terminal, "
@@ -143,6 +149,46 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     return world, daemon
 
 
+def _processes(args, mission, log):
+    """Every component a child process (ground_station.daemon.components.supervise);
+    the allocation's summary at the end (no live status: the station is in the children)."""
+    from drivers.bus import bus_config_from_mission
+
+    from ..daemon.components.supervise import Supervisor
+
+    if args.sim:
+        raise UsageError("--processes is for hardware runs (wall clock); --sim runs every "
+                         "component in this process, in lockstep")
+    if args.agents:
+        raise UsageError("--agents picks the boat code of the HIL: it goes with --sim")
+    if args.key:
+        from ..daemon.hardware import read_key
+
+        read_key(args.key)                     # refused here, not in a child
+    sup = Supervisor(args.mission, mission, bus_config_from_mission(mission), log, key=args.key,
+                     seed=args.seed, duration_s=args.duration, policy=args.policy,
+                     transit_aware=args.transit_aware)
+    t0 = time.perf_counter()
+    with sup:
+        summary = sup.wait()
+    for k in ("component", "log", "stopped_by", "done"):
+        summary.pop(k, None)
+    summary.update({"wall_s": round(time.perf_counter() - t0, 3), "log": str(log),
+                    "seed": args.seed, "agents": ["hardware"], "commands": sup.command_stats()})
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"{mission.name}: {summary['duration_s']:.1f} s of allocation in {summary['wall_s']:.1f} s "
+          f"wall (components as processes, seed {args.seed})")
+    print(f"  switches {summary['switches']}; final counts "
+          + ", ".join(f"{k} {v}" for k, v in summary["final_counts"].items()))
+    c = summary["commands"]
+    print(f"  commands: {c['sent']} sent, {c['retries']} retries, {c['acked']} acknowledged, "
+          f"{c['failed']} failed")
+    print(f"  log {log} (and {log.with_suffix('')}.NAME.mcap per component)")
+    return 0
+
+
 def run(args):
     mission = load_mission(args.mission)
     if args.seed < 0:
@@ -150,6 +196,8 @@ def run(args):
     if args.duration is not None and not 0 < args.duration <= MAX_DURATION_S:
         raise UsageError(f"--duration must be in (0, {MAX_DURATION_S:g}] s, got {args.duration:g}")
     log = _log_path(args, mission)
+    if args.processes:
+        return _processes(args, mission, log)
     display, reporter = _status_display(args)
     with display:
         daemon, record, agents, world, wall = _run(args, mission, log, reporter)

@@ -133,6 +133,17 @@ class Supervisor:
             self.bus.close()
             self.bus = None
 
+    def command_stats(self):
+        """sent, retries, acked, failed from the radio bridge's record (after :meth:`stop`)."""
+        from ...recorder import read_mcap
+
+        ends = [m for t, _, m in read_mcap(self.logs["radio"]) if t == "/daemon/command"
+                and m["event"] in ("acked", "failed", "superseded", "cancelled")]
+        sent = sum(m["attempts"] for m in ends)
+        return {"sent": sent, "retries": sent - sum(1 for m in ends if m["attempts"]),
+                "acked": sum(m["event"] == "acked" for m in ends),
+                "failed": sum(m["event"] == "failed" for m in ends)}
+
     def __enter__(self):
         return self.start()
 
