@@ -334,3 +334,26 @@ def test_processes_is_for_hardware_runs(capsys):
     assert "--processes is for hardware runs" in capsys.readouterr().err
     assert main(["component", "recorder", TANK]) == 2
     assert "needs --log" in capsys.readouterr().err
+
+
+def test_a_component_that_fails_stops_the_run_with_its_own_line(tmp_path):
+    """The radio bridge cannot open its port: the supervisor stops every child and says
+    which component failed and why, in one line."""
+    from drivers.bus import bus_config_from_mission, free_loopback_endpoint
+    from ground_station.daemon.components.supervise import Supervisor, SupervisorError
+
+    text = open(TANK).read().replace("port: /dev/ttyUSB0", "port: /nonexistent/ttyUSB9")
+    mission = tmp_path / "m.yaml"
+    mission.write_text(text + f"\nbus:\n  listen: [\"{free_loopback_endpoint()}\"]\n")
+    key = tmp_path / "fleet.key"
+    key.write_bytes(bytes(32))
+    key.chmod(0o600)
+    m = load_mission(mission)
+    sup = Supervisor(mission, m, bus_config_from_mission(m), tmp_path / "run.mcap", key=key,
+                     ready_timeout_s=60.0)             # the allocation would give up after that
+    with pytest.raises(SupervisorError) as err, sup:
+        sup.wait(limit_s=120.0)
+    msg = str(err.value)
+    assert msg.startswith("component radio exited with status 1: ") and "/nonexistent/ttyUSB9" in msg
+    assert "\n" not in msg
+    assert all(p.poll() is not None for p in sup.children.values())   # nobody left behind

@@ -30,6 +30,8 @@ boat. Everything the daemon decides goes to the record: ``/daemon/switch``
 
 from __future__ import annotations
 
+import numpy as np
+
 from .components.allocation import CAPTURE_MARGIN_M, AllocationComponent, DaemonError
 from .components.lockstep_bus import LockstepBus
 from .components.mocap_bridge import MocapBridge
@@ -44,7 +46,7 @@ class DaemonStation:
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
                  duration_s=None, policy="commanded", transit_aware=False, ready_timeout_s=10.0,
                  module="xbee-802.15.4", boats=None, signing_clock=None, wire=False):
-        if rng is None or not hasattr(rng, "integers"):
+        if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         self.mission = mission
         self.clock = clock

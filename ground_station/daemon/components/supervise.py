@@ -8,7 +8,8 @@ gossip and talk directly. It watches their heartbeats like any component
 (and says on stderr when one is lost or back), waits for the allocation to
 finish, then stops the radio bridge (which holds every boat), the mocap
 bridge and last the recorder, each with SIGTERM (SIGKILL 15 s later).
-A child that exits with an error stops the whole run with its message.
+A child that exits with an error stops the whole run with its message
+(each child's stderr goes to ``LOG.NAME.err``).
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ class Supervisor:
         self.out = out
         self.children = {}
         self.logs = {}
+        self.errs = {}             # name -> the file its stderr goes to (LOG.NAME.err)
         self.bus = None
         self.presence = None
         self.changes = []          # (wall monotonic s, PeerChange) the supervisor saw
@@ -81,10 +83,20 @@ class Supervisor:
         self.bus = ZenohBus.for_mission(self.mission, self.config)
         self.presence = Presence(self.bus, "supervisor", watch=NAMES)
         for name in ("recorder", "mocap", "radio", "allocation"):
-            self.children[name] = subprocess.Popen(
-                self.argv(name), stdout=subprocess.PIPE if name == "allocation" else subprocess.DEVNULL,
-                stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+            argv = self.argv(name)
+            err = self.errs[name] = self.log.with_suffix(f".{name}.err")
+            with open(err, "w") as fh:          # a file, not a pipe: a chatty child never blocks
+                self.children[name] = subprocess.Popen(
+                    argv, stdout=subprocess.PIPE if name == "allocation" else subprocess.DEVNULL,
+                    stderr=fh, text=True, env=dict(os.environ))
         return self
+
+    def last_error(self, name):
+        try:
+            lines = Path(self.errs[name]).read_text().strip().splitlines()
+        except OSError:
+            return "no message"
+        return lines[-1] if lines else "no message"
 
     def poll(self):
         """Watch the children once; returns the allocation's exit status once it has one."""
@@ -96,9 +108,8 @@ class Supervisor:
         for name, p in self.children.items():
             rc = p.poll()
             if rc is not None and rc != 0:
-                err = (p.stderr.read() or "").strip().splitlines()
                 raise SupervisorError(f"component {name} exited with status {rc}: "
-                                      f"{err[-1] if err else 'no message'}")
+                                      f"{self.last_error(name)}")
         return self.children["allocation"].poll()
 
     def wait(self, limit_s=None, step_s=0.05):
