@@ -83,7 +83,7 @@ class AllocationComponent:
         self.allocator = None
         self.started_s = None
         self.finished_s = None
-        self.paused = False
+        self.pauses = set()          # why no switch is issued now ("radio lost", "operator", ...)
         self.switches = {n: 0 for n in names}
         self._seq = {n: 0 for n in names}
         self._hold_seq = {}
@@ -104,13 +104,13 @@ class AllocationComponent:
         if running:
             self._accumulate(now)
             end = self.started_s + self.duration_s
-            if stalled and not self.paused:
+            if stalled and not self.pauses:
                 # this process did not run for a while (SIGSTOP, a swap storm): the switches
                 # due meanwhile are not sent in a burst; the clock is redrawn from now
                 self.allocator.on_change(now)
                 self.record.add("/daemon/phase", self.clock.now_us, phase="stalled",
                                 x=[int(c) for c in self.fleet.counts()])
-            if not self.paused:
+            if not self.pauses:
                 for d in self.allocator.advance(min(now, end)):
                     self._switch(d)
             if now >= end:
@@ -158,14 +158,30 @@ class AllocationComponent:
                             peer=ch.node, alive=ch.alive, why=ch.why)
         if self.started_s is None or self.finished_s is not None:
             return
-        lost = [n for n in NEEDS if not self.presence.peers[n].alive]
-        if lost and not self.paused:
-            self.paused = True
-            self.record.add("/daemon/phase", self.clock.now_us, phase="paused",
-                            reason=",".join(lost) + " lost", x=[int(c) for c in self.fleet.counts()])
-        elif not lost and self.paused:
-            self.paused = False
-            self.allocator.on_change(now)       # redraw the clock from now
+        for n in NEEDS:
+            (self.pause if not self.presence.peers[n].alive else self.resume)(f"{n} lost")
+
+    @property
+    def paused(self):
+        return bool(self.pauses)
+
+    def pause(self, reason):
+        """Issue no switch until :meth:`resume` of every reason given (boats keep their task)."""
+        if reason in self.pauses or self.finished_s is not None:
+            return
+        self.pauses.add(reason)
+        if len(self.pauses) == 1:
+            self.record.add("/daemon/phase", self.clock.now_us, phase="paused", reason=reason,
+                            x=[int(c) for c in self.fleet.counts()])
+
+    def resume(self, reason):
+        """Drop one reason to pause; with none left, switching goes on from now."""
+        if reason not in self.pauses:
+            return
+        self.pauses.discard(reason)
+        if not self.pauses and self.allocator is not None and self.finished_s is None:
+            now = self.clock.monotonic()
+            self.allocator.on_change(now)       # redraw the clock from now (memoryless)
             self.record.add("/daemon/phase", self.clock.now_us, phase="resumed",
                             x=[int(c) for c in self.fleet.counts()])
 
