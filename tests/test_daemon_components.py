@@ -304,10 +304,12 @@ def test_components_as_processes_run_the_fleet_and_notice_a_frozen_one(wallclock
         _until(sup, lambda: peers["allocation"].alive, 10.0, "allocation back", take)
         summary = sup.wait(limit_s=90.0)
 
+    lost = next(ch for t, ch in sup.changes if ch.node == "radio" and not ch.alive and t >= t_stop)
     detect_hb, detect_token, recover = t_silent - t_stop, t_token - t_stop, t_back - t_cont
     print(f"\nfrozen radio bridge noticed: heartbeats {detect_hb * 1000:.0f} ms, "
           f"liveliness token {detect_token * 1000:.0f} ms; back {recover * 1000:.0f} ms after SIGCONT")
-    assert detect_hb < 1.0 and detect_token < 2.0, (detect_hb, detect_token)
+    assert lost.why == "silent" and detect_hb < 1.0, (lost, detect_hb)     # the heartbeats told
+    assert detect_token < 1.5, detect_token          # the 1 s lease (zenoh's default: 10 s)
 
     assert summary["done"] and summary["switches"] >= 3, summary
     alloc_rec = read_mcap(sup.logs["allocation"])
