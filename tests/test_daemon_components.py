@@ -10,9 +10,8 @@ import time
 import numpy as np
 import pytest
 
-from drivers.bus import BusConfig, Command, Heartbeat, MocapFrame, Order, Pose, keys
+from drivers.bus import BusConfig, Command, MocapFrame, Order, Pose, keys
 from drivers.bus.errors import EncodeError
-from ground_station.commands.run import run_sim
 from ground_station.daemon.components.liveness import HEARTBEAT_S, SILENT_S, Presence
 from ground_station.daemon.components.radio import ALLOCATION_GRACE_S
 from ground_station.daemon.components.lockstep_bus import LockstepBus, key_matches
