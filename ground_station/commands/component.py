@@ -1,5 +1,6 @@
 """``flotilla component NAME MISSION``: one component of the daemon in its own process."""
 
+import argparse
 import json
 import sys
 import time
@@ -62,12 +63,14 @@ def add_arguments(parser):
                         help="seed of the switching (allocation) or command ids (radio); default fresh")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="seconds of allocation (default: the mission's duration_s)")
-    parser.add_argument("--policy", choices=("commanded", "arrivals"), default="commanded",
-                        help="what X counts (allocation)")
-    parser.add_argument("--transit-aware", action="store_true",
-                        help="a boat in transit is not eligible to switch (allocation)")
-    parser.add_argument("--ready-timeout", type=float, default=10.0, metavar="S",
-                        help="seconds to wait for the fleet to be ready (10)")
+    parser.add_argument("--policy", choices=("commanded", "arrivals"), default=None,
+                        help="what X counts (allocation; default: the mission's daemon.policy)")
+    parser.add_argument("--transit-aware", action=argparse.BooleanOptionalAction, default=None,
+                        help="a boat in transit is not eligible to switch (allocation; default: "
+                             "the mission's daemon.transit_aware)")
+    parser.add_argument("--ready-timeout", type=float, default=None, metavar="S",
+                        help="seconds to wait for the fleet to be ready (default: the mission's "
+                             "daemon.ready_timeout_s, 10)")
     parser.add_argument("--for", dest="for_s", type=float, default=None, metavar="S",
                         help="stop after S seconds (default: allocation when done, others never)")
     parser.add_argument("--log", metavar="PATH", default=None,
@@ -118,7 +121,8 @@ def run(args):
                               transit_aware=args.transit_aware, ready_timeout_s=args.ready_timeout)
         limit = args.for_s
         if limit is None and args.name == "allocation":
-            limit = args.ready_timeout + built.component.duration_s + process.SETTLE_S
+            a = built.component
+            limit = a.ready_timeout_s + a.duration_s + process.SETTLE_S
         print(f"component {args.name}: up on site {mission.site} (listen "
               f"{', '.join(cfg.listen) or 'nothing'}; connect {', '.join(cfg.connect) or 'nothing'})",
               file=sys.stderr, flush=True)

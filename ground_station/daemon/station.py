@@ -32,26 +32,30 @@ from __future__ import annotations
 
 import numpy as np
 
-from .components.allocation import CAPTURE_MARGIN_M, AllocationComponent, DaemonError
+from .components.allocation import AllocationComponent, DaemonError, daemon_settings
 from .components.lockstep_bus import LockstepBus
 from .components.mocap_bridge import MocapBridge
 from .components.radio import RadioComponent
 
-__all__ = ["CAPTURE_MARGIN_M", "DaemonError", "DaemonStation"]
+__all__ = ["DaemonError", "DaemonStation"]
 
 
 class DaemonStation:
     """See the module docstring. ``wire=True`` carries every bus message as its bytes."""
 
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
-                 duration_s=None, policy="commanded", transit_aware=False, ready_timeout_s=10.0,
+                 duration_s=None, policy=None, transit_aware=None, ready_timeout_s=None,
                  module="xbee-802.15.4", boats=None, signing_clock=None, wire=False):
+        """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
+        ``daemon`` section (``flotilla run`` flags override it)."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         self.mission = mission
         self.clock = clock
         self.record = record
         self.rng = rng
+        if ready_timeout_s is None:
+            ready_timeout_s = daemon_settings(mission)["ready_timeout_s"]
         self.bus = LockstepBus(mission.site, wire=wire)
         first_id = int(rng.integers(1, 65536))        # before the allocator's draws
         self.mocap_bridge = MocapBridge(self.bus, mocap, clock)
@@ -90,6 +94,29 @@ class DaemonStation:
     @property
     def stats(self):
         return self.radio.stats
+
+    @property
+    def ser(self):
+        """The station's serial port (the radio bridge's)."""
+        return self.radio.ser
+
+    @property
+    def mocap(self):
+        """The MocapSource (the mocap bridge's)."""
+        return self.mocap_bridge.source
+
+    @property
+    def poses(self):
+        """{system id: (x_m, y_m, yaw_rad, t_s)}: the newest valid pose the radio bridge has."""
+        return self.radio.poses
+
+    @property
+    def policy(self):
+        return self.allocation.policy
+
+    @property
+    def transit_aware(self):
+        return self.allocation.transit_aware
 
     @property
     def ready(self):

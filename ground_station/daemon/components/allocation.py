@@ -14,7 +14,7 @@ the decisions due by now under the rates that held until now, then the
 step's poses and telemetry to the fleet (the allocator's call order).
 
 The mission starts when the radio bridge is ready and every boat is within
-``circle_radius_m + CAPTURE_MARGIN_M`` of a task: each boat is sent to the
+``circle_radius_m + daemon.capture_margin_m`` of a task: each boat is sent to the
 task it counts at and the allocator's clock starts; ``duration_s`` later
 every boat is sent a hold. :attr:`done` when every hold was acknowledged
 (or given up) as the radio's telemetry reports. Records ``/daemon/phase``,
@@ -39,12 +39,12 @@ from drivers.bus import keys as K
 from drivers.bus.messages import AllocationState, Command, MocapFrame, Order, Telemetry
 
 from ...errors import FlotillaError
+from ...mission.sections import DAEMON_DEFAULTS
 from ..allocator import Allocator
 from ..fleet import Fleet
 from .liveness import SILENT_S, Presence
 
 NODE = "allocation"
-CAPTURE_MARGIN_M = 0.25       # a boat within circle radius + this of a task is at it
 NEEDS = ("radio", "mocap")    # peers without which no switch is issued
 STALL_S = SILENT_S            # a gap between two steps longer than this: this process stalled
 
@@ -53,18 +53,28 @@ class DaemonError(FlotillaError):
     exit_status = 2
 
 
+def daemon_settings(mission):
+    """The mission's ``daemon`` section over its defaults (policy, thresholds, timeout)."""
+    return {**DAEMON_DEFAULTS, **(getattr(mission, "daemon", None) or {})}
+
+
 class AllocationComponent:
-    def __init__(self, mission, bus, clock, record, rng, duration_s=None, policy="commanded",
-                 transit_aware=False, ready_timeout_s=10.0, boats=None, node=NODE):
+    def __init__(self, mission, bus, clock, record, rng, duration_s=None, policy=None,
+                 transit_aware=None, ready_timeout_s=None, boats=None, node=NODE):
+        """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
+        ``daemon`` section (``flotilla run`` flags override it)."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
+        cfg = daemon_settings(mission)
         self.mission = mission
         self.clock = clock
         self.record = record
         self.rng = rng
         self.duration_s = float(mission.duration_s if duration_s is None else duration_s)
-        self.transit_aware = bool(transit_aware)
-        self.ready_timeout_s = float(ready_timeout_s)
+        self.policy = cfg["policy"] if policy is None else policy
+        self.transit_aware = bool(cfg["transit_aware"] if transit_aware is None else transit_aware)
+        self.ready_timeout_s = float(cfg["ready_timeout_s"] if ready_timeout_s is None
+                                     else ready_timeout_s)
         team = list(boats if boats is not None else mission.boats)
         names = [b.name for b in team]
         self.boat_of_body = {b.rigid_body_id: b.name for b in team}
@@ -72,8 +82,9 @@ class AllocationComponent:
         bodies = [b.rigid_body_id for b in team]
         self._body_lut = np.full(max([0, *bodies]) + 1, -1, dtype=np.int64)
         self._body_lut[[i for i in bodies if i >= 0]] = [k for k, i in enumerate(bodies) if i >= 0]
-        self.fleet = Fleet(mission, mission.circle_radius_m + CAPTURE_MARGIN_M, policy=policy,
-                           boats=names)
+        self.fleet = Fleet(mission, mission.circle_radius_m + cfg["capture_margin_m"],
+                           stale_s=cfg["pose_stale_s"], lost_s=cfg["pose_lost_s"],
+                           policy=self.policy, boats=names)
         site = bus.site
         self._mocap = bus.subscriber(K.mocap(site))
         self._tel = bus.subscriber(K.telemetry_all(site))
@@ -264,6 +275,8 @@ class AllocationComponent:
             "time_average": {n: {"mean": float(m), "variance": float(max(v, 0.0))}
                              for n, m, v in zip(names, mean, var)},
             "duration_s": float(span),
+            "policy": self.policy,
+            "transit_aware": self.transit_aware,
             "started_s": self.started_s,
         }
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from ...errors import FlotillaError, UsageError
 from ..hardware import WallClock
-from .allocation import AllocationComponent
+from .allocation import AllocationComponent, daemon_settings
 from .mocap_bridge import MocapBridge
 from .radio import RadioComponent
 from .recorder import BusRecorder
@@ -45,11 +45,13 @@ class Built:
 
 
 def build(name, mission, bus, clock, record, key=None, seed=None, duration_s=None,
-          policy="commanded", transit_aware=False, ready_timeout_s=10.0):
+          policy=None, transit_aware=None, ready_timeout_s=None):
     """The component ``name`` (one of NAMES) on ``bus`` with the mission's hardware."""
     if name not in NAMES:
         raise UsageError(f"component {name!r}: not one of {', '.join(NAMES)}")
     rng = np.random.default_rng(seed)        # seed None: fresh entropy
+    if ready_timeout_s is None:
+        ready_timeout_s = daemon_settings(mission)["ready_timeout_s"]
     if name == "mocap":
         from drivers.mocap import open_mocap
 

@@ -43,14 +43,14 @@ def hub_endpoint(config):
 
 class Supervisor:
     def __init__(self, mission_path, mission, bus_config, log, key=None, seed=0, duration_s=None,
-                 policy="commanded", transit_aware=False, ready_timeout_s=10.0,
+                 policy=None, transit_aware=None, ready_timeout_s=None,
                  python=sys.executable, out=sys.stderr):
         self.mission_path, self.mission = str(mission_path), mission
         self.config = bus_config
         self.log = Path(log)
         self.key, self.seed, self.duration_s = key, seed, duration_s
         self.policy, self.transit_aware = policy, transit_aware
-        self.ready_timeout_s = float(ready_timeout_s)
+        self.ready_timeout_s = ready_timeout_s        # None: the mission's daemon section
         self.python = python
         self.out = out
         self.children = {}
@@ -62,8 +62,9 @@ class Supervisor:
 
     def argv(self, name):
         a = [self.python, "-m", "ground_station.cli", "component", name, self.mission_path,
-             "--connect", hub_endpoint(self.config), "--listen", "tcp/127.0.0.1:0",
-             "--ready-timeout", f"{self.ready_timeout_s:g}"]
+             "--connect", hub_endpoint(self.config), "--listen", "tcp/127.0.0.1:0"]
+        if self.ready_timeout_s is not None:
+            a += ["--ready-timeout", f"{self.ready_timeout_s:g}"]
         log = self.log if name == "recorder" else self.log.with_suffix(f".{name}.mcap")
         self.logs[name] = log
         a += ["--log", str(log)]
@@ -72,11 +73,13 @@ class Supervisor:
         if name == "radio":
             a += ["--seed", str(self.seed + 1)]
         if name == "allocation":
-            a += ["--seed", str(self.seed), "--policy", self.policy, "--json"]
+            a += ["--seed", str(self.seed), "--json"]
+            if self.policy is not None:
+                a += ["--policy", self.policy]
             if self.duration_s is not None:
                 a += ["--duration", f"{self.duration_s:g}"]
-            if self.transit_aware:
-                a.append("--transit-aware")
+            if self.transit_aware is not None:
+                a.append("--transit-aware" if self.transit_aware else "--no-transit-aware")
         return a
 
     def start(self):
