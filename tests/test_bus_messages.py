@@ -85,8 +85,8 @@ def test_layout_is_the_documented_one():
     (b"FB\x01\x01" + struct.pack("<dIH", 0.0, 0, 1) + struct.pack("<idddB", 1, 0, 0, 0, 2),
      "valid is 2"),
     (b"FB\x01\x01" + struct.pack("<dIH", 0.0, 0, 5000), "at most"),
-    (b"FB\x01\x05" + struct.pack("<dIB", 1.0, 3, 2), "ready is 2"),
-    (b"FB\x01\x06" + struct.pack("<I", 3) + b"\x04jump", "not one of hold"),
+    (b"FB\x01\x07" + struct.pack("<dIB", 1.0, 3, 2), "ready is 2"),
+    (b"FB\x01\x08" + struct.pack("<I", 3) + b"\x04jump", "not one of hold"),
     (b"FB\x01\x04" + struct.pack("<d", 0.0) + b"\x03AB!", "not a label"),
     (bytes(m.MAX_MESSAGE_BYTES + 1), "exceeds"),
 ])

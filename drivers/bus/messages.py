@@ -14,8 +14,8 @@ Body per type (``f64`` IEEE double, ``str`` = u8 length + ASCII bytes):
     COMMAND (3)           seq u32, task u16, x_m f64, y_m f64, radius_m f64
     TELEMETRY (4)         t_s f64, state str, task i16 (-1 = none), last_seq u32,
                           n u8, n x (name str, value u32)
-    HEARTBEAT (5)         t_s f64, seq u32, ready u8 (0 or 1)
-    ORDER (6)             seq u32, kind str (hold, continue, resume, estop)
+    HEARTBEAT (7)         t_s f64, seq u32, ready u8 (0 or 1)
+    ORDER (8)             seq u32, kind str (hold, continue, resume, estop)
 
 Why binary and not JSON: the mocap frame is the hot message (120 Hz, every
 boat); a 16-boat frame is 18 + 16 * 29 = 482 bytes here against 1.5-2 kB as
@@ -67,8 +67,8 @@ class MessageType(enum.IntEnum):
     ALLOCATION_STATE = 2
     COMMAND = 3
     TELEMETRY = 4
-    HEARTBEAT = 5
-    ORDER = 6
+    HEARTBEAT = 7         # 5, 6: CtlRequest, CtlReply (operator control, on main)
+    ORDER = 8
 
 
 class Pose(NamedTuple):
