@@ -106,6 +106,28 @@ def test_a_silent_peer_is_lost_within_silent_s_and_a_closed_one_at_once():
     assert [(c.node, c.alive, c.why) for c in gone] == [("radio", False, "token")]
 
 
+def test_a_stall_of_the_observer_itself_loses_no_peer():
+    """One process, its loop held up for 0.8 s (> SILENT_S): every component stalled
+    together, so nobody was silent; the peer is judged from the observer's return."""
+    bus, clock = LockstepBus("s"), Clock()
+    a = Presence(bus, "allocation", watch=("radio",))
+    b = Presence(bus, "radio")
+    seen = []
+
+    def run(until):
+        nonlocal seen
+        while clock.t < until:
+            bus.step()
+            b.step(clock.t, ready=True)
+            seen += a.step(clock.t)
+            clock.t = round(clock.t + 0.01, 2)
+
+    run(1.0)
+    clock.t = round(clock.t + 0.8, 2)               # both held up
+    run(3.0)
+    assert [(c.node, c.alive) for c in seen] == [("radio", True)]
+
+
 def test_zenoh_lease_is_one_second():
     import json
 

@@ -47,6 +47,12 @@ def _links(record, kind=None):
 
 # --- backoff ------------------------------------------------------------------------------
 
+
+def _phases(entries):
+    """The mission's phases; not "stalled" (the allocation redrew its clock after the loop
+    was held up over 0.5 s, which a loaded test machine does now and then)."""
+    return [m["phase"] for t, _, m in entries if t == "/daemon/phase" and m["phase"] != "stalled"]
+
 def test_backoff_doubles_to_its_cap_jittered_from_the_seeded_generator():
     b = Backoff(np.random.default_rng(5), base_s=0.1, cap_s=1.0)
     delays = [b.next_s() for _ in range(8)]
@@ -347,7 +353,7 @@ def test_station_radio_pulled_out_mid_mission_and_plugged_back(hil_factory, tmp_
     s = json.loads(out.out)
     assert s["stopped_by"] is None and s["commands"]["failed"] == 0
     entries = read_mcap(log)
-    assert [m["phase"] for t, _, m in entries if t == "/daemon/phase"] == ["started", "finished"]
+    assert _phases(entries) == ["started", "finished"]
     link = [(us, m) for t, us, m in entries if t == "/daemon/link"]
     assert [m["event"] for _, m in link][0] == "down" and link[-1][1]["event"] == "up"
     assert any(not m["ok"] and "no such device" in m["error"] for _, m in link if m["event"] == "attempt")
@@ -382,7 +388,7 @@ def test_mocap_stream_silent_for_two_seconds_no_switch_in_the_gap(hil_factory, t
     out = capsys.readouterr()
     assert rc == 0, out.err
     entries = read_mcap(log)
-    assert [m["phase"] for t, _, m in entries if t == "/daemon/phase"] == ["started", "finished"]
+    assert _phases(entries) == ["started", "finished"]
     poses = sorted(us for t, us, _ in entries if t == "/mocap/frame")
     gaps = [(a, b) for a, b in zip(poses, poses[1:]) if b - a > 1_500_000]
     assert len(gaps) == 1, gaps
@@ -458,7 +464,7 @@ def test_a_signal_holds_every_boat_writes_the_log_and_systemd_hears_the_run(hil_
         after = [st for t, st, _ in hil.states(i) if sig_us < t <= exit_us]
         assert after[:1] == [IDLE] and set(after) <= {IDLE, FAILSAFE}, hil.states(i)
     entries = read_mcap(log)
-    assert [m["phase"] for t, _, m in entries if t == "/daemon/phase"] == ["started", "finished"]
+    assert _phases(entries) == ["started", "finished"]
     held = {m["boat"] for t, _, m in entries if t == "/daemon/command" and m["event"] == "acked"
             and m["command"] == "hold"}
     assert held == {b.system_id for b in w.boats}

@@ -65,13 +65,24 @@ class Presence:
         self._seq = 0
         self._next_s = -math.inf
         self._ready = False
+        self._last_step_s = None
 
     def step(self, now, ready=False):
-        """Heartbeat if due (or readiness changed); returns the peers' changes since the last call."""
+        """Heartbeat if due (or readiness changed); returns the peers' changes since the last call.
+
+        After a gap of its own longer than ``silent_s`` (this component did not run: a
+        stopped process, or in one process the whole loop held up) a peer is judged silent
+        only from now: it could not have been heard meanwhile."""
+        stalled = self._last_step_s is not None and now - self._last_step_s > self.silent_s
+        self._last_step_s = now
         if now + 1e-9 >= self._next_s or ready != self._ready:
             self.beat(now, ready)
         if self._hb is None:
             return []
+        if stalled:
+            for p in self.peers.values():
+                if p.alive:
+                    p.heard_s = max(p.heard_s, now)
         changes = []
         for key, msg in self._hb.drain():
             p = self.peers.get(key.rsplit("/", 1)[-1])
