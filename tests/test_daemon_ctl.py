@@ -433,3 +433,41 @@ def test_lockstep_a_boat_that_does_not_answer_is_named_before_the_sender_gives_u
     assert final["boat3"].status == "incomplete" and final["boat3"].detail == "boat3 timeout"
     assert final["boat3"].boats[0].after_s == pytest.approx(0.7, abs=0.011)
     assert final["boat1"].status == "done"
+
+
+def test_a_go_published_in_the_step_of_a_hold_does_not_undo_it():
+    """The composition's order: the operator's hold goes straight to the radio's command
+    manager, while a go the allocation decided in the same step crosses the bus a step later.
+    That go is withheld (the boat stays held) until the release, which sends its own."""
+    from drivers.bus import Command
+
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as fh:
+        fh.write(fast_mission_text())
+    mission = load_mission(fh.name)
+    seq = np.random.SeedSequence([2, 0x0D4E])
+
+    def station(mission, serial, mocap, clock, record, key):
+        return DaemonStation(mission, serial, mocap, clock, record, key=key,
+                             rng=np.random.default_rng(seq), duration_s=6.0,
+                             module=mission.radio["module"])
+
+    world = LockstepWorld(mission, seed=2, station=station)
+    d = world.station
+    sysid = d.boats["boat2"].system_id
+    try:
+        while d.started_s is None or world.time() < d.started_s + 1.0:
+            world.step()
+        d.operator.submit(CtlRequest(1, "hold", "boat2", "test@lockstep", 1, 0.0, 3.0))
+        world.step()                                        # the hold applied at this step's end
+        x, y = mission.tasks[2].position_m
+        d.allocation._cmd["boat2"].put(Command(999, 2, x, y, mission.circle_radius_m))
+        for _ in range(5):
+            world.step()
+        assert not [c for c in d.cmds.pending(sysid) if c.kind == "go"]
+        assert d.radio.withheld_gos == 1
+        assert d.operator.stopped == {"boat2": "hold"}
+        d.operator.submit(CtlRequest(2, "release", "boat2", "test@lockstep", 1, 0.0, 3.0))
+        world.step()
+        assert [c.kind for c in d.cmds.pending(sysid)][-1:] == ["go"]     # the release's own go
+    finally:
+        world.shutdown()

@@ -161,3 +161,40 @@ def test_lost_broadcasts_and_reports_are_made_good(tmp_path):
     st = daemon.summary()["onboard"]
     assert st["repeats"] > 0 and st["reports"] > 0
     assert poisson_ok(n, expected_switches(m)), n
+
+
+def test_the_operators_pause_stops_the_boats_drawing(tmp_path):
+    """An operator pause under switching: onboard is the allocation's pause "operator": the
+    counts go out with ENABLED clear, so the boats draw nothing until the resume."""
+    from drivers.bus import CtlRequest
+    from ground_station.daemon.station import DaemonStation
+    from hil_tests.world import LockstepWorld
+
+    m = fast_mission(tmp_path, duration_s=20.0, k=0.5)
+    seq = np.random.SeedSequence([3, 0x0D4E])
+
+    def station(mission, serial, mocap, clock, record, key):
+        return DaemonStation(mission, serial, mocap, clock, record, key=key,
+                             rng=np.random.default_rng(seq), module=mission.radio["module"])
+
+    world = LockstepWorld(m, seed=3, station=station)
+    d = world.station
+    asked, window = [], None
+    try:
+        while not d.done and world.time() < d.ready_timeout_s + d.duration_s + 10.0:
+            if d.started_s is not None and window is None:
+                window = (d.started_s + 5.0, d.started_s + 12.0)
+            for i, (t, action) in enumerate(zip(window or (), ("pause", "resume"))):
+                if world.time() >= t and action not in asked:
+                    asked.append(action)
+                    d.operator.submit(CtlRequest(i + 1, action, "all", "test@lockstep", 1, 0.0, 3.0))
+            world.step()
+    finally:
+        world.shutdown()
+    assert asked == ["pause", "resume"] and d.done
+    t_switch = [t_us / 1e6 for topic, t_us, _ in d.record.entries if topic == "/daemon/switch"]
+    p0, p1 = window
+    # a report drawn just before the boat heard the pause may still arrive: 0.5 s of slack
+    assert not [t for t in t_switch if p0 + 0.5 <= t <= p1], t_switch
+    assert len([t for t in t_switch if t > p1]) >= 3           # drawing again after the resume
+    assert d.summary()["paused_s"] == pytest.approx(p1 - p0, abs=0.05)
