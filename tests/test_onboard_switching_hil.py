@@ -198,3 +198,17 @@ def test_the_operators_pause_stops_the_boats_drawing(tmp_path):
     assert not [t for t in t_switch if p0 + 0.5 <= t <= p1], t_switch
     assert len([t for t in t_switch if t > p1]) >= 3           # drawing again after the resume
     assert d.summary()["paused_s"] == pytest.approx(p1 - p0, abs=0.05)
+
+
+def test_flotilla_run_sim_reports_an_onboard_mission(tmp_path, capsys):
+    """The live status and the summary's prediction read the switching's edge rates: under
+    switching: onboard those are the boats' (the model's rate function, as the allocator's)."""
+    import json
+
+    from ground_station.cli import main
+
+    m = fast_mission(tmp_path, duration_s=4.0)
+    assert main(["run", m.source, "--sim", "--json", "--log", str(tmp_path / "r.mcap")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["switching"] == "onboard" and out["onboard"]["counts_sent"] > 0
+    assert set(out["predicted"]["tasks"]) == {"t1", "t2", "t3", "t4"}

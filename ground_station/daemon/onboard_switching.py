@@ -31,6 +31,8 @@ import math
 
 from drivers.mavlink import switching as SW
 
+from ..model.rates import EdgeRates
+
 REPORT = "FLOTILLA_SWITCH"
 
 
@@ -49,6 +51,7 @@ class OnboardSwitching:
         self.settings = mission.switching
         self.transit_aware = bool(transit_aware)
         self.table = SW.edge_table(mission.K, beta, mission.edges)
+        self.edge_rates = EdgeRates(mission.K, beta, mission.edges)   # the boats' rates, as the allocator's
         positions = [t.position_m for t in mission.tasks]
         self.seed = int(rng.integers(1, 2**32))
         self.config = SW.config_id(positions, mission.circle_radius_m, self.seed, self.table)
