@@ -34,7 +34,9 @@ requests = st.builds(m.CtlRequest, request_id=u32, action=label, target=name,
 outcomes = st.builds(m.BoatOutcome, boat=name, outcome=label, after_s=finite)
 replies = st.builds(m.CtlReply, request_id=u32, status=label, t_s=finite, detail=line,
                     boats=st.lists(outcomes, max_size=20).map(tuple))
-any_message = st.one_of(frames, allocs, commands, telemetry, requests, replies)
+heartbeats = st.builds(m.Heartbeat, t_s=finite, seq=u32, ready=st.booleans())
+orders = st.builds(m.Order, seq=u32, kind=st.sampled_from(m.ORDER_KINDS))
+any_message = st.one_of(frames, allocs, commands, telemetry, requests, replies, heartbeats, orders)
 
 
 def example_messages():
@@ -49,6 +51,8 @@ def example_messages():
         m.CtlReply(7, "done", 12.5, "every boat confirmed",
                    (m.BoatOutcome("boat1", "confirmed", 0.04), m.BoatOutcome("Boat-2", "timeout", 4.7))),
         m.CtlReply(8, "refused", 0.0, "unknown boat 'boat9' — é", ()),
+        m.Heartbeat(5.5, 12, True),
+        m.Order(10, "hold"),
     ]
 
 
@@ -67,7 +71,8 @@ def test_round_trip_generated(msg):
 
 def test_every_type_has_a_round_trip_example():
     assert {type(x) for x in example_messages()} == {m.MocapFrame, m.AllocationState,
-                                                     m.Command, m.Telemetry, m.CtlRequest, m.CtlReply}
+                                                     m.Command, m.Telemetry, m.CtlRequest, m.CtlReply,
+                                                     m.Heartbeat, m.Order}
     assert {m.encode(x)[3] for x in example_messages()} == set(m.MessageType)
 
 
@@ -99,6 +104,8 @@ def test_layout_is_the_documented_one():
     (b"FB\x01\x01" + struct.pack("<dIH", 0.0, 0, 1) + struct.pack("<idddB", 1, 0, 0, 0, 2),
      "valid is 2"),
     (b"FB\x01\x01" + struct.pack("<dIH", 0.0, 0, 5000), "at most"),
+    (b"FB\x01\x07" + struct.pack("<dIB", 1.0, 3, 2), "ready is 2"),
+    (b"FB\x01\x08" + struct.pack("<I", 3) + b"\x04jump", "not one of hold"),
     (b"FB\x01\x04" + struct.pack("<d", 0.0) + b"\x03AB!", "not a label"),
     (bytes(m.MAX_MESSAGE_BYTES + 1), "exceeds"),
     (b"FB\x01\x05" + struct.pack("<I", 1) + b"\x04hold" + b"\x05boat/" + b"\x01a"
@@ -143,6 +150,8 @@ def test_decode_rejects_non_bytes():
     (m.MocapFrame(0.0, 0, (m.Pose(1, 0.0, 0.0, math.nan, True),)), r"poses\[0\].yaw_rad"),
     (m.MocapFrame(0.0, 0, (m.Pose(True, 0.0, 0.0, 0.0, True),)), "body_id"),
     (m.Command(1, 0, 0.0, 10**400, 1.0), "y_m"),
+    (m.Order(1, "jump"), "kind"),
+    (m.Heartbeat(0.0, 1, 1), "ready"),
     ("not a message", "not a bus message"),
     (m.CtlRequest(1, "Hold", "all", "a@b", 1, 0.0, 1.0), "action"),
     (m.CtlRequest(1, "hold", "boat 2", "a@b", 1, 0.0, 1.0), "target"),

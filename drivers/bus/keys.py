@@ -11,6 +11,7 @@ key                             payload (drivers.bus.messages)   published by
 ``flotilla/<site>/telemetry/<boat>``  Telemetry                  radio daemon
 ``flotilla/<site>/alive/<node>`` liveliness token (no payload)   every daemon
 ``flotilla/<site>/ctl``         CtlRequest -> CtlReply (query)   answered by the daemon
+``flotilla/<site>/heartbeat/<node>``  Heartbeat                  every daemon
 ==============================  ===============================  ==========================
 
 Site, boat and node names must be single key-expression chunks; we accept only
@@ -63,6 +64,19 @@ def alive(site, node):
 def ctl(site):
     """The daemon's operator-control queryable: a CtlRequest query, CtlReply replies."""
     return f"{_base(site)}/ctl"
+
+
+def heartbeat(site, node):
+    return f"{_base(site)}/heartbeat/{check_name(node, 'node')}"
+
+
+def heartbeat_all(site):
+    return f"{_base(site)}/heartbeat/*"
+
+
+def all_keys(site):
+    """Matches every key of the site (the recorder's subscription)."""
+    return f"{_base(site)}/**"
 
 
 def cmd_all(site):

@@ -26,6 +26,11 @@ are a u8 / u16 byte length + UTF-8, one line (no control characters), at most
 existing layout changed, and a reader of version 1 that predates them refuses
 them as an unknown type.
 
+    HEARTBEAT (7)         t_s f64, seq u32, ready u8 (0 or 1)
+    ORDER (8)             seq u32, kind str (hold, continue, resume, estop)
+
+Types 7 and 8 (the daemon's components) were added the same way.
+
 Why binary and not JSON: the mocap frame is the hot message (120 Hz, every
 boat); a 16-boat frame is 18 + 16 * 29 = 482 bytes here against 1.5-2 kB as
 JSON (full-precision doubles), decoding is a few ``struct`` calls with exact length checks, and the
@@ -68,6 +73,7 @@ _FRAME_HEAD = struct.Struct("<dIH")
 _POSE = struct.Struct("<idddB")
 _ALLOC_HEAD = struct.Struct("<dH")
 _COMMAND = struct.Struct("<IHddd")
+_HEARTBEAT = struct.Struct("<dIB")
 _U8 = struct.Struct("<B")
 _U16 = struct.Struct("<H")
 _I16 = struct.Struct("<h")
@@ -83,6 +89,8 @@ class MessageType(enum.IntEnum):
     TELEMETRY = 4
     CTL_REQUEST = 5
     CTL_REPLY = 6
+    HEARTBEAT = 7
+    ORDER = 8
 
 
 class Pose(NamedTuple):
@@ -167,9 +175,31 @@ class CtlReply:
     boats: tuple = ()       # of BoatOutcome
 
 
+@dataclass(frozen=True)
+class Heartbeat:
+    """A component's sign of life, several times a second (its node is in the key)."""
+
+    t_s: float              # the publisher's clock, seconds
+    seq: int                # uint32, +1 per heartbeat
+    ready: bool = False     # the component's own readiness (the radio bridge: its fleet checks)
+
+
+ORDER_KINDS = ("hold", "continue", "resume", "estop")
+
+
+@dataclass(frozen=True)
+class Order:
+    """A command without a destination for one boat: hold (motors off, task kept),
+    continue, resume (clear an e-stop) or estop."""
+
+    seq: int                # uint32, the same counter as the boat's Command seq
+    kind: str               # one of ORDER_KINDS
+
+
 _TYPE_OF = {MocapFrame: MessageType.MOCAP_FRAME, AllocationState: MessageType.ALLOCATION_STATE,
             Command: MessageType.COMMAND, Telemetry: MessageType.TELEMETRY,
-            CtlRequest: MessageType.CTL_REQUEST, CtlReply: MessageType.CTL_REPLY}
+            CtlRequest: MessageType.CTL_REQUEST, CtlReply: MessageType.CTL_REPLY,
+            Heartbeat: MessageType.HEARTBEAT, Order: MessageType.ORDER}
 
 
 # ---------------------------------------------------------------- encoding
@@ -284,6 +314,16 @@ def encode(msg):
                 raise EncodeError(f"boats[{i}]: not a BoatOutcome")
             parts += [_name(b.boat, f"boats[{i}].boat"), _label(b.outcome, f"boats[{i}].outcome"),
                       _F64.pack(_finite(b.after_s, f"boats[{i}].after_s"))]
+    elif mtype is MessageType.HEARTBEAT:
+        if not isinstance(msg.ready, bool):
+            raise EncodeError(f"ready: {msg.ready!r} is not a bool")
+        parts.append(_HEARTBEAT.pack(_finite(msg.t_s, "t_s"), _uint(msg.seq, 32, "seq"),
+                                     1 if msg.ready else 0))
+    elif mtype is MessageType.ORDER:
+        if msg.kind not in ORDER_KINDS:
+            raise EncodeError(f"kind: {msg.kind!r} is not one of {', '.join(ORDER_KINDS)}")
+        parts.append(_U32.pack(_uint(msg.seq, 32, "seq")))
+        parts.append(_label(msg.kind, "kind"))
     else:
         counters = tuple(msg.counters)
         if len(counters) > MAX_COUNTERS:
@@ -455,6 +495,18 @@ def decode(data):
         boats = tuple(BoatOutcome(r.name(f"boats[{i}].boat"), r.label(f"boats[{i}].outcome"),
                                   r.f64(f"boats[{i}].after_s")) for i in range(n))
         msg = CtlReply(request_id, status, t_s, detail, boats)
+    elif mtype is MessageType.HEARTBEAT:
+        t_s, seq, ready = r.take(_HEARTBEAT, "body")
+        _check_finite(t_s, r.what, "t_s")
+        if ready > 1:
+            raise DecodeError(f"{r.what}: ready is {ready}, not 0 or 1")
+        msg = Heartbeat(t_s, seq, ready == 1)
+    elif mtype is MessageType.ORDER:
+        (seq,) = r.take(_U32, "seq")
+        kind = r.label("kind")
+        if kind not in ORDER_KINDS:
+            raise DecodeError(f"{r.what}: kind {kind!r} is not one of {', '.join(ORDER_KINDS)}")
+        msg = Order(seq, kind)
     else:
         t_s = r.f64("t_s")
         state = r.label("state")

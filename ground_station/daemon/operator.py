@@ -19,12 +19,13 @@ held until then), follows the command manager's events
 Actions (``docs/daemon.md``, "Operator control"):
 
 ``pause all``
-    the allocator draws no switches; boats keep circling where they were
+    the allocation's pause ``"operator"``: the allocator draws no switches; boats keep circling where they were
     sent. The paused time is left out of the summary's time averages and its
     ``duration_s`` and reported as ``paused_s``; the mission's end does not
     move (a tank run keeps its planned length).
 ``resume all``
-    the allocator's clock is redrawn from now on the live X. Exponential
+    lifts that pause; with no other pause left (a lost radio or mocap
+    bridge) the allocator's clock is redrawn from now on the live X. Exponential
     clocks are memoryless, so the process after the resume is the exact one,
     as if the paused time had been cut out.
 ``hold BOAT|all``
@@ -72,6 +73,7 @@ REPLY_MARGIN_S = 0.3     # the final answer goes out this long before the sender
 MIN_WAIT_S = 0.2
 MAV_RESULT_ACCEPTED = 0
 TOPIC = "/daemon/operator"
+PAUSE_REASON = "operator"     # the allocation's pauses are by reason: a lost peer cannot undo this
 
 
 @dataclass
@@ -93,10 +95,14 @@ class OperatorDesk:
     def __init__(self, station):
         self.station = station
         self._queue = queue.SimpleQueue()
-        self.paused = False
         self.stopped = {}          # boat -> "hold" | "estop": what the operator did, until release
         self._open = []
         self._names = {link.system_id: name for name, link in station.boats.items()}
+
+    @property
+    def paused(self):
+        """The operator's pause holds (the station's pause reason ``"operator"``)."""
+        return PAUSE_REASON in self.station.allocation.pauses
 
     # --- any thread ---------------------------------------------------------------
     def submit(self, request, reply=None):
@@ -192,17 +198,18 @@ class OperatorDesk:
     def _pause(self, r, reply, names, now):
         detail = "already paused" if self.paused else \
             f"switching paused at {now:.3f} s; boats keep circling"
-        self.paused = True
+        self.station.pause(PAUSE_REASON)
         self._answer(r, reply, "done", detail, final=True)
 
     def _resume(self, r, reply, names, now):
         if not self.paused:
             self._answer(r, reply, "done", "not paused", final=True)
             return
-        self.paused = False
-        if self.station.allocator is not None:
-            self.station.allocator.on_change(now)       # the clock redrawn from now on the live X
-        self._answer(r, reply, "done", f"switching resumed at {now:.3f} s", final=True)
+        self.station.resume(PAUSE_REASON)   # with no other reason left: the clock redrawn from now
+        others = sorted(self.station.allocation.pauses)
+        detail = (f"switching resumed at {now:.3f} s" if not others else
+                  f"operator pause lifted at {now:.3f} s; still paused: {', '.join(others)}")
+        self._answer(r, reply, "done", detail, final=True)
 
     def _hold(self, r, reply, names, now):
         st = self.station

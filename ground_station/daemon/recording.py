@@ -35,14 +35,15 @@ LINK_PERIOD_S = 1.0
 class DaemonRecording:
     def __init__(self, station, tlog_path=None, link_period_s=LINK_PERIOD_S):
         self.st = station
+        self.bridge = getattr(station, "radio", station)   # the radio bridge (a component)
         self.link_period_s = float(link_period_s)
         self._next_link_s = None
         self._last = None             # (t_s, bytes_in, bytes_out, mocap_frames) at the last /daemon/link_stats
         self._rates = None
         self.tlog = None
         if tlog_path is not None:
-            self.tlog = TlogWriter(tlog_path, station.unix_clock)
-            station.mav_tap = self.tlog
+            self.tlog = TlogWriter(tlog_path, self.bridge.unix_clock)
+            self.bridge.mav_tap = self.tlog
 
     def tick(self, now):
         st = self.st
@@ -55,7 +56,7 @@ class DaemonRecording:
                               src=list(a.src), dst=list(a.dst), total_per_s=float(rates.sum()))
         if self._next_link_s is None:
             # the record's clock against Unix time (the .tlog's), once
-            st.record.add("/daemon/clock", st.clock.now_us, unix_s=st.unix_clock())
+            st.record.add("/daemon/clock", st.clock.now_us, unix_s=self.bridge.unix_clock())
             self._next_link_s = now + self.link_period_s
             self._last = (now,) + self._totals()
         elif now >= self._next_link_s:
@@ -68,12 +69,12 @@ class DaemonRecording:
             self.tlog.poll()
 
     def _totals(self):
-        s = self.st.stats
+        s = self.bridge.stats
         return s.bytes_in, s.bytes_out, s.mocap_frames
 
     def _link(self, now):
         st = self.st
-        s, m = st.stats, st.mav.stats
+        s, m = self.bridge.stats, self.bridge.mav.stats
         t0, b_in0, b_out0, mocap0 = self._last
         b_in, b_out, mocap = self._totals()
         dt = now - t0

@@ -1,0 +1,326 @@
+"""The allocation: mocap and telemetry in, commands and the live counts out.
+
+In: ``flotilla/<site>/mocap`` (where each boat is), ``telemetry/*`` (which
+boats talk, which are e-stopped, which commands were acknowledged), the
+radio bridge's heartbeat (``ready``: its fleet checks pass). Out:
+``cmd/<boat>`` (:class:`~drivers.bus.Command` to go to a task,
+:class:`~drivers.bus.Order` hold at the end), ``state``
+(:class:`~drivers.bus.AllocationState`: X on every change).
+
+Inside, the fleet (:class:`~ground_station.daemon.fleet.Fleet`, the live X
+and the eligible boats) and the allocator
+(:class:`~ground_station.daemon.allocator.Allocator`, seeded): per step,
+the decisions due by now under the rates that held until now, then the
+step's poses and telemetry to the fleet (the allocator's call order).
+
+The mission starts when the radio bridge is ready and every boat is within
+``circle_radius_m + daemon.capture_margin_m`` of a task: each boat is sent to the
+task it counts at and the allocator's clock starts; ``duration_s`` later
+every boat is sent a hold. :attr:`done` when every hold was acknowledged
+(or given up) as the radio's telemetry reports. Records ``/daemon/phase``,
+``/daemon/switch``, ``/daemon/counts``.
+
+Safe reaction: while the radio bridge or the mocap bridge is lost
+(:mod:`.liveness`) no switch is issued (a decision could not reach its boat,
+or would be drawn on poses nobody updates); the boats keep their last
+command. When both are back the allocator's clock is redrawn from that
+instant (exponential clocks are memoryless, so this is still the exact law).
+Likewise after a stall of its own (no step for ``STALL_S``: the process
+was stopped): the switches that fell due meanwhile are not sent in a burst.
+The operator's pause (``flotilla ctl pause``) is one more reason, ``"operator"``;
+paused time, whatever the reason, is left out of the time averages and the
+summary's ``duration_s`` and reported as ``paused_s``.
+
+Under the mission's ``switching: onboard`` (one process only:
+:func:`refuse_onboard_in_processes`) :attr:`onboard`, an
+:class:`~ground_station.daemon.onboard_switching.OnboardSwitching` set by the
+station, takes the allocator's place: the boats draw their own switches and it
+counts their reports; a pause clears its ENABLED flag.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drivers.bus import keys as K
+from drivers.bus.messages import AllocationState, Command, MocapFrame, Order, Telemetry
+
+from ...errors import FlotillaError
+from ...mission.sections import DAEMON_DEFAULTS
+from ..allocator import Allocator
+from ..fleet import Fleet
+from .liveness import SILENT_S, Presence
+
+NODE = "allocation"
+NEEDS = ("radio", "mocap")    # peers without which no switch is issued
+STALL_S = SILENT_S            # a gap between two steps longer than this: this process stalled
+
+
+class DaemonError(FlotillaError):
+    exit_status = 2
+
+
+def refuse_onboard_in_processes(mission, where):
+    """``switching: onboard`` runs in one process only (its counts and reports have no bus
+    messages yet): one line naming the mission and the setting."""
+    if (getattr(mission, "switching", None) or {}).get("mode") == "onboard":
+        raise DaemonError(f"{where}: {mission.source}: switching: onboard runs "
+                          "in one process only (flotilla run without --processes)")
+
+
+def daemon_settings(mission):
+    """The mission's ``daemon`` section over its defaults (policy, thresholds, timeout)."""
+    return {**DAEMON_DEFAULTS, **(getattr(mission, "daemon", None) or {})}
+
+
+class AllocationComponent:
+    def __init__(self, mission, bus, clock, record, rng, duration_s=None, policy=None,
+                 transit_aware=None, ready_timeout_s=None, boats=None, node=NODE):
+        """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
+        ``daemon`` section (``flotilla run`` flags override it)."""
+        if not isinstance(rng, np.random.Generator):
+            raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
+        cfg = daemon_settings(mission)
+        self.mission = mission
+        self.clock = clock
+        self.record = record
+        self.rng = rng
+        self.duration_s = float(mission.duration_s if duration_s is None else duration_s)
+        self.policy = cfg["policy"] if policy is None else policy
+        self.transit_aware = bool(cfg["transit_aware"] if transit_aware is None else transit_aware)
+        self.ready_timeout_s = float(cfg["ready_timeout_s"] if ready_timeout_s is None
+                                     else ready_timeout_s)
+        team = list(boats if boats is not None else mission.boats)
+        names = [b.name for b in team]
+        self.boat_of_body = {b.rigid_body_id: b.name for b in team}
+        # rigid body id -> boat index, as an array: a frame's poses go to the fleet in one call
+        bodies = [b.rigid_body_id for b in team]
+        self._body_lut = np.full(max([0, *bodies]) + 1, -1, dtype=np.int64)
+        self._body_lut[[i for i in bodies if i >= 0]] = [k for k, i in enumerate(bodies) if i >= 0]
+        self.fleet = Fleet(mission, mission.circle_radius_m + cfg["capture_margin_m"],
+                           stale_s=cfg["pose_stale_s"], lost_s=cfg["pose_lost_s"],
+                           policy=self.policy, boats=names)
+        site = bus.site
+        self._mocap = bus.subscriber(K.mocap(site))
+        self._tel = bus.subscriber(K.telemetry_all(site))
+        self._cmd = {n: bus.publisher(K.cmd(site, n)) for n in names}
+        self._state = bus.publisher(K.state(site))
+        self.presence = Presence(bus, node, watch=NEEDS)
+        self.allocator = None
+        self.started_s = None
+        self.finished_s = None
+        self.pauses = set()          # why no switch is issued now ("radio lost", "operator", ...)
+        self.paused_s = 0.0          # running time with a pause held, seconds
+        self.onboard = None          # OnboardSwitching under switching: onboard (set by the station)
+        self.stopped = {}            # boat -> why the operator stopped it: no go at the start
+        self.switches = {n: 0 for n in names}
+        self._seq = {n: 0 for n in names}
+        self._hold_seq = {}
+        self.acked_seq = {n: 0 for n in names}
+        self.failed_seq = {n: 0 for n in names}
+        self._x_area = np.zeros(mission.n_tasks)      # integral of X dt since the start
+        self._x2_area = np.zeros(mission.n_tasks)     # integral of X^2 dt
+        self._last_counts = None
+        self._last_t = None
+        self._last_step_s = None
+
+    # --- the loop ---------------------------------------------------------------
+    def step(self):
+        now = self.clock.monotonic()
+        running = self.started_s is not None and self.finished_s is None
+        stalled = self._last_step_s is not None and now - self._last_step_s > STALL_S
+        self._last_step_s = now
+        if running:
+            self._accumulate(now)
+            end = self.started_s + self.duration_s
+            if stalled and not self.pauses and self.onboard is None:
+                # this process did not run for a while (SIGSTOP, a swap storm): the switches
+                # due meanwhile are not sent in a burst; the clock is redrawn from now
+                self.allocator.on_change(now)
+                self.record.add("/daemon/phase", self.clock.now_us, phase="stalled",
+                                x=[int(c) for c in self.fleet.counts()])
+            if not self.pauses:
+                for d in self.allocator.advance(min(now, end)):
+                    self._switch(d)
+            if now >= end:
+                self._finish(now)
+        self._inputs(now)
+        self._peers(now)
+        self.fleet.tick(now)
+        if self.onboard is not None:
+            self.onboard.tick(now)
+        if self.started_s is None:
+            radio = self.presence.peers["radio"]
+            if radio.alive and radio.ready and all(self.fleet.counted_at(n) is not None
+                                                   for n in self.fleet.boats):
+                self._start(now)
+            elif now >= self.ready_timeout_s:
+                self.check_ready(now)
+        counts = self.fleet.counts()
+        if self._last_counts is None or not np.array_equal(counts, self._last_counts):
+            self._last_counts = counts.copy()
+            x = [int(c) for c in counts]
+            self.record.add("/daemon/counts", self.clock.now_us, x=x, team=int(self.fleet.team_size))
+            self._state.put(AllocationState(float(now), tuple(x)))
+
+    def _inputs(self, now):
+        fleet, lut = self.fleet, self._body_lut
+        for _key, msg in self._mocap.drain():
+            if type(msg) is not MocapFrame or not msg.poses:
+                continue
+            a = np.array(msg.poses, dtype=float)          # body_id, x_m, y_m, yaw_rad, valid
+            body = a[:, 0].astype(np.int64)
+            inside = (body >= 0) & (body < len(lut))
+            ix = np.where(inside, lut[np.where(inside, body, 0)], -1)
+            keep = (ix >= 0) & (a[:, 4] > 0)
+            if keep.any():
+                fleet.update_poses(ix[keep], a[keep, 1], a[keep, 2], now)
+        for key, msg in self._tel.drain():
+            name = K.boat_of(key)
+            if name not in self.switches or type(msg) is not Telemetry:
+                continue
+            fleet.update_telemetry(name, {"state": msg.state}, now)
+            self.acked_seq[name] = max(self.acked_seq[name], msg.last_seq)
+            self.failed_seq[name] = max(self.failed_seq[name], msg.counter("failed_seq", 0))
+
+    def _peers(self, now):
+        for ch in self.presence.step(now, ready=self.started_s is not None):
+            self.record.add("/daemon/peer", self.clock.now_us, node=self.presence.node,
+                            peer=ch.node, alive=ch.alive, why=ch.why)
+        if self.started_s is None or self.finished_s is not None:
+            return
+        for n in NEEDS:
+            (self.pause if not self.presence.peers[n].alive else self.resume)(f"{n} lost")
+
+    @property
+    def paused(self):
+        return bool(self.pauses)
+
+    def pause(self, reason):
+        """Issue no switch until :meth:`resume` of every reason given (boats keep their task)."""
+        if reason in self.pauses or self.finished_s is not None:
+            return
+        self.pauses.add(reason)
+        if len(self.pauses) == 1:
+            if self.onboard is not None:
+                self.onboard.pause(self.clock.monotonic())     # the boats stop drawing
+            self.record.add("/daemon/phase", self.clock.now_us, phase="paused", reason=reason,
+                            x=[int(c) for c in self.fleet.counts()])
+
+    def resume(self, reason):
+        """Drop one reason to pause; with none left, switching goes on from now."""
+        if reason not in self.pauses:
+            return
+        self.pauses.discard(reason)
+        if not self.pauses and self.allocator is not None and self.finished_s is None:
+            now = self.clock.monotonic()
+            if self.onboard is not None:
+                self.onboard.resume(now)        # the boats draw again
+            else:
+                self.allocator.on_change(now)   # redraw the clock from now (memoryless)
+            self.record.add("/daemon/phase", self.clock.now_us, phase="resumed",
+                            x=[int(c) for c in self.fleet.counts()])
+
+    # --- what goes out ------------------------------------------------------------
+    def _next_seq(self, name):
+        self._seq[name] = s = self._seq[name] % 0xFFFFFFFF + 1
+        return s
+
+    def _go(self, name, task):
+        x, y = self.mission.tasks[task].position_m
+        self._cmd[name].put(Command(self._next_seq(name), int(task), float(x), float(y),
+                                    float(self.mission.circle_radius_m)))
+
+    def _start(self, now):
+        self.started_s = now
+        self.record.add("/daemon/phase", self.clock.now_us, phase="started",
+                        x=[int(c) for c in self.fleet.counts()])
+        for name in self.fleet.boats:
+            task = self.fleet.counted_at(name)
+            self.fleet.command_sent(name, task, now)
+            if name not in self.stopped:        # a boat the operator stopped waits for release
+                self._go(name, task)
+        if self.onboard is not None:
+            self.allocator = self.onboard
+            self.onboard.start(now)
+            if self.pauses:
+                self.onboard.pause(now)
+        else:
+            self.allocator = Allocator(self.mission, self.fleet, self.rng,
+                                       transit_aware=self.transit_aware, start_s=now)
+        self._last_t = now
+
+    def _switch(self, d):
+        self.switches[d.boat] += 1
+        self.record.add("/daemon/switch", int(round(d.t_s * 1e6)), boat=d.boat, src=d.src, dst=d.dst)
+        self._go(d.boat, d.dst)
+
+    def _accumulate(self, now):
+        t = min(now, self.started_s + self.duration_s)
+        dt = t - self._last_t
+        if dt > 0 and self.pauses:
+            self.paused_s += dt
+            self._last_t = t
+        elif dt > 0:
+            x = self.fleet.counts().astype(float)
+            self._x_area += x * dt
+            self._x2_area += x * x * dt
+            self._last_t = t
+
+    def _finish(self, now):
+        self.finished_s = now
+        if self.onboard is not None:
+            self.onboard.finish(now)
+        for name in self.fleet.boats:
+            seq = self._hold_seq[name] = self._next_seq(name)
+            self._cmd[name].put(Order(seq, "hold"))
+        self.record.add("/daemon/phase", self.clock.now_us, phase="finished",
+                        x=[int(c) for c in self.fleet.counts()])
+
+    @property
+    def done(self):
+        """The mission ran its duration and every hold was acknowledged (or given up)."""
+        return self.finished_s is not None and all(
+            max(self.acked_seq[n], self.failed_seq[n]) >= s for n, s in self._hold_seq.items())
+
+    def check_ready(self, now):
+        """At the readiness timeout: one line naming why the mission did not start."""
+        if self.started_s is not None:
+            return
+        radio = self.presence.peers["radio"]
+        if radio.alive and radio.ready:
+            away = [n for n in self.fleet.boats if self.fleet.counted_at(n) is None]
+            if away:
+                raise DaemonError("; ".join(
+                    f"{n}: not within {self.fleet.capture_radius_m:g} m of any task at the start "
+                    f"(fleet state {self.fleet.state(n)})" for n in away))
+        elif now >= self.ready_timeout_s + 2 * SILENT_S:
+            raise DaemonError(f"allocation: no ready radio bridge on the bus in {now:.1f} s "
+                              f"({'not heard' if not radio.alive else 'its fleet checks fail'}: "
+                              "is `flotilla component radio` running on this site?)")
+
+    # --- what it says at the end ---------------------------------------------
+    def summary(self):
+        span = (self._last_t - self.started_s - self.paused_s) if self.started_s is not None else 0.0
+        mean = self._x_area / span if span > 0 else np.full(self.mission.n_tasks, math.nan)
+        var = self._x2_area / span - mean * mean if span > 0 else mean
+        names = self.mission.task_names
+        return {
+            "switches": int(sum(self.switches.values())),
+            "switches_per_boat": dict(self.switches),
+            "final_counts": dict(zip(names, (int(c) for c in self.fleet.counts()))),
+            "time_average": {n: {"mean": float(m), "variance": float(max(v, 0.0))}
+                             for n, m, v in zip(names, mean, var)},
+            "duration_s": float(span),                  # of switching: paused time left out
+            "paused_s": float(self.paused_s),
+            "policy": self.policy,
+            "transit_aware": self.transit_aware,
+            "started_s": self.started_s,
+            "switching": (getattr(self.mission, "switching", None) or {}).get("mode", "station"),
+            **({"onboard": dict(self.onboard.stats)} if self.onboard is not None else {}),
+        }
+
+    def close(self):
+        self.presence.close()
