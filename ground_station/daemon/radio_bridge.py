@@ -119,7 +119,7 @@ class RadioBridge:
         self.tasks = {t.name: (i, t.position_m) for i, t in enumerate(mission.tasks)}
         self.poses = {}          # system id -> (x, y, yaw, t_s)
         self.bodies_seen = set()
-        self.frame_no = 0
+        self.mocap_frame = 0        # the newest mocap frame number taken (the relay's `frame`)
         self.next_pose_s = 0.0
         self.next_hb_s = 0.0
         self._frame_id = 0
@@ -223,6 +223,7 @@ class RadioBridge:
                     continue
                 seen.add(body_id)
                 poses[boat.system_id] = (pose.x_m, pose.y_m, pose.yaw_rad, now)
+            self.mocap_frame = frame.frame_number
             if ids:
                 self.record.add("/mocap/frame", self.clock.now_us, frame=frame.frame_number,
                                 stamp_s=frame.timestamp_s, boat=ids, x_m=xs, y_m=ys, yaw_rad=yaws,
@@ -234,10 +235,9 @@ class RadioBridge:
         fresh = {s: p[:3] for s, p in self.poses.items() if now - p[3] <= POSE_FRESH_S}
         if not fresh:
             return
-        for msg in P.pose_relay_messages(fresh, self.frame_no):
+        for msg in P.pose_relay_messages(fresh, self.mocap_frame):   # the dialect: its mocap frame
             self._broadcast(msg)
             self.stats.relays_sent += 1
-        self.frame_no += 1
 
     def _read(self, now):
         n = self.ser.in_waiting
