@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from ground_station.commands.run import run_sim  # noqa: E402
-from ground_station.mission.sections import DAEMON_DEFAULTS  # noqa: E402
+from ground_station.daemon.components.allocation import daemon_settings  # noqa: E402
 from ground_station.mission.loader import load_mission  # noqa: E402
 from ground_station.model.master import MasterEquation  # noqa: E402
 from ground_station.model.rates import EdgeRates  # noqa: E402
@@ -68,7 +68,7 @@ TRIALS_PER_MEAN = 5         # the paper's five trials
 
 def capture_margin_m(mission):
     """The mission's daemon.capture_margin_m (what the fleet calls an arrival)."""
-    return {**DAEMON_DEFAULTS, **(mission.daemon or {})}["capture_margin_m"]
+    return daemon_settings(mission)["capture_margin_m"]
 
 def transit_stats(record, mission, started_s, duration_s):
     """Travel as the record shows it: per go command, the seconds from the command to
