@@ -1,4 +1,4 @@
-"""Shared hand-built cases for the model and simulator tests (paper Example 1, MODEL.md); no tests here."""
+"""Shared hand-built cases for the model and simulator tests (paper Example 1, docs/model.md); no tests here."""
 
 import numpy as np
 

@@ -71,7 +71,7 @@ def test_explicit_keys_mean_flow_from_src_to_dst():
         src, dst = (names.index(s) for s in key.split("->"))
         assert m.K[dst, src] == k
     np.testing.assert_allclose(np.diag(m.K), -(m.K.sum(axis=0) - np.diag(m.K)))
-    # MODEL.md: the printed gains nearly balance the target
+    # docs/model.md: the printed gains nearly balance the target
     np.testing.assert_allclose(m.K @ m.target, [0.9, 0.3, -0.9, -0.3], atol=1e-9)
     assert m.gain_source == "explicit" and m.gain_design is None
 

@@ -29,7 +29,7 @@ target: [13, 9, 6, 2]            # E[Xd] (paper)
 # about [13.59, 9.16, 5.47, 1.78], not exactly the target: within 1 robot.
 target_tolerance: 1.0
 
-# Printed k_ij = K[i, j] (1-based) is the flow from task j to task i (MODEL.md),
+# Printed k_ij = K[i, j] (1-based) is the flow from task j to task i (docs/model.md),
 # so k_ij is written "tj->ti" here:
 gains:
   explicit:
@@ -43,6 +43,6 @@ gains:
     "t3->t4": 0.6                # k43
 
 # Printed beta_1..beta_4 (1/(s*robot)). Each edge uses the mean of its two
-# endpoints' betas, in both directions (docs/missions.md, MODEL.md).
+# endpoints' betas, in both directions (docs/missions.md, docs/model.md).
 beta:
   per_task: {t1: 0.05, t2: 0.20, t3: 0.11, t4: 0.052}

@@ -28,7 +28,7 @@ target: [13, 9, 6, 2]            # E[Xd] (paper)
 # about [13.59, 9.16, 5.47, 1.78], not exactly the target: within 1 robot.
 target_tolerance: 1.0
 
-# Printed k_ij = K[i, j] (1-based) is the flow from task j to task i (MODEL.md),
+# Printed k_ij = K[i, j] (1-based) is the flow from task j to task i (docs/model.md),
 # so k_ij is written "tj->ti" here:
 gains:
   explicit:

@@ -3,7 +3,7 @@
 The rates are the model's one rate function (:func:`ground_station.model.rates.edge_rate_pair`,
 ``K[j, i]`` the flow from i to j, one symmetric beta per edge) on the fleet's
 live counts X. Every term of the rate of ``i -> j`` carries a factor ``X_i``,
-so it is ``X_i`` boats each switching at ``rate / X_i`` (MODEL.md,
+so it is ``X_i`` boats each switching at ``rate / X_i`` (docs/model.md,
 "Per-robot switching"); only the boats eligible at ``i`` carry that hazard,
 so the rate the scheduler uses is ``rate(i -> j) * E_i / X_i`` with ``E_i``
 the eligible (or, transit-aware, settled) boats at ``i``. With every boat

@@ -3,7 +3,7 @@
 Under a mission's ``switching: onboard`` the daemon draws no switches. The
 boats draw them (onboard/flotboat/switching.py, the firmware's
 fb_switching.cpp) from the same per-robot rates the allocator uses
-(MODEL.md; the gains and beta go out as float32), and this module:
+(docs/model.md; the gains and beta go out as float32), and this module:
 
 * broadcasts the switching configuration (task centres, circle radius, the
   seed of the boats' generators, the edge table; drivers/mavlink/switching.py)

@@ -1,11 +1,11 @@
 """The ``gains`` and ``beta`` sections, and whether the gains can hold the target.
 
 Directed keys ``"src->dst"`` name the flow from ``src`` to ``dst``, stored as
-``K[dst, src]`` (MODEL.md). Undirected keys ``"a-b"`` name an edge.
+``K[dst, src]`` (docs/model.md). Undirected keys ``"a-b"`` name an edge.
 
 Per-task beta rule: an edge ``{i, j}`` gets ``(beta_i + beta_j) / 2`` and the
 same value serves both directions, so the mean dynamics stay independent of
-beta (MODEL.md, "The beta term, edge by edge").
+beta (docs/model.md, "The beta term, edge by edge").
 """
 
 import re

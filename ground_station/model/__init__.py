@@ -1,1 +1,1 @@
-"""The ensemble model of MODEL.md: rates, gains, moments, exact master equation."""
+"""The ensemble model of docs/model.md: rates, gains, moments, exact master equation."""

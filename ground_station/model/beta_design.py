@@ -6,7 +6,7 @@ beta" open. Here (see docs/beta_design.md):
 **Objective** (:mod:`.beta_objective`): ``f(b)`` = the largest stationary
 ``Var(X_k) / mu_k`` over tasks with a positive stationary mean ``mu_k``, for
 the mission's N; ties go to the lower expected switch rate. The mean
-``mu`` cannot change with beta (MODEL.md: the net flux of an edge does not
+``mu`` cannot change with beta (docs/model.md: the net flux of an edge does not
 depend on it), so only the spread is designed.
 
 **Structure first.** If K balances every edge at the whole-number target
@@ -74,7 +74,7 @@ class BetaDesign:
 def reversal_onset(K, edges, point):
     """Per edge, the smallest beta at which a raw rate is negative at counts ``point``.
 
-    With ``a_ij = X_i (K[j,i] - b X_j)`` (MODEL.md), ``a_ij < 0`` iff
+    With ``a_ij = X_i (K[j,i] - b X_j)`` (docs/model.md), ``a_ij < 0`` iff
     ``X_i > 0`` and ``b > K[j,i] / X_j``. Infinite when an end is empty (no
     beta reverses anything there). Per-robot units: 1/(s*robot).
     """

@@ -1,7 +1,7 @@
 """The objective that beta design minimises, exact or estimated by simulation.
 
 For per-edge betas ``b`` (one value per undirected edge, 1/(s*robot), the
-same in both directions, MODEL.md) let ``pi_b`` be the long-run law of the
+same in both directions, docs/model.md) let ``pi_b`` be the long-run law of the
 counts (the stationary law of the master equation; when the chain has
 several closed classes, the long-run law reached from the mission's initial
 allocation). The stationary mean ``mu`` does not depend on ``b`` (it is the

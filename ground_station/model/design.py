@@ -1,6 +1,6 @@
-"""Gain design, paper eq. 9, read as in MODEL.md.
+"""Gain design, paper eq. 9, read as in docs/model.md.
 
-Find ``K`` with the structure of MODEL.md (``K[i, j] >= 0`` only on edges,
+Find ``K`` with the structure of docs/model.md (``K[i, j] >= 0`` only on edges,
 ``1'K = 0``) with ``diag(K) <= -min_outflow`` and optional upper bounds on
 single directed rates, making the target ``Xd`` stationary: ``min ||K Xd||``.
 

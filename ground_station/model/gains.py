@@ -1,4 +1,4 @@
-"""The gain matrix K of MODEL.md and its checks.
+"""The gain matrix K of docs/model.md and its checks.
 
 ``K[i, j] >= 0`` (i != j) is the rate constant (1/s) of flow from task j to
 task i, nonzero only on edges of the task graph; ``K[j, j] = -sum_i K[i, j]``
@@ -11,7 +11,7 @@ ATOL = 1e-9
 
 
 class GainError(ValueError):
-    """K violates the structure of MODEL.md; the message names the entry."""
+    """K violates the structure of docs/model.md; the message names the entry."""
 
 
 def gain_matrix(n_tasks, directed_rates):
@@ -27,7 +27,7 @@ def gain_matrix(n_tasks, directed_rates):
 
 
 def check_structure(K, edges, names=None):
-    """Raise :class:`GainError` unless K has the structure of MODEL.md on ``edges``."""
+    """Raise :class:`GainError` unless K has the structure of docs/model.md on ``edges``."""
     K = np.asarray(K, dtype=float)
     m = K.shape[0]
     names = list(names) if names is not None else [str(i) for i in range(m)]

@@ -1,4 +1,4 @@
-"""The exact master equation of the ensemble (MODEL.md) on the count simplex.
+"""The exact master equation of the ensemble (docs/model.md) on the count simplex.
 
 States are the count vectors ``x`` with ``sum(x) = N`` over ``M`` tasks:
 ``C(N+M-1, M-1)`` of them. Each state has an index (its colex rank, see

@@ -1,4 +1,4 @@
-"""Mean and second-moment dynamics of the ensemble (MODEL.md, "Second moments").
+"""Mean and second-moment dynamics of the ensemble (docs/model.md, "Second moments").
 
 Mean (paper eq. 7): ``dm/dt = K m``; it holds whatever beta is, reversal
 included, because the net flux on an edge never depends on beta.

@@ -1,4 +1,4 @@
-"""The one rate function of the ensemble (MODEL.md, "The beta term, edge by edge").
+"""The one rate function of the ensemble (docs/model.md, "The beta term, edge by edge").
 
 Every consumer (exact master equation, moment checks, the stochastic
 simulator, the live allocator) takes its transition rates from here, so the

@@ -67,7 +67,7 @@ def markdown(results, rows, runs, seed, wall_s):
              f" --runs {runs} --seed {seed}`; do not edit by hand. -->",
              "",
              "Paper: Silva, Edwards, Hsieh, *Proportional Control for Stochastic Regulation on "
-             "Allocation of Multi-Robots*. Model reading: MODEL.md. Missions: config/missions/.",
+             "Allocation of Multi-Robots*, arXiv:2212.09816 (2022). Model reading: docs/model.md. Missions: config/missions/.",
              "",
              "How each column is computed:",
              "",
@@ -98,7 +98,7 @@ def markdown(results, rows, runs, seed, wall_s):
     lines += ["- The paper's figures come from short single-run samples (Example 1: 130 samples of one run "
               "for t > 2 s; Table 1: 160 samples) or five real trials: the paper-style column shows how "
               "far such a sample wanders under the model.",
-              "- Table 1's paper betas are per task; each edge uses the mean of its two endpoints (MODEL.md).",
+              "- Table 1's paper betas are per task; each edge uses the mean of its two endpoints (docs/model.md).",
               ] + _tank_ratio(results) + [
               "",
               "## Beta against team size (Table 1, exact)",

@@ -5,7 +5,7 @@
     result.switches          # (R,) task changes per run over [0, horizon]
     result.stationary()      # time-averaged mean/variance over [after, horizon]
 
-``K`` is the gain matrix of MODEL.md (``K[i, j]``: rate constant, 1/s, of flow
+``K`` is the gain matrix of docs/model.md (``K[i, j]``: rate constant, 1/s, of flow
 j -> i), ``beta`` the symmetric per-edge matrix (1/(s*robot)), ``edges`` the
 undirected task graph. Replica ``r`` of a seed is the same whatever ``runs``,
 the chunk size or the thread count (see :mod:`.prng`).

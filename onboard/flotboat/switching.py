@@ -5,7 +5,7 @@ switching") the station sends the configuration (FLOTILLA_SWITCH_TASKS: task
 centres, circle radius, seed; FLOTILLA_SWITCH_EDGES: per edge {i, j} the
 gains K[j,i], K[i,j] (1/s) and beta (1/(s*robot))) and the live counts X
 (FLOTILLA_COUNTS, with an epoch that changes with X).  A boat at task i
-leaves for a neighbour j at the per-robot rate of MODEL.md::
+leaves for a neighbour j at the per-robot rate of docs/model.md::
 
     a_ij = K[j,i] X_i - beta X_i X_j        a_ji = K[i,j] X_j - beta X_i X_j
     rate(i -> j) = max(a_ij, 0) + max(-a_ji, 0),  per robot: rate / X_i
