@@ -117,3 +117,54 @@ def test_installed_flotilla_executable(server):
     report = json.loads(proc.stdout)
     assert report["frames"] == 20
     assert {b["name"] for b in report["rigid_bodies"]} == set(NAMES.values())
+
+
+def _stop_streaming_after(srv, delay_s, resume_after_s=None):
+    import threading
+    import time
+
+    def go():
+        time.sleep(delay_s)
+        srv.streaming = False
+        if resume_after_s is not None:
+            time.sleep(resume_after_s)
+            srv.streaming = True
+    t = threading.Thread(target=go, daemon=True)
+    t.start()
+    return t
+
+
+def test_watch_says_so_when_the_stream_dies_inside_the_window(capsys):
+    # Motive stops broadcasting 0.3 s into a 1.5 s window and still answers commands:
+    # the frames that came have a fine rate, but the watch must not call that healthy
+    with VirtualNatNetServer(NAMES, poses, rate_hz=120) as srv:
+        t = _stop_streaming_after(srv, 0.3)
+        rc = main(["mocap", "watch", "--command-port", str(srv.command_port), "--seconds", "1.5",
+                   "--json"])
+        t.join()
+    cap = capsys.readouterr()
+    report = json.loads(cap.out)
+    assert rc == 4
+    assert cap.err.count("\n") == 1 and "the stream went silent for" in cap.err
+    assert len(report["gaps"]) == 1
+    gap = report["gaps"][0]
+    assert gap["from_s"] < 0.5 and gap["length_s"] > 0.9
+    assert report["window_rate_hz"] < 0.5 * report["rate_hz"]
+
+
+def test_watch_reports_a_silence_that_ends_before_the_window_does(capsys):
+    with VirtualNatNetServer(NAMES, poses, rate_hz=120) as srv:
+        t = _stop_streaming_after(srv, 0.2, resume_after_s=0.5)
+        rc = main(["mocap", "watch", "--command-port", str(srv.command_port), "--seconds", "1.2"])
+        t.join()
+    cap = capsys.readouterr()
+    assert rc == 4
+    warn = [ln for ln in cap.out.splitlines() if ln.startswith("warning")]
+    assert len(warn) == 1 and "no frame for 0." in warn[0] and "did not come back" not in warn[0]
+
+
+def test_a_steady_stream_has_no_gaps(server, capsys):
+    rc = main(["mocap", "watch", "--command-port", str(server.command_port), "--seconds", "0.5",
+               "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert rc == 0 and report["gaps"] == [] and report["window_rate_hz"] > 200

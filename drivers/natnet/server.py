@@ -100,6 +100,9 @@ class VirtualNatNetServer:
         self._thread = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
+        # False: frames stop (Motive's Broadcast Frame Data turned off, a camera hub
+        # unplugged) while commands are still answered
+        self.streaming = True
 
     # ------------------------------------------------------------ content
 
@@ -238,7 +241,8 @@ class VirtualNatNetServer:
         while not self._stop.is_set():
             now = self.clock()
             if now >= next_due:
-                self.send_frame()
+                if self.streaming:
+                    self.send_frame()
                 next_due += self.period_s
                 if now - next_due > self.period_s:
                     next_due = now + self.period_s      # fell behind: do not burst

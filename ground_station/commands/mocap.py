@@ -3,6 +3,7 @@
 import argparse
 import json
 import math
+import sys
 import time
 
 from ground_station.errors import FlotillaError, UsageError
@@ -30,6 +31,11 @@ Tank frame: x along the long side, y to its left, z up (metres); yaw in
 degrees (radians in --json) counter-clockwise from +x. Motive's default Y-up
 axes map as x_tank = x, y_tank = -z (--up-axis z if Motive streams Z-up).
 Each boat's rigid body must have its local +x pointing to the bow.
+
+Exit status: 0 when frames came all through the window; 4 when nothing
+answers, no frame arrives, or the stream went silent inside the window for
+longer than --gap (the report is still printed, with where the silence was:
+the rate of the frames that came says nothing about the frames that did not).
 
 If nothing answers: check in Motive's streaming settings that Broadcast Frame
 Data is on, the Local Interface is the network facing this computer (not
@@ -60,6 +66,9 @@ def add_arguments(parser):
                    help="stop after S seconds (default 2, or none when --frames is given)")
     p.add_argument("--timeout", type=positive(float), default=2.0, metavar="S",
                    help="give up when the server is silent this long (default 2 s)")
+    p.add_argument("--gap", type=positive(float), default=0.25, metavar="S",
+                   help="a silence longer than S seconds inside the window is the stream dying "
+                        "(default 0.25 s: 30 frames at 120 Hz)")
     p.add_argument("--mission", metavar="MISSION", help="take defaults from this mission's mocap section")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
 
@@ -98,6 +107,7 @@ def watch(args, clock=time.monotonic):
     first = last = None          # (local s, mocap s, frame number)
     missed = 0
     stalled = False
+    gaps = []                    # (start s into the window, length s) of silences > --gap
     try:
         info = source.connect()
         client = source.client
@@ -118,6 +128,8 @@ def watch(args, clock=time.monotonic):
             frame = source.poll(max(0.0, min(budget, 0.25)))
             if frame is None:
                 continue
+            if frame.received_s - last_arrival > args.gap and frames:
+                gaps.append((last_arrival - start, frame.received_s - last_arrival))
             last_arrival = frame.received_s
             if last is not None and frame.frame_number > last[2] + 1:
                 missed += frame.frame_number - last[2] - 1
@@ -129,7 +141,10 @@ def watch(args, clock=time.monotonic):
                 b["frames"] += 1
                 b["valid_frames"] += int(pose.valid)
                 b["pose"] = pose
-        elapsed = clock() - start
+        end = clock()
+        elapsed = end - start
+        if frames and end - last_arrival > args.gap:       # silent up to the end (or the timeout)
+            gaps.append((last_arrival - start, end - last_arrival))
         names = source.rigid_body_names
         stats = client.stats
         where = (f"{client.transport} {client.multicast_group}:{client.data_port}"
@@ -162,6 +177,9 @@ def watch(args, clock=time.monotonic):
         "dropped": sum(stats["dropped"].values()),
         "dropped_by_reason": dict(stats["dropped"]),
         "stalled": stalled,
+        "window_rate_hz": frames / elapsed if elapsed > 0 else None,
+        "gap_s": args.gap,
+        "gaps": [{"from_s": round(a, 3), "length_s": round(b, 3)} for a, b in gaps],
         "notes": list(client.notes),
         "rigid_bodies": [],
     }
@@ -195,14 +213,17 @@ def render(report):
         + (f" {report['multicast_group']}" if report["multicast_group"] else "")
         + f"  data port {report['data_port']}  up axis {report['up_axis']}",
         f"frames     {report['frames']} in {report['seconds']:.2f} s  "
-        f"rate {_fmt(report['rate_hz'], '.1f')} Hz (stream clock {_fmt(report['stream_rate_hz'], '.1f')} Hz)"
+        f"rate {_fmt(report['rate_hz'], '.1f')} Hz (stream clock {_fmt(report['stream_rate_hz'], '.1f')} Hz,"
+        f" window {_fmt(report['window_rate_hz'], '.1f')} Hz)"
         f"  missed {report['missed_frames']}",
         f"dropped    {report['dropped']}"
         + (" (" + ", ".join(f"{k} {v}" for k, v in sorted(report["dropped_by_reason"].items())) + ")"
            if report["dropped"] else ""),
     ]
-    if report["stalled"]:
-        lines.append("warning    the stream went silent before the end")
+    for g in report["gaps"]:
+        lines.append(f"warning    no frame for {g['length_s']:.2f} s from {g['from_s']:.2f} s into the "
+                     f"{report['seconds']:.2f} s window (over {report['gap_s']:g} s: the stream died"
+                     + (" and did not come back)" if report["stalled"] else ")"))
     for note in report["notes"]:
         lines.append(f"note       {note}")
     lines.append("rigid bodies (tank frame: x, y metres; yaw degrees CCW from +x)")
@@ -229,4 +250,10 @@ def run(args):
         print(json.dumps(report, sort_keys=True))
     else:
         print(render(report))
+    if report["gaps"]:
+        g = max(report["gaps"], key=lambda g: g["length_s"])
+        print(f"flotilla mocap: the stream went silent for {g['length_s']:.2f} s, {g['from_s']:.2f} s "
+              f"into the {report['seconds']:.2f} s window ({report['frames']} frames, "
+              f"{_fmt(report['window_rate_hz'], '.1f')} Hz over the window)", file=sys.stderr)
+        return 4
     return 0
