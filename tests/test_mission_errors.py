@@ -209,13 +209,33 @@ CASES = [
          "per_task: [", "beta.per_task", "must be a mapping {task: beta}, got a list", "per-task-not-mapping"),
     case(EX1, [("team: {N: 30}", "team: {}")], "team: {}", "team", "needs N (number of robots) or boats",
          "team-empty"),
-    case(EX1, [("team: {N: 30}", "team: {N: 0}")], "team: {N: 0}", "team.N", "must be >= 1, got 0", "team-zero"),
+    case(EX1, [("team: {N: 30}", "team: {N: 0}")], "team: {N: 0}", "team.N", "must be in 1..1000000, got 0", "team-zero"),
     case(EX1, [("target_tolerance: 1.0", "target_tolerance: -1")], "target_tolerance: -1",
          "target_tolerance", "must be >= 0 robots", "tolerance-negative"),
     # --- top-level numbers
     case(TANK, [("duration_s: 240", "duration_s: 0")], "duration_s: 0", "duration_s", "must be > 0 s", "duration-zero"),
     case(TANK, [("circle_radius_m: 0.25", "circle_radius_m: -0.25")], "circle_radius_m: -0.25",
          "circle_radius_m", "must be > 0 m", "radius-negative"),
+    # --- hostile input, by class (issue 11): characters, nesting, size of numbers, YAML 1.1
+    case(TANK, [("name: tank_experiment", "name: tank\x00experiment")], "tank\x00experiment", "yaml",
+         "unacceptable character #x0000", "nul-character"),
+    case(TANK, [("duration_s: 240", "duration_s: 24\x070")], "duration_s: 24", "yaml",
+         "unacceptable character #x0007", "control-character"),
+    case(TANK, [("circle_radius_m: 0.25", "circle_radius_m: " + "[" * 300 + "]" * 300)],
+         "circle_radius_m: [[[", "circle_radius_m" + "[0]" * 32, "nested more than 32 levels deep",
+         "nested-300-levels"),
+    case(TANK, [("duration_s: 240", "duration_s: " + "9" * 400)], "duration_s: 999", "duration_s",
+         "integer of 400 characters is too large", "integer-400-digits"),
+    case(EX1, [("team: {N: 30}", "team: {N: 9223372036854775808}")], "team: {N: 9",
+         "team.N", "must be in 1..1000000, got 9223372036854775808", "team-above-2-63"),
+    case(EX1, [('"t2->t1": 2.1', '"t2->t1": 1e308')], '"t2->t1": 1e308', 'gains.explicit."t2->t1"',
+         "must be at most 1e+09 in magnitude", "gain-1e308"),
+    case(EX1, [('"t2->t1": 2.1', '"t2->t1": 1e150')], '"t2->t1": 1e150', 'gains.explicit."t2->t1"',
+         "must be at most 1e+09 in magnitude", "gain-1e150"),
+    case(EX1, [("team: {N: 30}", "team: {N: 030}")], "team: {N: 030}", "team.N",
+         "leading zero, which YAML 1.1 reads as octal (24)", "yaml11-octal"),
+    case(TANK, [("duration_s: 240", "duration_s: 4:00")], "duration_s: 4:00", "duration_s",
+         "base-60", "yaml11-sexagesimal"),
 ]
 
 
@@ -326,3 +346,37 @@ def test_recursive_and_exploding_aliases(tmp_path, capsys):
     assert main(["check", str(bomb)]) == 2
     err = capsys.readouterr().err
     assert re.match(rf"{re.escape(str(bomb))}:\d+: a\d+(\[\d+\])*: more than 100000 values", err), err
+
+
+def test_yaml_12_exponent_floats_are_numbers(tmp_path, capsys):
+    """PyYAML (YAML 1.1) reads ``1e-3`` as text; a mission reads it as the number it is."""
+    path, _ = _mutate(tmp_path, TANK, [("beta: 0.005", "beta: 5e-3")])
+    assert main(["check", str(path)]) == 0
+    assert "scalar: 0.005" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero", "directory", "50-MB"])
+def test_files_that_are_not_missions_are_refused_at_once(tmp_path, kind):
+    """A FIFO would block the read for ever and /dev/zero fill memory: refused by stat, in
+    bounded time (a subprocess with a timeout, so a regression fails instead of hanging)."""
+    import os
+
+    if kind == "fifo":
+        path = tmp_path / "pipe.yaml"
+        os.mkfifo(path)
+        want = "is a FIFO"
+    elif kind == "dev-zero":
+        path, want = Path("/dev/zero"), "is a device"
+    elif kind == "directory":
+        path, want = tmp_path, "is a directory"
+    else:
+        path = tmp_path / "big.yaml"
+        with open(path, "wb") as fh:
+            fh.write((MISSIONS / TANK).read_bytes())
+            fh.truncate(50 * 1024 * 1024)       # sparse: 50 MB without writing them
+        want = "a mission file is at most 1048576 bytes"
+    proc = subprocess.run([sys.executable, "-m", "ground_station.cli", "check", str(path)],
+                          capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith(f"{path}:0: file: ")
+    assert want in proc.stderr

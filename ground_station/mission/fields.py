@@ -66,6 +66,11 @@ def sequence(node, length=None, min_len=0, what="a list"):
     return node.value
 
 
+# No quantity in a mission comes near this (a gain of 1e9 1/s, 1e9 m, 32 years): beyond
+# it the linear algebra of the design and the moments overflows instead of failing clearly.
+MAX_MAGNITUDE = 1e9
+
+
 def _is_number(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -76,9 +81,15 @@ def number(node, lo=None, hi=None, lo_open=False, unit=""):
     u = f" {unit}" if unit else ""
     if node.kind != "scalar" or not _is_number(v):
         raise node.error(f"must be a number{u}, got {describe(node)}")
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:
+        raise node.error(f"must be at most {MAX_MAGNITUDE:g} in magnitude{u}, got an integer "
+                         f"of {len(str(node.value))} digits") from None
     if not math.isfinite(v):
         raise node.error(f"must be a finite number{u}, got {node.value!r}")
+    if abs(v) > MAX_MAGNITUDE:
+        raise node.error(f"must be at most {MAX_MAGNITUDE:g} in magnitude{u}, got {v:g}")
     if lo is not None and (v <= lo if lo_open else v < lo):
         bound = f"> {lo:g}" if lo_open else f">= {lo:g}"
         raise node.error(f"must be {bound}{u}, got {v:g}")

@@ -31,6 +31,9 @@ IDENT = r"[a-z0-9_-]+"
 TASK_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 BOAT_NAME = r"[A-Za-z0-9_-]+"
 XBEE_BROADCAST = 0xFFFF
+# Far beyond any fleet (the soak runs 1,000 boats); above it the counts and the
+# master-equation sizes stop being numbers a computer can hold.
+MAX_ROBOTS = 1_000_000
 
 
 def load_mission(path):
@@ -147,7 +150,7 @@ def read_team(node):
     boats = read_boats(m["boats"]) if "boats" in m else []
     if "N" not in m:
         return len(boats), boats
-    n = f.integer(m["N"], 1, what="a whole number of robots (>= 1)")
+    n = f.integer(m["N"], 1, MAX_ROBOTS, what="a whole number of robots (>= 1)")
     if boats and n != len(boats):
         raise m["N"].error(f"N is {n} but {len(boats)} boats are listed")
     return n, boats

@@ -8,7 +8,9 @@ it and its dotted field path (``tasks[2].position_m``,
 not a silent overwrite as in ``yaml.safe_load``.
 """
 
+import os
 import re
+import stat
 
 import yaml
 
@@ -73,14 +75,50 @@ def _line_of(text, index):
     return text.count("\n", 0, max(0, index)) + 1
 
 
+class MissionLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, with YAML 1.2's floats: ``1e-3`` is a number.
+
+    YAML 1.1 (what PyYAML implements) needs a dot in a float, so ``beta: 1e-3``
+    would load as the text "1e-3". A resolver for the exponent forms fixes the
+    class; the copy keeps ``yaml.SafeLoader`` itself unchanged for everyone else.
+    """
+
+
+MissionLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+MissionLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+\Z"),
+    list("-+0123456789"))
+
+
+MAX_BYTES = 1 << 20   # a mission is a few kilobytes; a megabyte is a wrong file, not a mission
+MAX_DEPTH = 32        # a mission nests four or five levels
+
+
 def parse_file(path):
-    """Read and parse the mission file at ``path`` into a :class:`Node` tree."""
+    """Read and parse the mission file at ``path`` into a :class:`Node` tree.
+
+    Only a regular file of at most :data:`MAX_BYTES` is read: a FIFO or a
+    device (``/dev/zero``) would hang or fill memory, so they are refused by
+    what ``stat`` says before anything is read.
+    """
     source = str(path)
     try:
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
+                    else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+                    else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+            raise MissionError(source, 0, "file", f"is {kind}, not a mission file")
+        if st.st_size > MAX_BYTES:
+            raise MissionError(source, 0, "file", f"is {st.st_size} bytes; a mission file is at most "
+                                                  f"{MAX_BYTES} bytes (is this the right file?)")
         with open(path, "rb") as fh:
-            data = fh.read()
+            data = fh.read(MAX_BYTES + 1)
     except OSError as err:
         raise MissionError(source, 0, "file", f"cannot read: {err.strerror or err}") from None
+    if len(data) > MAX_BYTES:       # grew between stat and read
+        raise MissionError(source, 0, "file", f"is over {MAX_BYTES} bytes; a mission file is not")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -90,10 +128,20 @@ def parse_file(path):
 
 
 def parse_text(text, source):
-    loader = yaml.SafeLoader(text)
+    try:
+        # the reader checks every character when it is made: NUL and control characters
+        loader = MissionLoader(text)
+    except yaml.reader.ReaderError as err:
+        raise MissionError(source, _line_of(text, err.position), "yaml",
+                           _one_line(f"unacceptable character #x{err.character:04x} (control "
+                                     "characters and NUL are not allowed in a mission)"
+                                     if isinstance(err.character, int) else str(err))) from None
     try:
         try:
             root = loader.get_single_node()
+        except RecursionError:
+            raise MissionError(source, 0, "yaml", f"nested too deeply (a mission nests at most "
+                                                  f"{MAX_DEPTH} levels)") from None
         except yaml.MarkedYAMLError as err:
             mark = err.problem_mark or err.context_mark
             line = mark.line + 1 if mark is not None else 0
@@ -109,7 +157,7 @@ def parse_text(text, source):
             raise MissionError(source, 0, "yaml", _one_line(str(err))) from None
         if root is None:
             raise MissionError(source, 1, "mission", "file is empty; expected a mapping of mission keys")
-        return _Converter(loader, source).convert(root, root.start_mark.line + 1, "")
+        return _Converter(loader, source).convert(root, root.start_mark.line + 1, "", 0)
     finally:
         loader.dispose()
 
@@ -124,12 +172,15 @@ class _Converter:
         self.count = 0
         self.open = set()  # ids of collection nodes being converted (recursive aliases)
 
-    def convert(self, node, key_line, path):
+    def convert(self, node, key_line, path, depth):
         line = node.start_mark.line + 1
         self.count += 1
         if self.count > MAX_NODES:
             raise MissionError(self.source, line, path or "mission",
                                f"more than {MAX_NODES} values (aliases expanding too far?)")
+        if depth > MAX_DEPTH:
+            raise MissionError(self.source, line, path or "mission",
+                               f"nested more than {MAX_DEPTH} levels deep")
         if isinstance(node, yaml.ScalarNode):
             value = _construct(self.loader, node, path, self.source)
             return Node("scalar", value, line, key_line, path, self.source)
@@ -138,14 +189,14 @@ class _Converter:
         self.open.add(id(node))
         try:
             if isinstance(node, yaml.MappingNode):
-                return Node("map", self._mapping(node, path), line, key_line, path, self.source)
-            items = [self.convert(item, item.start_mark.line + 1, f"{path}[{i}]")
+                return Node("map", self._mapping(node, path, depth), line, key_line, path, self.source)
+            items = [self.convert(item, item.start_mark.line + 1, f"{path}[{i}]", depth + 1)
                      for i, item in enumerate(node.value)]
             return Node("seq", items, line, key_line, path, self.source)
         finally:
             self.open.discard(id(node))
 
-    def _mapping(self, node, path):
+    def _mapping(self, node, path, depth):
         out = {}
         for knode, vnode in node.value:
             kline = knode.start_mark.line + 1
@@ -160,16 +211,50 @@ class _Converter:
             if key in out:
                 raise MissionError(self.source, kline, cpath,
                                    f"duplicate key (first given on line {out[key].key_line})")
-            out[key] = self.convert(vnode, kline, cpath)
+            out[key] = self.convert(vnode, kline, cpath, depth + 1)
         return out
 
 
+_INT_TAG = "tag:yaml.org,2002:int"
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_LEADING_ZERO = re.compile(r"[-+]?0[0-9_]+\Z")
+MAX_INT = 2 ** 64 - 1     # the widest field is a 64-bit XBee address
+
+
+def _numeric_surprise(node):
+    """Why a YAML 1.1 number reads as something the writer did not mean, or None.
+
+    PyYAML follows YAML 1.1: ``020`` is octal 16 and ``4:00`` is base 60 (240).
+    Neither is what a person writing a mission means, and both used to load
+    silently; explicit ``0o20``, ``0x10`` and ``0b10`` stay allowed.
+    """
+    text = node.value
+    if node.tag == _INT_TAG and _LEADING_ZERO.match(text):
+        return (f"{text!r} has a leading zero, which YAML 1.1 reads as octal "
+                f"({int(text.replace('_', ''), 8) if set(text.lstrip('+-')) <= set('01234567_') else '?'}); "
+                "a number is written without it, and text (an address) must be quoted")
+    if node.tag in (_INT_TAG, _FLOAT_TAG) and ":" in text:
+        return f"{text!r} reads as a base-60 number in YAML 1.1; write the plain number or quote it"
+    return None
+
+
 def _construct(loader, node, path, source):
+    if isinstance(node, yaml.ScalarNode) and node.tag in (_INT_TAG, _FLOAT_TAG):
+        surprise = _numeric_surprise(node)
+        if surprise:
+            raise MissionError(source, node.start_mark.line + 1, path or "mission", surprise)
+        if node.tag == _INT_TAG and len(node.value) > 40:       # before int() of a huge literal
+            raise MissionError(source, node.start_mark.line + 1, path or "mission",
+                               f"integer of {len(node.value)} characters is too large (at most {MAX_INT})")
     try:
-        return loader.construct_object(node, deep=True)
+        value = loader.construct_object(node, deep=True)
     except yaml.constructor.ConstructorError as err:
         raise MissionError(source, node.start_mark.line + 1, path or "mission",
                            _one_line(err.problem or str(err))) from None
     except ValueError as err:  # e.g. a malformed timestamp
         raise MissionError(source, node.start_mark.line + 1, path or "mission",
                            _one_line(f"cannot read value {node.value!r}: {err}")) from None
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_INT:
+        raise MissionError(source, node.start_mark.line + 1, path or "mission",
+                           f"integer {value} is too large (at most {MAX_INT})")
+    return value
