@@ -284,3 +284,12 @@ def test_boat_line_counts_rx64_frames_of_the_broadcasts(tmp_path):
     tx = sum(_stream(b, n)["frames_per_s"] / 4 * (_stream(b, n)["mavlink_bytes_per_frame"] + 15)
              for n in ("boat_heartbeat", "boat_status", "command_ack"))
     assert b["boat_line"]["tx_bytes_per_s"] == pytest.approx(tx)
+
+
+def test_a_team_beyond_the_mavlink_id_space_is_one_line_not_a_traceback(tmp_path, capsys):
+    path = write_mission(tmp_path, n=400)
+    assert main(["link-budget", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"{path}:0: team.N: 400 boats")
+    assert "1..254" in err
+    assert main(["link-budget", str(path), "--boats", "16"]) == 0      # part of it still budgets

@@ -216,6 +216,10 @@ CASES = [
     case(TANK, [("duration_s: 240", "duration_s: 0")], "duration_s: 0", "duration_s", "must be > 0 s", "duration-zero"),
     case(TANK, [("circle_radius_m: 0.25", "circle_radius_m: -0.25")], "circle_radius_m: -0.25",
          "circle_radius_m", "must be > 0 m", "radius-negative"),
+    case(TANK, [("  - {name: t2, position_m: [3.5, 0.75]}\n", ""),
+                ("  - {name: t3, position_m: [3.5, 2.25]}\n", ""),
+                ("  - {name: t4, position_m: [1.0, 2.25]}\n", "")], "tasks:", "tasks",
+         "must have at least 2 entries, got 1", "one-task"),
     # --- hostile input, by class (issue 11): characters, nesting, size of numbers, YAML 1.1
     case(TANK, [("name: tank_experiment", "name: tank\x00experiment")], "tank\x00experiment", "yaml",
          "unacceptable character #x0000", "nul-character"),

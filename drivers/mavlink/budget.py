@@ -50,7 +50,7 @@ import numpy as np
 from drivers.xbee import airtime as air
 from drivers.xbee import frames as xf
 from drivers.xbee.link import RF_PAYLOAD_LIMIT, rx_frame_data, tx_frame_data, tx_status_frame_data
-from drivers.errors import FlotillaError
+from drivers.errors import FlotillaError, MissionError
 
 from . import messages as M
 from . import switching as SW
@@ -69,10 +69,16 @@ class BudgetError(FlotillaError):
     """The mission's radio section cannot be budgeted (unknown module, bad rate)."""
 
 
-def _boat_addresses(mission):
-    """``[(system_id, xbee64)]``; a team given as N gets ids 1..N and Digi-style addresses."""
+def _boat_addresses(mission, n_boats=None):
+    """``[(system_id, xbee64)]``; a team given as N (or ``n_boats``) gets ids 1..N and Digi-style addresses."""
     if mission.boats:
         return [(b.system_id, b.xbee_address) for b in mission.boats]
+    if n_boats is not None:
+        return [(i, _DIGI_OUI | 0x40A1B200 | i) for i in range(1, int(n_boats) + 1)]
+    if mission.n_robots > 254:
+        raise MissionError(mission.source, 0, "team.N",
+                           f"{mission.n_robots} boats cannot share one radio fleet: MAVLink system "
+                           "ids are 1..254 (split the fleet, or budget part of it with --boats K)")
     return [(i, _DIGI_OUI | 0x40A1B200 | i) for i in range(1, mission.n_robots + 1)]
 
 
@@ -106,11 +112,11 @@ class _Framer:
 class _Sampler:
     """Builds the representative encoded frames of each stream."""
 
-    def __init__(self, mission, signing, framer, rng):
+    def __init__(self, mission, signing, framer, rng, n_boats=None):
         key = _KEY if signing else None
         clock = lambda: _FIXED_UNIX_S  # noqa: E731  (timestamps still advance per frame)
         self.gcs = MavlinkEndpoint(M.GCS_SYSTEM_ID, M.GCS_COMPONENT_ID, key, clock=clock)
-        self.boats = _boat_addresses(mission)
+        self.boats = _boat_addresses(mission, n_boats)
         self.boat_ep = {s: MavlinkEndpoint(s, M.BOAT_COMPONENT_ID, key, clock=clock) for s, _ in self.boats}
         self.mission = mission
         self.framer = framer
@@ -356,7 +362,7 @@ def link_budget(mission, n_boats=None, limit=LOAD_LIMIT, seed=0, sample_frames=S
     framer = _Framer(module, api_mode)
     framer.baud = baud
     rng = np.random.default_rng(seed)
-    sampler = _Sampler(mission, signing, framer, rng)
+    sampler = _Sampler(mission, signing, framer, rng, n_boats)
     if n_boats is None:
         sysids = [s for s, _ in sampler.boats]
         n = len(sysids)

@@ -90,7 +90,9 @@ def load_mission(path):
 def read_tasks(node, radius):
     """Tasks in file order; names unique, positions finite, circles not overlapping."""
     tasks = []
-    for item in f.sequence(node, min_len=1, what="a list of tasks"):
+    # one task has nothing to allocate and no edge to switch on (the model needs a
+    # connected graph of at least two tasks; design and simulate used to crash on it)
+    for item in f.sequence(node, min_len=2, what="a list of at least two tasks"):
         m = f.mapping(item, ("name", "position_m"), ("name", "position_m"),
                       what="a task {name: ..., position_m: [x, y]}")
         name = f.string(m["name"], TASK_NAME, "a task name (letters, digits, _; not starting with a digit)")
