@@ -1,6 +1,8 @@
 """``flotilla simulate``: JSON report, reproducibility, plot, and one-line errors."""
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -147,3 +149,46 @@ def test_auto_beta_says_it_is_designing_on_a_terminal(monkeypatch, capsys):
     tty.parts.clear()
     assert main(["design", "config/missions/paper_table1_n16_auto.yaml"]) == 0
     assert "design: designing the betas" in "".join(tty.parts)
+
+
+def test_piped_progress_says_how_far_a_long_run_is(monkeypatch, capsys):
+    """Into a pipe there is no bar; a long run still prints where it is (issue 11: an
+    absurd horizon used to run on in silence)."""
+    import ground_station.commands.simulate as cmd
+
+    monkeypatch.setattr(cmd, "PIPE_AFTER_S", 0.0)
+    monkeypatch.setattr(cmd, "PIPE_EVERY_S", 0.15)
+    assert main(["simulate", EX1, "--runs", "2", "--horizon", "500000", "--threads", "1"]) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "of the simulated time" in ln]
+    assert len(lines) >= 2, lines
+    done = [float(ln.split("(")[1].split(" of ")[0]) for ln in lines]
+    assert done == sorted(done) and 0 < done[-1] <= 2       # in runs, and it grows
+    assert "s left" in lines[-1]
+
+
+def test_ctrl_c_stops_a_simulation_inside_the_kernel():
+    """SIGINT while the compiled kernel runs a 1e9 s horizon: exit 130 within seconds
+    (before, only SIGTERM stopped it: the handler could not run inside the kernel).
+    The first piped progress line (about 5 s in) proves the kernel is running."""
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "ground_station.cli", "simulate", EX1, "--runs", "1",
+                             "--horizon", "1e9"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        import selectors
+
+        sel = selectors.DefaultSelector()
+        sel.register(proc.stderr, selectors.EVENT_READ)
+        assert sel.select(timeout=60), "no progress line within 60 s"
+        first = proc.stderr.readline()          # the kernel ticks (or the process ended)
+        assert "of the simulated time" in first, first
+        proc.send_signal(signal.SIGINT)
+        sent = time.monotonic()
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == 130, err
+    assert time.monotonic() - sent < 5.0
+    assert "interrupted" in err

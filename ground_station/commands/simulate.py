@@ -3,6 +3,7 @@
 import json
 import math
 import sys
+import time
 
 import numpy as np
 
@@ -38,7 +39,8 @@ Examples:
 
 DEFAULT_RUNS = 1000
 DEFAULT_POINTS = 101
-PROGRESS_CHUNKS = 40
+PIPE_AFTER_S = 5.0     # a piped run says nothing for this long ...
+PIPE_EVERY_S = 10.0    # ... then one progress line this often
 MAX_GRID_BYTES = 2 * 1024 ** 3  # the (runs, points, tasks) int32 output grid is held in memory
 
 
@@ -58,7 +60,8 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     parser.add_argument("--plot", metavar="FILE.png", default=None,
                         help="draw run 0 as dots and the mean ODE as lines (as the paper's Figure 2)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress (a bar on a terminal; a line every 10 s into a pipe after 5 s)")
 
 
 def _beta(mission, quiet=False):
@@ -99,14 +102,38 @@ def _default_after(mission, runs, horizon):
     return min(settle, horizon / 2), settle
 
 
-def _progress(args, runs):
-    """(callback or None, chunk size, closer) for a tqdm bar on stderr."""
-    if args.quiet or not sys.stderr.isatty() or runs < 2 * PROGRESS_CHUNKS:
-        return None, None, lambda: None
-    from tqdm import tqdm
+def _progress(args, runs, clock=time.monotonic):
+    """(watch callback or None, closer): progress of the simulated time, on stderr.
 
-    bar = tqdm(total=runs, unit="run", file=sys.stderr, desc="simulate", leave=False)
-    return bar.update, max(1, runs // PROGRESS_CHUNKS), bar.close
+    A terminal gets a bar (runs, fractional while a run is under way); a pipe or
+    a file gets one line every :data:`PIPE_EVERY_S` once the run has taken
+    longer than :data:`PIPE_AFTER_S`, so a long simulation is never silent.
+    ``--quiet`` turns both off.
+    """
+    if args.quiet:
+        return None, lambda: None
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=runs, unit="run", file=sys.stderr, desc="simulate", leave=False,
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total_fmt} [{elapsed}<{remaining}]")
+
+        def draw(done):
+            bar.n = min(done, runs)
+            bar.refresh()
+        return draw, bar.close
+    start = clock()
+    said = [start + PIPE_AFTER_S - PIPE_EVERY_S]
+
+    def say(done):
+        now = clock()
+        if now - said[0] >= PIPE_EVERY_S:
+            said[0] = now
+            frac = done / runs
+            left = f", about {(now - start) * (1 - frac) / frac:.3g} s left" if frac > 0 else ""
+            print(f"simulate: {100.0 * frac:.3g}% of the simulated time ({done:.3g} of {runs} runs) "
+                  f"in {now - start:.0f} s{left}", file=sys.stderr, flush=True)
+    return say, lambda: None
 
 
 def _nan_to_none(values):
@@ -200,11 +227,10 @@ def run(args):
 
     from ..sim import simulate
 
-    tick, chunk, close = _progress(args, args.runs)
+    watch, close = _progress(args, args.runs)
     try:
         result = simulate(mission.K, beta, mission.edges, mission.initial, horizon, args.runs, args.seed,
-                          points=args.points, after_s=after, threads=args.threads, chunk=chunk,
-                          progress=tick)
+                          points=args.points, after_s=after, threads=args.threads, watch=watch)
     finally:
         close()
     rep = report(mission, result, beta, settle)

@@ -11,6 +11,7 @@ undirected task graph. Replica ``r`` of a seed is the same whatever ``runs``,
 the chunk size or the thread count (see :mod:`.prng`).
 """
 
+import threading
 import time
 from dataclasses import dataclass
 
@@ -84,13 +85,17 @@ def _check_inputs(x0, m, horizon_s, after_s, runs, times):
 
 
 def simulate(K, beta, edges, x0, horizon_s, runs, seed, *, points=101, times=None, after_s=0.0,
-             threads=None, chunk=None, progress=None):
+             threads=None, chunk=None, progress=None, watch=None):
     """Exact SSA of ``runs`` replicas from ``x0`` over [0, ``horizon_s``] seconds.
 
     ``times``: output grid (s); default ``points`` equally spaced times from 0
     to the horizon inclusive. ``after_s``: burn-in (s) before the time averages.
     ``threads``: numba threads (default: all). ``chunk``: replicas per kernel
-    call (``progress(done)`` is called after each). Returns :class:`SimResult`.
+    call (``progress(done)`` is called after each). ``watch(runs_done)`` is
+    called about 10 times a second while the kernel runs, with the simulated
+    time done so far in units of whole runs (a float: 2.5 is two and a half
+    horizons). Ctrl-C (KeyboardInterrupt) stops every replica within a few
+    thousand events and is raised from here. Returns :class:`SimResult`.
     """
     e_i, e_j, k_ji, k_ij, b, m = _edge_arrays(K, beta, edges)
     horizon_s = float(horizon_s)
@@ -113,6 +118,8 @@ def simulate(K, beta, edges, x0, horizon_s, runs, seed, *, points=101, times=Non
     n_threads = old_threads if threads is None else max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
     chunk = runs if chunk is None else max(1, int(chunk))
     wall = 0.0
+    reached = np.zeros(runs)
+    stop = np.zeros(1, dtype=np.int64)
     numba.set_num_threads(n_threads)
     try:
         _warm_up()
@@ -120,8 +127,10 @@ def simulate(K, beta, edges, x0, horizon_s, runs, seed, *, points=101, times=Non
             hi = min(runs, lo + chunk)
             states = replica_states(seed, lo, hi - lo)
             start = time.perf_counter()
-            run_replicas(x0[lo:hi], e_i, e_j, k_ji, k_ij, b, times, after_s, horizon_s, states,
-                         ZIG_KE, ZIG_WE, ZIG_FE, counts[lo:hi], integ[lo:hi], integ_sq[lo:hi], events[lo:hi], events_after[lo:hi])
+            _in_worker(run_replicas, (x0[lo:hi], e_i, e_j, k_ji, k_ij, b, times, after_s, horizon_s, states,
+                                      ZIG_KE, ZIG_WE, ZIG_FE, counts[lo:hi], integ[lo:hi], integ_sq[lo:hi],
+                                      events[lo:hi], events_after[lo:hi], reached[lo:hi], stop),
+                       stop, None if watch is None else (lambda: watch(float(reached.sum()) / horizon_s)))
             wall += time.perf_counter() - start
             if progress is not None:
                 progress(hi - lo)
@@ -134,6 +143,42 @@ def simulate(K, beta, edges, x0, horizon_s, runs, seed, *, points=101, times=Non
 
 
 _WARM = []
+WATCH_PERIOD_S = 0.1
+
+
+def _in_worker(kernel, args, stop, tick):
+    """Run ``kernel(*args)`` (nogil) in a thread; the main thread ticks and takes Ctrl-C.
+
+    On KeyboardInterrupt the kernel's ``stop`` flag is raised, the main thread
+    waits for the kernel to end (the replicas notice within a few thousand
+    events: it must not free the arrays the kernel still writes) and the
+    interrupt goes on up. The wait is on an Event the worker sets, not on
+    ``Thread.join``: a join that a KeyboardInterrupt cut short returns at once
+    the next time on CPython 3.11, thread still running (seen here).
+    """
+    failure = []
+    finished = threading.Event()
+
+    def work():
+        try:
+            kernel(*args)
+        except BaseException as err:      # handed to the main thread below
+            failure.append(err)
+        finally:
+            finished.set()
+
+    threading.Thread(target=work, name="ssa-kernel", daemon=True).start()
+    try:
+        while not finished.wait(WATCH_PERIOD_S):
+            if tick is not None:
+                tick()
+    except KeyboardInterrupt:
+        stop[0] = 1
+        while not finished.wait(0.5):
+            pass
+        raise
+    if failure:
+        raise failure[0]
 
 
 def _warm_up():
@@ -144,5 +189,6 @@ def _warm_up():
     run_replicas(np.array([[1, 1]], dtype=np.int64), np.zeros(1, np.int64), one, np.ones(1), np.ones(1),
                  np.zeros(1), np.zeros(1), 0.0, 1e-3, replica_states(0, 0, 1), ZIG_KE, ZIG_WE, ZIG_FE,
                  np.zeros((1, 1, 2), np.int32),
-                 np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1, np.int64), np.zeros(1, np.int64))
+                 np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1, np.int64), np.zeros(1, np.int64),
+                 np.zeros(1), np.zeros(1, np.int64))
     _WARM.append(True)

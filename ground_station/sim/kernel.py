@@ -39,9 +39,20 @@ def compiled_rate_pair(k_ji, k_ij, b, x_i, x_j):
     return _rate_pair(k_ji, k_ij, b, x_i, x_j)
 
 
+WATCH_EVERY = 4096   # events between writes of the replica's time and reads of the stop flag
+
+
 @njit_cached(depends_on=_DEPENDS_ON)
 def run_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, zwe, zfe,
                 grid, integ, integ_sq):
+    """:func:`run_watched_replica` with no one watching."""
+    return run_watched_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, zwe, zfe,
+                               grid, integ, integ_sq, np.zeros(1), np.zeros(1, np.int64))
+
+
+@njit_cached(depends_on=_DEPENDS_ON)
+def run_watched_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, zwe, zfe,
+                        grid, integ, integ_sq, reached, stop):
     """One exact SSA path from counts ``x0`` (int64[M]) over [0, horizon] seconds.
 
     ``e_i, e_j`` are the edge ends (i < j), ``k_ji = K[j, i]`` (1/s, i -> j),
@@ -52,6 +63,11 @@ def run_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, 
     [after, horizon] to ``integ`` / ``integ_sq`` (robot*s, robot**2*s).
     Returns ``(events in [0, horizon], events in (after, horizon])``; each
     event is one robot changing task, i.e. one switch.
+
+    Every :data:`WATCH_EVERY` events the path's time is written to
+    ``reached[0]`` (seconds; ``horizon`` at the end) for a progress display,
+    and the path stops early if ``stop[0]`` is nonzero (Ctrl-C): neither
+    touches the random stream, so a watched path is the same path.
     """
     n_e = e_i.shape[0]
     m = x0.shape[0]
@@ -115,23 +131,34 @@ def run_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, 
         if t_next > after:
             events_after += 1
         t = t_next
+        if events % WATCH_EVERY == 0:
+            reached[0] = t
+            if stop[0] != 0:
+                break
+    reached[0] = horizon if t_next > horizon else t
     state[0], state[1], state[2], state[3] = s0, s1, s2, s3
     return events, events_after
 
 
-@njit_cached(depends_on=_DEPENDS_ON, parallel=True)
+# nogil: the caller runs this in a worker thread, so that the main thread can draw
+# progress and take Ctrl-C (a signal handler runs only in the main thread, and only
+# between bytecodes: never while the main thread itself is inside compiled code).
+@njit_cached(depends_on=_DEPENDS_ON, parallel=True, nogil=True)
 def run_replicas(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, states, zke, zwe, zfe,
-                 grid, integ, integ_sq, events, events_after):
+                 grid, integ, integ_sq, events, events_after, reached, stop):
     """Run ``states.shape[0]`` independent replicas in parallel, one row of every output each.
 
     ``x0`` ``(R, M) int64``; ``states`` ``(R, 4) uint64`` (advanced in place);
     ``grid`` ``(R, P, M)``; ``integ``/``integ_sq`` ``(R, M)`` float64 (zeroed
-    here); ``events``/``events_after`` ``(R,)`` int64.
+    here); ``events``/``events_after`` ``(R,)`` int64; ``reached`` ``(R,)``
+    float64, each replica's simulated time so far (s); ``stop`` ``(1,) int64``,
+    nonzero to end every replica early.
     """
     for r in numba.prange(states.shape[0]):
         integ[r, :] = 0.0
         integ_sq[r, :] = 0.0
-        ev, ev_after = run_replica(x0[r], e_i, e_j, k_ji, k_ij, b, times, after, horizon, states[r],
-                                   zke, zwe, zfe, grid[r], integ[r], integ_sq[r])
+        ev, ev_after = run_watched_replica(x0[r], e_i, e_j, k_ji, k_ij, b, times, after, horizon, states[r],
+                                           zke, zwe, zfe, grid[r], integ[r], integ_sq[r],
+                                           reached[r:r + 1], stop)
         events[r] = ev
         events_after[r] = ev_after
