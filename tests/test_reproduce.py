@@ -187,3 +187,24 @@ def test_intervals_of_nonnegative_quantities_do_not_go_below_zero():
     for q in ("mean", "variance", "relative_variance"):
         for e in est[q]:
             assert e[1] >= 0.0 and e[1] <= e[0] <= e[2]
+
+
+def test_runs_that_cannot_fit_in_memory_are_refused_before_any_work(capsys):
+    assert main(["reproduce", "--runs", "1000000000"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "GiB in memory" in err and "lower --runs" in err
+
+
+def test_the_simulator_itself_refuses_a_run_count_beyond_its_memory_limit():
+    """The guard is in the one simulate() every command calls, not only in a command's flags."""
+    import numpy as np
+
+    from ground_station.errors import UsageError
+    from ground_station.mission.loader import load_mission
+    from ground_station.sim import simulate
+    from ground_station.sim.ensemble import MAX_MEMORY_BYTES, bytes_per_run
+
+    m = load_mission(Path(__file__).resolve().parents[1] / "config" / "missions" / "paper_example1.yaml")
+    runs = MAX_MEMORY_BYTES // bytes_per_run(2, 4) + 1
+    with pytest.raises(UsageError, match="GiB in memory"):
+        simulate(m.K, np.asarray(m.beta), m.edges, m.initial, 10.0, runs, 0, points=2)

@@ -69,6 +69,12 @@ def run(args):
         raise UsageError(f"--runs must be >= 2 (the 95% intervals need two replicas), got {args.runs}")
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    from ..sim.ensemble import MAX_MEMORY_BYTES, bytes_per_run
+
+    need = args.runs * bytes_per_run(2, 4)      # every scenario: 4 tasks, 2 time points per run
+    if need > MAX_MEMORY_BYTES:                 # before any scenario works for minutes
+        raise UsageError(f"--runs {args.runs} would hold {need / 1024 ** 3:.3g} GiB in memory per "
+                         f"simulation (limit {MAX_MEMORY_BYTES / 1024 ** 3:g} GiB): lower --runs")
     if args.markdown and not Path(args.markdown).resolve().parent.is_dir():
         raise UsageError(f"--markdown {args.markdown}: cannot write: no directory "
                          f"{str(Path(args.markdown).parent)!r}")

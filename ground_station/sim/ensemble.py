@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ..errors import UsageError
 from ..model.rates import EdgeRates
 from .kernel import run_replicas
 from .prng import ZIG_FE, ZIG_KE, ZIG_WE, replica_states
@@ -57,6 +58,14 @@ class SimResult:
     def switch_rate(self):
         """Mean switches per second over (after, horizon] (1/s), all robots together."""
         return float(self.switches_after.mean() / (self.horizon_s - self.after_s))
+
+
+MAX_MEMORY_BYTES = 4 * 1024 ** 3   # what one simulation may hold (the machine has more; a mistyped --runs must not take it)
+
+
+def bytes_per_run(points, tasks):
+    """Memory one replica holds here (bytes): its counts grid, sums, events, time, start and stream."""
+    return 4 * points * tasks + 3 * 8 * tasks + 2 * 8 + 8 + 4 * 8
 
 
 def _edge_arrays(K, beta, edges):
@@ -107,6 +116,11 @@ def simulate(K, beta, edges, x0, horizon_s, runs, seed, *, points=101, times=Non
         times = np.linspace(0.0, horizon_s, int(points))
     times = np.ascontiguousarray(times, dtype=np.float64)
     x0 = _check_inputs(x0, m, horizon_s, after_s, runs, times)
+    need = runs * bytes_per_run(times.size, m)
+    if need > MAX_MEMORY_BYTES:
+        raise UsageError(f"{runs} runs x ({times.size} time points x {m} tasks) would hold "
+                         f"{need / 1024 ** 3:.3g} GiB in memory (limit {MAX_MEMORY_BYTES / 1024 ** 3:g} GiB): "
+                         "lower --runs (or --points)")
 
     counts = np.zeros((runs, times.size, m), dtype=np.int32)
     integ = np.zeros((runs, m))
