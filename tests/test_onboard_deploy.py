@@ -206,3 +206,53 @@ def test_mission_radio_must_suit_the_boat(tmp_path, capsys):
     assert rc == 2 and "xbee-zigbee" in err[0] and "802.15.4" in err[0]
     assert stage(src, "--key-file", str(key))[0] == 0
     assert stage(src.replace("signing: true", "signing: false"))[0] == 0
+
+
+# --- boards (issue 11): defaults per board, and pins a board cannot give refused before writing
+
+@pytest.mark.parametrize("board, want", [
+    ("esp32", (2, 17, 16, 25, 26)),
+    ("esp32-wrover", (2, 32, 33, 25, 26)),     # 16/17 are the WROVER's PSRAM
+    ("esp32s3", (1, 17, 18, 4, 5)),
+    ("esp32c3", (1, 6, 7, 4, 5)),
+    ("rp2040", (0, 0, 1, 2, 3)),
+])
+def test_each_board_stages_its_own_default_wiring(tmp_path, board, want):
+    out = tmp_path / board
+    assert cli.main(["onboard", "stage", "--out", str(out), "--system-id", "3", "--board", board]) == 0
+    ns = {}
+    exec((out / "boat_id.py").read_text(), ns)
+    assert (ns["UART_ID"], ns["TX_PIN"], ns["RX_PIN"], ns["LEFT_PIN"], ns["RIGHT_PIN"]) == want
+
+
+@pytest.mark.parametrize("flags, problem", [
+    (["--tx-pin", "99"], "has no GPIO 99"),
+    (["--tx-pin", "-1"], "has no GPIO -1"),
+    (["--left-pin", "7"], "GPIO 7 drives the SPI flash"),
+    (["--tx-pin", "35"], "GPIO 35 is input only"),
+    (["--right-pin", "25"], "GPIO 25 is already the left pin"),
+    (["--uart-id", "0"], "UART 0 is the REPL console"),
+    (["--uart-id", "3"], "has UARTs 0, 1, 2"),
+    (["--board", "esp32-wrover", "--tx-pin", "17", "--rx-pin", "16"], "GPIO 17 drives the PSRAM"),
+    (["--board", "esp32s3", "--left-pin", "22"], "has no GPIO 22"),
+    (["--board", "esp32s3", "--left-pin", "20"], "GPIO 20 is a USB data pin"),
+    (["--board", "esp32c3", "--tx-pin", "21"], "is UART 0 (the REPL) TX"),
+    (["--board", "rp2040", "--left-pin", "25"], "drives the Pico's LED"),
+    (["--board", "rp2040", "--tx-pin", "4"], "UART 0 of --board rp2040"),
+])
+def test_pins_the_board_cannot_give_are_one_line_and_nothing_is_written(tmp_path, capsys, flags, problem):
+    out = tmp_path / "boat"
+    assert cli.main(["onboard", "stage", "--out", str(out), "--system-id", "3", *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and problem in err, err
+    assert not out.exists()
+
+
+def test_an_unwritable_out_is_one_line(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    assert cli.main(["onboard", "stage", "--out", str(blocker / "boat"), "--system-id", "3"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot write" in err and "Not a directory" in err
+    assert cli.main(["onboard", "stage", "--out", str(blocker), "--system-id", "3"]) == 2
+    assert "is not an empty folder" in capsys.readouterr().err

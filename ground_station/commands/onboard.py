@@ -10,6 +10,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ground_station.boards import BOARDS, DEFAULT_BOARD, wiring
 from ground_station.errors import FlotillaError, UsageError
 
 NAME = "onboard"
@@ -33,9 +34,23 @@ Put the MicroPython code of one boat (onboard/) on its board with mpremote.
   flotilla onboard deploy --port /dev/ttyUSB0 --system-id 3 --dry-run
       stages and prints the mpremote command without running it.
 
-Pins default to an ESP32 wiring (UART 2 on TX 17 / RX 16, ESCs on 25 and 26);
-change them with --uart-id, --tx-pin, --rx-pin, --left-pin, --right-pin.
+{boards}"""
+
+BOARDS_HELP = """\
+--board names the board (default esp32, a classic ESP32 WROOM); its wiring is
+the default, and any pin given with --uart-id, --tx-pin, --rx-pin, --left-pin,
+--right-pin is checked against the board before anything is written (a pin
+it does not have, one wired to its flash, PSRAM or USB, an input-only pin as
+an output, the REPL's UART 0, a pin given twice):
+
+  board          UART  TX  RX  left ESC  right ESC
+{table}
 """
+
+BOARDS_HELP = BOARDS_HELP.format(table="\n".join(
+    f"  {b.name:<13}  {d['uart_id']:>4}  {d['tx_pin']:>2}  {d['rx_pin']:>2}  {d['left_pin']:>8}  {d['right_pin']:>9}"
+    for b, d in ((b, b.defaults) for b in BOARDS.values())))
+DESCRIPTION = DESCRIPTION.format(boards=BOARDS_HELP)
 
 ROOT = Path(__file__).resolve().parents[2]
 ONBOARD = ROOT / "onboard"
@@ -60,12 +75,14 @@ def _identity_arguments(p):
     who.add_argument("--boat", help="boat name in the mission's team.boats")
     who.add_argument("--key-file", help="MAVLink 2 signing key: a file of 32 raw bytes or 64 hex "
                      "digits; without it the boat neither signs nor requires signatures")
-    pins = p.add_argument_group("wiring")
-    pins.add_argument("--uart-id", type=int, default=2, help="machine.UART id of the XBee (default 2)")
-    pins.add_argument("--tx-pin", type=int, default=17, help="UART TX pin (default 17)")
-    pins.add_argument("--rx-pin", type=int, default=16, help="UART RX pin (default 16)")
-    pins.add_argument("--left-pin", type=int, default=25, help="left ESC PWM pin (default 25)")
-    pins.add_argument("--right-pin", type=int, default=26, help="right ESC PWM pin (default 26)")
+    pins = p.add_argument_group("wiring (default: the board's, in the table above)")
+    pins.add_argument("--board", choices=sorted(BOARDS), default=DEFAULT_BOARD,
+                      help=f"the MicroPython board (default {DEFAULT_BOARD})")
+    pins.add_argument("--uart-id", type=int, help="machine.UART id of the XBee")
+    pins.add_argument("--tx-pin", type=int, help="UART TX pin (GPIO number)")
+    pins.add_argument("--rx-pin", type=int, help="UART RX pin (GPIO number)")
+    pins.add_argument("--left-pin", type=int, help="left ESC PWM pin (GPIO number)")
+    pins.add_argument("--right-pin", type=int, help="right ESC PWM pin (GPIO number)")
 
 
 def add_arguments(parser):
@@ -74,7 +91,7 @@ def add_arguments(parser):
     d = sub.add_parser("deploy", help="copy the boat code to a board over USB serial (mpremote)",
                        description="Stage the boat code and copy it to a MicroPython board with "
                        "mpremote, then reset the board.\n\nExample:  flotilla onboard deploy "
-                       "--port /dev/ttyUSB0 --system-id 3",
+                       "--port /dev/ttyUSB0 --system-id 3\n\n" + BOARDS_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     d.add_argument("--port", required=True, help="serial device of the board, e.g. /dev/ttyUSB0")
     d.add_argument("--dry-run", action="store_true", help="stage and print the mpremote command only")
@@ -82,7 +99,7 @@ def add_arguments(parser):
     s = sub.add_parser("stage", help="write the files a board gets into a folder",
                        description="Write main.py, boat_id.py, mavlink_table.py and flotboat/ "
                        "into a folder.\n\nExample:  flotilla onboard stage --out /tmp/boat3 "
-                       "--system-id 3",
+                       "--system-id 3\n\n" + BOARDS_HELP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("--out", required=True, help="folder to write (created; must be empty if it exists)")
     _identity_arguments(s)
@@ -164,19 +181,23 @@ def stage(out, system_id, key=None, uart_id=2, tx_pin=17, rx_pin=16,
     from drivers.mavlink.onboard_table import write_onboard_table
 
     out = Path(out)
-    if out.exists() and any(out.iterdir()):
-        raise UsageError(f"--out {out}: folder exists and is not empty")
-    (out / "flotboat").mkdir(parents=True, exist_ok=True)
-    written = []
-    for src in sorted((ONBOARD / "flotboat").glob("*.py")):
-        if src.name in HOST_ONLY:
-            continue
-        shutil.copyfile(src, out / "flotboat" / src.name)
-        written.append(f"flotboat/{src.name}")
-    shutil.copyfile(ONBOARD / "main.py", out / "main.py")
-    write_onboard_table(out / "mavlink_table.py")
-    (out / "boat_id.py").write_text(boat_id_source(system_id, key, uart_id, tx_pin,
-                                                   rx_pin, left_pin, right_pin))
+    try:
+        if out.exists() and (not out.is_dir() or any(out.iterdir())):
+            raise UsageError(f"--out {out}: exists and is not an empty folder")
+        (out / "flotboat").mkdir(parents=True, exist_ok=True)
+        written = []
+        for src in sorted((ONBOARD / "flotboat").glob("*.py")):
+            if src.name in HOST_ONLY:
+                continue
+            shutil.copyfile(src, out / "flotboat" / src.name)
+            written.append(f"flotboat/{src.name}")
+        shutil.copyfile(ONBOARD / "main.py", out / "main.py")
+        write_onboard_table(out / "mavlink_table.py")
+        (out / "boat_id.py").write_text(boat_id_source(system_id, key, uart_id, tx_pin,
+                                                       rx_pin, left_pin, right_pin))
+    except OSError as err:
+        where = err.filename or out
+        raise UsageError(f"--out {out}: cannot write {where}: {err.strerror or err}") from None
     written += ["main.py", "mavlink_table.py", "boat_id.py"]
     return written
 
@@ -194,8 +215,8 @@ def _stage_from_args(args, out):
     key = _key(args.key_file)
     if mission is not None:
         _check_against_mission(args, mission, key)
-    return stage(out, system_id, key, args.uart_id,
-                 args.tx_pin, args.rx_pin, args.left_pin, args.right_pin)
+    w = wiring(args.board, args.uart_id, args.tx_pin, args.rx_pin, args.left_pin, args.right_pin)
+    return stage(out, system_id, key, w["uart_id"], w["tx_pin"], w["rx_pin"], w["left_pin"], w["right_pin"])
 
 
 def run(args):
