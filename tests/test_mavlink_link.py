@@ -59,8 +59,9 @@ def test_signature_rules():
     frames = _frames(3)
     rx = MavlinkEndpoint(1, 1, KEY, clock=clock)
     assert len(rx.feed(frames[0])) == 1
-    assert rx.feed(frames[0]) == []                       # replay: same timestamp
-    assert rx.stats.bad_signature == 1
+    assert len(rx.feed(frames[1])) == 1
+    assert rx.feed(frames[0]) == []                       # replay: an older timestamp
+    assert rx.stats.bad_signature == 1 and rx.stats.duplicates == 0
     wrong = MavlinkEndpoint(1, 1, bytes(32), clock=clock)
     assert wrong.feed(b"".join(frames)) == [] and wrong.stats.bad_signature == 3
     unsigned = _frames(2, key=None)
@@ -82,6 +83,16 @@ def test_old_new_stream_is_rejected_and_a_forged_timestamp_does_not_lock_out_the
     fresh = MavlinkEndpoint(1, 1, KEY, clock=clock)
     assert fresh.feed(bytes(forged)) == []
     assert len(fresh.feed(_frames(1)[0])) == 1
+
+
+@pytest.mark.parametrize("key", [KEY, None], ids=["signed", "unsigned"])
+def test_a_duplicated_frame_is_a_duplicate_not_255_lost_and_not_acted_on_twice(key):
+    frames = _frames(4, key=key)
+    rx = MavlinkEndpoint(1, 1, key, clock=clock)
+    got = rx.feed(b"".join([frames[0], frames[1], frames[1], frames[1], frames[2], frames[3]]))
+    assert [m.get_msgbuf() for m in got] == [bytes(f) for f in frames]      # each once, in order
+    assert rx.stats.duplicates == 2
+    assert rx.stats.dropped == 0 and rx.stats.bad_signature == 0 and rx.stats.frames_received == 4
 
 
 def test_sequence_gaps_count_dropped_frames():
@@ -172,8 +183,8 @@ def test_fuzz_mutated_frames_then_a_good_frame_is_always_recovered(parts, last):
     newest = max((_ts(bytes(m.get_msgbuf())) for m in before), default=-1)
     if _ts(last) > newest:
         assert last in accepted
-    else:
-        assert last not in accepted and rx.stats.bad_signature >= 1
+    else:   # rejected as a replay, or (the very frame accepted last) as a duplicate
+        assert last not in accepted and rx.stats.bad_signature + rx.stats.duplicates >= 1
 
 
 def _ts(frame):

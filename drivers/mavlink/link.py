@@ -57,9 +57,11 @@ class LinkStats:
     malformed: int = 0           # unknown incompat flags, undecodable payload
     garbage_bytes: int = 0       # bytes skipped while looking for a frame start
     dropped: int = 0             # frames lost, from gaps in each sender's sequence numbers
+    duplicates: int = 0          # a sender's last accepted frame again, byte for byte (not acted on)
     frames_sent: int = 0
     bytes_sent: int = 0
     last_seq: dict = field(default_factory=dict, repr=False)  # (system, component) -> seq
+    last_frame: dict = field(default_factory=dict, repr=False)  # (system, component) -> its bytes
 
 
 def signing_timestamp(unix_s):
@@ -199,6 +201,12 @@ class MavlinkEndpoint:
             self.stats.unknown_msgid += 1
             return None
         hdr = msg.get_header()
+        sender = (hdr.srcSystem, hdr.srcComponent)
+        if hdr.seq == self.stats.last_seq.get(sender) and bytes(frame) == self.stats.last_frame.get(sender):
+            # a radio's retry or a repeater heard twice: the same frame, already acted on. Not 255
+            # frames lost, and (when signed) not a replay attack either: it was accepted once.
+            self.stats.duplicates += 1
+            return False
         signed = bool(frame[2] & IFLAG_SIGNED)
         if self._key is not None:
             if signed:
@@ -211,6 +219,7 @@ class MavlinkEndpoint:
                 self.stats.bad_signature += 1
                 return False
         self._count_sequence(hdr.srcSystem, hdr.srcComponent, hdr.seq)
+        self.stats.last_frame[sender] = bytes(frame)
         self.stats.frames_received += 1
         return msg
 
@@ -234,7 +243,7 @@ class MavlinkEndpoint:
     def _count_sequence(self, system, component, seq):
         key = (system, component)
         last = self.stats.last_seq.get(key)
-        if last is not None:
+        if last is not None and seq != last:      # same seq, other bytes: not a loss of 255
             self.stats.dropped += (seq - last - 1) % 256
         self.stats.last_seq[key] = seq
 

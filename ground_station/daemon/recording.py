@@ -83,6 +83,7 @@ class DaemonRecording:
                       no_ack={b.name: b.no_ack_reports for b in st.boats.values()},
                       mav_frames_in=m.frames_received, mav_bad_crc=m.bad_crc,
                       mav_bad_signature=m.bad_signature, mav_dropped=m.dropped,
+                      mav_duplicates=m.duplicates,
                       mocap_frames=mocap, mocap_frames_lost=s.mocap_frames_lost, period_s=dt,
                       bytes_in_per_s=(b_in - b_in0) / dt, bytes_out_per_s=(b_out - b_out0) / dt,
                       mocap_hz=(mocap - mocap0) / dt)
