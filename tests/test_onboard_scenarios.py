@@ -58,6 +58,7 @@ def test_runtimes_agree_step_for_step(name, runtime):
     _, other = play(name, runtime)
     ref_motors, ref_msgs = fingerprint(ref)
     motors, msgs = fingerprint(other)
+    assert len(motors) == len(ref_motors)
     if motors != ref_motors:
         k = next(i for i, (a, b) in enumerate(zip(ref_motors, motors)) if a != b)
         # float rounding may differ in the last bit between runtimes; allow one
@@ -66,8 +67,16 @@ def test_runtimes_agree_step_for_step(name, runtime):
             for x, y in zip(a, b):
                 assert abs(x - y) <= 1 and (x == 0) == (y == 0), \
                     f"{runtime} motors differ from CPython at step {k}: {b} vs {a}"
-    if motors == ref_motors:
-        assert msgs == ref_msgs
+    # the telemetry is compared either way: every message, every field, at the same
+    # time; only the thrust a status reports may carry the same one per mille
+    assert len(msgs) == len(ref_msgs), f"{runtime} sent {len(msgs)} messages, CPython {len(ref_msgs)}"
+    for (t, kind, seq, fields), (rt, rkind, rseq, rfields) in zip(msgs, ref_msgs):
+        assert (t, kind, seq) == (rt, rkind, rseq), f"{runtime} at {t}: {kind} #{seq} vs {rkind} #{rseq}"
+        got, want = dict(fields), dict(rfields)
+        for name in ("thrust_left", "thrust_right"):
+            if name in want:
+                assert abs(got.pop(name) - want.pop(name)) <= 1, f"{runtime} {kind} {name} at {t}"
+        assert got == want, f"{runtime} {kind} at {t} s differs from CPython"
 
 
 # Where the tick counter wraps (seconds into the scenario): at the moments
