@@ -117,6 +117,7 @@ class GroundStation:
         self.plain = self.d.MAVLink(None, srcSystem=P.GCS_SYSTEM_ID, srcComponent=P.GCS_COMPONENT_ID)
         self.xbee = FrameDecoder(escaped=True)
         self.bad = 0
+        self.address = GCS64     # the station's XBee: a scenario may swap it ("station_xbee")
 
     def frame_from(self, msg, system_id):
         """A frame signed like the station's but from another system id."""
@@ -145,7 +146,7 @@ class GroundStation:
         seq = self.tx.seq
         mav = msg.pack(self.tx)
         self.tx.seq = (self.tx.seq + 1) % 256
-        return XF.encode_frame(XF.rx64_packet(GCS64, mav), escaped=True), seq, mav
+        return XF.encode_frame(XF.rx64_packet(self.address, mav), escaped=True), seq, mav
 
     def decode(self, data):
         """MAVLink messages in the boat's XBee output (frames to any address but
@@ -157,7 +158,7 @@ class GroundStation:
         """
         out = []
         for fr in self.xbee.feed(data):
-            if not isinstance(fr, XF.Tx64Request) or fr.dest64 != GCS64:
+            if not isinstance(fr, XF.Tx64Request) or fr.dest64 != self.address:
                 self.bad += 1
                 continue
             for m in self.rx.parse_buffer(fr.payload) or []:
@@ -312,7 +313,10 @@ def run_scenario(sc, runner):
         jump = 0
         while ev_i < len(events) and events[ev_i][1]["at_s"] <= t1 + 1e-9:
             idx, ev = events[ev_i]
-            if "clock_jump_ms" in ev:
+            if "station_xbee" in ev:        # the station now sends from another XBee
+                gs.address = int(ev["station_xbee"], 16)
+                trace.sent[idx] = Sent(t1, ev, None, None)
+            elif "clock_jump_ms" in ev:
                 jump += int(ev["clock_jump_ms"])
                 trace.sent[idx] = Sent(t1, ev, None, None)
             elif "raw_hex" in ev:
