@@ -36,7 +36,22 @@ replies = st.builds(m.CtlReply, request_id=u32, status=label, t_s=finite, detail
                     boats=st.lists(outcomes, max_size=20).map(tuple))
 heartbeats = st.builds(m.Heartbeat, t_s=finite, seq=u32, ready=st.booleans())
 orders = st.builds(m.Order, seq=u32, kind=st.sampled_from(m.ORDER_KINDS))
-any_message = st.one_of(frames, allocs, commands, telemetry, requests, replies, heartbeats, orders)
+op_orders = st.builds(m.OperatorOrder, action_id=u32, t_s=finite,
+                      kind=st.sampled_from(m.OPERATOR_ORDER_KINDS), target=name)
+op_outcomes = st.builds(m.OperatorOutcome, action_id=u32, t_s=finite, boat=name, outcome=label)
+edges = st.builds(m.SwitchEdge, i=st.integers(0, 255), j=st.integers(0, 255), k_ji=finite,
+                  k_ij=finite, beta=finite)
+setups = st.builds(m.SwitchingSetup, config=st.integers(1, 255), seed=u32, clockwise=st.booleans(),
+                   radius_m=st.floats(min_value=1e-9, max_value=1e6),
+                   tasks=st.lists(st.tuples(finite, finite), max_size=12).map(tuple),
+                   edges=st.lists(edges, max_size=12).map(tuple))
+switch_counts = st.builds(m.SwitchingCounts, t_s=finite, epoch=st.integers(0, 65535),
+                          config=st.integers(1, 255), enabled=st.booleans(), settled_only=st.booleans(),
+                          counts=st.lists(st.integers(0, 65535), max_size=40).map(tuple))
+reports = st.builds(m.SwitchReport, t_s=finite, time_boot_ms=u32, switches=st.integers(0, 65535),
+                    epoch=st.integers(0, 65535), src=st.integers(0, 255), dst=st.integers(0, 255))
+any_message = st.one_of(frames, allocs, commands, telemetry, requests, replies, heartbeats, orders,
+                        op_orders, op_outcomes, setups, switch_counts, reports)
 
 
 def example_messages():
@@ -53,6 +68,12 @@ def example_messages():
         m.CtlReply(8, "refused", 0.0, "unknown boat 'boat9' — é", ()),
         m.Heartbeat(5.5, 12, True),
         m.Order(10, "hold"),
+        m.OperatorOrder(3, 12.25, "estop", "all"),
+        m.OperatorOutcome(3, 12.3, "boat2", "confirmed"),
+        m.SwitchingSetup(17, 123456789, False, 0.25, ((0.5, 0.5), (2.5, 0.5)),
+                         (m.SwitchEdge(0, 1, 0.009999999776482582, 0.01, 0.005),)),
+        m.SwitchingCounts(20.0, 65535, 17, True, False, (2, 1, 0, 1)),
+        m.SwitchReport(33.5, 4_000_000_000, 65535, 7, 0, 3),
     ]
 
 
@@ -72,7 +93,9 @@ def test_round_trip_generated(msg):
 def test_every_type_has_a_round_trip_example():
     assert {type(x) for x in example_messages()} == {m.MocapFrame, m.AllocationState,
                                                      m.Command, m.Telemetry, m.CtlRequest, m.CtlReply,
-                                                     m.Heartbeat, m.Order}
+                                                     m.Heartbeat, m.Order, m.OperatorOrder,
+                                                     m.OperatorOutcome, m.SwitchingSetup,
+                                                     m.SwitchingCounts, m.SwitchReport}
     assert {m.encode(x)[3] for x in example_messages()} == set(m.MessageType)
 
 
@@ -96,7 +119,16 @@ def test_layout_is_the_documented_one():
     (b"FB", "truncated"),
     (b"XX\x01\x03" + bytes(30), "bad magic"),
     (b"FB\x02\x03" + bytes(30), "unknown schema version 2"),
-    (b"FB\x01\x09", "unknown message type 9"),
+    (b"FB\x01\x63", "unknown message type 99"),
+    (b"FB\x01\x09" + struct.pack("<Id", 1, 0.0) + b"\x04jump\x03all", "kind 'jump' is not one of hold"),
+    (b"FB\x01\x0b" + struct.pack("<BIBd", 0, 1, 0, 0.25) + b"\x00\x00", "config 0"),
+    (b"FB\x01\x0b" + struct.pack("<BIBd", 1, 1, 2, 0.25) + b"\x00\x00", "clockwise is 2"),
+    (b"FB\x01\x0b" + struct.pack("<BIBd", 1, 1, 0, 0.0) + b"\x00\x00", "radius_m"),
+    (b"FB\x01\x0b" + struct.pack("<BIBd", 1, 1, 0, 0.25) + b"\x02" + struct.pack("<dd", 0, 0),
+     "truncated"),
+    (b"FB\x01\x0c" + struct.pack("<dHBB", 0.0, 1, 1, 4) + b"\x00", "flags 0x04"),
+    (b"FB\x01\x0c" + struct.pack("<dHBB", 0.0, 1, 0, 1) + b"\x00", "config 0"),
+    (b"FB\x01\x0d" + struct.pack("<dIHHB", 0.0, 1, 1, 1, 0), "truncated"),
     (b"FB\x01\x03" + bytes(10), "truncated"),
     (m.encode(m.Command(1, 0, 0.0, 0.0, 1.0)) + b"\x00", "trailing"),
     (b"FB\x01\x03" + struct.pack("<IHddd", 1, 0, math.nan, 0.0, 1.0), "not finite"),
@@ -152,6 +184,18 @@ def test_decode_rejects_non_bytes():
     (m.Command(1, 0, 0.0, 10**400, 1.0), "y_m"),
     (m.Order(1, "jump"), "kind"),
     (m.Heartbeat(0.0, 1, 1), "ready"),
+    (m.OperatorOrder(1, 0.0, "pause", "all"), "kind"),
+    (m.OperatorOrder(1, 0.0, "hold", "all/x"), "target"),
+    (m.OperatorOutcome(1, 0.0, "boat1", "Held"), "outcome"),
+    (m.SwitchingSetup(0, 1, False, 0.25), "config"),
+    (m.SwitchingSetup(1, 1, 0, 0.25), "clockwise"),
+    (m.SwitchingSetup(1, 1, False, -0.25), "radius_m"),
+    (m.SwitchingSetup(1, 1, False, 0.25, ((0.0,),)), r"tasks\[0\]"),
+    (m.SwitchingSetup(1, 1, False, 0.25, (), ((0, 1, 0.1, 0.1, 0.0),)), "SwitchEdge"),
+    (m.SwitchingSetup(1, 1, False, 0.25, (), (m.SwitchEdge(0, 256, 0.1, 0.1, 0.0),)), r"edges\[0\].j"),
+    (m.SwitchingCounts(0.0, 65536, 1, True, False), "epoch"),
+    (m.SwitchingCounts(0.0, 1, 1, 1, False), "enabled"),
+    (m.SwitchReport(0.0, 0, 1, 1, 0, 300), "dst"),
     ("not a message", "not a bus message"),
     (m.CtlRequest(1, "Hold", "all", "a@b", 1, 0.0, 1.0), "action"),
     (m.CtlRequest(1, "hold", "boat 2", "a@b", 1, 0.0, 1.0), "target"),

@@ -359,22 +359,6 @@ def test_processes_is_for_hardware_runs(capsys):
     assert "needs --log" in capsys.readouterr().err
 
 
-def test_onboard_switching_is_refused_as_processes(tmp_path, capsys):
-    """switching: onboard runs in one process only: --processes and every component say so
-    in one line (exit 2) before anything opens."""
-    from ground_station.cli import main
-
-    onboard = tmp_path / "onboard.yaml"
-    onboard.write_text(open(TANK).read() + "\nswitching: onboard\n")
-    assert main(["run", str(onboard), "--processes"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--processes" in err[0] and "switching: onboard" in err[0], err
-    for name in ("allocation", "radio", "mocap", "recorder"):
-        assert main(["component", name, str(onboard), "--log", str(tmp_path / "x.mcap")]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and f"component {name}" in err[0] and "one process only" in err[0], err
-
-
 def test_a_component_that_fails_stops_the_run_with_its_own_line(tmp_path):
     """The radio bridge cannot open its port: the supervisor stops every child and says
     which component failed and why, in one line."""

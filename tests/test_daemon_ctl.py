@@ -436,9 +436,10 @@ def test_lockstep_a_boat_that_does_not_answer_is_named_before_the_sender_gives_u
 
 
 def test_a_go_published_in_the_step_of_a_hold_does_not_undo_it():
-    """The composition's order: the operator's hold goes straight to the radio's command
-    manager, while a go the allocation decided in the same step crosses the bus a step later.
-    That go is withheld (the boat stays held) until the release, which sends its own."""
+    """The composition's order: the operator's hold crosses the bus as an order, and a go
+    the allocation decided in the same step arrives with it (or, between processes, after it).
+    The radio bridge takes the orders first, so that go is withheld (the boat stays held)
+    until the release, which sends its own."""
     from drivers.bus import Command
 
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as fh:
@@ -467,7 +468,8 @@ def test_a_go_published_in_the_step_of_a_hold_does_not_undo_it():
         assert d.radio.withheld_gos == 1
         assert d.operator.stopped == {"boat2": "hold"}
         d.operator.submit(CtlRequest(2, "release", "boat2", "test@lockstep", 1, 0.0, 3.0))
-        world.step()
+        world.step()                                        # applied; the order crosses the bus
+        world.step()                                        # the radio bridge takes it
         assert [c.kind for c in d.cmds.pending(sysid)][-1:] == ["go"]     # the release's own go
     finally:
         world.shutdown()

@@ -253,25 +253,37 @@ class _Rec:
 
 
 class _Daemon:
-    """What OnboardSwitching uses of the DaemonStation: mission, fleet, cmds, send, record, clock."""
+    """What OnboardSwitching uses of the allocation: mission, fleet, pending, record, clock;
+    what it publishes arrives in ``sent`` (the bus messages the radio bridges broadcast)."""
 
     def __init__(self, mission):
         from types import SimpleNamespace
 
+        from drivers.bus import keys
+        from ground_station.daemon.components.lockstep_bus import LockstepBus
         from ground_station.daemon.fleet import Fleet
 
         self.mission = mission
         self.fleet = Fleet(mission, 0.5)
-        self.sent = []
+        self.bus = LockstepBus(mission.site, wire=True)
+        self._out = self.bus.subscriber(f"flotilla/{mission.site}/switching/*")
+        self.reports = {b.name: self.bus.publisher(keys.switch(mission.site, b.name))
+                        for b in mission.boats}
         self.record = _Rec()
-        self.clock = SimpleNamespace(now_us=0)
-        self.cmds = SimpleNamespace(pending=lambda sysid: False)
+        self.clock = SimpleNamespace(now_us=0, monotonic=lambda: 0.0)
+        self.busy = False
         self.switches = {b.name: 0 for b in mission.boats}
         self.started_s = 0.0
         self.finished_s = None
 
-    def send(self, target, msg):
-        self.sent.append(msg)
+    def pending(self, name):
+        return self.busy
+
+    @property
+    def sent(self):
+        self.bus.step()
+        self._sent = getattr(self, "_sent", []) + [m for _, m in self._out.drain()]
+        return self._sent
 
 
 def _station(tmp_path):
@@ -280,12 +292,16 @@ def _station(tmp_path):
     d = _Daemon(load_mission(_mission(tmp_path, "switching: onboard\n")))
     for k, b in enumerate(d.mission.boats):
         d.fleet.command_sent(b.name, 0, 0.0)
-    return d, OnboardSwitching(d, np.random.default_rng(1))
+    return d, OnboardSwitching(d, d.bus, np.random.default_rng(1))
 
 
 def _report(sw, d, boat, n, src, dst, t):
-    f = {"switches": n, "src": src, "dst": dst, "epoch": 1, "time_boot_ms": 0}
-    sw.on_message(d.mission.boats[boat], "FLOTILLA_SWITCH", None, f, t)
+    """A report crossing the bus (bytes: the wire layout) as the radio bridge passes it on."""
+    from drivers.bus import SwitchReport
+
+    d.reports[d.mission.boats[boat].name].put(SwitchReport(t, 0, n, 1, src, dst))
+    d.bus.step()
+    sw.take_reports(t)
 
 
 def test_station_counts_reports_by_the_boats_counter(tmp_path):
@@ -307,12 +323,12 @@ def test_station_counts_reports_by_the_boats_counter(tmp_path):
 def test_station_re_places_a_boat_whose_reports_were_all_lost(tmp_path):
     d, sw = _station(tmp_path)
     b = d.mission.boats[2]
-    sw.on_message(b, "FLOTILLA_BOAT_STATUS", None, {"task": 3}, 5.0)
+    sw.on_telemetry(b.name, 3, 5.0)
     assert d.fleet.commanded(b.name) == 3 and sw.stats["resyncs"] == 1
-    sw.on_message(b, "FLOTILLA_BOAT_STATUS", None, {"task": 255}, 6.0)    # no task yet: left alone
+    sw.on_telemetry(b.name, -1, 6.0)                                     # no task yet: left alone
     assert d.fleet.commanded(b.name) == 3 and sw.stats["resyncs"] == 1
-    d.cmds.pending = lambda sysid: True                                  # a go on its way: wait for it
-    sw.on_message(b, "FLOTILLA_BOAT_STATUS", None, {"task": 1}, 7.0)
+    d.busy = True                                                        # a go on its way: wait for it
+    sw.on_telemetry(b.name, 1, 7.0)
     assert d.fleet.commanded(b.name) == 3
 
 
@@ -325,35 +341,40 @@ def test_station_broadcasts_setup_always_and_counts_once_started(tmp_path):
             d.fleet.update_telemetry(b.name, {"state": 2}, t)
         d.fleet.tick(t)
 
+    from drivers.bus import SwitchingCounts, SwitchingSetup
+
     alive(0.0)
     sw.tick(0.0)
-    assert [m.get_type() for m in d.sent] == ["FLOTILLA_SWITCH_TASKS", "FLOTILLA_SWITCH_EDGES"]
+    assert [type(m) for m in d.sent] == [SwitchingSetup]
+    setup = d.sent[0]          # what the radios turn into FLOTILLA_SWITCH_TASKS and _EDGES
+    assert setup.tasks == tuple(t.position_m for t in d.mission.tasks) and len(setup.edges) == 4
+    assert setup.edges[0].k_ji == pytest.approx(0.01) and setup.radius_m == d.mission.circle_radius_m
     alive(1.0)
     sw.tick(1.0)
-    assert len(d.sent) == 2                     # no counts before the start, setup every 2 s
+    assert len(d.sent) == 1                     # no counts before the start, setup every 2 s
     sw.start(1.0)
     sw.tick(1.0)
     c = d.sent[-1]
-    assert c.get_type() == "FLOTILLA_COUNTS" and list(c.x[:4]) == [4, 0, 0, 0] and c.flags == 1
+    assert type(c) is SwitchingCounts and c.counts == (4, 0, 0, 0) and c.enabled
     alive(1.2)
     sw.tick(1.2)
-    assert len(d.sent) == 3                     # unchanged: repeated only at 2 Hz
+    assert len(d.sent) == 2                     # unchanged: repeated only at 2 Hz
     d.fleet.command_sent("boat1", 1, 1.3)
     sw.tick(1.3)                                # changed: at once, next epoch
-    assert list(d.sent[-1].x[:4]) == [3, 1, 0, 0] and d.sent[-1].epoch == c.epoch + 1
+    assert d.sent[-1].counts == (3, 1, 0, 0) and d.sent[-1].epoch == c.epoch + 1
     alive(1.8)
     sw.tick(1.8)
-    assert d.sent[-1].epoch == c.epoch + 1 and len(d.sent) == 5
+    assert d.sent[-1].epoch == c.epoch + 1 and len(d.sent) == 4
     sw.pause(1.9)
-    assert d.sent[-1].flags == 0 and len(d.sent) == 6          # paused: at once, switching off
+    assert not d.sent[-1].enabled and len(d.sent) == 5          # paused: at once, switching off
     alive(2.4)
     sw.tick(2.4)
-    assert d.sent[-1].flags == 0 and d.sent[-2].get_type() == "FLOTILLA_SWITCH_EDGES"   # ... repeated
-    assert len(d.sent) == 9                                    # so, after the setup's 2 s repeat
+    assert not d.sent[-1].enabled and type(d.sent[-2]) is SwitchingSetup   # ... repeated
+    assert len(d.sent) == 7                                    # so, after the setup's 2 s repeat
     sw.resume(2.5)
-    assert d.sent[-1].flags == 1
+    assert d.sent[-1].enabled
     sw.finish(2.6)
-    assert d.sent[-1].flags == 0                # the end: switching off
+    assert not d.sent[-1].enabled               # the end: switching off
     assert len({m.config for m in d.sent}) == 1
 
 

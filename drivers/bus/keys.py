@@ -12,6 +12,11 @@ key                             payload (drivers.bus.messages)   published by
 ``flotilla/<site>/alive/<node>`` liveliness token (no payload)   every daemon
 ``flotilla/<site>/ctl``         CtlRequest -> CtlReply (query)   answered by the daemon
 ``flotilla/<site>/heartbeat/<node>``  Heartbeat                  every daemon
+``flotilla/<site>/operator``    OperatorOrder                    the operator desk (allocation)
+``flotilla/<site>/outcome/<boat>``  OperatorOutcome              radio daemon(s)
+``flotilla/<site>/switching/setup``   SwitchingSetup             allocation daemon (onboard)
+``flotilla/<site>/switching/counts``  SwitchingCounts            allocation daemon (onboard)
+``flotilla/<site>/switch/<boat>``     SwitchReport               radio daemon(s) (onboard)
 ==============================  ===============================  ==========================
 
 Site, boat and node names must be single key-expression chunks; we accept only
@@ -70,6 +75,39 @@ def heartbeat(site, node):
     return f"{_base(site)}/heartbeat/{check_name(node, 'node')}"
 
 
+def operator(site):
+    """The operator desk's orders (hold, estop, release) to every radio bridge."""
+    return f"{_base(site)}/operator"
+
+
+def outcome(site, boat):
+    """What a radio bridge reports of one boat's operator order."""
+    return f"{_base(site)}/outcome/{check_name(boat, 'boat')}"
+
+
+def outcome_all(site):
+    return f"{_base(site)}/outcome/*"
+
+
+def switching_setup(site):
+    """Onboard switching: the configuration for the radio bridges to broadcast."""
+    return f"{_base(site)}/switching/setup"
+
+
+def switching_counts(site):
+    """Onboard switching: the live counts X for the radio bridges to broadcast."""
+    return f"{_base(site)}/switching/counts"
+
+
+def switch(site, boat):
+    """Onboard switching: a boat's own switch report, from its radio bridge."""
+    return f"{_base(site)}/switch/{check_name(boat, 'boat')}"
+
+
+def switch_all(site):
+    return f"{_base(site)}/switch/*"
+
+
 def heartbeat_all(site):
     return f"{_base(site)}/heartbeat/*"
 
@@ -94,9 +132,10 @@ def alive_all(site):
 
 
 def boat_of(key):
-    """The boat name of a ``.../cmd/<boat>`` or ``.../telemetry/<boat>`` key, else None."""
+    """The boat name of a ``.../cmd/<boat>``, ``.../telemetry/<boat>``, ``.../outcome/<boat>``
+    or ``.../switch/<boat>`` key, else None."""
     parts = str(key).split("/")
-    if len(parts) == 4 and parts[0] == ROOT and parts[2] in ("cmd", "telemetry") \
+    if len(parts) == 4 and parts[0] == ROOT and parts[2] in ("cmd", "telemetry", "outcome", "switch") \
             and _NAME.fullmatch(parts[3]):
         return parts[3]
     return None

@@ -31,6 +31,20 @@ them as an unknown type.
 
 Types 7 and 8 (the daemon's components) were added the same way.
 
+    OPERATOR_ORDER (9)    action_id u32, t_s f64, kind str (hold, estop, release),
+                          target name (a boat or ``all``)
+    OPERATOR_OUTCOME (10) action_id u32, t_s f64, boat name, outcome str
+    SWITCHING_SETUP (11)  config u8 (1..255), seed u32, clockwise u8 (0 or 1),
+                          radius_m f64 (> 0), n u8, n x (x_m f64, y_m f64),
+                          e u8, e x (i u8, j u8, k_ji f64, k_ij f64, beta f64)
+    SWITCHING_COUNTS (12) t_s f64, epoch u16, config u8 (1..255), flags u8
+                          (1 enabled, 2 settled only; no other bit), n u8, n x count u16
+    SWITCH_REPORT (13)    t_s f64, time_boot_ms u32, switches u16, epoch u16, src u8, dst u8
+
+Types 9 and 10 (operator actions to the radio bridges and their outcomes per
+boat) and 11 to 13 (onboard switching between the allocation and the radio
+bridges) were added the same way.
+
 Why binary and not JSON: the mocap frame is the hot message (120 Hz, every
 boat); a 16-boat frame is 18 + 16 * 29 = 482 bytes here against 1.5-2 kB as
 JSON (full-precision doubles), decoding is a few ``struct`` calls with exact length checks, and the
@@ -80,6 +94,16 @@ _I16 = struct.Struct("<h")
 _U32 = struct.Struct("<I")
 _F64 = struct.Struct("<d")
 _CTL_TAIL = struct.Struct("<Idd")
+_ID_TIME = struct.Struct("<Id")
+_SETUP_HEAD = struct.Struct("<BIBd")
+_XY = struct.Struct("<dd")
+_EDGE = struct.Struct("<BBddd")
+_COUNTS_HEAD = struct.Struct("<dHBB")
+_REPORT = struct.Struct("<dIHHBB")
+COUNTS_FLAG_ENABLED = 1
+COUNTS_FLAG_SETTLED_ONLY = 2
+MAX_SWITCH_TASKS = 255
+MAX_SWITCH_EDGES = 255
 
 
 class MessageType(enum.IntEnum):
@@ -91,6 +115,11 @@ class MessageType(enum.IntEnum):
     CTL_REPLY = 6
     HEARTBEAT = 7
     ORDER = 8
+    OPERATOR_ORDER = 9
+    OPERATOR_OUTCOME = 10
+    SWITCHING_SETUP = 11
+    SWITCHING_COUNTS = 12
+    SWITCH_REPORT = 13
 
 
 class Pose(NamedTuple):
@@ -196,10 +225,83 @@ class Order:
     kind: str               # one of ORDER_KINDS
 
 
+OPERATOR_ORDER_KINDS = ("hold", "estop", "release")
+
+
+@dataclass(frozen=True)
+class OperatorOrder:
+    """An operator action for the radio bridges (from the operator desk): each bridge
+    takes it for its own boats, ``target`` one boat's name or ``all``."""
+
+    action_id: int          # uint32, the desk's; every outcome carries it
+    t_s: float              # the desk's clock when it applied the action, seconds
+    kind: str               # one of OPERATOR_ORDER_KINDS
+    target: str             # a boat name or "all"
+
+
+@dataclass(frozen=True)
+class OperatorOutcome:
+    """What became of one boat of an OperatorOrder, as its radio bridge saw it."""
+
+    action_id: int          # uint32, the order's
+    t_s: float              # the radio bridge's clock, seconds
+    boat: str               # [A-Za-z0-9_-]{1,64}
+    outcome: str            # label: held, confirmed, released, denied, failed, superseded ...
+
+
+class SwitchEdge(NamedTuple):
+    """One undirected edge of the onboard switching table: gains in 1/s, beta in 1/(s*robot)."""
+
+    i: int                  # task index (u8)
+    j: int
+    k_ji: float             # K[j, i]: rate i -> j
+    k_ij: float             # K[i, j]: rate j -> i
+    beta: float
+
+
+@dataclass(frozen=True)
+class SwitchingSetup:
+    """The onboard switching configuration the radio bridges broadcast to their boats."""
+
+    config: int             # 1..255, every counts message of this configuration carries it
+    seed: int               # uint32, the boats' generators
+    clockwise: bool
+    radius_m: float         # circle radius, > 0
+    tasks: tuple = ()       # of (x_m, y_m) task centres, tank frame
+    edges: tuple = ()       # of SwitchEdge
+
+
+@dataclass(frozen=True)
+class SwitchingCounts:
+    """The live counts X for the boats to draw their own switches on (FLOTILLA_COUNTS)."""
+
+    t_s: float              # the allocation's clock, seconds
+    epoch: int              # uint16, + 1 on every change of X
+    config: int             # 1..255, the SwitchingSetup's
+    enabled: bool           # switching on (clear while paused and after the end)
+    settled_only: bool      # transit-aware: a boat in transit does not draw
+    counts: tuple = ()      # robots per task, task order (uint16 each)
+
+
+@dataclass(frozen=True)
+class SwitchReport:
+    """A boat's report of a switch it drew itself (FLOTILLA_SWITCH), as its radio bridge heard it."""
+
+    t_s: float              # the radio bridge's clock when heard, seconds
+    time_boot_ms: int       # uint32, the boat's clock at the switch
+    switches: int           # uint16, the boat's switch counter since boot
+    epoch: int              # uint16, of the counts it drew on
+    src: int                # u8, task left
+    dst: int                # u8, task it goes to
+
+
 _TYPE_OF = {MocapFrame: MessageType.MOCAP_FRAME, AllocationState: MessageType.ALLOCATION_STATE,
             Command: MessageType.COMMAND, Telemetry: MessageType.TELEMETRY,
             CtlRequest: MessageType.CTL_REQUEST, CtlReply: MessageType.CTL_REPLY,
-            Heartbeat: MessageType.HEARTBEAT, Order: MessageType.ORDER}
+            Heartbeat: MessageType.HEARTBEAT, Order: MessageType.ORDER,
+            OperatorOrder: MessageType.OPERATOR_ORDER, OperatorOutcome: MessageType.OPERATOR_OUTCOME,
+            SwitchingSetup: MessageType.SWITCHING_SETUP, SwitchingCounts: MessageType.SWITCHING_COUNTS,
+            SwitchReport: MessageType.SWITCH_REPORT}
 
 
 # ---------------------------------------------------------------- encoding
@@ -324,6 +426,33 @@ def encode(msg):
             raise EncodeError(f"kind: {msg.kind!r} is not one of {', '.join(ORDER_KINDS)}")
         parts.append(_U32.pack(_uint(msg.seq, 32, "seq")))
         parts.append(_label(msg.kind, "kind"))
+    elif mtype is MessageType.OPERATOR_ORDER:
+        if msg.kind not in OPERATOR_ORDER_KINDS:
+            raise EncodeError(f"kind: {msg.kind!r} is not one of {', '.join(OPERATOR_ORDER_KINDS)}")
+        parts += [_ID_TIME.pack(_uint(msg.action_id, 32, "action_id"), _finite(msg.t_s, "t_s")),
+                  _label(msg.kind, "kind"), _name(msg.target, "target")]
+    elif mtype is MessageType.OPERATOR_OUTCOME:
+        parts += [_ID_TIME.pack(_uint(msg.action_id, 32, "action_id"), _finite(msg.t_s, "t_s")),
+                  _name(msg.boat, "boat"), _label(msg.outcome, "outcome")]
+    elif mtype is MessageType.SWITCHING_SETUP:
+        parts += _encode_setup(msg)
+    elif mtype is MessageType.SWITCHING_COUNTS:
+        counts = tuple(msg.counts)
+        if len(counts) > MAX_SWITCH_TASKS:
+            raise EncodeError(f"counts: {len(counts)} tasks, at most {MAX_SWITCH_TASKS}")
+        for f in ("enabled", "settled_only"):
+            if not isinstance(getattr(msg, f), bool):
+                raise EncodeError(f"{f}: {getattr(msg, f)!r} is not a bool")
+        flags = (COUNTS_FLAG_ENABLED if msg.enabled else 0) | \
+            (COUNTS_FLAG_SETTLED_ONLY if msg.settled_only else 0)
+        parts.append(_COUNTS_HEAD.pack(_finite(msg.t_s, "t_s"), _uint(msg.epoch, 16, "epoch"),
+                                       _config(msg.config), flags))
+        parts.append(_U8.pack(len(counts)))
+        parts.extend(_U16.pack(_uint(c, 16, f"counts[{i}]")) for i, c in enumerate(counts))
+    elif mtype is MessageType.SWITCH_REPORT:
+        parts.append(_REPORT.pack(_finite(msg.t_s, "t_s"), _uint(msg.time_boot_ms, 32, "time_boot_ms"),
+                                  _uint(msg.switches, 16, "switches"), _uint(msg.epoch, 16, "epoch"),
+                                  _uint(msg.src, 8, "src"), _uint(msg.dst, 8, "dst")))
     else:
         counters = tuple(msg.counters)
         if len(counters) > MAX_COUNTERS:
@@ -345,6 +474,42 @@ def encode(msg):
             parts.append(_label(name, f"counters[{i}].name"))
             parts.append(_U32.pack(_uint(value, 32, f"counters[{i}].value")))
     return b"".join(parts)
+
+
+def _config(value):
+    _uint(value, 8, "config")
+    if value == 0:
+        raise EncodeError("config: 0 outside [1, 255]")
+    return value
+
+
+def _encode_setup(msg):
+    if not isinstance(msg.clockwise, bool):
+        raise EncodeError(f"clockwise: {msg.clockwise!r} is not a bool")
+    radius = _finite(msg.radius_m, "radius_m")
+    if radius <= 0:
+        raise EncodeError(f"radius_m: {radius} is not > 0")
+    tasks, edges = tuple(msg.tasks), tuple(msg.edges)
+    if len(tasks) > MAX_SWITCH_TASKS:
+        raise EncodeError(f"tasks: {len(tasks)} tasks, at most {MAX_SWITCH_TASKS}")
+    if len(edges) > MAX_SWITCH_EDGES:
+        raise EncodeError(f"edges: {len(edges)} edges, at most {MAX_SWITCH_EDGES}")
+    parts = [_SETUP_HEAD.pack(_config(msg.config), _uint(msg.seed, 32, "seed"),
+                              1 if msg.clockwise else 0, radius), _U8.pack(len(tasks))]
+    for k, t in enumerate(tasks):
+        try:
+            x, y = t
+        except (TypeError, ValueError):
+            raise EncodeError(f"tasks[{k}]: not an (x_m, y_m) pair") from None
+        parts.append(_XY.pack(_finite(x, f"tasks[{k}].x_m"), _finite(y, f"tasks[{k}].y_m")))
+    parts.append(_U8.pack(len(edges)))
+    for k, e in enumerate(edges):
+        if not isinstance(e, SwitchEdge):
+            raise EncodeError(f"edges[{k}]: not a SwitchEdge")
+        parts.append(_EDGE.pack(_uint(e.i, 8, f"edges[{k}].i"), _uint(e.j, 8, f"edges[{k}].j"),
+                                *(_finite(getattr(e, f), f"edges[{k}].{f}")
+                                  for f in ("k_ji", "k_ij", "beta"))))
+    return parts
 
 
 # ---------------------------------------------------------------- decoding
@@ -507,6 +672,55 @@ def decode(data):
         if kind not in ORDER_KINDS:
             raise DecodeError(f"{r.what}: kind {kind!r} is not one of {', '.join(ORDER_KINDS)}")
         msg = Order(seq, kind)
+    elif mtype in (MessageType.OPERATOR_ORDER, MessageType.OPERATOR_OUTCOME):
+        action_id, t_s = r.take(_ID_TIME, "action_id, t_s")
+        _check_finite(t_s, r.what, "t_s")
+        if mtype is MessageType.OPERATOR_ORDER:
+            kind, target = r.label("kind"), r.name("target")
+            if kind not in OPERATOR_ORDER_KINDS:
+                raise DecodeError(f"{r.what}: kind {kind!r} is not one of "
+                                  f"{', '.join(OPERATOR_ORDER_KINDS)}")
+            msg = OperatorOrder(action_id, t_s, kind, target)
+        else:
+            msg = OperatorOutcome(action_id, t_s, r.name("boat"), r.label("outcome"))
+    elif mtype is MessageType.SWITCHING_SETUP:
+        config, seed, clockwise, radius = r.take(_SETUP_HEAD, "header")
+        if config == 0:
+            raise DecodeError(f"{r.what}: config 0 is not in 1..255")
+        if clockwise > 1:
+            raise DecodeError(f"{r.what}: clockwise is {clockwise}, not 0 or 1")
+        if not (math.isfinite(radius) and radius > 0):
+            raise DecodeError(f"{r.what}: radius_m {radius} is not a finite number > 0")
+        (n,) = r.take(_U8, "task count")
+        tasks = []
+        for k in range(n):
+            x, y = r.take(_XY, f"tasks[{k}]")
+            _check_finite(x, r.what, f"tasks[{k}].x_m")
+            _check_finite(y, r.what, f"tasks[{k}].y_m")
+            tasks.append((x, y))
+        (e,) = r.take(_U8, "edge count")
+        edges = []
+        for k in range(e):
+            i, j, k_ji, k_ij, beta = r.take(_EDGE, f"edges[{k}]")
+            for f, v in (("k_ji", k_ji), ("k_ij", k_ij), ("beta", beta)):
+                _check_finite(v, r.what, f"edges[{k}].{f}")
+            edges.append(SwitchEdge(i, j, k_ji, k_ij, beta))
+        msg = SwitchingSetup(config, seed, clockwise == 1, radius, tuple(tasks), tuple(edges))
+    elif mtype is MessageType.SWITCHING_COUNTS:
+        t_s, epoch, config, flags = r.take(_COUNTS_HEAD, "header")
+        _check_finite(t_s, r.what, "t_s")
+        if config == 0:
+            raise DecodeError(f"{r.what}: config 0 is not in 1..255")
+        if flags & ~(COUNTS_FLAG_ENABLED | COUNTS_FLAG_SETTLED_ONLY):
+            raise DecodeError(f"{r.what}: flags {flags:#04x} has bits other than enabled, settled only")
+        (n,) = r.take(_U8, "task count")
+        counts = tuple(r.take(_U16, f"counts[{i}]")[0] for i in range(n))
+        msg = SwitchingCounts(t_s, epoch, config, bool(flags & COUNTS_FLAG_ENABLED),
+                              bool(flags & COUNTS_FLAG_SETTLED_ONLY), counts)
+    elif mtype is MessageType.SWITCH_REPORT:
+        t_s, boot_ms, switches, epoch, src, dst = r.take(_REPORT, "body")
+        _check_finite(t_s, r.what, "t_s")
+        msg = SwitchReport(t_s, boot_ms, switches, epoch, src, dst)
     else:
         t_s = r.f64("t_s")
         state = r.label("state")

@@ -98,10 +98,7 @@ def run(args):
     from ..daemon.components.zenoh_bus import ZenohBus
     from ..recorder import Record
 
-    from ..daemon.components.allocation import refuse_onboard_in_processes
-
     mission = load_mission(args.mission)
-    refuse_onboard_in_processes(mission, f"component {args.name}")
     if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     if args.for_s is not None and args.for_s <= 0:

@@ -170,7 +170,6 @@ def _processes(args, mission, log):
     the allocation's summary at the end (no live status: the station is in the children)."""
     from drivers.bus import bus_config_from_mission
 
-    from ..daemon.components.allocation import refuse_onboard_in_processes
     from ..daemon.components.supervise import Supervisor
 
     if args.sim:
@@ -182,7 +181,6 @@ def _processes(args, mission, log):
         from ..daemon.hardware import read_key
 
         read_key(args.key)                     # refused here, not in a child
-    refuse_onboard_in_processes(mission, "--processes")
     sup = Supervisor(args.mission, mission, bus_config_from_mission(mission), log, key=args.key,
                      seed=args.seed, duration_s=args.duration, policy=args.policy,
                      transit_aware=args.transit_aware)

@@ -3,17 +3,24 @@
 Under a mission's ``switching: onboard`` the daemon draws no switches. The
 boats draw them (onboard/flotboat/switching.py, the firmware's
 fb_switching.cpp) from the same per-robot rates the allocator uses
-(docs/model.md; the gains and beta go out as float32), and this module:
+(docs/model.md; the gains and beta go out as float32). This module sits in the
+allocation (in the allocator's place) and talks to the radio bridges over the
+bus (:mod:`.components.onboard_relay` is their side), so it works the same in
+one process and with the components as processes:
 
-* broadcasts the switching configuration (task centres, circle radius, the
-  seed of the boats' generators, the edge table; drivers/mavlink/switching.py)
-  every ``switching.setup_period_s``, from the first step, so a boat that
-  boots late or misses a copy gets it;
-* once the mission starts, broadcasts the live counts X (FLOTILLA_COUNTS)
-  at once on every change, with the epoch + 1, and again every
-  ``1 / switching.counts_rate_hz`` s; with the "enabled" flag while the
+* publishes the switching configuration (task centres, circle radius, the
+  seed of the boats' generators, the edge table:
+  :class:`~drivers.bus.messages.SwitchingSetup` on ``switching/setup``) every
+  ``switching.setup_period_s``, from the first step, and every radio bridge
+  broadcasts it (drivers/mavlink/switching.py), so a boat that boots late or
+  misses a copy gets it;
+* once the mission starts, publishes the live counts X
+  (:class:`~drivers.bus.messages.SwitchingCounts` on ``switching/counts``, sent
+  on as FLOTILLA_COUNTS) at once on every change, with the epoch + 1, and again
+  every ``1 / switching.counts_rate_hz`` s; with the "enabled" flag while the
   mission runs, without it after the end;
-* counts the switches from the boats' FLOTILLA_SWITCH reports by their
+* counts the switches from the boats' FLOTILLA_SWITCH reports (passed on by
+  their radio bridge as :class:`~drivers.bus.messages.SwitchReport`) by their
   per-boat counter (a lost report is counted when the next arrives; a
   repeat is ignored), records each on ``/daemon/switch`` and tells the fleet
   (``Fleet.command_sent``), so X follows at once (a switch reported after the
@@ -23,23 +30,24 @@ fb_switching.cpp) from the same per-robot rates the allocator uses
   re-placed from it (``/daemon/onboard_resync``).
 
 The seed comes from the daemon's seeded generator, so a HIL run replays.
-The station side is the object the daemon holds as its allocator:
-:meth:`advance` yields no decisions.
+This is the object the allocation holds as its allocator: :meth:`advance`
+yields no decisions.
 """
 
 import math
 
+from drivers.bus import keys as K
+from drivers.bus.messages import SwitchEdge, SwitchingCounts, SwitchingSetup, SwitchReport
 from drivers.mavlink import switching as SW
 
 from ..model.rates import EdgeRates
 
-REPORT = "FLOTILLA_SWITCH"
-
-
 class OnboardSwitching:
-    """See the module docstring. ``daemon``: the :class:`~ground_station.daemon.station.DaemonStation`."""
+    """See the module docstring. ``daemon``: the
+    :class:`~ground_station.daemon.components.allocation.AllocationComponent` (mission,
+    fleet, record, clock, switches, started_s, finished_s, pending(boat)); ``bus`` its bus."""
 
-    def __init__(self, daemon, rng, transit_aware=False):
+    def __init__(self, daemon, bus, rng, transit_aware=False):
         mission = daemon.mission
         if mission.beta_auto:
             from ..model.beta_design import design_beta
@@ -55,8 +63,15 @@ class OnboardSwitching:
         positions = [t.position_m for t in mission.tasks]
         self.seed = int(rng.integers(1, 2**32))
         self.config = SW.config_id(positions, mission.circle_radius_m, self.seed, self.table)
-        self.setup = SW.setup_messages(positions, mission.circle_radius_m, False, self.seed,
-                                       self.table, self.config)
+        SW.setup_messages(positions, mission.circle_radius_m, False, self.seed, self.table,
+                          self.config)                 # what the radios will build: refused here
+        self.setup = SwitchingSetup(self.config, self.seed, False, float(mission.circle_radius_m),
+                                    tuple((float(x), float(y)) for x, y in positions),
+                                    tuple(SwitchEdge(*e) for e in self.table))
+        site = bus.site
+        self._setup_pub = bus.publisher(K.switching_setup(site))
+        self._counts_pub = bus.publisher(K.switching_counts(site))
+        self._reports = bus.subscriber(K.switch_all(site))
         self.setup_period_s = float(self.settings["setup_period_s"])
         self.counts_period_s = 1.0 / float(self.settings["counts_rate_hz"])
         self.next_setup_s = -math.inf
@@ -95,8 +110,7 @@ class OnboardSwitching:
 
     def tick(self, now):
         if now >= self.next_setup_s:
-            for msg in self.setup:
-                self.daemon.send(0, msg)
+            self._setup_pub.put(self.setup)
             self.stats["setup_sent"] += 1
             self.next_setup_s = now + self.setup_period_s
         if not self.active:
@@ -114,52 +128,54 @@ class OnboardSwitching:
                 self.next_counts_s = now + self.counts_period_s
 
     def _broadcast_counts(self, counts):
-        self.daemon.send(0, SW.counts_message(self.epoch, counts, self.config, self.enabled,
-                                              self.transit_aware))
+        self._counts_pub.put(SwitchingCounts(float(self.daemon.clock.monotonic()), self.epoch,
+                                             self.config, self.enabled, self.transit_aware,
+                                             tuple(int(c) for c in counts)))
         self.stats["counts_sent"] += 1
 
-    def on_message(self, boat, name, msg, fields, now):
-        """A boat's telemetry: switch reports counted, a task that disagrees re-placed."""
+    def take_reports(self, now):
+        """The boats' switch reports the radio bridges passed on since the last call."""
+        for key, msg in self._reports.drain():
+            name = K.boat_of(key)
+            if type(msg) is SwitchReport and name in self.daemon.switches:
+                self.on_report(name, msg, now)
+
+    def on_telemetry(self, name, task, now):
+        """A boat's telemetry names its task (-1: none): one that disagrees is re-placed."""
         d = self.daemon
         if d.started_s is None:
             return
-        if name == REPORT:
-            self._report(boat, fields, now)
-            return
-        if name == "FLOTILLA_BOAT_STATUS":
-            task = fields["task"]
-        elif name == "HEARTBEAT":
-            task = (msg.custom_mode >> 8) & 0xFF
-        else:
-            return
-        if task < d.mission.n_tasks and not d.cmds.pending(boat.system_id) \
-                and d.fleet.commanded(boat.name) not in (None, task):
+        if 0 <= task < d.mission.n_tasks and not d.pending(name) \
+                and d.fleet.commanded(name) not in (None, task):
             self.stats["resyncs"] += 1
-            d.record.add("/daemon/onboard_resync", d.clock.now_us, boat=boat.name,
-                         was=d.fleet.commanded(boat.name), task=int(task))
-            d.fleet.command_sent(boat.name, task, now)
+            d.record.add("/daemon/onboard_resync", d.clock.now_us, boat=name,
+                         was=d.fleet.commanded(name), task=int(task))
+            d.fleet.command_sent(name, task, now)
 
-    def _report(self, boat, fields, now):
+    def on_report(self, name, r, now):
+        """One SwitchReport of boat ``name``: counted by the increase of its counter."""
         d = self.daemon
-        n = fields["switches"]
-        last = self._counter.get(boat.name, 0)
+        if d.started_s is None:
+            return
+        n = r.switches
+        last = self._counter.get(name, 0)
         delta = (n - last) % 65536
         if delta == 0:
             self.stats["repeats"] += 1
             return
         if delta >= 32768:            # the boat restarted: its counter began again
             delta = n
-        self._counter[boat.name] = n
+        self._counter[name] = n
         self.stats["reports"] += 1
         self.stats["lost_reports"] += delta - 1
-        src, dst = int(fields["src"]), int(fields["dst"])
+        src, dst = int(r.src), int(r.dst)
         late = d.finished_s is not None      # drawn before the boat heard the end: not the mission's
         if late:
             self.stats["late"] += delta
         else:
-            d.switches[boat.name] += delta
-        d.record.add("/daemon/switch_late" if late else "/daemon/switch", d.clock.now_us, boat=boat.name,
-                     src=src, dst=dst, source="onboard", epoch=int(fields["epoch"]), counted=int(delta),
-                     boat_ms=int(fields["time_boot_ms"]))
+            d.switches[name] += delta
+        d.record.add("/daemon/switch_late" if late else "/daemon/switch", d.clock.now_us, boat=name,
+                     src=src, dst=dst, source="onboard", epoch=int(r.epoch), counted=int(delta),
+                     boat_ms=int(r.time_boot_ms))
         if dst < d.mission.n_tasks:
-            d.fleet.command_sent(boat.name, dst, now)
+            d.fleet.command_sent(name, dst, now)

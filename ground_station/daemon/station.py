@@ -32,17 +32,18 @@ and its sender), and through
 ``/daemon/link_stats`` (and the radio's ``.tlog``).
 
 Operator control (:class:`~ground_station.daemon.operator.OperatorDesk`,
-``flotilla ctl``) acts on the composition: its pause is the allocation's
-pause ``"operator"``, its holds, e-stops and releases go straight to the
-radio bridge's command manager (:attr:`cmds`); a go the allocation published
-for a boat the operator stopped is not sent (its release sends one). The
-desk's queue is drained once per step after the allocation's switches.
+:attr:`operator`, ``flotilla ctl``) is the allocation's: its pause is the
+allocation's pause ``"operator"``; its holds, e-stops and releases go to the
+radio bridge as bus orders (``operator``) and come back as per-boat outcomes,
+as they do between processes; a go the allocation published for a boat the
+operator stopped is not sent (its release sends one). The desk's queue is
+drained at the end of each allocation step.
 
 Under the mission's ``switching: onboard`` the boats draw their own switches
 and :class:`~ground_station.daemon.onboard_switching.OnboardSwitching` takes
-the allocator's place in the allocation: it hears every boat message the
-radio bridge decodes and broadcasts X through it. One process only: its
-counts and reports have no bus messages yet.
+the allocator's place in the allocation: it publishes the configuration and
+X for the radio bridge to broadcast and counts the switch reports the bridge
+passes on (bus messages, the same in one process and as processes).
 """
 
 from __future__ import annotations
@@ -53,8 +54,6 @@ from .components.allocation import AllocationComponent, DaemonError, daemon_sett
 from .components.lockstep_bus import LockstepBus
 from .components.mocap_bridge import MocapBridge
 from .components.radio import RadioComponent
-from .onboard_switching import OnboardSwitching
-from .operator import OperatorDesk
 from .recording import DaemonRecording
 
 __all__ = ["DaemonError", "DaemonStation"]
@@ -88,26 +87,15 @@ class DaemonStation:
                                               transit_aware=transit_aware,
                                               ready_timeout_s=ready_timeout_s, boats=boats)
         self.components = (self.mocap_bridge, self.radio, self.allocation)
-        self.onboard = None
-        if (getattr(mission, "switching", None) or {}).get("mode") == "onboard":
-            self.onboard = OnboardSwitching(self, rng, self.transit_aware)
-            self.allocation.onboard = self.onboard
-            self.radio.message_hooks.append(self.onboard.on_message)
-        self.operator = OperatorDesk(self)
-        # one dict: what the operator stopped, read by the allocation (no go at the start)
-        # and the radio bridge (no go until released)
-        self.allocation.stopped = self.radio.stopped = self.operator.stopped
-        self.radio.event_hooks.append(self.operator.on_event)
+        self.onboard = self.allocation.onboard           # under switching: onboard, else None
+        self.operator = self.allocation.operator         # the desk: OperatorDesk.submit
         self.recording = DaemonRecording(self, tlog)     # rates, link statistics, the .tlog
 
     def step(self):
         self.bus.step()
         for c in self.components:
-            c.step()
-        now = self.clock.monotonic()
-        self.operator.apply(now)        # after the switches due by now: actions take effect at now
-        self.operator.poll(now)
-        self.recording.tick(now)
+            c.step()                    # the allocation drains the operator desk at its step's end
+        self.recording.tick(self.clock.monotonic())
 
     def send(self, sysid, msg):
         """Send a MAVLink message on the radio bridge (0: broadcast)."""
@@ -218,6 +206,5 @@ class DaemonStation:
         return out
 
     def close(self):
-        self.operator.close()
         for c in reversed(self.components):
             c.close()

@@ -31,11 +31,17 @@ The operator's pause (``flotilla ctl pause``) is one more reason, ``"operator"``
 paused time, whatever the reason, is left out of the time averages and the
 summary's ``duration_s`` and reported as ``paused_s``.
 
-Under the mission's ``switching: onboard`` (one process only:
-:func:`refuse_onboard_in_processes`) :attr:`onboard`, an
-:class:`~ground_station.daemon.onboard_switching.OnboardSwitching` set by the
-station, takes the allocator's place: the boats draw their own switches and it
-counts their reports; a pause clears its ENABLED flag.
+Under the mission's ``switching: onboard`` :attr:`onboard`, an
+:class:`~ground_station.daemon.onboard_switching.OnboardSwitching`, takes the
+allocator's place: the boats draw their own switches; it publishes the
+configuration and the counts for the radio bridges to broadcast
+(``switching/setup``, ``switching/counts``) and counts the boats' reports
+(``switch/<boat>``, before the step's telemetry); a pause clears its ENABLED flag.
+
+The operator desk (:attr:`operator`, :class:`~ground_station.daemon.operator.OperatorDesk`)
+lives here: it is drained at the end of every step (pause and resume act on
+this component; hold, e-stop and release take boats out of X at once and go
+to the radio bridges as ``operator`` orders).
 """
 
 from __future__ import annotations
@@ -51,6 +57,8 @@ from ...errors import FlotillaError
 from ...mission.sections import DAEMON_DEFAULTS
 from ..allocator import Allocator
 from ..fleet import Fleet
+from ..onboard_switching import OnboardSwitching
+from ..operator import OperatorDesk
 from .liveness import SILENT_S, Presence
 
 NODE = "allocation"
@@ -60,14 +68,6 @@ STALL_S = SILENT_S            # a gap between two steps longer than this: this p
 
 class DaemonError(FlotillaError):
     exit_status = 2
-
-
-def refuse_onboard_in_processes(mission, where):
-    """``switching: onboard`` runs in one process only (its counts and reports have no bus
-    messages yet): one line naming the mission and the setting."""
-    if (getattr(mission, "switching", None) or {}).get("mode") == "onboard":
-        raise DaemonError(f"{where}: {mission.source}: switching: onboard runs "
-                          "in one process only (flotilla run without --processes)")
 
 
 def daemon_settings(mission):
@@ -113,8 +113,7 @@ class AllocationComponent:
         self.finished_s = None
         self.pauses = set()          # why no switch is issued now ("radio lost", "operator", ...)
         self.paused_s = 0.0          # running time with a pause held, seconds
-        self.onboard = None          # OnboardSwitching under switching: onboard (set by the station)
-        self.stopped = {}            # boat -> why the operator stopped it: no go at the start
+        self.onboard = None          # OnboardSwitching under switching: onboard
         self.switches = {n: 0 for n in names}
         self._seq = {n: 0 for n in names}
         self._hold_seq = {}
@@ -125,6 +124,9 @@ class AllocationComponent:
         self._last_counts = None
         self._last_t = None
         self._last_step_s = None
+        if (getattr(mission, "switching", None) or {}).get("mode") == "onboard":
+            self.onboard = OnboardSwitching(self, bus, rng, self.transit_aware)
+        self.operator = OperatorDesk(self, bus)
 
     # --- the loop ---------------------------------------------------------------
     def step(self):
@@ -164,6 +166,8 @@ class AllocationComponent:
             x = [int(c) for c in counts]
             self.record.add("/daemon/counts", self.clock.now_us, x=x, team=int(self.fleet.team_size))
             self._state.put(AllocationState(float(now), tuple(x)))
+        self.operator.apply(now)        # after the switches due by now: actions take effect at now
+        self.operator.poll(now)
 
     def _inputs(self, now):
         fleet, lut = self.fleet, self._body_lut
@@ -177,11 +181,15 @@ class AllocationComponent:
             keep = (ix >= 0) & (a[:, 4] > 0)
             if keep.any():
                 fleet.update_poses(ix[keep], a[keep, 1], a[keep, 2], now)
+        if self.onboard is not None:
+            self.onboard.take_reports(now)     # before the telemetry that may follow a switch
         for key, msg in self._tel.drain():
             name = K.boat_of(key)
             if name not in self.switches or type(msg) is not Telemetry:
                 continue
             fleet.update_telemetry(name, {"state": msg.state}, now)
+            if self.onboard is not None:
+                self.onboard.on_telemetry(name, msg.task, now)
             self.acked_seq[name] = max(self.acked_seq[name], msg.last_seq)
             self.failed_seq[name] = max(self.failed_seq[name], msg.counter("failed_seq", 0))
 
@@ -240,8 +248,7 @@ class AllocationComponent:
         for name in self.fleet.boats:
             task = self.fleet.counted_at(name)
             self.fleet.command_sent(name, task, now)
-            if name not in self.stopped:        # a boat the operator stopped waits for release
-                self._go(name, task)
+            self._go(name, task)     # a boat the operator stopped: the radio withholds it until release
         if self.onboard is not None:
             self.allocator = self.onboard
             self.onboard.start(now)
@@ -278,6 +285,10 @@ class AllocationComponent:
             self._cmd[name].put(Order(seq, "hold"))
         self.record.add("/daemon/phase", self.clock.now_us, phase="finished",
                         x=[int(c) for c in self.fleet.counts()])
+
+    def pending(self, name):
+        """A command to ``name`` not acknowledged (nor given up) yet, as the radio reports it."""
+        return self._seq[name] > max(self.acked_seq[name], self.failed_seq[name])
 
     @property
     def done(self):
@@ -323,4 +334,5 @@ class AllocationComponent:
         }
 
     def close(self):
+        self.operator.close()
         self.presence.close()

@@ -7,7 +7,9 @@ steps it every ``step_s`` of ``time.monotonic`` (deadlines from the start;
 after a stall, such as a SIGSTOP, it skips the missed steps instead of
 running them in a burst) until it is done (the allocation: its mission
 ended and the holds were answered) or told to stop (SIGTERM, SIGINT, or
-``stop()``). A radio bridge told to stop holds every boat first.
+``stop()``). A radio bridge told to stop holds every boat first. The
+allocation serves the operator desk's queryable ``flotilla/<site>/ctl``
+(``flotilla ctl``, :class:`~ground_station.daemon.operator.OperatorServer`).
 """
 
 from __future__ import annotations
@@ -74,10 +76,13 @@ def build(name, mission, bus, clock, record, key=None, seed=None, duration_s=Non
             raise
         return Built(name, comp, [ser.close])
     if name == "allocation":
-        return Built(name, AllocationComponent(mission, bus, clock, record, rng,
-                                               duration_s=duration_s, policy=policy,
-                                               transit_aware=transit_aware,
-                                               ready_timeout_s=ready_timeout_s))
+        from ..operator import OperatorServer
+
+        comp = AllocationComponent(mission, bus, clock, record, rng, duration_s=duration_s,
+                                   policy=policy, transit_aware=transit_aware,
+                                   ready_timeout_s=ready_timeout_s)
+        server = OperatorServer(bus.bus, comp.operator)     # flotilla ctl: flotilla/<site>/ctl
+        return Built(name, comp, [server.close])
     return Built(name, BusRecorder(bus, clock, record))
 
 

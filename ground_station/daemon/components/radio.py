@@ -34,6 +34,8 @@ from drivers.mavlink import messages as P
 from ..commands import CommandManager
 from ..radio_bridge import RadioBridge
 from .liveness import Presence
+from .onboard_relay import OnboardRelay
+from .operator_orders import OperatorOrders
 
 NODE = "radio"
 ALLOCATION_GRACE_S = 1.0
@@ -104,6 +106,9 @@ class RadioComponent(RadioBridge):
         self.withheld_gos = 0        # gos not sent because the operator had stopped the boat
         self.message_hooks = []      # f(boat, name, msg, fields, now) after each boat message
         self.event_hooks = []        # f(CommandEvent) for each command manager event
+        self.operator_orders = OperatorOrders(self, bus)      # hold, estop, release for its boats
+        self.onboard = (OnboardRelay(self, bus) if (getattr(mission, "switching", None) or {})
+                        .get("mode") == "onboard" else None)  # broadcasts and switch reports
 
     # --- the boats' side ---------------------------------------------------------
     def on_message(self, boat, name, msg, fields, now):
@@ -124,6 +129,10 @@ class RadioComponent(RadioBridge):
                              -1 if task == P.TASK_NONE else int(task))
         self._publish(name, now)
 
+    def telemetry_state(self, name):
+        """The boat's state label from its last status or heartbeat ("estop", "circle", ...)."""
+        return self._state[name][0]
+
     def _publish(self, name, now):
         label, task = self._state[name]
         self._tel[name].put(Telemetry(float(now), label, task, self.acked_seq[name],
@@ -131,8 +140,11 @@ class RadioComponent(RadioBridge):
 
     # --- the bus side --------------------------------------------------------------
     def tick(self, now):
+        self.operator_orders.tick(now)     # first: a go that came with a hold must not undo it
         for key, msg in self._intents.drain():
             self._intent(K.boat_of(key), msg)
+        if self.onboard is not None:
+            self.onboard.tick(now)
         if not self.ready and not self.problems(now):
             self.ready = True
         for ch in self.presence.step(now, ready=self.ready):
@@ -167,8 +179,8 @@ class RadioComponent(RadioBridge):
         if isinstance(msg, Command):
             self.last_go[name] = msg
             if name in self.stopped:
-                # the operator held or e-stopped it (directly on cmds, a step before this go
-                # crossed the bus): its release sends the go to the commanded task
+                # the operator held or e-stopped it (an order that may have crossed the bus
+                # before this go): its release sends the go to the commanded task
                 self.withheld_gos += 1
                 return
             cid = self.cmds.go(sysid, msg.task, msg.x_m, msg.y_m, msg.radius_m)
