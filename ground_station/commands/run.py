@@ -66,7 +66,15 @@ boat is held, the summary printed and the log written. Under systemd
 (config/flotilla.service, Type=notify) it sends READY=1 when the mission
 starts and STATUS= lines; in a terminal nothing changes.
 While it runs, `flotilla ctl` pauses the switching, holds, e-stops and
-releases boats over the mission's bus.
+releases boats over the mission's bus (flotilla/SITE/ctl on the bus section;
+a hardware run always serves it, a --sim run with --ctl). A --sim run goes
+as fast as it can; --realtime paces its simulated clock to the wall clock
+(--realtime 2: twice as fast), so that an operator acts on it as on a tank.
+An operator request is applied at a lockstep step and recorded with that
+step's simulated time (/daemon/operator); --replay-ctl LOG applies the
+requests recorded in LOG at the same steps, so a run steered by hand
+replays exactly with the same --seed (docs/daemon.md, "Operator control in
+--sim").
 --processes runs each component (mocap bridge, radio bridge, allocation,
 recorder) in its own child process on the mission's Zenoh bus instead of
 all in this one (`flotilla component` runs one of them, on this host or
@@ -82,10 +90,14 @@ Examples:
   flotilla run config/missions/tank_experiment.yaml --sim --agents micropython --seed 3 --json
   flotilla run config/missions/tank_experiment.yaml --sim --log runs/trial1.mcap
   flotilla run config/missions/tank_experiment.yaml --sim --quiet > summary.txt
+  flotilla run config/missions/tank_experiment.yaml --sim --ctl --realtime --log runs/a.mcap
+      (and, from another terminal: flotilla ctl estop all --mission config/missions/tank_experiment.yaml)
+  flotilla run config/missions/tank_experiment.yaml --sim --replay-ctl runs/a.mcap --log runs/b.mcap
   flotilla run config/missions/tank_experiment.yaml --key fleet.key --processes
 """
 
 MAX_DURATION_S = 24 * 3600.0
+MAX_REALTIME = 1000.0
 SETTLE_S = 10.0           # after duration_s: time for the final holds to be acknowledged
 
 
@@ -109,6 +121,15 @@ def add_arguments(parser):
                         help="MCAP recording of the run (default runs/MISSION-UTCTIME.mcap)")
     parser.add_argument("--key", metavar="FILE", default=None,
                         help="the fleet's 32-byte signing key (hardware runs with radio.signing; mode 600)")
+    parser.add_argument("--ctl", action="store_true",
+                        help="--sim: serve `flotilla ctl` on the mission's bus section while it runs "
+                             "(a hardware run always does)")
+    parser.add_argument("--realtime", type=float, nargs="?", const=1.0, default=None, metavar="X",
+                        help="--sim: pace the simulated clock to X times the wall clock (1 when "
+                             "given alone; default: as fast as it goes)")
+    parser.add_argument("--replay-ctl", metavar="LOG", default=None,
+                        help="--sim: apply the operator requests recorded in LOG (an earlier run's "
+                             "MCAP, same --seed) at the simulated times they were applied there")
     parser.add_argument("--processes", action="store_true",
                         help="hardware runs: each component in its own process on the Zenoh bus")
     parser.add_argument("--json", action="store_true", help="print one JSON object at the end")
@@ -135,11 +156,20 @@ def _log_path(args, mission):
 
 
 def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_aware=None,
-            progress=None, record=None, tlog=None):
+            progress=None, record=None, tlog=None, serve_ctl=False, realtime=None, replay=(),
+            say=None):
     """The daemon on the lockstep HIL; returns (world, daemon). ``progress(t_s, daemon)``
     is called after every step (it decides itself how often to show anything).
     ``record``: the record to fill (a :class:`~ground_station.recorder.StreamingRecord`
-    streams it to disk); ``tlog``: a path for the radio's .tlog."""
+    streams it to disk); ``tlog``: a path for the radio's .tlog.
+
+    ``serve_ctl``: answer ``flotilla ctl`` on the mission's bus section while it runs
+    (the desk applies each request at the end of the allocation's next lockstep step).
+    ``realtime``: pace the steps to ``realtime`` times the wall clock (None: as fast
+    as it goes). ``replay``: ``[(t_us, CtlRequest or str)]`` submitted to the desk so that
+    each is applied at the step of simulated time ``t_us``
+    (:func:`~ground_station.daemon.operator.recorded_requests` of an earlier run).
+    ``say(line)``: where the operator-control line goes."""
     from hil_tests.world import LockstepWorld
 
     from ..daemon.station import DaemonStation
@@ -154,15 +184,67 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     world = LockstepWorld(mission, seed=seed, agents=agents, station=station, record=record)
     daemon = world.station
     limit_s = daemon.ready_timeout_s + daemon.duration_s + SETTLE_S
+    bus = server = pacer = None
+    replay = sorted(replay, key=lambda r: r[0])        # stable: a step's requests in record order
+    k = steps = 0
     try:
+        if serve_ctl:
+            from drivers.bus import Bus, keys
+
+            from ..daemon.operator import OperatorServer
+
+            bus = Bus.for_mission(mission).open()        # a busy port: one line
+            server = OperatorServer(bus, daemon.operator)
+            bus.announce("daemon")
+            if say is not None:
+                say(f"operator control on {keys.ctl(bus.site)} at {', '.join(bus.config.listen)}")
+        if realtime:
+            from hil_tests.wallclock import Pacer
+
+            pacer = Pacer(world.step_us / 1e6 / realtime, time.monotonic())
         while not daemon.done and world.time() < limit_s:
+            end_us = world.clock.now_us + world.step_us   # the time of the step about to run
+            while k < len(replay) and replay[k][0] <= end_us:
+                daemon.operator.submit(replay[k][1])
+                k += 1
+            if pacer is not None:
+                pacer.wait(steps)
             world.step()
+            steps += 1
             if progress is not None:
                 progress(world.time(), daemon)
     finally:
+        if server is not None:
+            server.close()                               # no new requests, then
+        daemon.operator.close()                          # answer what is still open
+        if bus is not None:
+            bus.close()
         world.shutdown()
         daemon.recording.close()
+    world.pacer = pacer
     return world, daemon
+
+
+def _replay_requests(path, seed):
+    """The operator requests recorded in the MCAP at ``path`` (made with seed ``seed``)."""
+    from ..daemon.operator import recorded_requests
+    from ..recorder import read_mcap, read_metadata
+
+    try:
+        meta = read_metadata(path).get("flotilla", {})
+        entries = read_mcap(path)
+    except OSError as err:
+        raise UsageError(f"--replay-ctl {path}: cannot read ({err.strerror})") from None
+    except Exception as err:  # noqa: BLE001 - not an MCAP file: one line
+        raise UsageError(f"--replay-ctl {path}: not a flotilla run's MCAP ({err})") from None
+    if "seed" in meta and str(meta["seed"]) != str(seed):
+        raise UsageError(f"--replay-ctl {path}: recorded with --seed {meta['seed']}, this run has "
+                         f"--seed {seed}: a replay needs the same seed")
+    try:
+        return recorded_requests(entries)
+    except (KeyError, ValueError) as err:
+        raise UsageError(f"--replay-ctl {path}: a /daemon/operator entry without {err} "
+                         "(recorded before replays were possible)") from None
 
 
 def _processes(args, mission, log):
@@ -249,14 +331,28 @@ def _run(args, mission, log, progress):
         raise UsageError("--key is for hardware runs: the HIL draws the fleet key from --seed")
     if not args.sim and args.agents:
         raise UsageError("--agents picks the boat code of the HIL: it goes with --sim")
+    for flag, value in (("--ctl", args.ctl), ("--realtime", args.realtime),
+                        ("--replay-ctl", args.replay_ctl)):
+        if value and not args.sim:
+            raise UsageError(f"{flag} goes with --sim (a hardware run serves flotilla ctl and runs "
+                             "on the wall clock anyway)")
+    if args.realtime is not None and not 0 < args.realtime <= MAX_REALTIME:
+        raise UsageError(f"--realtime must be in (0, {MAX_REALTIME:g}], got {args.realtime:g}")
+    replay = _replay_requests(args.replay_ctl, args.seed) if args.replay_ctl else ()
     # streamed as it is made (docs/daemon.md, "Recording"); a hardware run keeps nothing in memory
     record = StreamingRecord(str(log), metadata={"mission": mission.source, "seed": args.seed,
                                                  "clock": "simulated" if args.sim else "wall"},
                              names={b.system_id: b.name for b in mission.boats}, keep=args.sim)
     try:
         if args.sim:
+            def say(line):
+                if not args.quiet:
+                    print(f"flotilla run: {line}", file=sys.stderr, flush=True)
+
             world, daemon = run_sim(mission, args.seed, args.agents, args.duration, args.policy,
-                                    args.transit_aware, progress, record=record, tlog=tlog_path(log))
+                                    args.transit_aware, progress, record=record, tlog=tlog_path(log),
+                                    serve_ctl=args.ctl, realtime=args.realtime, replay=replay,
+                                    say=say)
             agents = sorted(set(world.kinds))
             record.close(metadata={"agents": ",".join(world.kinds)})
         else:
@@ -293,6 +389,14 @@ def _report(args, mission, log, daemon, record, agents, world, wall, stopped_by=
                                   for i, n in enumerate(mission.task_names)}}})
     if not args.sim:
         summary["stopped_by"] = stopped_by
+    else:
+        summary["operator"] = {"served": bool(args.ctl), "replayed_from": args.replay_ctl,
+                               "requests": len({m["request_id"] for _, m in record.topic("/daemon/operator")
+                                                if "request_id" in m})}
+        pacer = getattr(world, "pacer", None)
+        if pacer is not None:
+            summary["realtime"] = {"factor": args.realtime, "overruns": pacer.overruns,
+                                   "max_lag_s": round(pacer.max_lag_s, 6)}
     status = 130 if stopped_by == "SIGINT" else 0
     if args.json:
         print(json.dumps(summary, indent=2))
