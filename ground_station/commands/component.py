@@ -17,9 +17,13 @@ section (docs/bus.md), so that each can run on its own host:
 
   mocap       the Motive stream of the mocap section -> flotilla/SITE/mocap
   radio       the station's XBee on radio.port: pose relay, heartbeat,
-              commands from flotilla/SITE/cmd/*, telemetry/* out
+              commands from flotilla/SITE/cmd/*, operator orders for its
+              boats, telemetry/* out (and the onboard switching broadcasts
+              and reports under switching: onboard)
   allocation  the fleet state and the allocator: mocap and telemetry in,
-              commands and the counts (flotilla/SITE/state) out
+              commands and the counts (flotilla/SITE/state) out; the
+              operator desk (answers `flotilla ctl` on flotilla/SITE/ctl,
+              sends holds and e-stops to the radio bridges)
   recorder    everything on flotilla/SITE/** into an MCAP file (--log)
 
 Each announces a liveliness token (flotilla/SITE/alive/NAME) and a

@@ -78,8 +78,8 @@ replays exactly with the same --seed (docs/daemon.md, "Operator control in
 --processes runs each component (mocap bridge, radio bridge, allocation,
 recorder) in its own child process on the mission's Zenoh bus instead of
 all in this one (`flotilla component` runs one of them, on this host or
-another; docs/daemon.md "Processes"); not with switching: onboard, which
-runs in one process only.
+another; docs/daemon.md "Processes"); the allocation process answers
+`flotilla ctl`, and switching: onboard works there too.
 
 Exit status 0 when the mission ran (also after SIGTERM and a clean stop),
 130 after Ctrl-C (SIGINT) and a clean stop, 2 for bad input or a fleet that

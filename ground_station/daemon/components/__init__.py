@@ -5,9 +5,11 @@ component      in                                          out
 =============  ==========================================  ==========================================
 ``mocap``      a MocapSource (NatNet, the HIL's)           ``flotilla/<site>/mocap`` MocapFrame
 ``radio``      serial port; ``mocap``; ``cmd/<boat>``      serial port (relay, heartbeat, commands);
-               Command and Order                           ``telemetry/<boat>`` Telemetry
+               Command and Order; ``operator``             ``telemetry/<boat>`` Telemetry;
+               OperatorOrder; ``switching/*`` (onboard)    ``outcome/<boat>``; ``switch/<boat>``
 ``allocation`` ``mocap``; ``telemetry/*``; the radio's     ``cmd/<boat>`` Command / Order;
-               heartbeat (ready)                           ``state`` AllocationState
+               heartbeat (ready); ``outcome/*``;           ``state`` AllocationState; ``operator``;
+               ``switch/*``; ``ctl`` queries               ``switching/*`` (onboard)
 ``recorder``   ``flotilla/<site>/**``                      an MCAP file
 =============  ==========================================  ==========================================
 

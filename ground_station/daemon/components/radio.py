@@ -2,11 +2,16 @@
 
 In: the station's XBee (a serial-like port), ``flotilla/<site>/mocap``
 (poses to relay), ``cmd/<boat>`` (:class:`~drivers.bus.Command`: go to a
-task; :class:`~drivers.bus.Order`: hold, continue, resume, estop). Out: the
-serial port (pose relay, GCS heartbeat, commands), ``telemetry/<boat>``
+task; :class:`~drivers.bus.Order`: hold, continue, resume, estop),
+``operator`` (the operator desk's orders, taken for this bridge's boats:
+:mod:`.operator_orders`) and under ``switching: onboard`` ``switching/*``
+(:mod:`.onboard_relay`). Out: the serial port (pose relay, GCS heartbeat,
+commands, the onboard broadcasts), ``telemetry/<boat>``
 (:class:`~drivers.bus.Telemetry`: every status or heartbeat a boat sends,
 and each acknowledgement at once: ``last_seq`` is the bus seq of the last
-command the boat acknowledged, counter ``failed_seq`` the last it never did).
+command the boat acknowledged, counter ``failed_seq`` the last it never did),
+``outcome/<boat>`` (what became of an operator order) and ``switch/<boat>``
+(a boat's own switch reports).
 
 The wire is :class:`~ground_station.daemon.radio_bridge.RadioBridge`
 unchanged (fed its mocap frames from the bus); the reliable delivery is the
