@@ -146,3 +146,18 @@ def test_a_boat_no_radio_has_times_out_and_is_named(site):
     assert final.status == "incomplete"
     assert {b.boat: b.outcome for b in final.boats} == {"boat1": "held", "boat2": "held",
                                                         "boat3": "timeout", "boat4": "timeout"}
+
+
+def test_a_radio_forgets_the_outcomes_of_a_desk_that_is_gone(site):
+    """The allocation lost: its open orders are dropped, so a restarted desk (whose action ids
+    start again at 1) is never answered for an order of the old one."""
+    site.ask("hold", "boat1", 11)
+    site.step()
+    site.step()
+    r0 = site.radios[0]
+    assert [w.action_id for w in r0.orders._waits["boat1"]] == [1]
+    r0.orders.forget()
+    cid = r0.cmds.pending(1)[0].command_id
+    site.step(answer=lambda r, sysid, command: r.cmds.on_ack(1, command, 0, cid) if sysid == 1 else None)
+    site.step()
+    assert [r.status for r in site.replies] == ["accepted"]           # no outcome came

@@ -106,6 +106,12 @@ class OperatorOrders:
         else:
             self._wait(name, order, "released", cid)
 
+    def forget(self):
+        """The desk is gone (the allocation lost): drop the outcomes still awaited, so that
+        a restarted desk, whose action ids start again, is never answered for an old order."""
+        for waits in self._waits.values():
+            waits.clear()
+
     def _wait(self, name, order, want, cid):
         self._waits[name].append(_Wait(order.action_id, want, cid))
 

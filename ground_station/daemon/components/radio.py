@@ -157,6 +157,8 @@ class RadioComponent(RadioBridge):
                             peer=ch.node, alive=ch.alive, why=ch.why)
             if ch.node == "allocation" and ch.alive and self.holding:
                 self._allocation_back(now)
+            if ch.node == "allocation" and not ch.alive:
+                self.operator_orders.forget()  # nobody waits for those outcomes any more
         alloc = self.presence.peers["allocation"]
         if not alloc.alive and alloc.lost_s is not None and not self.holding \
                 and now - alloc.heard_s >= self.allocation_grace_s:
