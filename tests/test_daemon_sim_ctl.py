@@ -153,3 +153,22 @@ def test_sim_operator_flags_are_checked_in_one_line(fast_mission, tmp_path, caps
                  "--log", str(tmp_path / "y.mcap")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "recorded with --seed 3, this run has --seed 4" in err[0], err
+
+
+def test_pacing_changes_nothing_in_the_run(fast_mission):
+    """--realtime only waits between steps: the same seed gives the same record, and the
+    paced run takes at least its simulated time over the factor."""
+    import time as _time
+
+    from ground_station.commands.run import run_sim
+    from ground_station.mission.loader import load_mission
+
+    mission = load_mission(fast_mission[0])
+    fast, _ = run_sim(mission, seed=6, duration_s=1.0)
+    seen = []
+    paced, _ = run_sim(mission, seed=6, duration_s=1.0, realtime=2.0,
+                       progress=lambda t, d: seen.append((_time.perf_counter(), t)))
+    assert paced.record.digest() == fast.record.digest()
+    assert paced.pacer is not None and fast.pacer is None
+    (w0, t0), (w1, t1) = seen[0], seen[-1]
+    assert w1 - w0 >= (t1 - t0) / 2.0 - 0.02, (w1 - w0, t1 - t0)      # half the simulated time
