@@ -171,6 +171,12 @@ def bus_seeds():
         m.CtlReply(7, "done", 12.5, "every boat confirmed", (m.BoatOutcome("boat1", "confirmed", 0.04),)),
         m.Heartbeat(5.5, 12, True),
         m.Order(10, "hold"),
+        m.OperatorOrder(3, 12.25, "estop", "all"),
+        m.OperatorOutcome(3, 12.3, "boat2", "confirmed"),
+        m.SwitchingSetup(17, 123456789, False, 0.25, ((0.5, 0.5), (2.5, 0.5)),
+                         (m.SwitchEdge(0, 1, 0.01, 0.01, 0.005),)),
+        m.SwitchingCounts(20.0, 65535, 17, True, False, (2, 1, 0, 1)),
+        m.SwitchReport(33.5, 4_000_000_000, 65535, 7, 0, 3),
     ]
     return [m.encode(x) for x in examples]
 
