@@ -313,7 +313,11 @@ def run_scenario(sc, runner):
         jump = 0
         while ev_i < len(events) and events[ev_i][1]["at_s"] <= t1 + 1e-9:
             idx, ev = events[ev_i]
-            if "station_xbee" in ev:        # the station now sends from another XBee
+            if "place" in ev:               # someone lifts the boat and sets it down elsewhere, at rest
+                hull.place(0, *(float(v) for v in ev["place"]))
+                x, y, yaw = (float(v) for v in hull.eta[0])
+                trace.sent[idx] = Sent(t1, ev, None, None)
+            elif "station_xbee" in ev:      # the station now sends from another XBee
                 gs.address = int(ev["station_xbee"], 16)
                 trace.sent[idx] = Sent(t1, ev, None, None)
             elif "clock_jump_ms" in ev:
