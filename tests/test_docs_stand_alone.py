@@ -1,4 +1,4 @@
-"""The project stands alone: a clone has no ``../shared`` folder, so nothing may point there.
+"""The project stands alone: a clone has no shared folder beside it, so nothing may point there.
 
 The model's exact reading lives in ``docs/model.md`` (linked from the README), and
 the paper is cited by its arXiv number.

@@ -71,15 +71,20 @@ class Air:
                    channel: int | None = None, rr: int = 0, mm: int = 2, rn: int = 0,
                    host_baud: float | None = None, name: str | None = None,
                    node_id: str = "FLOTILLA", dest64: int = fr.BROADCAST64,
-                   rssi_dbm: int = -40, **core_kw) -> LockstepModule:
-        """A module at ``address64``; ``host_baud`` is the host's real UART rate (default ``baud``)."""
+                   rssi_dbm: int = -40, spoofing: bool = False, **core_kw) -> LockstepModule:
+        """A module at ``address64``; ``host_baud`` is the host's real UART rate (default ``baud``).
+
+        ``spoofing``: a transmitter that forges ``address64`` as its source (an
+        attacker's radio with another node's address: a real XBee's is burned in,
+        an SDR's is not). It may share an address already on the air, and frames
+        sent to that address still go to the real owner only."""
         channel = self.default_channel if channel is None else int(channel)
         if not 0x0B <= channel <= 0x1A:
             raise AirError(f"module {name or address64}: CH={channel} is not a channel 11..26 (0x0B..0x1A)")
         core = ModuleCore(address64, module=module, api_mode=api_mode, baud=baud, my16=my16,
                           pan_id=pan_id, channel=channel, rr=rr, mm=mm, rn=rn, node_id=node_id,
                           dest64=dest64, **core_kw)
-        if core.address64 in self._by_address or core.address64 == fr.BROADCAST64:
+        if (core.address64 in self._by_address and not spoofing) or core.address64 == fr.BROADCAST64:
             raise AirError(f"module address {fr.format64(core.address64)} is "
                            + ("the broadcast address" if core.address64 == fr.BROADCAST64 else "already on the air"))
         name = name or fr.format64(core.address64)
@@ -89,7 +94,9 @@ class Air:
         m = LockstepModule(self, ch, core, host_baud if host_baud is not None else baud, name, rssi_dbm)
         ch.attach(m)
         self.modules.append(m)
-        self._by_address[core.address64] = m
+        m.spoofing = bool(spoofing)
+        if not spoofing:
+            self._by_address[core.address64] = m
         return m
 
     def add_fault(self, kind, node=None, start_s=0.0, end_s=math.inf, **params):

@@ -84,6 +84,7 @@ class LockstepModule:
         self._seen: dict = {}                  # duplicate filter (Digi header): src -> serial
         self._transparent = bytearray()
         self._transparent_last = -1.0
+        self.spoofing = False                  # forging another node's address (Air.add_module)
         self.mac = {"queued": 0, "sent": 0, "acked": 0, "mac_retries": 0, "app_retries": 0,
                     "no_ack": 0, "cca_failures": 0, "too_large": 0, "broadcasts": 0,
                     "received": 0, "lost": 0, "corrupted": 0, "down": 0, "duplicates": 0,
@@ -291,8 +292,8 @@ class LockstepModule:
             dest64, dest16 = None, fr.BROADCAST16
         else:
             dest64, dest16 = job.dest64, job.dest16
-        if not core.accepts(dest64, dest16):
-            self.mac["not_for_me"] += 1
+        if not core.accepts(dest64, dest16) or (self.spoofing and not job.broadcast):
+            self.mac["not_for_me"] += 1      # a spoofer hears broadcasts, and the owner's unicasts are the owner's
             return False
         if verdict is not None:
             self.mac[verdict] += 1
