@@ -71,6 +71,7 @@ WATCHDOG_MS = const(1000)            # machine.WDT: a hung loop resets the board
 
 # --- radio -------------------------------------------------------------------
 XBEE_MAX_FRAME = const(128)          # bytes of frame data buffered at most
+SIGNING_STREAMS = const(4)            # (sysid, compid, link id) replay records kept
 SIGN_NEW_STREAM_WINDOW = const(6000000)  # a new signing stream may be 1 min (10 us units)
                                          # behind the boat's clock (docs/protocol.md)
 COMMAND_ID_MAX = const(65535)        # command ids 1..65535 in COMMAND_INT z (docs/protocol.md)

@@ -183,7 +183,11 @@ class Parser:
         self.drops = [0, 0, 0, 0, 0, 0]
         self.good = 0
         self.skipped = 0
-        self.last_ts = {}  # (sysid, compid, link id) -> last accepted timestamp
+        # (sysid, compid, link id) -> last accepted timestamp; at most
+        # SIGNING_STREAMS entries, the firmware's policy: a further new
+        # stream is refused, an old one is never forgotten (forgetting one
+        # would let its frames be replayed)
+        self.last_ts = {}
         self.timestamp = 0  # own signing clock: the newest valid timestamp seen (10 us)
 
     def parse(self, buf):
@@ -247,6 +251,8 @@ class Parser:
         if last is None:
             if ts + C.SIGN_NEW_STREAM_WINDOW < self.timestamp:
                 return False   # a new stream more than a minute behind our clock
+            if len(self.last_ts) >= C.SIGNING_STREAMS:
+                return False   # table full: refuse a new stream, never forget one
         elif ts <= last:
             return False       # replayed or reordered
         self.last_ts[stream] = ts
