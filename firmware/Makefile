@@ -57,9 +57,11 @@ HEX      := $(BUILD)/flotboat.hex
 SIM      := $(BUILD)/flotsim
 SHA_CHECK := $(BUILD)/sha256_check.elf
 SWITCH_CHECK := $(BUILD)/switch_check.elf
+BOOT_HEX     := $(BUILD)/fio_bootloader.hex
+BOOT_REBUILT := $(BUILD)/fio_bootloader_stock.hex
 
 .PHONY: all size check-size clean
-all: $(HEX) check-size $(SIM) $(SHA_CHECK) $(SWITCH_CHECK)
+all: $(HEX) check-size $(SIM) $(SHA_CHECK) $(SWITCH_CHECK) $(BOOT_HEX) $(BOOT_REBUILT)
 
 # --- MAVLink C headers from the one dialect ------------------------------------
 $(MAV_STAMP): $(ROOT)/drivers/mavlink/flotilla.xml $(ROOT)/drivers/mavlink/codegen.py
@@ -116,6 +118,32 @@ $(SHA_CHECK): $(SIM_DIR)/sha256_check.cpp $(SKETCH)/fb_sha256.cpp $(SKETCH)/fb_s
 # onboard switching check program (tests/test_onboard_switching_firmware.py runs it in flotsim)
 $(SWITCH_CHECK): $(SIM_DIR)/switch_check.cpp $(SKETCH)/fb_switching.cpp $(SKETCH)/fb_switching.h $(SKETCH)/config.h
 	$(CXX) -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -Wall -I$(SKETCH) -o $@ $(SIM_DIR)/switch_check.cpp $(SKETCH)/fb_switching.cpp -lm
+
+# --- the Fio's bootloader (docs/firmware.md "Watchdog resets and the bootloader")
+# Debian's ATmegaBOOT_168.c with the Arduino core's atmega328_pro8 flags: built
+# as shipped it is byte for byte ATmegaBOOT_168_atmega328_pro_8MHz.hex (the
+# tests check); with WATCHDOG_MODS it starts the sketch at once, watchdog
+# off and MCUSR cleared, after any reset but the RESET pin's, so a watchdog
+# reset no longer loops in the bootloader. Same STK500 protocol (flash and
+# EEPROM writes), baud rate, boot section (0x7800, 2 KB) and fuses.
+BOOT_SRC     := $(ARDUINO)/bootloaders/atmega/ATmegaBOOT_168.c
+BOOT_START   := 0x7800
+BOOT_LIMIT   := 2048
+BOOT_FLAGS   := -w -Os -mmcu=$(MCU) -DF_CPU=$(F_CPU) '-DMAX_TIME_COUNT=F_CPU>>4' \
+                -DNUM_LED_FLASHES=1 -DBAUD_RATE=57600 -DDOUBLE_SPEED -Wl,--section-start=.text=$(BOOT_START)
+$(BUILD)/fio_bootloader.elf: $(BOOT_SRC) $(ROOT)/firmware/Makefile
+	@mkdir -p $(@D)
+	$(CC) $(BOOT_FLAGS) -DWATCHDOG_MODS -o $@ $<
+$(BUILD)/fio_bootloader_stock.elf: $(BOOT_SRC) $(ROOT)/firmware/Makefile
+	@mkdir -p $(@D)
+	$(CC) $(BOOT_FLAGS) -o $@ $<
+boot_hex = $(OBJCOPY) -j .text -j .data -O ihex $(1) $(2) && $(SIZE) -A $(1) | awk -v limit=$(BOOT_LIMIT) \
+  -v f=$(notdir $(2)) '$$1 == ".text" { t = $$2 } $$1 == ".data" { d = $$2 } \
+  END { printf "%s: %d of %d bytes of the boot section\n", f, t + d, limit; if (t + d > limit) exit 1 }'
+$(BOOT_HEX): $(BUILD)/fio_bootloader.elf
+	@$(call boot_hex,$<,$@)
+$(BOOT_REBUILT): $(BUILD)/fio_bootloader_stock.elf
+	@$(call boot_hex,$<,$@)
 
 # --- simavr harness (host C, linked against libsimavr) -------------------------
 $(SIM): $(SIM_DIR)/flotsim.c

@@ -1,4 +1,5 @@
 #include <Arduino.h>
+#include <avr/eeprom.h>
 #include <math.h>
 
 #include "boat.h"
@@ -47,6 +48,14 @@ static void set_motors(int16_t l, int16_t r)
     fb_motors_set(l, r);
 }
 
+/* the e-stop latch, kept in EEPROM so that a reset (watchdog, power) comes
+ * back e-stopped; eeprom_update_byte writes only a changed byte */
+static void set_estop(bool on)
+{
+    B.estop = on;
+    eeprom_update_byte((uint8_t *)FB_ESTOP_EEPROM_ADDR, on ? FB_ESTOP_LATCHED : 0);
+}
+
 static uint8_t state(void)
 {
     if (B.estop)
@@ -78,7 +87,8 @@ void fb_boat_init(const struct fb_identity *id, uint32_t now)
     /* without its own identity the boat would take the default system id's
      * pose slot and commands (another boat's): latch it e-stopped for good */
     B.no_identity = !id->valid;
-    B.estop = B.no_identity;
+    B.estop = B.no_identity
+        || eeprom_read_byte((const uint8_t *)FB_ESTOP_EEPROM_ADDR) == FB_ESTOP_LATCHED;
     fb_sw_init(id->system_id);
     set_motors(0, 0);
 }
@@ -308,7 +318,7 @@ static uint8_t on_command(const mavlink_command_int_t *m)
         if (B.no_identity)
             return MAV_RESULT_DENIED;        /* write the EEPROM identity first */
         if (B.estop) {                       /* resume: clears the latch, boat idles */
-            B.estop = false;
+            set_estop(false);
             B.mode = FLOTILLA_BOAT_STATE_IDLE;
         }
         return MAV_RESULT_ACCEPTED;          /* not e-stopped: no change */
@@ -316,7 +326,7 @@ static uint8_t on_command(const mavlink_command_int_t *m)
     if (cmd == MAV_CMD_DO_FLIGHTTERMINATION || cmd == MAV_CMD_COMPONENT_ARM_DISARM) {
         if (cmd == MAV_CMD_DO_FLIGHTTERMINATION && !(p1 > 0.5f))
             return MAV_RESULT_FAILED;        /* "terminate: no" changes nothing */
-        B.estop = true;                      /* e-stop (or disarm), latched */
+        set_estop(true);                     /* e-stop (or disarm), latched */
         B.mode = FLOTILLA_BOAT_STATE_IDLE;
         set_motors(0, 0);
         return MAV_RESULT_ACCEPTED;

@@ -28,6 +28,11 @@
 #define FB_IDENTITY_MAGIC1       0x42      /* 'B' */
 #define FB_IDENTITY_VERSION      1
 #define FB_IDENTITY_EEPROM_ADDR  0
+/* the e-stop latch survives resets: this EEPROM byte holds FB_ESTOP_LATCHED
+ * while e-stopped (anything else: not latched; written only when it changes,
+ * cleared only by the station's resume) */
+#define FB_ESTOP_EEPROM_ADDR     64
+#define FB_ESTOP_LATCHED         0xE5
 
 /* --- timing (milliseconds; compared by wrap-safe unsigned subtraction) ----- */
 #define FB_CONTROL_PERIOD_MS     50        /* guidance + mixing at 20 Hz */

@@ -21,7 +21,12 @@
  *    registers the way the datasheet's waveform generator does;
  *  - counts resets (the program counter back at the reset vector: a
  *    watchdog reset, a jump to 0) and keeps MCUSR as it was at the last one
- *    (WDRF = 0x08 for the watchdog), before the firmware clears it.
+ *    (WDRF = 0x08 for the watchdog), before the firmware clears it;
+ *  - --bootloader HEX loads a bootloader image (Intel hex) into flash next
+ *    to the ELF and, with the high fuse's BOOTRST programmed (--hfuse,
+ *    default the Fio's 0xDA), makes the boot section's start the reset
+ *    vector, as on the chip: resets then count entries to the bootloader,
+ *    and application starts (the PC at 0) are counted apart (`boots`).
  *
  * Free-running mode: prints "motors T_US OCR1A OCR1B icr1 ICR1 pins HIGH9_NS
  * HIGH10_NS resets N" every --log-ms of simulated time, ends with "done T_US"
@@ -49,6 +54,15 @@
  *     poke ADDR B0 B1 ..  writes up to 8 bytes (hex) at data address ADDR
  *                         between two runs, replies "ok ADDR" (e.g. to move
  *                         timer0_millis: a long silence across the wrap)
+ *     pc ADDR             moves the program counter to byte address ADDR, as
+ *                         a program gone astray would (e.g. to a `rjmp .`:
+ *                         the watchdog is then no longer fed); replies "ok pc"
+ *     reset FLAGS         a reset from outside (the RESET pin: FLAGS 0x02 =
+ *                         EXTRF, as the reset button or an uploader's DTR
+ *                         pulse give); MCUSR gets FLAGS; replies "ok reset"
+ *     boots               replies "boots RESETS APP_STARTS": resets (entries
+ *                         at the reset vector) and jumps to the application
+ *                         at address 0 (the same count without a bootloader)
  *     quit
  * --uart-stdio (with --lockstep) replaces the pty: no pty is opened, nobody
  * is waited for, the first line is "uart stdio", and the UART's bytes travel
@@ -73,6 +87,7 @@
 
 #include <sim_avr.h>
 #include <sim_elf.h>
+#include <sim_hex.h>
 #include <sim_io.h>
 #include <avr_uart.h>
 #include <avr_eeprom.h>
@@ -107,6 +122,7 @@ static int master = -1;
 static avr_t *avr;
 static uint64_t resets;          /* times the PC came back to the reset vector */
 static uint8_t reset_mcusr;      /* MCUSR right then (before .init3 clears it) */
+static uint64_t app_starts;      /* times the PC reached address 0 (the application's reset vector) */
 
 static void die(int code, const char *fmt, ...)
 {
@@ -338,10 +354,12 @@ static void run_until(avr_cycle_count_t until, int paced, uint64_t wall0, avr_cy
             if (st == cpu_Done || st == cpu_Crashed)
                 die(3, "AVR stopped (%s) at %llu us, pc 0x%x", st == cpu_Done ? "done" : "crashed",
                     (unsigned long long)sim_us(), avr->pc);
-            if (avr->pc == 0) {   /* back at the reset vector (watchdog reset, jump to 0) */
+            if (avr->pc == avr->reset_pc) {   /* back at the reset vector (watchdog reset, jump to 0) */
                 resets++;
                 reset_mcusr = avr->data[ADDR_MCUSR];
             }
+            if (avr->pc == 0)
+                app_starts++;
         }
         service(0, 0);
         feed_uart();
@@ -440,6 +458,26 @@ static void lockstep_command(char *line, avr_cycle_count_t limit, int paced, uin
         fflush(stdout);
         return;
     }
+    if (sscanf(line, "pc %i", (int *)&addr) == 1) {
+        if (addr >= avr->flashend || addr & 1)
+            die(1, "pc: not an instruction address in flash: %s", line);
+        avr->pc = addr;
+        printf("ok pc\n");
+        fflush(stdout);
+        return;
+    }
+    if (sscanf(line, "reset %i", (int *)&addr) == 1) {
+        avr_reset(avr);
+        avr->data[ADDR_MCUSR] = (uint8_t)addr;
+        printf("ok reset\n");
+        fflush(stdout);
+        return;
+    }
+    if (!strcmp(line, "boots")) {
+        printf("boots %llu %llu\n", (unsigned long long)resets, (unsigned long long)app_starts);
+        fflush(stdout);
+        return;
+    }
     if (sscanf(line, "run %llu %llu", &t_us, &want_rx) != 2)
         die(1, "bad command: %.60s", line);
     uint64_t wait0 = wall_ns();
@@ -502,6 +540,10 @@ static void usage(void)
             "  --mcu NAME           AVR part (default atmega328p)\n"
             "  --freq HZ            clock (default 8000000)\n"
             "  --eeprom FILE        load FILE into EEPROM at address 0 before the start\n"
+            "  --bootloader HEX     load a bootloader image (Intel hex) into flash too\n"
+            "  --hfuse BYTE         high fuse (default 0xDA, the Fio's): BOOTRST programmed makes\n"
+            "                       the boot section (BOOTSZ) the reset vector\n"
+            "  --mcusr BYTE         MCUSR at the start (the power-on reset's PORF = 0x01; default 0)\n"
             "  --poke-at-pc ADDR    when the CPU first reaches byte address ADDR ...\n"
             "  --poke-u32 ADDR=VAL  ... write the little-endian u32 VAL at data address ADDR\n"
             "                       (e.g. timer0_millis at main, to test millis() wrap-around)\n"
@@ -517,6 +559,8 @@ static void usage(void)
 int main(int argc, char **argv)
 {
     const char *mcu = "atmega328p", *elf = NULL, *eeprom = NULL;
+    const char *bootloader = NULL;
+    unsigned long hfuse = 0xDA, mcusr0 = 0;
     unsigned long freq = 8000000;
     unsigned long long limit_ms = 0, log_ms = 100, wait_ms = 10000;
     long poke_pc = -1, poke_addr = -1;
@@ -529,6 +573,9 @@ int main(int argc, char **argv)
         if (!strcmp(a, "--mcu") && v) mcu = v, i++;
         else if (!strcmp(a, "--freq") && v) freq = strtoul(v, NULL, 0), i++;
         else if (!strcmp(a, "--eeprom") && v) eeprom = v, i++;
+        else if (!strcmp(a, "--bootloader") && v) bootloader = v, i++;
+        else if (!strcmp(a, "--hfuse") && v) hfuse = strtoul(v, NULL, 0), i++;
+        else if (!strcmp(a, "--mcusr") && v) mcusr0 = strtoul(v, NULL, 0), i++;
         else if (!strcmp(a, "--poke-at-pc") && v) poke_pc = strtol(v, NULL, 0), i++;
         else if (!strcmp(a, "--poke-u32") && v) {
             char *eq = strchr(v, '=');
@@ -565,6 +612,29 @@ int main(int argc, char **argv)
     avr_load_firmware(avr, &fw);
     avr->frequency = (uint32_t)freq;
     avr->sleep = no_sleep;
+
+    if (bootloader) {
+        ihex_chunk_p chunks = NULL;
+        int nc = read_ihex_chunks(bootloader, &chunks);
+        if (nc <= 0)
+            die(1, "%s: cannot read the Intel hex file", bootloader);
+        /* ATmega328P: BOOTSZ1:0 (high fuse bits 2:1) 11 = 256 words ... 00 = 2048 words */
+        uint32_t boot_words = 256u << (3 - ((hfuse >> 1) & 3));
+        uint32_t boot_start = (avr->flashend + 1) - 2 * boot_words;
+        for (int c = 0; c < nc; c++) {
+            if (chunks[c].baseaddr < boot_start || chunks[c].baseaddr + chunks[c].size > avr->flashend + 1)
+                die(1, "%s: bytes at 0x%x..0x%x lie outside the boot section 0x%x..0x%x (high fuse 0x%02lx)",
+                    bootloader, chunks[c].baseaddr, chunks[c].baseaddr + chunks[c].size - 1,
+                    boot_start, avr->flashend, hfuse);
+            memcpy(avr->flash + chunks[c].baseaddr, chunks[c].data, chunks[c].size);
+        }
+        free_ihex_chunks(chunks);
+        if (!(hfuse & 1))   /* BOOTRST programmed (0): reset into the boot section */
+            avr->reset_pc = boot_start;
+        avr->fuse[1] = (uint8_t)hfuse;
+        avr->pc = avr->reset_pc;
+    }
+    avr->data[ADDR_MCUSR] = (uint8_t)mcusr0;
 
     if (eeprom) {
         static uint8_t ee[4096];

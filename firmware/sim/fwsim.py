@@ -12,7 +12,9 @@ right) from DDRB, the COM1x bits, the clock select, PRR and the waveform
 mode, as the ATmega328P's waveform generator does (``Observation.pulse_us``,
 NaN when a pin carries no pulse); ``left`` / ``right`` are the per-mille
 commands those pulses stand for (0 without a pulse).  Resets (watchdog, jump
-to 0) are counted (``Observation.resets``, ``reset_mcusr``).  Scenario time
+to 0) are counted (``Observation.resets``, ``reset_mcusr``).  ``bootloader=``
+loads a bootloader image into the boot section (the Fio's fuses: reset vector
+0x7800); ``boots()`` then tells resets and application starts apart.  Scenario time
 is simulated time: step k delivers its bytes at (k * dt) and returns the
 state at ((k + 1) * dt) of simulated time (8 MHz cycles).
 
@@ -54,6 +56,11 @@ class FirmwareError(RuntimeError):
 NAN = float("nan")
 REPLY_FIELDS = 12               # "at ..." line of flotsim's lock-step mode (13 with --uart-stdio)
 WDRF = 0x08                     # MCUSR: watchdog reset flag
+EXTRF = 0x02                    # MCUSR: external reset (RESET pin: button, uploader's DTR)
+PORF = 0x01                     # MCUSR: power-on reset
+BOOT_HEX = BUILD / "fio_bootloader.hex"          # ours: the Fio's with WATCHDOG_MODS
+STOCK_BOOT_HEX = Path("/usr/share/arduino/hardware/arduino/avr/bootloaders/atmega/"
+                      "ATmegaBOOT_168_atmega328_pro_8MHz.hex")   # Debian's, as on a stock Fio
 
 
 @dataclass
@@ -173,7 +180,7 @@ class FirmwareRunner:
     """Hosts the firmware ELF in flotsim (lock-step) for the scenario harness."""
 
     def __init__(self, elf=ELF, flotsim=FLOTSIM, timeout_s=10.0, paint_stack=False,
-                 eeprom=None, uart="pty"):
+                 eeprom=None, uart="pty", bootloader=None, mcusr=None):
         for p in (elf, flotsim):
             if not Path(p).is_file():
                 raise FirmwareError(f"{p} missing: run `make -C firmware` (or `make test`)")
@@ -185,6 +192,8 @@ class FirmwareRunner:
         self.timeout_s = timeout_s
         self.paint_stack = paint_stack
         self.eeprom = eeprom   # bytes: this EEPROM image instead of the scenario boat's identity
+        self.bootloader = bootloader   # Intel hex loaded into the boot section (BOOTRST as the Fio's)
+        self.mcusr = mcusr             # MCUSR at the start (PORF: a power-on)
         self.proc = None
         self.ser = None
         self._tmp = None
@@ -199,6 +208,10 @@ class FirmwareRunner:
         cmd = [*FLOTSIM_PREFIX, str(self.flotsim), "--lockstep", "--eeprom", str(ee)]
         if self.uart == "stdio":
             cmd.append("--uart-stdio")
+        if self.bootloader:
+            cmd += ["--bootloader", str(self.bootloader)]
+        if self.mcusr is not None:
+            cmd += ["--mcusr", hex(self.mcusr)]
         start = 0
         if wrap_in_ms:
             syms = symbol_addresses(self.elf)
@@ -295,6 +308,21 @@ class FirmwareRunner:
         now = int.from_bytes(bytes.fromhex("".join(self._ask(f"peek {addr} 4")[2:])), "little")
         new = ((now + int(ms)) % TICKS_PERIOD).to_bytes(4, "little")
         self._ask(f"poke {addr} " + " ".join(f"{b:02x}" for b in new))
+
+    def boots(self):
+        """(resets, application starts): entries at the reset vector (the bootloader's
+        with one loaded) and jumps to address 0, since the start."""
+        f = self._ask("boots")
+        return int(f[1]), int(f[2])
+
+    def stray_to(self, addr):
+        """Move the program counter to byte address ``addr`` (a program gone astray)."""
+        self._ask(f"pc {int(addr):#x}")
+
+    def reset(self, mcusr=EXTRF):
+        """A reset between two steps, MCUSR = ``mcusr`` after it (EXTRF: the RESET
+        pin, as the button or an uploader's DTR pulse; PORF: power cycled)."""
+        self._ask(f"reset {int(mcusr):#x}")
 
     def _ask(self, line):
         try:
