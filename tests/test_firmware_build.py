@@ -34,6 +34,7 @@ ONBOARD_ONLY = {
     "LOOP_SLEEP_MS": "the firmware idles (SLEEP_MODE_IDLE) until the next interrupt instead",
     "UART_RXBUF_BYTES": "the AVR's buffers are FB_UART_RX/TX_BUFFER_BYTES (256/128 of 2 KB SRAM)",
     "UART_MAX_READS": "the firmware drains Serial.available() bytes, which is always the count",
+    "BOOT_HOLD_MS": "a Fio is held for an upload by its bootloader (a RESET-pin reset), not by the sketch",
 }
 
 

@@ -10,6 +10,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ground_station import board_hold
 from ground_station.boards import BOARDS, DEFAULT_BOARD, wiring
 from ground_station.errors import FlotillaError, UsageError
 
@@ -21,8 +22,10 @@ Put the MicroPython code of one boat (onboard/) on its board with mpremote.
   flotilla onboard deploy --port /dev/ttyUSB0 --system-id 3
       generates the MAVLink table from drivers/mavlink/flotilla.xml, writes
       boat_id.py (system id, signing key, pins),
-      copies main.py, boat_id.py, mavlink_table.py and flotboat/ to the board
-      and resets it; the boat starts on boot.
+      holds the board first (a running boat's watchdog cannot be stopped:
+      Ctrl-C until main.py, in its boot window after the watchdog's reset,
+      says it is held), copies main.py, boat_id.py, mavlink_table.py and
+      flotboat/ to the board and resets it; the boat starts on boot.
   flotilla onboard deploy --port /dev/ttyACM0 --mission config/missions/tank_experiment.yaml \\
           --boat boat1 --key-file ~/.flotilla/link.key
       takes the system id from the mission's team; signs with the 32-byte key.
@@ -32,7 +35,7 @@ Put the MicroPython code of one boat (onboard/) on its board with mpremote.
   flotilla onboard stage --out /tmp/boat3 --system-id 3
       writes the same files into a folder instead (inspect, or copy by hand).
   flotilla onboard deploy --port /dev/ttyUSB0 --system-id 3 --dry-run
-      stages and prints the mpremote command without running it.
+      stages and prints the mpremote command without running it (or holding).
 
 {boards}"""
 
@@ -235,8 +238,10 @@ def run(args):
         cmd = mpremote_command(port)
         if args.dry_run:
             print(f"staged {len(files)} files: {', '.join(files)}")
-            print("would run (in the staged folder): " + " ".join(cmd))
+            print("would hold the board first (Ctrl-C until main.py reports it held), then run "
+                  "(in the staged folder): " + " ".join(cmd))
             return 0
+        how = _hold(port)
         try:
             proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=120)
         except subprocess.TimeoutExpired:
@@ -245,5 +250,21 @@ def run(args):
         if proc.returncode != 0:
             lines = (proc.stderr.strip() or proc.stdout.strip() or "no output").splitlines()
             raise OnboardError(f"mpremote on {port} failed: {lines[-1]}")
-    print(f"deployed {len(files)} files to {port}; board reset")
+    print(f"deployed {len(files)} files to {port} ({'held in its boot window' if how == 'held' else 'was at its REPL'}); board reset")
     return 0
+
+
+def _hold(port):
+    """Stop a running boat so that no watchdog resets the board during the copy."""
+    import serial
+
+    try:
+        link = board_hold.SerialLink(port)
+    except (serial.SerialException, OSError) as err:
+        raise OnboardError(f"--port {port}: cannot open: {err}") from None
+    try:
+        return board_hold.hold(link)
+    except board_hold.HoldError as err:
+        raise OnboardError(f"--port {port}: {err}") from None
+    finally:
+        link.close()

@@ -39,7 +39,7 @@ _SWITCH = D.MESSAGES[D.MSG_ID_FLOTILLA_SWITCH]
 
 
 class Boat:
-    def __init__(self, uart, left, right, clock, system_id, key=None):
+    def __init__(self, uart, left, right, clock, system_id, key=None, latch=None):
         self.uart = uart
         self.left = left
         self.right = right
@@ -64,7 +64,9 @@ class Boat:
         self.gcs_seen = False
         # command state
         self.mode = D.FLOTILLA_BOAT_STATE_IDLE   # IDLE, GO or CIRCLE
-        self.estop = False
+        # latch: where the e-stop survives resets (flotboat/latch.py; None: nowhere)
+        self.latch = latch
+        self.estop = latch is not None and latch.latched()
         self.task = D.TASK_NONE
         self.target = None   # (cx m, cy m, radius m, direction +1 ccw / -1 cw, speed m/s or 0)
         self.last_seq = 0
@@ -281,13 +283,13 @@ class Boat:
             return D.MAV_RESULT_ACCEPTED
         if cmd == D.MAV_CMD_COMPONENT_ARM_DISARM and p1 == 1.0:
             if self.estop:                   # resume: clears the latch, boat idles
-                self.estop = False
+                self._set_estop(False)
                 self.mode = D.FLOTILLA_BOAT_STATE_IDLE
             return D.MAV_RESULT_ACCEPTED     # not e-stopped: no change
         if cmd == D.MAV_CMD_DO_FLIGHTTERMINATION or cmd == D.MAV_CMD_COMPONENT_ARM_DISARM:
             if cmd == D.MAV_CMD_DO_FLIGHTTERMINATION and not p1 > 0.5:
                 return D.MAV_RESULT_FAILED   # "terminate: no" changes nothing
-            self.estop = True                # e-stop (or disarm), latched
+            self._set_estop(True)            # e-stop (or disarm), latched
             self.mode = D.FLOTILLA_BOAT_STATE_IDLE
             self._set_motors(0, 0)
             return D.MAV_RESULT_ACCEPTED
@@ -304,6 +306,11 @@ class Boat:
             self.next_control = self.clock.ticks_ms()
             return D.MAV_RESULT_ACCEPTED
         return D.MAV_RESULT_UNSUPPORTED
+
+    def _set_estop(self, on):
+        if self.latch is not None and on != self.estop:
+            self.latch.store(on)
+        self.estop = on
 
     # --- radio out ---------------------------------------------------------------
     def _send(self, msgid, msgdef, values):

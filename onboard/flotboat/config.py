@@ -68,6 +68,8 @@ ESC_ARM_MS = const(600)              # neutral only this long after boot: an RC 
 # --- main loop ---------------------------------------------------------------
 LOOP_SLEEP_MS = const(2)             # pause between Boat.step() calls on a board
 WATCHDOG_MS = const(1000)            # machine.WDT: a hung loop resets the board (ESCs to neutral)
+BOOT_HOLD_MS = const(2000)           # main.py: after boot, a Ctrl-C this long holds the board
+                                     # (no watchdog, no loop) for `flotilla onboard deploy`
 
 # --- radio -------------------------------------------------------------------
 XBEE_MAX_FRAME = const(128)          # bytes of frame data buffered at most
