@@ -9,7 +9,6 @@ registered first, keeps working and its replays stay refused.
 import json
 import subprocess
 
-
 from drivers.mavlink import dialect
 from drivers.mavlink import messages as P
 from scenarios import runtimes
