@@ -68,9 +68,12 @@ ESC_ARM_MS = const(600)              # neutral only this long after boot: an RC 
 # --- main loop ---------------------------------------------------------------
 LOOP_SLEEP_MS = const(2)             # pause between Boat.step() calls on a board
 WATCHDOG_MS = const(1000)            # machine.WDT: a hung loop resets the board (ESCs to neutral)
+BOOT_HOLD_MS = const(2000)           # main.py: after boot, a Ctrl-C this long holds the board
+                                     # (no watchdog, no loop) for `flotilla onboard deploy`
 
 # --- radio -------------------------------------------------------------------
 XBEE_MAX_FRAME = const(128)          # bytes of frame data buffered at most
+SIGNING_STREAMS = const(4)            # (sysid, compid, link id) replay records kept
 SIGN_NEW_STREAM_WINDOW = const(6000000)  # a new signing stream may be 1 min (10 us units)
                                          # behind the boat's clock (docs/protocol.md)
 COMMAND_ID_MAX = const(65535)        # command ids 1..65535 in COMMAND_INT z (docs/protocol.md)
