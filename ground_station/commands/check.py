@@ -9,6 +9,11 @@ Validate one or more mission files (the schema is in docs/missions.md) and
 print a short summary of each good one: tasks, graph, team size, initial and
 target allocation, where the gains come from, the beta rule and the duration.
 
+Each radio's link budget (flotilla link-budget) is one line: its boats, its
+UART load and air time at the mission's pose rate, and whether it fits. A
+mission with a radios list refuses a radio over its budget (an error at its
+entry); a mission with the one radio section is only flagged (DOES NOT FIT).
+
 Nothing is simulated or sent anywhere. The first bad file stops the check with
 one line on stderr, FILE:LINE: field: problem, and exit status 2.
 
@@ -61,7 +66,22 @@ def summary(mission):
         f"  gains     {gains}",
         f"  beta      {_beta(mission)}",
         f"  duration  {mission.duration_s:g} s",
-    ]
+    ] + radio_lines(mission)
+
+
+def radio_lines(mission):
+    """One line per radio: its port, channel, boats and link budget."""
+    from ..mission.radios import BUDGET_SAMPLE_FRAMES, radio_budgets
+
+    out = []
+    for k, (r, b) in enumerate(zip(mission.radio_list,
+                                   radio_budgets(mission, sample_frames=BUDGET_SAMPLE_FRAMES))):
+        up, down = b["directions"]["uplink"]["load"], b["directions"]["downlink"]["load"]
+        out.append(f"  radio {k}   {r['port']} channel {r['channel']} {r['baud']} baud: "
+                   f"{b['n_boats']} boats, uplink {100 * up:.1f} %, downlink {100 * down:.1f} %, "
+                   f"air {100 * b['air']['time_per_s']:.1f} % at {b['pose_rate_hz']:g} Hz pose: "
+                   + ("fits" if b["fits"] else f"DOES NOT FIT (at most {b['largest_fleet']} boats)"))
+    return out
 
 
 def run(args):

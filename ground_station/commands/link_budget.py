@@ -38,13 +38,19 @@ both the UART load is under --limit and the air time is under --air-limit
 channel). The boat line is one boat's own UART (RX: broadcasts and its
 commands; TX: its telemetry).
 
-Exit status 0 when the load fits under the limit, 1 when it does not, 2 for
-a bad mission or bad arguments.
+A mission with several coordinator radios (a radios list, docs/missions.md)
+gets one budget per radio: its own boats, its own baud, the shared pose
+rate (--boats N then budgets N boats on each radio); --json prints
+{"radios": [budget, ...]} then.
+
+Exit status 0 when the load fits under the limit (every radio's), 1 when it
+does not, 2 for a bad mission or bad arguments.
 
 Examples:
   flotilla link-budget config/missions/tank_experiment.yaml
   flotilla link-budget config/missions/tank_experiment.yaml --boats 16
   flotilla link-budget config/missions/tank_experiment.yaml --json
+  flotilla link-budget config/missions/example1_30_two_radios.yaml
 """
 
 
@@ -118,9 +124,26 @@ def run(args):
     if not 0 < args.air_limit <= 1:
         raise UsageError(f"--air-limit: {args.air_limit} is not a fraction in (0, 1]")
     mission = load_mission(args.mission)
-    budget = link_budget(mission, n_boats=args.boats, limit=args.limit, air_limit=args.air_limit)
+    radios = mission.radio_list
+    if len(radios) == 1:
+        budget = link_budget(mission, n_boats=args.boats, limit=args.limit, air_limit=args.air_limit)
+        if args.json:
+            print(json.dumps(budget_summary(budget), indent=2))
+        else:
+            print(render(budget))
+        return 0 if budget["fits"] else 1
+    from ..mission.radios import radio_budgets
+
+    budgets = radio_budgets(mission, n_boats=args.boats, limit=args.limit, air_limit=args.air_limit)
     if args.json:
-        print(json.dumps(budget_summary(budget), indent=2))
+        print(json.dumps({"mission": mission.name, "fits": all(b["fits"] for b in budgets),
+                          "radios": [dict(budget_summary(b), radio=k, port=r["port"],
+                                          channel=r["channel"])
+                                     for k, (b, r) in enumerate(zip(budgets, radios))]}, indent=2))
     else:
-        print(render(budget))
-    return 0 if budget["fits"] else 1
+        parts = []
+        for k, (b, r) in enumerate(zip(budgets, radios)):
+            parts.append(f"== radio {k}: {r['port']}, channel {r['channel']} "
+                         f"(0x{r['channel']:02X}) ==\n" + render(b))
+        print("\n\n".join(parts))
+    return 0 if all(b["fits"] for b in budgets) else 1

@@ -12,6 +12,7 @@ from collections import deque
 from . import fields as f
 from .allocation import read_allocation
 from .coefficients import check_target_held, read_beta, read_gains
+from .radios import assign_boats, check_radio_budgets, read_radios
 from .sections import read_bus, read_daemon, read_mocap, read_radio
 from .simulation import read_simulation
 from .switching import read_switching
@@ -20,7 +21,7 @@ from .yamltree import parse_file
 
 TOP_KEYS = (
     "name", "site", "duration_s", "circle_radius_m", "tasks", "graph", "team",
-    "initial", "target", "target_tolerance", "gains", "beta", "mocap", "radio", "bus",
+    "initial", "target", "target_tolerance", "gains", "beta", "mocap", "radio", "radios", "bus",
     "simulation", "daemon", "switching",
 )
 REQUIRED = ("name", "site", "duration_s", "tasks", "graph", "team", "initial", "target", "gains")
@@ -49,7 +50,10 @@ def load_mission(path):
     tasks = read_tasks(top["tasks"], radius)
     names = [t.name for t in tasks]
     edges = read_graph(top["graph"], names)
-    n_robots, boats = read_team(top["team"])
+    n_robots, boats, boat_nodes = read_team(top["team"])
+    shared = read_radio(top.get("radio"))
+    radios, radio_items = read_radios(top.get("radio"), top.get("radios"), shared)
+    assign_boats(boats, boat_nodes, radios, radio_items, top["team"], n_robots)
     initial = read_allocation(top["initial"], names, n_robots)
     target = read_allocation(top["target"], names, n_robots)
     tolerance = DEFAULT_TARGET_TOLERANCE
@@ -58,7 +62,7 @@ def load_mission(path):
     K, gain_source, gain_design = read_gains(top["gains"], names, edges, target)
     check_target_held(K, edges, names, target, tolerance, top["target"], top["gains"])
     beta, beta_rule = read_beta(top.get("beta"), names, edges)
-    return Mission(
+    mission = Mission(
         source=str(path),
         name=name,
         site=site,
@@ -76,7 +80,8 @@ def load_mission(path):
         circle_radius_m=radius,
         duration_s=duration,
         mocap=read_mocap(top.get("mocap")),
-        radio=read_radio(top.get("radio")),
+        radio={k: v for k, v in radios[0].items() if k != "index"},
+        radios=radios,
         bus=read_bus(top.get("bus")),
         daemon=read_daemon(top.get("daemon")),
         simulation=read_simulation(top.get("simulation"), site, [b.name for b in boats],
@@ -85,6 +90,8 @@ def load_mission(path):
         target_tolerance=tolerance,
         switching=read_switching(top.get("switching"), tasks, edges, n_robots),
     )
+    check_radio_budgets(mission, radio_items)     # each radio of a radios list within its budget
+    return mission
 
 
 def read_tasks(node, radius):
@@ -145,24 +152,26 @@ def read_graph(node, names):
 
 
 def read_team(node):
-    """(N, boats): N given, or the number of boats listed (both: they must agree)."""
+    """(N, boats, boat nodes): N given, or the number of boats listed (both: they must agree)."""
     m = f.mapping(node, ("N", "boats"), what="a mapping with N or boats")
     if not m:
         raise node.error("needs N (number of robots) or boats (a list of boats)")
     boats = read_boats(m["boats"]) if "boats" in m else []
+    nodes = list(m["boats"].value) if "boats" in m else []
     if "N" not in m:
-        return len(boats), boats
+        return len(boats), boats, nodes
     n = f.integer(m["N"], 1, MAX_ROBOTS, what="a whole number of robots (>= 1)")
     if boats and n != len(boats):
         raise m["N"].error(f"N is {n} but {len(boats)} boats are listed")
-    return n, boats
+    return n, boats, nodes
 
 
 def read_boats(node):
     keys = ("name", "system_id", "xbee_address", "rigid_body_id")
     boats, seen = [], {k: {} for k in keys}
     for i, item in enumerate(f.sequence(node, min_len=1, what="a list of boats")):
-        m = f.mapping(item, keys, keys, what="a boat {name, system_id, xbee_address, rigid_body_id}")
+        m = f.mapping(item, keys + ("radio",), keys,
+                      what="a boat {name, system_id, xbee_address, rigid_body_id[, radio]}")
         name = f.string(m["name"], BOAT_NAME, "a boat name (letters, digits, _ and -)")
         sysid = f.integer(m["system_id"], 1, 254, what="a MAVLink system id (integer 1..254)")
         addr_node = m["xbee_address"]
@@ -179,7 +188,10 @@ def read_boats(node):
             if value in seen[key]:
                 raise m[key].error(f"duplicate {key} {shown} (also boats[{seen[key][value]}])")
             seen[key][value] = i
-        boats.append(Boat(name=name, system_id=sysid, xbee_address=addr, rigid_body_id=rb))
+        radio = f.integer(m["radio"], 0, what="a radio index (0 = the first of radios)") \
+            if "radio" in m else 0
+        boats.append(Boat(name=name, system_id=sysid, xbee_address=addr, rigid_body_id=rb,
+                          radio=radio))
     return boats
 
 

@@ -28,6 +28,8 @@ RADIO_DEFAULTS = {
     "pose_rate_hz": 20.0,
     "heartbeat_hz": 1.0,
     "signing": True,                 # MAVLink 2 signing on the link
+    "channel": 0x0C,                 # 802.15.4 channel (XBee CH) of the coordinator and its boats
+    "address": None,                 # the coordinator XBee's 64-bit address (SH+SL), if known
 }
 
 BUS_DEFAULTS = {
@@ -110,6 +112,13 @@ def read_radio(node):
             out[key] = f.number(m[key], 0, lo_open=True, unit="Hz")
     if "signing" in m:
         out["signing"] = f.boolean(m["signing"])
+    if "channel" in m or "address" in m:
+        from .radios import read_address, read_channel
+
+        if "channel" in m:
+            out["channel"] = read_channel(m["channel"])
+        if "address" in m:
+            out["address"] = read_address(m["address"])
     return out
 
 

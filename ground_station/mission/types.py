@@ -22,6 +22,7 @@ class Boat:
     system_id: int        # MAVLink system id, 1..254
     xbee_address: int     # 64-bit XBee address (SH << 32 | SL)
     rigid_body_id: int    # Motive rigid-body (streaming) id
+    radio: int = 0        # index of the coordinator radio that carries it (Mission.radios)
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,12 @@ class Mission:
     daemon: dict = field(default_factory=dict)      # the daemon's settings (sections.DAEMON_DEFAULTS)
     switching: dict = field(default_factory=lambda: {"mode": "station", "counts_rate_hz": 2.0,
                                                      "setup_period_s": 2.0})  # mission.switching
+    radios: tuple = ()          # one dict per coordinator radio (mission.radios); () = (radio,)
+
+    @property
+    def radio_list(self):
+        """Every radio's settings, radio 0 first (the one ``radio`` when no list was given)."""
+        return self.radios or (dict(self.radio, index=0),)
 
     @property
     def task_names(self):
