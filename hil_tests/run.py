@@ -20,7 +20,7 @@ from ground_station.mission.loader import load_mission
 from ground_station.mission.simulation import AGENT_KINDS
 
 from .faults import parse_commands, parse_faults, read_script
-from .world import LockstepWorld, fleet
+from .world import LockstepWorld, fleet, station_names
 
 
 @dataclass
@@ -65,7 +65,7 @@ def load_script(mission, script):
 
 def script_for(mission, data, where):
     boats = fleet(mission)
-    nodes = ["station"] + [b.name for b in boats]
+    nodes = station_names(mission) + [b.name for b in boats]
     faults = parse_faults(data, where=where, bodies=tuple(b.rigid_body_id for b in boats),
                           nodes=nodes, boats=[b.name for b in boats])
     commands = parse_commands(data, where=where, boats=[b.name for b in boats],

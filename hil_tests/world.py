@@ -60,6 +60,13 @@ def fleet(mission):
     return [Boat(f"boat{i}", i, _DIGI_OUI | 0x40A1B200 | i, i) for i in range(1, mission.n_robots + 1)]
 
 
+def station_names(mission):
+    """The air's node name of each coordinator module: ``["station"]`` for one radio,
+    else ``["station0", "station1", ...]`` (the names faults and ``/uart`` use)."""
+    n = len(mission.radio_list)
+    return ["station"] if n == 1 else [f"station{k}" for k in range(n)]
+
+
 START_SPACING_M = 0.22        # sunflower spacing of boats starting at one task (> 2 hull radii)
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 
@@ -202,12 +209,21 @@ class LockstepWorld(WorldBookkeeping):
                 self.air.add_fault(f.kind, node=None if node == "all" else node, start_s=f.at_s,
                                    end_s=math.inf if f.until_s is None else f.until_s, **params)
         radio = mission.radio
-        sr = sim.get("station_radio", {})
-        self.station_module = self.air.add_module(
-            sr.get("address", STATION64), name="station", module=radio["module"],
-            api_mode=sr.get("api_mode", radio["api_mode"]), baud=sr.get("baud", radio["baud"]),
-            host_baud=radio["baud"], my16=sr.get("my16", 0xFFFE), channel=sr.get("channel", 0x0C),
-            pan_id=sr.get("pan_id", 0x3332))
+        radios = mission.radio_list
+        sr = sim.get("station_radio", {})        # how radio 0's module is really set
+        # one coordinator module per radio, each on its radio's channel (docs/daemon.md,
+        # "Several radios"); named "station" when it is the only one
+        self.station_names = station_names(mission)
+        self.station_modules = []
+        for k, (r, name) in enumerate(zip(radios, self.station_names)):
+            real = sr if k == 0 else {}
+            address = r.get("address") or STATION64 + k
+            self.station_modules.append(self.air.add_module(
+                real.get("address", address), name=name, module=radio["module"],
+                api_mode=real.get("api_mode", radio["api_mode"]), baud=real.get("baud", r["baud"]),
+                host_baud=r["baud"], my16=real.get("my16", 0xFFFE),
+                channel=real.get("channel", r["channel"]), pan_id=real.get("pan_id", 0x3332)))
+        self.station_module = self.station_modules[0]
         self.modules = []
         kinds = []
         # Boats are switched on one after another at seeded instants, and each
@@ -227,12 +243,13 @@ class LockstepWorld(WorldBookkeeping):
             tol = FIO_CLOCK_PPM if kind == "firmware" else BOARD_CLOCK_PPM
             self.clock_ppm.append(float(self.rng["start"].uniform(-tol, tol)))
             real = bs.get("radio", {})
+            own = radios[getattr(b, "radio", 0)]      # the radio that carries this boat
             self.modules.append(self.air.add_module(
                 real.get("address", b.xbee_address), name=b.name, module=radio["module"],
-                api_mode=real.get("api_mode", 2), baud=real.get("baud", radio["baud"]),
-                host_baud=(FIO_UART_BAUD if kind == "firmware" else radio["baud"])
+                api_mode=real.get("api_mode", 2), baud=real.get("baud", own["baud"]),
+                host_baud=(FIO_UART_BAUD if kind == "firmware" else own["baud"])
                 * (1.0 + self.clock_ppm[-1] * 1e-6),
-                my16=real.get("my16", 0xFFFE), channel=real.get("channel", 0x0C),
+                my16=real.get("my16", 0xFFFE), channel=real.get("channel", own["channel"]),
                 pan_id=real.get("pan_id", 0x3332)))
         self.kinds = kinds
 
@@ -253,15 +270,21 @@ class LockstepWorld(WorldBookkeeping):
         self._last_pulse = {}
         self._states = {}
 
-        self.station_serial = RecordedSerial(self.station_module.serial(), self.record, self.clock,
-                                             "station")
+        self.station_serials = [RecordedSerial(m.serial(), self.record, self.clock, name)
+                                for m, name in zip(self.station_modules, self.station_names)]
+        self.station_serial = self.station_serials[0]
+        if station is None and len(radios) > 1:
+            self.shutdown()
+            raise HilError(f"{mission.source}: the scripted station drives one radio; a mission "
+                           f"with {len(radios)} radios runs with the daemon (flotilla run --sim)")
         if station is None:
             self.station = ScriptedStation(mission, self.station_serial, self.mocap_source,
                                            self.clock, self.record, key=key, script=script,
                                            ready_timeout_s=ready_timeout_s, module=radio["module"])
         else:
-            self.station = station(mission, self.station_serial, self.mocap_source, self.clock,
-                                   self.record, key)
+            # several radios: one serial port per radio, radio 0 first
+            serial = self.station_serial if len(radios) == 1 else list(self.station_serials)
+            self.station = station(mission, serial, self.mocap_source, self.clock, self.record, key)
         self._steps = 0
         self._active = set()
         self._closed = False

@@ -19,7 +19,9 @@ section (docs/bus.md), so that each can run on its own host:
   radio       the station's XBee on radio.port: pose relay, heartbeat,
               commands from flotilla/SITE/cmd/*, operator orders for its
               boats, telemetry/* out (and the onboard switching broadcasts
-              and reports under switching: onboard)
+              and reports under switching: onboard); with a radios list,
+              one process per radio: --radio K bridges radio K's port and
+              only its boats (bus node radioK)
   allocation  the fleet state and the allocator: mocap and telemetry in,
               commands and the counts (flotilla/SITE/state) out; the
               operator desk (answers `flotilla ctl` on flotilla/SITE/ctl,
@@ -47,6 +49,7 @@ Examples:
   flotilla component mocap config/missions/tank_experiment.yaml
   flotilla component radio config/missions/tank_experiment.yaml --key fleet.key \\
       --connect tcp/192.168.1.10:7447
+  flotilla component radio config/missions/example1_30_two_radios.yaml --radio 1 --key fleet.key
   flotilla component allocation config/missions/tank_experiment.yaml --seed 3 --json
   flotilla component recorder config/missions/tank_experiment.yaml --log runs/trial1.mcap
 """
@@ -63,6 +66,9 @@ def add_arguments(parser):
                         help="dial this peer or router instead of bus.connect (repeatable)")
     parser.add_argument("--key", metavar="FILE", default=None,
                         help="the fleet's 32-byte signing key (radio, with radio.signing; mode 600)")
+    parser.add_argument("--radio", type=int, default=None, metavar="K",
+                        help="radio: which of the mission's radios (0-based index into radios) "
+                             "this bridge drives; required when the mission lists several")
     parser.add_argument("--seed", type=int, default=None,
                         help="seed of the switching (allocation) or command ids (radio); default fresh")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
@@ -107,6 +113,10 @@ def run(args):
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     if args.for_s is not None and args.for_s <= 0:
         raise UsageError(f"--for must be > 0 s, got {args.for_s:g}")
+    if args.name == "radio":
+        process.radio_index(mission, args.radio)          # one line before any bus is opened
+    elif args.radio is not None:
+        raise UsageError(f"--radio is for the radio component, not {args.name}")
     if args.name == "recorder" and not args.log:
         raise UsageError("the recorder needs --log PATH (the MCAP file it writes)")
     key = None
@@ -122,7 +132,8 @@ def run(args):
         clock = process.WallClock()
         built = process.build(args.name, mission, bus, clock, record, key=key, seed=args.seed,
                               duration_s=args.duration, policy=args.policy,
-                              transit_aware=args.transit_aware, ready_timeout_s=args.ready_timeout)
+                              transit_aware=args.transit_aware, ready_timeout_s=args.ready_timeout,
+                              radio=args.radio)
         limit = args.for_s
         if limit is None and args.name == "allocation":
             a = built.component

@@ -13,7 +13,7 @@ from ..errors import UsageError
 from ..mission.loader import load_mission
 from ..mission.simulation import AGENT_KINDS
 from ..recorder import StreamingRecord
-from ..daemon.tlog import tlog_path
+from ..daemon.tlog import tlog_paths
 
 NAME = "run"
 HELP = "run a mission: live stochastic allocation of the fleet (--sim: in the HIL harness)"
@@ -161,7 +161,7 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     """The daemon on the lockstep HIL; returns (world, daemon). ``progress(t_s, daemon)``
     is called after every step (it decides itself how often to show anything).
     ``record``: the record to fill (a :class:`~ground_station.recorder.StreamingRecord`
-    streams it to disk); ``tlog``: a path for the radio's .tlog.
+    streams it to disk); ``tlog``: a path for the radio's .tlog, or a list (one per radio).
 
     ``serve_ctl``: answer ``flotilla ctl`` on the mission's bus section while it runs
     (the desk applies each request at the end of the allocation's next lockstep step).
@@ -350,7 +350,8 @@ def _run(args, mission, log, progress):
                     print(f"flotilla run: {line}", file=sys.stderr, flush=True)
 
             world, daemon = run_sim(mission, args.seed, args.agents, args.duration, args.policy,
-                                    args.transit_aware, progress, record=record, tlog=tlog_path(log),
+                                    args.transit_aware, progress, record=record, 
+                                    tlog=tlog_paths(log, len(mission.radio_list)),
                                     serve_ctl=args.ctl, realtime=args.realtime, replay=replay,
                                     say=say)
             agents = sorted(set(world.kinds))
@@ -366,7 +367,8 @@ def _run(args, mission, log, progress):
 
             sup = run_hardware(mission, record, key=key, seed=args.seed, duration_s=args.duration,
                                policy=args.policy, transit_aware=args.transit_aware,
-                               progress=progress, say=say, tlog=tlog_path(log))
+                               progress=progress, say=say,
+                               tlog=tlog_paths(log, len(mission.radio_list)))
             daemon, stopped_by = sup.daemon, sup.stopped_by
     finally:
         record.close()
@@ -424,9 +426,16 @@ def _report(args, mission, log, daemon, record, agents, world, wall, stopped_by=
     print(f"  link: mocap {rate} of {lk['mocap_nominal_hz']:g} Hz, {lk['mocap_frames_lost']} frames lost; "
           f"radio {load}; {lk['tx_status_failed']} TX status failures; ACK latency "
           + ("-" if not ack["n"] else f"mean {1e3 * ack['mean']:.0f} ms, max {1e3 * ack['max']:.0f} ms"))
+    if len(lk["radios"]) > 1:
+        for r in lk["radios"]:
+            rl = "-" if r["load_out"] is None else \
+                f"{100 * r['load_out']:.0f}% out, {100 * r['load_in']:.0f}% in"
+            print(f"  radio {r['radio']} ({r['port']}, channel {r['channel']}, {len(r['boats'])} boats): "
+                  f"{rl} of {r['capacity_bytes_per_s']:.0f} B/s; {r['relays_sent']} pose relays; "
+                  f"{r['commands']['acked']} ACKs; {r['tx_status_failed']} TX status failures")
     for w in lk["warnings"]:
         print(f"  warning: {w}")
     if summary.get("stopped_by"):
         print(f"  stopped early by {summary['stopped_by']}")
-    print(f"  log {log} (and {tlog_path(log).name})")
+    print(f"  log {log} (and {', '.join(p.name for p in tlog_paths(log, len(mission.radio_list)))})")
     return status

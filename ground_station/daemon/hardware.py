@@ -1,7 +1,8 @@
 """The daemon on the hardware the mission names: a serial port, a Motive stream, the wall clock.
 
 ``flotilla run MISSION`` (no ``--sim``): the station's XBee is opened with
-pyserial at ``radio.port`` / ``radio.baud``, the poses come from the real
+pyserial at ``radio.port`` / ``radio.baud`` (with a ``radios`` list, each
+radio's own port, each its own reconnecting link and supervisor task), the poses come from the real
 NatNet client (``mocap`` section), both behind links that reconnect when
 the hardware goes away (``links.py``), and :class:`~ground_station.daemon.station.DaemonStation`
 is stepped every ``step_s`` of ``time.monotonic`` by the supervisor
@@ -94,8 +95,13 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
     if mission.radio.get("signing") and key is None:
         raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
     rng = np.random.default_rng(seed)        # seed None: fresh entropy, printed by the caller
-    serial_rng, mocap_rng = (np.random.default_rng(None if seed is None else
-                                                   [int(seed), LINK_STREAM, i]) for i in (0, 1))
+    radios = mission.radio_list
+    # link streams: 0 radio 0's serial, 1 the mocap (as with one radio), 2.. radios 1, 2, ...
+    serial_rngs, mocap_rng = ([np.random.default_rng(None if seed is None else
+                                                     [int(seed), LINK_STREAM, i])
+                               for i in [0] + list(range(2, len(radios) + 1))],
+                              np.random.default_rng(None if seed is None else
+                                                    [int(seed), LINK_STREAM, 1]))
     say = say or (lambda line: None)
     notifier = Notifier(environ, warn=say)
 
@@ -107,19 +113,20 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
     server = daemon = None
     try:
         clock = WallClock()
-        ser = ReconnectingSerial(mission.radio["port"], mission.radio["baud"], Backoff(serial_rng),
-                                 record, clock, log=tell)
+        sers = [ReconnectingSerial(r["port"], r["baud"], Backoff(g), record, clock, log=tell)
+                for r, g in zip(radios, serial_rngs)]
         server_host = mission.mocap.get("server", "127.0.0.1")
         src = ReconnectingMocap(lambda: open_mocap("natnet", **mission.mocap), Backoff(mocap_rng),
                                 record, clock, log=tell, name=f"mocap {server_host}")
-        daemon = DaemonStation(mission, ser, src, clock, record, key=key, rng=rng,
+        daemon = DaemonStation(mission, sers[0] if len(sers) == 1 else sers, src, clock, record,
+                               key=key, rng=rng,
                                duration_s=duration_s, policy=policy, transit_aware=transit_aware,
                                ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
                                signing_clock=time.time, tlog=tlog)
         server = OperatorServer(bus, daemon.operator)
         bus.announce("daemon")
         limit_s = daemon.ready_timeout_s + daemon.duration_s + settle_s
-        sup = Supervisor(daemon, [ser, src], clock, limit_s, notifier, say=say, progress=progress,
+        sup = Supervisor(daemon, [*sers, src], clock, limit_s, notifier, say=say, progress=progress,
                          stop=stop, step_s=step_s)
         return asyncio.run(sup.run())
     finally:

@@ -90,17 +90,23 @@ class RadioBridge:
     """See the module docstring. ``clock``: ``.monotonic()`` seconds and ``.now_us``."""
 
     def __init__(self, mission, serial, mocap, clock, record, key=None, ready_timeout_s=5.0,
-                 module="xbee-802.15.4", boats=None, signing_clock=None):
+                 module="xbee-802.15.4", boats=None, signing_clock=None, radio=None, link_id=0,
+                 label="station radio"):
         """``signing_clock``: Unix seconds for MAVLink signing timestamps (a real
         station: ``time.time``, so they never go backwards across restarts); default
-        a fixed epoch plus ``clock`` (the lockstep HIL: a run replays to the bit)."""
+        a fixed epoch plus ``clock`` (the lockstep HIL: a run replays to the bit).
+        ``radio``: this radio's settings (default the mission's ``radio``); ``link_id``: the
+        MAVLink signing link id of its stream (the radio's index: each radio signs its own
+        stream); ``label``: how readiness lines name it."""
         self.mission = mission
         self.ser = serial
         self.mocap = mocap
         self.clock = clock
         self.record = record
         self.module = module
-        radio = mission.radio
+        self.radio = radio = dict(mission.radio if radio is None else radio)
+        self.label = label
+        self.where = ""          # " on radio K (channel C)" in the boats' readiness lines, several radios
         self.escaped = radio["api_mode"] == 2
         self.pose_period_s = 1.0 / radio["pose_rate_hz"]
         self.hb_period_s = 1.0 / radio["heartbeat_hz"]
@@ -108,7 +114,7 @@ class RadioBridge:
             def signing_clock():
                 return SIGNING_EPOCH_S + clock.monotonic()
         self.mav = MavlinkEndpoint(P.GCS_SYSTEM_ID, P.GCS_COMPONENT_ID, signing_key=key,
-                                   clock=signing_clock)
+                                   link_id=link_id, clock=signing_clock)
         self.unix_clock = signing_clock
         self.mav_tap = None      # optional: .tx(frame), .rx(source64, payload) (the .tlog writer)
         self.decoder = FrameDecoder(escaped=self.escaped)
@@ -290,8 +296,8 @@ class RadioBridge:
         """One line per reason the fleet is not ready (empty: ready)."""
         out = []
         if not self.at_answered:
-            out.append(f"station radio: no answer to AT command SH in {now:.1f} s: the module is not "
-                       f"in API mode {self.mission.radio['api_mode']} (AP=0 transparent mode, or a "
+            out.append(f"{self.label}: no answer to AT command SH in {now:.1f} s: the module is not "
+                       f"in API mode {self.radio['api_mode']} (AP=0 transparent mode, or a "
                        "baud rate other than radio.baud)")
         for boat in self.boats.values():
             if boat.rigid_body_id not in self.bodies_seen:
@@ -309,7 +315,7 @@ class RadioBridge:
                     why = (f"; its radio does not acknowledge {XF.format64(boat.address64)} "
                            "(TX status: no ACK): check team.boats.xbee_address")
                 out.append(f"{boat.name}: no telemetry from system {boat.system_id} in {now:.1f} s"
-                           f"{why or ' (radio silent: check its XBee address, channel, PAN id and API mode)'}")
+                           f"{self.where}{why or ' (radio silent: check its XBee address, channel, PAN id and API mode)'}")
             elif boat.heard_from64 != boat.address64:
                 out.append(f"{boat.name}: heard from XBee {XF.format64(boat.heard_from64)} but the "
                            f"mission says {XF.format64(boat.address64)}: fix team.boats.xbee_address")

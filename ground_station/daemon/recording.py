@@ -8,7 +8,8 @@
   its own from the X the station broadcasts): ``rates_per_s`` (one per directed transition, as
   the scheduler uses them: 1/s), ``src`` and ``dst`` (0-based task indices of
   each transition), ``total_per_s``;
-* ``/daemon/link_stats`` every ``link_period_s`` (1 s): the radio's totals since
+* ``/daemon/link_stats`` every ``link_period_s`` (1 s), one per radio (``radio``:
+  its index, 0 for the mission's one radio): the radio's totals since
   the start, ``bytes_in`` / ``bytes_out`` (serial bytes), ``frames_in`` /
   ``frames_out`` (XBee API frames), ``tx_failures`` (TX status reports other
   than success), ``no_ack`` per boat, the MAVLink counters (``mav_frames_in``,
@@ -19,8 +20,8 @@
 ``/daemon/clock`` once at the first pass: ``unix_s``, the Unix time (the
 clock of the ``.tlog`` and of MAVLink signing) at that record time; and it
 gives the streaming record (:meth:`Record.poll`) and the ``.tlog``
-writer (:mod:`ground_station.daemon.tlog`, hooked into the bridge as its
-``mav_tap``) their turn to flush, on the daemon's clock.
+writers (:mod:`ground_station.daemon.tlog`, one per radio, each hooked into its
+bridge as its ``mav_tap``) their turn to flush, on the daemon's clock.
 """
 
 from __future__ import annotations
@@ -34,16 +35,24 @@ LINK_PERIOD_S = 1.0
 
 class DaemonRecording:
     def __init__(self, station, tlog_path=None, link_period_s=LINK_PERIOD_S):
+        """``tlog_path``: a path (one radio), a list of paths (one per radio) or None."""
         self.st = station
-        self.bridge = getattr(station, "radio", station)   # the radio bridge (a component)
+        # the radio bridges (components), radio 0 first
+        self.bridges = list(getattr(station, "radios", None) or [getattr(station, "radio", station)])
+        self.bridge = self.bridges[0]
         self.link_period_s = float(link_period_s)
         self._next_link_s = None
-        self._last = None             # (t_s, bytes_in, bytes_out, mocap_frames) at the last /daemon/link_stats
+        self._last = None             # per radio (t_s, bytes_in, bytes_out, mocap_frames) at the last /daemon/link_stats
         self._rates = None
-        self.tlog = None
+        self.tlogs = []
         if tlog_path is not None:
-            self.tlog = TlogWriter(tlog_path, self.bridge.unix_clock)
-            self.bridge.mav_tap = self.tlog
+            paths = list(tlog_path) if isinstance(tlog_path, (list, tuple)) else [tlog_path]
+            if len(paths) != len(self.bridges):
+                raise ValueError(f"{len(paths)} .tlog path(s) for {len(self.bridges)} radio(s)")
+            for bridge, path in zip(self.bridges, paths):
+                bridge.mav_tap = TlogWriter(path, bridge.unix_clock)
+                self.tlogs.append(bridge.mav_tap)
+        self.tlog = self.tlogs[0] if self.tlogs else None
 
     def tick(self, now):
         st = self.st
@@ -58,37 +67,41 @@ class DaemonRecording:
             # the record's clock against Unix time (the .tlog's), once
             st.record.add("/daemon/clock", st.clock.now_us, unix_s=self.bridge.unix_clock())
             self._next_link_s = now + self.link_period_s
-            self._last = (now,) + self._totals()
+            self._last = [(now,) + self._totals(b) for b in self.bridges]
         elif now >= self._next_link_s:
             self._link(now)
             self._next_link_s += self.link_period_s
             if self._next_link_s <= now:
                 self._next_link_s = now + self.link_period_s
         st.record.poll(st.clock.now_us)
-        if self.tlog is not None:
-            self.tlog.poll()
+        for t in self.tlogs:
+            t.poll()
 
-    def _totals(self):
-        s = self.bridge.stats
+    @staticmethod
+    def _totals(bridge):
+        s = bridge.stats
         return s.bytes_in, s.bytes_out, s.mocap_frames
 
     def _link(self, now):
         st = self.st
-        s, m = self.bridge.stats, self.bridge.mav.stats
-        t0, b_in0, b_out0, mocap0 = self._last
-        b_in, b_out, mocap = self._totals()
-        dt = now - t0
-        st.record.add("/daemon/link_stats", st.clock.now_us, bytes_in=b_in, bytes_out=b_out,
-                      frames_in=s.frames_in, frames_out=s.frames_out, tx_failures=s.tx_status_failed,
-                      no_ack={b.name: b.no_ack_reports for b in st.boats.values()},
-                      mav_frames_in=m.frames_received, mav_bad_crc=m.bad_crc,
-                      mav_bad_signature=m.bad_signature, mav_dropped=m.dropped,
-                      mav_duplicates=m.duplicates,
-                      mocap_frames=mocap, mocap_frames_lost=s.mocap_frames_lost, period_s=dt,
-                      bytes_in_per_s=(b_in - b_in0) / dt, bytes_out_per_s=(b_out - b_out0) / dt,
-                      mocap_hz=(mocap - mocap0) / dt)
-        self._last = (now, b_in, b_out, mocap)
+        for k, bridge in enumerate(self.bridges):
+            s, m = bridge.stats, bridge.mav.stats
+            t0, b_in0, b_out0, mocap0 = self._last[k]
+            b_in, b_out, mocap = self._totals(bridge)
+            dt = now - t0
+            st.record.add("/daemon/link_stats", st.clock.now_us, radio=getattr(bridge, "index", k),
+                          bytes_in=b_in, bytes_out=b_out,
+                          frames_in=s.frames_in, frames_out=s.frames_out,
+                          tx_failures=s.tx_status_failed,
+                          no_ack={b.name: b.no_ack_reports for b in bridge.boats.values()},
+                          mav_frames_in=m.frames_received, mav_bad_crc=m.bad_crc,
+                          mav_bad_signature=m.bad_signature, mav_dropped=m.dropped,
+                          mav_duplicates=m.duplicates,
+                          mocap_frames=mocap, mocap_frames_lost=s.mocap_frames_lost, period_s=dt,
+                          bytes_in_per_s=(b_in - b_in0) / dt, bytes_out_per_s=(b_out - b_out0) / dt,
+                          mocap_hz=(mocap - mocap0) / dt)
+            self._last[k] = (now, b_in, b_out, mocap)
 
     def close(self):
-        if self.tlog is not None:
-            self.tlog.close()
+        for t in self.tlogs:
+            t.close()

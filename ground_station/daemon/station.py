@@ -39,6 +39,18 @@ as they do between processes; a go the allocation published for a boat the
 operator stopped is not sent (its release sends one). The desk's queue is
 drained at the end of each allocation step.
 
+Several radios (the mission's ``radios`` list): one radio bridge per radio
+(:attr:`radios`, :attr:`radio` is the first), each on its own serial port
+(``serial`` is then a list, one port per radio), relaying only its own
+boats' poses, sending its own heartbeat and only its boats' commands, with
+its own command ids and signing stream; the allocation sees the whole fleet
+and starts when every radio bridge is ready. The operator's orders and the
+onboard broadcasts cross the bus, so each bridge takes those of its own
+boats (an e-stop of all: each radio its own burst). :attr:`cmds` routes
+each boat's commands to its radio's command manager (:class:`RadioCommands`:
+the supervisor's final holds, the status). The readiness error names every
+radio's problems in one line.
+
 Under the mission's ``switching: onboard`` the boats draw their own switches
 and :class:`~ground_station.daemon.onboard_switching.OnboardSwitching` takes
 the allocator's place in the allocation: it publishes the configuration and
@@ -53,10 +65,71 @@ import numpy as np
 from .components.allocation import AllocationComponent, DaemonError, daemon_settings
 from .components.lockstep_bus import LockstepBus
 from .components.mocap_bridge import MocapBridge
+from .commands import CommandStats
 from .components.radio import RadioComponent
+from .radio_bridge import FleetNotReady
 from .recording import DaemonRecording
 
-__all__ = ["DaemonError", "DaemonStation"]
+__all__ = ["DaemonError", "DaemonStation", "RadioCommands"]
+
+
+class RadioCommands:
+    """The command managers of several radios behind the one face the supervisor and the
+    status use: a boat's commands go to (and are
+    asked of) its own radio's :class:`~ground_station.daemon.commands.CommandManager`.
+    Command ids are per radio (a boat only ever hears its own)."""
+
+    def __init__(self, radios):
+        self.radios = list(radios)
+        self._of = {link.system_id: r.cmds for r in self.radios for link in r.boats.values()}
+
+    def go(self, boat, *a, **kw):
+        return self._of[boat].go(boat, *a, **kw)
+
+    def hold(self, boat):
+        return self._of[boat].hold(boat)
+
+    def continue_task(self, boat):
+        return self._of[boat].continue_task(boat)
+
+    def resume(self, boat):
+        return self._of[boat].resume(boat)
+
+    def estop(self, boat):
+        return self._of[boat].estop(boat)
+
+    def estop_all(self, boats):
+        """The broadcast burst on every radio, each confirming its own boats."""
+        boats = [int(b) for b in boats]
+        return [r.cmds.estop_all([b for b in boats if self._of.get(b) is r.cmds])
+                for r in self.radios][0]
+
+    @property
+    def estop_copies(self):
+        return self.radios[0].cmds.estop_copies
+
+    @property
+    def estop_waiting(self):
+        return set().union(*(r.cmds.estop_waiting for r in self.radios))
+
+    def pending(self, boat):
+        return self._of[boat].pending(boat)
+
+    @property
+    def unresponsive(self):
+        return set().union(*(r.cmds.unresponsive for r in self.radios))
+
+    @property
+    def stats(self):
+        """Every radio's counters summed (ACK latencies merged in time order)."""
+        out = CommandStats()
+        parts = [r.cmds.stats for r in self.radios]
+        for name in ("sent", "retries", "acked", "failed", "superseded", "stale_acks",
+                     "estop_copies", "ack_latency_total_s"):
+            setattr(out, name, sum(getattr(p, name) for p in parts))
+        out.ack_latency_max_s = max(p.ack_latency_max_s for p in parts)
+        out.recent_acks.extend(sorted(a for p in parts for a in p.recent_acks))
+        return out
 
 
 class DaemonStation:
@@ -66,8 +139,10 @@ class DaemonStation:
                  duration_s=None, policy=None, transit_aware=None, ready_timeout_s=None,
                  module="xbee-802.15.4", boats=None, signing_clock=None, tlog=None, wire=False):
         """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
-        ``daemon`` section (``flotilla run`` flags override it). ``tlog``: a path for the radio's raw
-        MAVLink stream (:mod:`.tlog`), or None."""
+        ``daemon`` section (``flotilla run`` flags override it). ``serial``: the station's
+        port, or with several radios a list of ports (radio 0 first). ``tlog``: a path for
+        the radio's raw MAVLink stream (:mod:`.tlog`), a list of paths (one per radio), or
+        None."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         self.mission = mission
@@ -77,29 +152,59 @@ class DaemonStation:
         if ready_timeout_s is None:
             ready_timeout_s = daemon_settings(mission)["ready_timeout_s"]
         self.bus = LockstepBus(mission.site, wire=wire)
-        first_id = int(rng.integers(1, 65536))        # before the allocator's draws
+        n_radios = len(mission.radio_list)
+        serials = list(serial) if isinstance(serial, (list, tuple)) else [serial]
+        if len(serials) != n_radios:
+            raise DaemonError(f"daemon: {len(serials)} serial port(s) for the mission's "
+                              f"{n_radios} radio(s)")
+        first_ids = [int(rng.integers(1, 65536)) for _ in range(n_radios)]  # before the allocator's
         self.mocap_bridge = MocapBridge(self.bus, mocap, clock)
-        self.radio = RadioComponent(mission, self.bus, serial, clock, record, key=key,
-                                    first_id=first_id, ready_timeout_s=ready_timeout_s,
-                                    module=module, boats=boats, signing_clock=signing_clock)
+        if n_radios == 1:
+            self.radios = [RadioComponent(mission, self.bus, serials[0], clock, record, key=key,
+                                          first_id=first_ids[0], ready_timeout_s=ready_timeout_s,
+                                          module=module, boats=boats, signing_clock=signing_clock)]
+        else:
+            self.radios = [RadioComponent(mission, self.bus, ser, clock, record, key=key,
+                                          first_id=fid, ready_timeout_s=ready_timeout_s,
+                                          module=module, signing_clock=signing_clock, radio_index=k)
+                           for k, (ser, fid) in enumerate(zip(serials, first_ids))]
+        self.radio = self.radios[0]
         self.allocation = AllocationComponent(mission, self.bus, clock, record, rng,
                                               duration_s=duration_s, policy=policy,
                                               transit_aware=transit_aware,
                                               ready_timeout_s=ready_timeout_s, boats=boats)
-        self.components = (self.mocap_bridge, self.radio, self.allocation)
+        self.components = (self.mocap_bridge, *self.radios, self.allocation)
+        self._cmds = self.radio.cmds if n_radios == 1 else RadioCommands(self.radios)
+        self._boats = {}
+        for r in self.radios:
+            self._boats.update(r.boats)
+        if n_radios > 1:            # mission order, whatever radio carries each
+            self._boats = {b.name: self._boats[b.name] for b in mission.boats}
+        self._poses = self.radio.poses if n_radios == 1 else _MergedPoses(self.radios)
         self.onboard = self.allocation.onboard           # under switching: onboard, else None
         self.operator = self.allocation.operator         # the desk: OperatorDesk.submit
-        self.recording = DaemonRecording(self, tlog)     # rates, link statistics, the .tlog
+        self.recording = DaemonRecording(self, tlog)     # rates, link statistics, the .tlogs
 
     def step(self):
         self.bus.step()
-        for c in self.components:
-            c.step()                    # the allocation drains the operator desk at its step's end
+        try:
+            for c in self.components:
+                c.step()                # the allocation drains the operator desk at its step's end
+        except FleetNotReady:
+            if len(self.radios) == 1:
+                raise
+            # one line naming every radio's problems, not only those of the first to time out
+            now = self.clock.monotonic()
+            raise FleetNotReady("; ".join(p for r in self.radios for p in r.problems(now))) from None
         self.recording.tick(self.clock.monotonic())
 
     def send(self, sysid, msg):
-        """Send a MAVLink message on the radio bridge (0: broadcast)."""
-        return self.radio.send(sysid, msg)
+        """Send a MAVLink message on the boat's radio bridge (0: broadcast on every radio)."""
+        if len(self.radios) == 1:
+            return self.radio.send(sysid, msg)
+        if sysid == 0:
+            return [r.send(0, msg) for r in self.radios][0]
+        return next(r for r in self.radios if sysid in r.by_sysid).send(sysid, msg)
 
     def pause(self, reason):
         """No switch until :meth:`resume` of ``reason`` (the allocation's pauses by reason)."""
@@ -127,20 +232,22 @@ class DaemonStation:
 
     @property
     def cmds(self):
-        return self.radio.cmds
+        """The command manager (several radios: :class:`RadioCommands`, by the boat's radio)."""
+        return self._cmds
 
     @property
     def boats(self):
-        """{name: BoatLink} of the radio bridge (last status, heartbeat, where heard from)."""
-        return self.radio.boats
+        """{name: BoatLink} of every radio bridge (last status, heartbeat, where heard from)."""
+        return self._boats
 
     @property
     def stats(self):
+        """Radio 0's counters (``radios[k].stats`` per radio)."""
         return self.radio.stats
 
     @property
     def ser(self):
-        """The station's serial port (the radio bridge's)."""
+        """The station's serial port (radio 0's; ``radios[k].ser`` per radio)."""
         return self.radio.ser
 
     @property
@@ -150,8 +257,8 @@ class DaemonStation:
 
     @property
     def poses(self):
-        """{system id: (x_m, y_m, yaw_rad, t_s)}: the newest valid pose the radio bridge has."""
-        return self.radio.poses
+        """{system id: (x_m, y_m, yaw_rad, t_s)}: the newest valid pose the radio bridges have."""
+        return self._poses
 
     @property
     def policy(self):
@@ -196,7 +303,7 @@ class DaemonStation:
         return self.allocation.done
 
     def problems(self, now):
-        return self.radio.problems(now)
+        return [p for r in self.radios for p in r.problems(now)]
 
     def summary(self):
         out = self.allocation.summary()
@@ -208,3 +315,25 @@ class DaemonStation:
     def close(self):
         for c in reversed(self.components):
             c.close()
+
+
+class _MergedPoses:
+    """``poses.get(sysid)`` over every radio bridge's own poses (read-only)."""
+
+    def __init__(self, radios):
+        self._radios = radios
+
+    def get(self, sysid, default=None):
+        for r in self._radios:
+            if sysid in r.by_sysid:
+                return r.poses.get(sysid, default)
+        return default
+
+    def __getitem__(self, sysid):
+        out = self.get(sysid)
+        if out is None:
+            raise KeyError(sysid)
+        return out
+
+    def __contains__(self, sysid):
+        return self.get(sysid) is not None

@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from drivers.mavlink.budget import LOAD_LIMIT, UART_BITS_PER_BYTE
 
@@ -122,45 +122,66 @@ class LinkSample:
     acks: int                     # ACKs in the window, and their latency (s)
     ack_latency_mean_s: float | None
     ack_latency_max_s: float | None
+    radio: int = 0                # which radio the UART, TX status and ACK figures are of
+    label: str = ""               # its name in a station of several radios ("radio 1, ch 15")
+    others: tuple = ()            # several radios: the LinkSamples of radios 1, 2, ...
 
 
-def _counters(station):
-    s = station.stats
+def _bridges(station):
+    """The station's radio bridges, radio 0 first (one for a station of one radio)."""
+    radios = getattr(station, "radios", None)
+    return list(radios) if radios else [station]
+
+
+def _counters(bridge):
+    s = bridge.stats
     return (s.mocap_frames, s.mocap_frames_lost, s.bytes_out, s.bytes_in, s.tx_status_failed)
 
 
 class LinkMeter:
     """Windows of the station's link counters: each :meth:`sample` covers the time since
-    the previous one (the first: since the station's clock read 0)."""
+    the previous one (the first: since the station's clock read 0). With several radios
+    the sample is radio 0's, and ``others`` holds the rest, each over the same window."""
 
     def __init__(self, station):
         self.station = station
         self._t = 0.0
-        self._c = (0, 0, 0, 0, 0)
+        self._c = [(0, 0, 0, 0, 0) for _ in _bridges(station)]
 
     def sample(self, now_s=None):
         st = self.station
         now = st.clock.monotonic() if now_s is None else float(now_s)
-        c = _counters(st)
-        d = [b - a for a, b in zip(self._c, c)]
+        bridges = _bridges(st)
+        several = len(bridges) > 1
         window = now - self._t
-        lat = [x for t, x in st.cmds.stats.recent_acks if self._t < t <= now]
         ok = window >= MIN_WINDOW_S
-        out = LinkSample(
-            window_s=window,
-            mocap_hz=d[0] / window if ok else None,
-            mocap_nominal_hz=float(st.mission.mocap["rate_hz"]),
-            mocap_lost=d[1], mocap_lost_total=c[1],
-            out_bytes_per_s=d[2] / window if ok else None,
-            in_bytes_per_s=d[3] / window if ok else None,
-            capacity_bytes_per_s=st.mission.radio["baud"] / UART_BITS_PER_BYTE,
-            tx_failed=d[4], tx_failed_total=c[4],
-            acks=len(lat),
-            ack_latency_mean_s=sum(lat) / len(lat) if lat else None,
-            ack_latency_max_s=max(lat) if lat else None)
+        samples, counters = [], []
+        for k, bridge in enumerate(bridges):
+            c = _counters(bridge)
+            d = [b - a for a, b in zip(self._c[k], c)]
+            cmds = bridge.cmds if several else st.cmds
+            lat = [x for t, x in cmds.stats.recent_acks if self._t < t <= now]
+            radio = getattr(bridge, "radio", None)
+            radio = radio if isinstance(radio, dict) else st.mission.radio
+            counters.append(c)
+            samples.append(LinkSample(
+                window_s=window,
+                mocap_hz=d[0] / window if ok else None,
+                mocap_nominal_hz=float(st.mission.mocap["rate_hz"]),
+                mocap_lost=d[1], mocap_lost_total=c[1],
+                out_bytes_per_s=d[2] / window if ok else None,
+                in_bytes_per_s=d[3] / window if ok else None,
+                capacity_bytes_per_s=radio["baud"] / UART_BITS_PER_BYTE,
+                tx_failed=d[4], tx_failed_total=c[4],
+                acks=len(lat),
+                ack_latency_mean_s=sum(lat) / len(lat) if lat else None,
+                ack_latency_max_s=max(lat) if lat else None,
+                radio=k, label=f"radio {k}, ch {radio.get('channel', '-')}" if several else ""))
         if ok:
-            self._t, self._c = now, c
-        return out
+            self._t, self._c = now, counters
+        if not several:
+            return samples[0]
+        return replace(samples[0], others=tuple(samples[1:]))
 
 
 # --- the status model ------------------------------------------------------------------
@@ -222,7 +243,47 @@ def _phase(st):
     return "done" if st.done else "holding"
 
 
+def _load_warning(link):
+    cap = link.capacity_bytes_per_s
+    fo, fi = link.out_bytes_per_s / cap, link.in_bytes_per_s / cap
+    if max(fo, fi) <= LOAD_LIMIT:
+        return None
+    which = "out" if fo >= fi else "in"
+    where = f"{link.label}: " if link.label else ""
+    return (f"{where}radio load {which} {100 * max(fo, fi):.0f}% of {cap:.0f} B/s "
+            f"(above {100 * LOAD_LIMIT:.0f}%)")
+
+
+def _radio_row(link):
+    """One row for one radio of several: its load both ways, its ACKs, its TX status failures."""
+    cap = link.capacity_bytes_per_s
+    warn = []
+    if link.out_bytes_per_s is None:
+        value = f"- of {cap:.0f} B/s"
+    else:
+        fo, fi = link.out_bytes_per_s / cap, link.in_bytes_per_s / cap
+        value = (f"out {link.out_bytes_per_s:.0f} B/s ({100 * fo:.0f}%), in "
+                 f"{link.in_bytes_per_s:.0f} B/s ({100 * fi:.0f}%) of {cap:.0f} B/s")
+        if _load_warning(link):
+            warn.append(_load_warning(link))
+    if link.acks:
+        mx = link.ack_latency_max_s
+        value += (f"; ACK mean {1e3 * link.ack_latency_mean_s:.0f} ms, max {1e3 * mx:.0f} ms "
+                  f"({link.acks})")
+        if mx > ACK_LATENCY_WARN_S:
+            warn.append(f"{link.label}: ACK latency {1e3 * mx:.0f} ms (above "
+                        f"{1e3 * ACK_LATENCY_WARN_S:.0f} ms)")
+    else:
+        value += "; no ACKs"
+    value += f"; TX status failures {link.tx_failed} ({link.tx_failed_total} in all)"
+    if link.tx_failed:
+        warn.append(f"{link.label}: {link.tx_failed} TX status failures")
+    return LinkRow(link.label, value, ", ".join(warn) or None)
+
+
 def _link_rows(link):
+    if link.others:
+        return _several_rows(link)
     rows = []
     lo, hi = MOCAP_RATE_BAND
     nominal = link.mocap_nominal_hz
@@ -241,11 +302,7 @@ def _link_rows(link):
         rows.append(LinkRow("radio load", f"- of {cap:.0f} B/s", None))
     else:
         fo, fi = link.out_bytes_per_s / cap, link.in_bytes_per_s / cap
-        warn = None
-        if max(fo, fi) > LOAD_LIMIT:
-            which = "out" if fo >= fi else "in"
-            warn = (f"radio load {which} {100 * max(fo, fi):.0f}% of {cap:.0f} B/s "
-                    f"(above {100 * LOAD_LIMIT:.0f}%)")
+        warn = _load_warning(link)
         rows.append(LinkRow("radio load", f"out {link.out_bytes_per_s:.0f} B/s ({100 * fo:.0f}%), "
                             f"in {link.in_bytes_per_s:.0f} B/s ({100 * fi:.0f}%) of {cap:.0f} B/s",
                             warn))
@@ -267,6 +324,26 @@ def _link_rows(link):
                         f"TX status {link.tx_failed} ({link.tx_failed_total} in all)",
                         ", ".join(warn) or None))
     return tuple(rows)
+
+
+def _mocap_row(link):
+    lo, hi = MOCAP_RATE_BAND
+    nominal = link.mocap_nominal_hz
+    if link.mocap_hz is None:
+        return LinkRow("mocap rate", f"- of {nominal:g} Hz", None)
+    ratio = link.mocap_hz / nominal
+    warn = None
+    if ratio < lo or ratio > hi:
+        warn = (f"mocap rate {link.mocap_hz:.1f} Hz is {100 * ratio:.0f}% of the nominal "
+                f"{nominal:g} Hz (outside {100 * lo:.0f}-{100 * hi:.0f}%)")
+    return LinkRow("mocap rate", f"{link.mocap_hz:.1f} of {nominal:g} Hz ({100 * ratio:.0f}%)", warn)
+
+
+def _several_rows(link):
+    """Several radios: the mocap rate, the mocap frames lost, then one row per radio."""
+    lost = LinkRow("lost frames", f"mocap {link.mocap_lost} ({link.mocap_lost_total} in all)",
+                   f"{link.mocap_lost} mocap frames lost" if link.mocap_lost else None)
+    return (_mocap_row(link), lost) + tuple(_radio_row(r) for r in (link, *link.others))
 
 
 def build_status(station, link, prediction=None):
@@ -305,30 +382,79 @@ def build_status(station, link, prediction=None):
                   tuple(tasks), tuple(boats), _link_rows(link))
 
 
+def _radio_summary(station, k, link):
+    """One radio's figures over the whole run, for ``--json``'s ``link.radios``."""
+    bridge = _bridges(station)[k]
+    s = bridge.stats
+    c = (bridge.cmds if len(_bridges(station)) > 1 else station.cmds).stats
+    radio = getattr(bridge, "radio", None)
+    radio = radio if isinstance(radio, dict) else station.mission.radio
+    cap = link.capacity_bytes_per_s
+    warn = []
+    if link.out_bytes_per_s is not None and _load_warning(link):
+        warn.append(_load_warning(replace(link, label="")))
+    if c.acked and c.ack_latency_max_s > ACK_LATENCY_WARN_S:
+        warn.append(f"slowest ACK {1e3 * c.ack_latency_max_s:.0f} ms (above "
+                    f"{1e3 * ACK_LATENCY_WARN_S:.0f} ms)")
+    return {
+        "radio": k, "port": radio.get("port"), "channel": radio.get("channel"),
+        "baud": radio.get("baud"), "boats": list(bridge.boats),
+        "bytes_out": s.bytes_out, "bytes_in": s.bytes_in, "capacity_bytes_per_s": cap,
+        "load_out": None if link.out_bytes_per_s is None else link.out_bytes_per_s / cap,
+        "load_in": None if link.in_bytes_per_s is None else link.in_bytes_per_s / cap,
+        "relays_sent": s.relays_sent, "heartbeats_sent": s.heartbeats_sent,
+        "tx_status_failed": s.tx_status_failed,
+        "commands": {"sent": c.sent, "retries": c.retries, "acked": c.acked, "failed": c.failed},
+        "ack_latency_s": {"n": c.acked, "mean": c.ack_latency_total_s / c.acked if c.acked else None,
+                          "max": c.ack_latency_max_s if c.acked else None},
+        "warnings": warn,
+    }
+
+
 def link_summary(station):
-    """Link statistics of the whole run (station clock 0 .. now), for ``--json``."""
+    """Link statistics of the whole run (station clock 0 .. now), for ``--json``: the mocap,
+    the radio link (with several radios: bytes and TX failures summed, the load of the
+    busiest radio), and ``radios``, one entry per radio."""
     link = LinkMeter(station).sample()
     s, c = station.stats, station.cmds.stats
-    rows = _link_rows(link) if link.mocap_hz is not None else ()
+    samples = (link, *link.others)
+    per_radio = [_radio_summary(station, k, r) for k, r in enumerate(samples)]
+    if not link.others:
+        rows = _link_rows(link) if link.mocap_hz is not None else ()
+        warnings = [r.warning for r in rows if r.warning and r.name != "ACK latency"] + (
+            [f"slowest ACK {1e3 * c.ack_latency_max_s:.0f} ms (above "
+             f"{1e3 * ACK_LATENCY_WARN_S:.0f} ms)"]
+            if c.acked and c.ack_latency_max_s > ACK_LATENCY_WARN_S else [])
+    else:
+        mocap = _mocap_row(link).warning if link.mocap_hz is not None else None
+        warnings = ([mocap] if mocap else []) + (
+            [f"{link.mocap_lost} mocap frames lost"] if link.mocap_lost else []) + [
+            f"radio {p['radio']}: {w}" for p in per_radio for w in p["warnings"]]
+        failed = sum(p["tx_status_failed"] for p in per_radio)
+        warnings += [f"radio {p['radio']}: {p['tx_status_failed']} TX status failures"
+                     for p in per_radio if p["tx_status_failed"]] if failed else []
+
+    def busiest(key):
+        vals = [p[key] for p in per_radio if p[key] is not None]
+        return max(vals) if vals else None
+
     return {
         "window_s": link.window_s,
         "mocap_rate_hz": link.mocap_hz,
         "mocap_nominal_hz": link.mocap_nominal_hz,
         "mocap_frames": s.mocap_frames,
         "mocap_frames_lost": s.mocap_frames_lost,
-        "bytes_out": s.bytes_out,
-        "bytes_in": s.bytes_in,
+        "bytes_out": sum(p["bytes_out"] for p in per_radio),
+        "bytes_in": sum(p["bytes_in"] for p in per_radio),
         "capacity_bytes_per_s": link.capacity_bytes_per_s,
-        "load_out": None if link.out_bytes_per_s is None else link.out_bytes_per_s / link.capacity_bytes_per_s,
-        "load_in": None if link.in_bytes_per_s is None else link.in_bytes_per_s / link.capacity_bytes_per_s,
-        "tx_status_failed": s.tx_status_failed,
+        "load_out": busiest("load_out"),
+        "load_in": busiest("load_in"),
+        "tx_status_failed": sum(p["tx_status_failed"] for p in per_radio),
         "ack_latency_s": {"n": c.acked, "mean": c.ack_latency_total_s / c.acked if c.acked else None,
                           "max": c.ack_latency_max_s if c.acked else None,
                           "warn_above": ACK_LATENCY_WARN_S},
-        "warnings": [r.warning for r in rows if r.warning and r.name != "ACK latency"]
-                    + ([f"slowest ACK {1e3 * c.ack_latency_max_s:.0f} ms (above "
-                        f"{1e3 * ACK_LATENCY_WARN_S:.0f} ms)"]
-                       if c.acked and c.ack_latency_max_s > ACK_LATENCY_WARN_S else []),
+        "warnings": warnings,
+        "radios": per_radio,
     }
 
 

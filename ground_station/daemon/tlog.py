@@ -20,7 +20,9 @@ writes the same file. The file is flushed to the OS at least every
 ``flush_every_s`` of that clock (checked on every frame and on :meth:`poll`).
 
 Path: beside the run's MCAP, ``run.mcap`` -> ``run.radio0.tlog`` (radio
-index 0 for the mission's first radio): :func:`tlog_path`.
+index 0 for the mission's first radio), ``run.radio1.tlog`` for the second
+of a ``radios`` list, ...: :func:`tlog_path`, :func:`tlog_paths`. Each radio's
+file holds only what crossed that radio's serial line.
 """
 
 from __future__ import annotations
@@ -43,6 +45,11 @@ def tlog_path(mcap_path, radio_index=0):
     p = Path(mcap_path)
     stem = p.name[:-len(".mcap")] if p.name.endswith(".mcap") else p.name
     return p.with_name(f"{stem}.radio{int(radio_index)}.tlog")
+
+
+def tlog_paths(mcap_path, n_radios):
+    """One .tlog path per radio: ``runs/x.radio0.tlog``, ``runs/x.radio1.tlog``, ..."""
+    return [tlog_path(mcap_path, k) for k in range(int(n_radios))]
 
 
 def frame_length(buf):

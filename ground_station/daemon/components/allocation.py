@@ -62,7 +62,7 @@ from ..operator import OperatorDesk
 from .liveness import SILENT_S, Presence
 
 NODE = "allocation"
-NEEDS = ("radio", "mocap")    # peers without which no switch is issued
+NEEDS = ("radio", "mocap")    # peers without which no switch is issued (one radio; else radio0, ...)
 STALL_S = SILENT_S            # a gap between two steps longer than this: this process stalled
 
 
@@ -107,7 +107,11 @@ class AllocationComponent:
         self._tel = bus.subscriber(K.telemetry_all(site))
         self._cmd = {n: bus.publisher(K.cmd(site, n)) for n in names}
         self._state = bus.publisher(K.state(site))
-        self.presence = Presence(bus, node, watch=NEEDS)
+        from .radio import radio_nodes
+
+        self.radio_nodes = tuple(radio_nodes(mission))
+        self.needs = self.radio_nodes + ("mocap",)      # every radio bridge, and the mocap bridge
+        self.presence = Presence(bus, node, watch=self.needs)
         self.allocator = None
         self.started_s = None
         self.finished_s = None
@@ -119,6 +123,7 @@ class AllocationComponent:
         self._hold_seq = {}
         self.acked_seq = {n: 0 for n in names}
         self.failed_seq = {n: 0 for n in names}
+        self._heard_s = {n: -1.0 for n in names}     # telemetry's t_s: when the radio last heard it
         self._x_area = np.zeros(mission.n_tasks)      # integral of X dt since the start
         self._x2_area = np.zeros(mission.n_tasks)     # integral of X^2 dt
         self._last_counts = None
@@ -154,9 +159,8 @@ class AllocationComponent:
         if self.onboard is not None:
             self.onboard.tick(now)
         if self.started_s is None:
-            radio = self.presence.peers["radio"]
-            if radio.alive and radio.ready and all(self.fleet.counted_at(n) is not None
-                                                   for n in self.fleet.boats):
+            if self._radios_ready() and all(self.fleet.counted_at(n) is not None
+                                            for n in self.fleet.boats):
                 self._start(now)
             elif now >= self.ready_timeout_s:
                 self.check_ready(now)
@@ -187,9 +191,11 @@ class AllocationComponent:
             name = K.boat_of(key)
             if name not in self.switches or type(msg) is not Telemetry:
                 continue
-            fleet.update_telemetry(name, {"state": msg.state}, now)
-            if self.onboard is not None:
-                self.onboard.on_telemetry(name, msg.task, now)
+            if msg.t_s != self._heard_s[name]:    # the boat talked (not only news of an ACK)
+                self._heard_s[name] = msg.t_s
+                fleet.update_telemetry(name, {"state": msg.state}, now)
+                if self.onboard is not None:
+                    self.onboard.on_telemetry(name, msg.task, now)
             self.acked_seq[name] = max(self.acked_seq[name], msg.last_seq)
             self.failed_seq[name] = max(self.failed_seq[name], msg.counter("failed_seq", 0))
 
@@ -199,8 +205,13 @@ class AllocationComponent:
                             peer=ch.node, alive=ch.alive, why=ch.why)
         if self.started_s is None or self.finished_s is not None:
             return
-        for n in NEEDS:
+        for n in self.needs:
             (self.pause if not self.presence.peers[n].alive else self.resume)(f"{n} lost")
+
+    def _radios_ready(self):
+        """Every radio bridge heard and ready (each its own module answering, its boats heard)."""
+        return all(self.presence.peers[n].alive and self.presence.peers[n].ready
+                   for n in self.radio_nodes)
 
     @property
     def paused(self):
@@ -300,17 +311,22 @@ class AllocationComponent:
         """At the readiness timeout: one line naming why the mission did not start."""
         if self.started_s is not None:
             return
-        radio = self.presence.peers["radio"]
-        if radio.alive and radio.ready:
+        if self._radios_ready():
             away = [n for n in self.fleet.boats if self.fleet.counted_at(n) is None]
             if away:
                 raise DaemonError("; ".join(
                     f"{n}: not within {self.fleet.capture_radius_m:g} m of any task at the start "
                     f"(fleet state {self.fleet.state(n)})" for n in away))
         elif now >= self.ready_timeout_s + 2 * SILENT_S:
-            raise DaemonError(f"allocation: no ready radio bridge on the bus in {now:.1f} s "
-                              f"({'not heard' if not radio.alive else 'its fleet checks fail'}: "
-                              "is `flotilla component radio` running on this site?)")
+            bad = []
+            for n in self.radio_nodes:
+                p = self.presence.peers[n]
+                if not (p.alive and p.ready):
+                    k = "" if n == "radio" else f" --radio {n[len('radio'):]}"
+                    bad.append(f"no ready radio bridge {n} on the bus in {now:.1f} s "
+                               f"({'not heard' if not p.alive else 'its fleet checks fail'}: "
+                               f"is `flotilla component radio{k}` running on this site?)")
+            raise DaemonError("allocation: " + "; ".join(bad))
 
     # --- what it says at the end ---------------------------------------------
     def summary(self):

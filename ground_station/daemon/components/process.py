@@ -2,7 +2,8 @@
 
 :func:`build` makes the component a name asks for, with the hardware the
 mission names (``mocap``: the NatNet client of the ``mocap`` section;
-``radio``: pyserial on ``radio.port`` at ``radio.baud``); :func:`run`
+``radio``: pyserial on ``radio.port`` at ``radio.baud``, or on radio K's own
+port of a ``radios`` list: one process per radio); :func:`run`
 steps it every ``step_s`` of ``time.monotonic`` (deadlines from the start;
 after a stall, such as a SIGSTOP, it skips the missed steps instead of
 running them in a burst) until it is done (the allocation: its mission
@@ -46,11 +47,29 @@ class Built:
                 pass
 
 
+def radio_index(mission, radio):
+    """The radio a ``flotilla component radio`` process bridges: ``radio`` (``--radio K``)
+    checked against the mission's radios; None for a mission of one radio and no --radio."""
+    n = len(mission.radio_list)
+    if radio is None:
+        if n > 1:
+            raise UsageError(f"component radio: {mission.source} lists {n} radios: give --radio K "
+                             f"(0..{n - 1}), one process per radio")
+        return None
+    if not 0 <= int(radio) < n:
+        raise UsageError(f"--radio {radio}: not a radio of {mission.source} "
+                         f"({'0' if n == 1 else f'0..{n - 1}'})")
+    return None if n == 1 else int(radio)
+
+
 def build(name, mission, bus, clock, record, key=None, seed=None, duration_s=None,
-          policy=None, transit_aware=None, ready_timeout_s=None):
-    """The component ``name`` (one of NAMES) on ``bus`` with the mission's hardware."""
+          policy=None, transit_aware=None, ready_timeout_s=None, radio=None):
+    """The component ``name`` (one of NAMES) on ``bus`` with the mission's hardware;
+    ``radio``: which of the mission's radios a radio bridge drives (``--radio K``)."""
     if name not in NAMES:
         raise UsageError(f"component {name!r}: not one of {', '.join(NAMES)}")
+    if radio is not None and name != "radio":
+        raise UsageError(f"--radio is for the radio component, not {name}")
     rng = np.random.default_rng(seed)        # seed None: fresh entropy
     if ready_timeout_s is None:
         ready_timeout_s = daemon_settings(mission)["ready_timeout_s"]
@@ -63,14 +82,16 @@ def build(name, mission, bus, clock, record, key=None, seed=None, duration_s=Non
     if name == "radio":
         from drivers.xbee.serial_link import open_serial
 
+        k = radio_index(mission, radio)
         if mission.radio.get("signing") and key is None:
             raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
-        ser = open_serial(mission.radio["port"], mission.radio["baud"], read_timeout_s=0)
+        r = mission.radio_list[k or 0]
+        ser = open_serial(r["port"], r["baud"], read_timeout_s=0)
         try:
             comp = RadioComponent(mission, bus, ser, clock, record, key=key,
                                   first_id=int(rng.integers(1, 65536)),
                                   ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
-                                  signing_clock=time.time)
+                                  signing_clock=time.time, radio_index=k)
         except Exception:
             ser.close()
             raise
@@ -128,7 +149,7 @@ def run(built, clock, step_s=STEP_S, stop=None, limit_s=None, progress=None):
         elif delay < -RESYNC_S:
             k = int(clock.monotonic() / step_s) + 1
     if built.name == "radio":
-        hold_all(comp, clock, step_s)
+        hold_all(comp, clock, step_s)          # this radio's boats
 
 
 def hold_all(radio, clock, step_s=STEP_S, passes=50):
@@ -145,4 +166,4 @@ def hold_all(radio, clock, step_s=STEP_S, passes=50):
         time.sleep(step_s)
 
 
-__all__ = ["NAMES", "Built", "StopFlag", "WallClock", "build", "hold_all", "run"]
+__all__ = ["NAMES", "Built", "StopFlag", "WallClock", "build", "hold_all", "radio_index", "run"]

@@ -20,6 +20,13 @@ retries until the ACK), here because it is the one thing that must know
 every frame this radio sends: one id counter per radio, so that its own
 holds never reuse an id the allocation's commands took.
 
+A mission with several coordinator radios (``radios``) runs one of these per
+radio (``radio_index``): its own serial port, its own boats (the pose relay
+carries only theirs, commands reach only them, every other boat's intents
+are ignored), its own command ids, its own MAVLink signing stream (link id =
+the radio's index) and its own heartbeat on the bus, as node ``radioK``
+(:func:`radio_nodes`; one radio keeps the node name ``radio``).
+
 Its heartbeat says ``ready`` once its fleet checks pass (module answering,
 every rigid body seen, every boat heard from its address); the allocation
 waits for that to start. Safe reaction: when the allocation has not been
@@ -45,6 +52,22 @@ from .operator_orders import OperatorOrders
 NODE = "radio"
 ALLOCATION_GRACE_S = 1.0
 _LABELS = {}
+
+
+def radio_nodes(mission):
+    """The bus node of each radio bridge: ``["radio"]`` for one radio, else
+    ``["radio0", "radio1", ...]``."""
+    n = len(mission.radio_list)
+    return [NODE] if n == 1 else [f"{NODE}{k}" for k in range(n)]
+
+
+def radio_label(mission, k):
+    """How readiness lines name radio ``k``: ``station radio`` when it is the only one."""
+    radios = mission.radio_list
+    if len(radios) == 1:
+        return "station radio"
+    r = radios[k]
+    return f"radio {k} ({r['port']}, channel {r['channel']})"
 
 
 def state_label(state):
@@ -90,10 +113,28 @@ class RadioComponent(RadioBridge):
 
     def __init__(self, mission, bus, serial, clock, record, key=None, first_id=1,
                  ready_timeout_s=10.0, module="xbee-802.15.4", boats=None, signing_clock=None,
-                 node=NODE, allocation_grace_s=ALLOCATION_GRACE_S):
+                 node=None, allocation_grace_s=ALLOCATION_GRACE_S, radio_index=None):
+        """``radio_index``: which of the mission's radios this is (its settings, its boats,
+        its node name, its signing link id); None: the mission's one ``radio`` with
+        ``boats`` (default every boat) as node ``node`` (default ``radio``)."""
+        radio, link_id, label = None, 0, "station radio"
+        if radio_index is not None:
+            from ...mission.radios import boats_of
+
+            k = int(radio_index)
+            radio, link_id, label = mission.radio_list[k], k, radio_label(mission, k)
+            if boats is None:
+                boats = boats_of(mission, k) if mission.boats else None
+            if node is None:
+                node = radio_nodes(mission)[k]
         super().__init__(mission, serial, BusMocapSource(bus.subscriber(K.mocap(bus.site))), clock,
                          record, key=key, ready_timeout_s=ready_timeout_s, module=module,
-                         boats=boats, signing_clock=signing_clock)
+                         boats=boats, signing_clock=signing_clock, radio=radio, link_id=link_id,
+                         label=label)
+        node = NODE if node is None else node
+        self.index = 0 if radio_index is None else int(radio_index)
+        if len(mission.radio_list) > 1:
+            self.where = f" on radio {self.index} (channel {self.radio['channel']})"
         site = bus.site
         self.cmds = CommandManager(self.send, clock.monotonic, first_id=first_id)
         self._intents = bus.subscriber(K.cmd_all(site))
@@ -139,8 +180,13 @@ class RadioComponent(RadioBridge):
         return self._state[name][0]
 
     def _publish(self, name, now):
+        """``t_s``: when the boat was last heard (this bridge's clock; -1 never), not now: a
+        telemetry message sent for an ACK or a failed command is not the boat talking, so
+        it must not keep a boat whose radio went quiet from turning silent."""
         label, task = self._state[name]
-        self._tel[name].put(Telemetry(float(now), label, task, self.acked_seq[name],
+        heard = self.boats[name].heard_at_s
+        self._tel[name].put(Telemetry(-1.0 if heard is None else float(heard), label, task,
+                                      self.acked_seq[name],
                                       (("failed_seq", self.failed_seq[name]),)))
 
     # --- the bus side --------------------------------------------------------------

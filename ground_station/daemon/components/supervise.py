@@ -10,6 +10,11 @@ finish, then stops the radio bridge (which holds every boat), the mocap
 bridge and last the recorder, each with SIGTERM (SIGKILL 15 s later).
 A child that exits with an error stops the whole run with its message
 (each child's stderr goes to ``LOG.NAME.err``).
+
+A mission with several radios gets one radio bridge child per radio
+(``flotilla component radio --radio K``, bus node and log name ``radioK``:
+``LOG.radio0.mcap``, ``LOG.radio1.mcap``, ...); each is stopped (and holds its
+boats) before the mocap bridge.
 """
 
 from __future__ import annotations
@@ -24,10 +29,10 @@ from pathlib import Path
 
 from ...errors import FlotillaError
 from .liveness import Presence
-from .process import NAMES
+from .radio import radio_nodes
 from .zenoh_bus import ZenohBus
 
-STOP_ORDER = ("radio", "mocap", "recorder")
+STOP_ORDER = ("radio", "mocap", "recorder")   # "radio": every radio bridge
 KILL_AFTER_S = 15.0
 
 
@@ -59,19 +64,29 @@ class Supervisor:
         self.bus = None
         self.presence = None
         self.changes = []          # (wall monotonic s, PeerChange) the supervisor saw
+        self.radios = radio_nodes(mission)    # the radio bridge children: radio, or radio0, radio1, ...
+
+    @property
+    def names(self):
+        """Every child, by its bus node name (the order they start in)."""
+        return ["recorder", "mocap", *self.radios, "allocation"]
 
     def argv(self, name):
-        a = [self.python, "-m", "ground_station.cli", "component", name, self.mission_path,
+        component = "radio" if name in self.radios else name
+        a = [self.python, "-m", "ground_station.cli", "component", component, self.mission_path,
              "--connect", hub_endpoint(self.config), "--listen", "tcp/127.0.0.1:0"]
         if self.ready_timeout_s is not None:
             a += ["--ready-timeout", f"{self.ready_timeout_s:g}"]
         log = self.log if name == "recorder" else self.log.with_suffix(f".{name}.mcap")
         self.logs[name] = log
         a += ["--log", str(log)]
-        if name == "radio" and self.key:
+        if component == "radio" and self.key:
             a += ["--key", str(self.key)]
-        if name == "radio":
-            a += ["--seed", str(self.seed + 1)]
+        if component == "radio":
+            k = self.radios.index(name)
+            a += ["--seed", str(self.seed + 1 + k)]
+            if len(self.radios) > 1:
+                a += ["--radio", str(k)]
         if name == "allocation":
             a += ["--seed", str(self.seed), "--json"]
             if self.policy is not None:
@@ -84,8 +99,8 @@ class Supervisor:
 
     def start(self):
         self.bus = ZenohBus.for_mission(self.mission, self.config)
-        self.presence = Presence(self.bus, "supervisor", watch=NAMES)
-        for name in ("recorder", "mocap", "radio", "allocation"):
+        self.presence = Presence(self.bus, "supervisor", watch=self.names)
+        for name in self.names:
             argv = self.argv(name)
             err = self.errs[name] = self.log.with_suffix(f".{name}.err")
             with open(err, "w") as fh:          # a file, not a pipe: a chatty child never blocks
@@ -130,7 +145,9 @@ class Supervisor:
             raise SupervisorError(f"the allocation printed no summary: {out[-200:]!r}") from None
 
     def stop(self):
-        for name in STOP_ORDER + ("allocation",):
+        order = [n for s in STOP_ORDER + ("allocation",)
+                 for n in (self.radios if s == "radio" else [s])]
+        for name in order:
             p = self.children.get(name)
             if p is None or p.poll() is not None:
                 continue
@@ -148,10 +165,11 @@ class Supervisor:
             self.bus = None
 
     def command_stats(self):
-        """sent, retries, acked, failed from the radio bridge's record (after :meth:`stop`)."""
+        """sent, retries, acked, failed from the radio bridges' records (after :meth:`stop`)."""
         from ...recorder import read_mcap
 
-        ends = [m for t, _, m in read_mcap(self.logs["radio"]) if t == "/daemon/command"
+        ends = [m for name in self.radios for t, _, m in read_mcap(self.logs[name])
+                if t == "/daemon/command"
                 and m["event"] in ("acked", "failed", "superseded", "cancelled")]
         sent = sum(m["attempts"] for m in ends)
         return {"sent": sent, "retries": sent - sum(1 for m in ends if m["attempts"]),
