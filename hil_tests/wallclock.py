@@ -230,6 +230,10 @@ class WallClockWorld(WorldBookkeeping):
         self._cleanup.append(self.publisher.stop)
         self.publisher.start()
         self.external_station = bool(external_station)
+        if not external_station and len(mission.radio_list) > 1:
+            raise HilError(f"{mission.source}: the scripted station drives one radio; a mission "
+                           f"with {len(mission.radio_list)} radios needs external_station=True "
+                           "(the daemon)")
         if self.external_station and script:
             raise HilError("script commands are sent by the scripted station; with "
                            "external_station=True the daemon sends the commands")
@@ -248,11 +252,19 @@ class WallClockWorld(WorldBookkeeping):
 
         # radios: one pty module per node on one instant air
         radio = mission.radio
-        self.air = VirtualAir()
+        radios = mission.radio_list
+        # one instant air per 802.15.4 channel: modules on different channels never hear
+        # each other (a mission's radios each have their own, docs/daemon.md "Several radios")
+        self.airs = {}
+        self.air = self._air_of(radio["channel"])
         sr = sim.get("station_radio", {})
-        self._station_args = (VirtualXBeeModule, sr.get("address", STATION64), radio, sr,
-                              radio["api_mode"])
+        self._station_args = (VirtualXBeeModule, sr.get("address", radio.get("address") or STATION64),
+                              radio, sr, radio["api_mode"])
         self.station_module = self._module(*self._station_args)
+        # radios 1, 2, ... of a radios list: a module each, on its own channel and pty
+        self.station_modules = [self.station_module] + [
+            self._module(VirtualXBeeModule, r.get("address") or STATION64 + k, r, {}, r["api_mode"])
+            for k, r in enumerate(radios) if k > 0]
         if self.station_link is not None:
             self._link_station()
             self._cleanup.append(lambda: os.path.lexists(self.station_link)
@@ -266,7 +278,8 @@ class WallClockWorld(WorldBookkeeping):
             self.kinds.append(kind)
             real = bs.get("radio", {})
             self.modules.append(self._module(VirtualXBeeModule, real.get("address", b.xbee_address),
-                                             radio, real, 2, node_id=b.name))
+                                             radios[getattr(b, "radio", 0)], real, 2,
+                                             node_id=b.name))
         # each host opens its module's slave path as it would open /dev/ttyUSB0
         self.station_serial = (None if self.external_station else
                                self._open(serial, self.station_module.port, radio["baud"]))
@@ -305,11 +318,19 @@ class WallClockWorld(WorldBookkeeping):
         pulses[0] = np.nan
         spare.step(self.dt_s, 0.0, pulses)
 
+    def _air_of(self, channel):
+        from drivers.xbee.virtual import VirtualAir
+
+        if channel not in self.airs:
+            self.airs[channel] = VirtualAir()
+        return self.airs[channel]
+
     def _module(self, cls, address, radio, over, api_default, node_id="FLOTILLA"):
+        channel = over.get("channel", radio.get("channel", 0x0C))
         m = cls(address, module=radio["module"], api_mode=over.get("api_mode", api_default),
                 baud=over.get("baud", radio["baud"]), my16=over.get("my16", 0xFFFE),
-                channel=over.get("channel", 0x0C), pan_id=over.get("pan_id", 0x3332),
-                node_id=node_id, air=self.air)
+                channel=channel, pan_id=over.get("pan_id", 0x3332),
+                node_id=node_id, air=self._air_of(channel))
         self._cleanup.append(m.close)
         return m
 

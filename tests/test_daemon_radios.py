@@ -339,3 +339,72 @@ def test_a_radio_bridge_process_needs_its_radio_named(tmp_path, capsys):
     one = Supervisor(TANK, load_mission(TANK), bus_config_from_mission(load_mission(TANK)),
                      tmp_path / "t.mcap")
     assert one.names == ["recorder", "mocap", "radio", "allocation"] and "--radio" not in one.argv("radio")
+
+
+# --- one radio bridge process per radio ------------------------------------------------------
+def _two_radio_tank(ports=("/dev/ttyUSB0", "/dev/ttyUSB1")):
+    """The tank experiment on two radios (boats 1-2 on channel 12, 3-4 on channel 15), fast
+    gains (k = 0.2/s: a switch every second or so)."""
+    text = TANK.read_text().replace("0.01\n", "0.2\n")
+    text = _mutate(text, "  port: /dev/ttyUSB0\n", "")
+    for i in (1, 2, 3, 4):
+        text = _mutate(text, f"rigid_body_id: {i}}}", f"rigid_body_id: {i}, radio: {(i - 1) // 2}}}")
+    return text + (f"\nradios:\n  - {{port: {ports[0]}, channel: 12}}\n"
+                   f"  - {{port: {ports[1]}, channel: 15}}\n")
+
+
+def test_processes_run_one_radio_bridge_per_radio(tmp_path):
+    """flotilla run --processes on a two-radio mission against the wall-clock HIL (a pty
+    and an instant air per channel): two radio bridge children, each talking to its own
+    boats only, the allocation switching boats of both."""
+    import threading
+
+    from drivers.bus import bus_config_from_mission, free_loopback_endpoint
+    from ground_station.daemon.components.supervise import Supervisor
+    from hil_tests.record import read_mcap
+    from hil_tests.wallclock import WallClockWorld
+
+    placeholder = _write(tmp_path, _two_radio_tank(), "placeholder.yaml")
+    world = WallClockWorld(load_mission(placeholder), seed=9, free_ports=True,
+                           external_station=True, transport="unicast")
+    assert [m.port != world.station_modules[0].port for m in world.station_modules] == [False, True]
+    done = threading.Event()
+
+    def steps():
+        world.start()
+        k = 0
+        while not done.is_set() and k < 9000:
+            world.pacer.wait(k)
+            world.step()
+            k += 1
+
+    th = threading.Thread(target=steps, daemon=True)
+    th.start()
+    try:
+        text = _two_radio_tank([m.port for m in world.station_modules])
+        text = text.replace("transport: multicast", "transport: unicast")
+        text = text.replace("command_port: 1510", f"command_port: {world.publisher.command_port}")
+        text += f"\nbus:\n  listen: [\"{free_loopback_endpoint()}\"]\n"
+        path = _write(tmp_path, text, "two_radios_here.yaml")
+        key = tmp_path / "fleet.key"
+        key.write_bytes(world.key)
+        key.chmod(0o600)
+        mission = load_mission(path)
+        sup = Supervisor(path, mission, bus_config_from_mission(mission), tmp_path / "run.mcap",
+                         key=key, seed=2, duration_s=5.0, ready_timeout_s=60.0)
+        with sup:
+            assert set(sup.children) == {"recorder", "mocap", "radio0", "radio1", "allocation"}
+            summary = sup.wait(limit_s=90.0)
+    finally:
+        done.set()
+        th.join(timeout=10)
+        world.shutdown()
+    assert summary["done"] and summary["switches"] >= 2, summary
+    for k, mine in ((0, {1, 2}), (1, {3, 4})):
+        rec = read_mcap(sup.logs[f"radio{k}"])
+        acked = {m["boat"] for t, _, m in rec if t == "/daemon/command" and m["event"] == "acked"}
+        heard = {m["boat"] for t, _, m in rec if t == "/station/rx"}
+        assert acked == mine and heard == mine, (k, acked, heard)
+    topics = {t for t, _, _ in read_mcap(tmp_path / "run.mcap")}
+    assert {"/bus/heartbeat/radio0", "/bus/heartbeat/radio1"} <= topics, topics
+    assert sup.command_stats()["failed"] == 0
