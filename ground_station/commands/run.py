@@ -75,6 +75,11 @@ step's simulated time (/daemon/operator); --replay-ctl LOG applies the
 requests recorded in LOG at the same steps, so a run steered by hand
 replays exactly with the same --seed (docs/daemon.md, "Operator control in
 --sim").
+A mission with several coordinator radios (a radios list, docs/missions.md)
+runs one radio bridge per radio, each relaying, commanding and hearing only
+its own boats, one .tlog each (LOG.radio0.tlog, LOG.radio1.tlog, ...) and
+one link row each in the status; --sim builds one station XBee per radio on
+its own 802.15.4 channel.
 --processes runs each component (mocap bridge, radio bridge, allocation,
 recorder) in its own child process on the mission's Zenoh bus instead of
 all in this one (`flotilla component` runs one of them, on this host or
@@ -94,6 +99,7 @@ Examples:
       (and, from another terminal: flotilla ctl estop all --mission config/missions/tank_experiment.yaml)
   flotilla run config/missions/tank_experiment.yaml --sim --replay-ctl runs/a.mcap --log runs/b.mcap
   flotilla run config/missions/tank_experiment.yaml --key fleet.key --processes
+  flotilla run config/missions/example1_30_two_radios.yaml --sim --duration 20
 """
 
 MAX_DURATION_S = 24 * 3600.0
