@@ -408,3 +408,85 @@ def test_processes_run_one_radio_bridge_per_radio(tmp_path):
     topics = {t for t, _, _ in read_mcap(tmp_path / "run.mcap")}
     assert {"/bus/heartbeat/radio0", "/bus/heartbeat/radio1"} <= topics, topics
     assert sup.command_stats()["failed"] == 0
+
+
+def test_hardware_run_loses_one_radios_port_and_keeps_the_other_radios_boats_switching(tmp_path,
+                                                                                       capsys):
+    """flotilla run (hardware path, the supervisor, one ReconnectingSerial per radio) on the
+    tank's two radios against the wall-clock HIL: radio 1's USB XBee is pulled out for good
+    mid-mission. Only its link goes down and is retried; only its boats fail safe; radio 0's
+    boats keep switching; the run ends with every hold of radio 0's boats acknowledged."""
+    import threading
+    import time
+
+    from hil_tests.record import read_mcap
+    from hil_tests.wallclock import WallClockWorld
+
+    gcs_lost = 2
+    world = WallClockWorld(load_mission(_write(tmp_path, _two_radio_tank(), "p.yaml")), seed=9,
+                           free_ports=True, external_station=True, transport="unicast")
+    done, marks = threading.Event(), {}
+
+    def steps():
+        world.start()
+        k = 0
+        while not done.is_set() and k < 6000:
+            world.pacer.wait(k)
+            world.step()
+            k += 1
+
+    def pull():
+        while not (world._states and all(world._states.get(i, (None,))[0] in (1, 2)
+                                         for i in range(4))):
+            if done.is_set():
+                return
+            time.sleep(0.01)                       # the mission started: every boat sent
+        time.sleep(1.0)
+        marks["off_us"] = world._k * world.step_us
+        world.station_modules[1].close()           # radio 1's adapter gone, its pty with it
+
+    th = threading.Thread(target=steps, daemon=True)
+    th.start()
+    puller = threading.Thread(target=pull, daemon=True)
+    puller.start()
+    try:
+        ports = [m.port for m in world.station_modules]
+        text = _two_radio_tank(ports).replace("transport: multicast", "transport: unicast")
+        text = text.replace("command_port: 1510", f"command_port: {world.publisher.command_port}")
+        path = _write(tmp_path, text, "here.yaml")
+        key = tmp_path / "fleet.key"
+        key.write_bytes(world.key)
+        key.chmod(0o600)
+        log = tmp_path / "hw.mcap"
+        rc = main(["run", str(path), "--key", str(key), "--duration", "7", "--seed", "1",
+                   "--log", str(log), "--json"])
+        out = capsys.readouterr()
+    finally:
+        done.set()
+        puller.join(timeout=10)
+        th.join(timeout=10)
+        world.shutdown()
+    assert rc == 0, out.err
+    assert "off_us" in marks
+    entries = read_mcap(log)
+    off_s = marks["off_us"] / 1e6
+    links = [m for t, _, m in entries if t == "/daemon/link" and m["link"] == "serial"]
+    assert links and {m["name"] for m in links} == {f"serial {ports[1]}"}, links
+    assert links[0]["event"] == "down" and any(m["event"] == "attempt" for m in links)
+    # the record's clock is the daemon's (the world's is its own): radio 1 down at its down record
+    down_s = next(us / 1e6 for t, us, m in entries if t == "/daemon/link" and m["link"] == "serial"
+                  and m["event"] == "down")
+    sw = [(us / 1e6, m["boat"]) for t, us, m in entries if t == "/daemon/switch"]
+    fs = {m["boat"] for t, m in world.record.topic("/boat/state")
+          if m["failsafe"] & gcs_lost and t >= marks["off_us"]}
+    assert fs == {3, 4}, fs                          # only radio 1's boats lost their GCS
+    late = [b for t, b in sw if t > down_s and b in ("boat1", "boat2")]
+    assert late, (down_s, sw)                        # radio 0's boats kept switching
+    assert not [b for t, b in sw if t > down_s + 3.1 and b in ("boat3", "boat4")], (down_s, sw)
+    acked = {m["boat"] for t, _, m in entries if t == "/daemon/command" and m["event"] == "acked"
+             and m["command"] == "hold"}
+    assert {1, 2} <= acked, acked                    # radio 0's final holds acknowledged
+    assert f"serial {ports[1]}: down" in out.err and f"serial {ports[0]}" not in out.err
+    s = json.loads(out.out)
+    assert [r["radio"] for r in s["link"]["radios"]] == [0, 1]
+    assert s["link"]["radios"][0]["commands"]["failed"] == 0
