@@ -49,7 +49,7 @@ def hub_endpoint(config):
 class Supervisor:
     def __init__(self, mission_path, mission, bus_config, log, key=None, seed=0, duration_s=None,
                  policy=None, transit_aware=None, ready_timeout_s=None,
-                 python=sys.executable, out=sys.stderr):
+                 python=sys.executable, out=None):
         self.mission_path, self.mission = str(mission_path), mission
         self.config = bus_config
         self.log = Path(log)
@@ -57,7 +57,7 @@ class Supervisor:
         self.policy, self.transit_aware = policy, transit_aware
         self.ready_timeout_s = ready_timeout_s        # None: the mission's daemon section
         self.python = python
-        self.out = out
+        self.out = out            # None: sys.stderr as it is when a line is printed
         self.children = {}
         self.logs = {}
         self.errs = {}             # name -> the file its stderr goes to (LOG.NAME.err)
@@ -122,7 +122,7 @@ class Supervisor:
         for ch in self.presence.step(now, ready=True):
             self.changes.append((now, ch))
             print(f"supervisor: {ch.node} {'back' if ch.alive else 'lost'} ({ch.why})",
-                  file=self.out, flush=True)
+                  file=self.out or sys.stderr, flush=True)
         for name, p in self.children.items():
             rc = p.poll()
             if rc is not None and rc != 0:
