@@ -60,6 +60,7 @@ from ..fleet import Fleet
 from ..onboard_switching import OnboardSwitching
 from ..operator import OperatorDesk
 from .liveness import SILENT_S, Presence
+from .radio import radio_nodes
 
 NODE = "allocation"
 NEEDS = ("radio", "mocap")    # peers without which no switch is issued (one radio; else radio0, ...)
@@ -107,8 +108,6 @@ class AllocationComponent:
         self._tel = bus.subscriber(K.telemetry_all(site))
         self._cmd = {n: bus.publisher(K.cmd(site, n)) for n in names}
         self._state = bus.publisher(K.state(site))
-        from .radio import radio_nodes
-
         self.radio_nodes = tuple(radio_nodes(mission))
         self.needs = self.radio_nodes + ("mocap",)      # every radio bridge, and the mocap bridge
         self.presence = Presence(bus, node, watch=self.needs)
