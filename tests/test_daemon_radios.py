@@ -490,3 +490,46 @@ def test_hardware_run_loses_one_radios_port_and_keeps_the_other_radios_boats_swi
     s = json.loads(out.out)
     assert [r["radio"] for r in s["link"]["radios"]] == [0, 1]
     assert s["link"]["radios"][0]["commands"]["failed"] == 0
+
+
+def test_the_operator_estops_and_releases_both_radios_boats_and_holds_one_of_radio_1():
+    """flotilla ctl's desk on a two-radio daemon (lockstep): an e-stop of all is a burst on
+    each radio, confirmed for all 30 boats; a release brings them back; a hold of boat20
+    goes out on radio 1 only."""
+    from drivers.bus.messages import CtlRequest
+    from ground_station.daemon.station import DaemonStation
+    from hil_tests.world import LockstepWorld
+
+    mission = load_mission(TWO)
+    seq = np.random.SeedSequence([2, 0x0D4E])
+
+    def station(mission, serial, mocap, clock, record, key):
+        return DaemonStation(mission, serial, mocap, clock, record, key=key,
+                             rng=np.random.default_rng(seq), duration_s=6.0)
+
+    world = LockstepWorld(mission, seed=2, station=station)
+    d = world.station
+    script = [(2.0, "estop", "all"), (3.5, "release", "all"), (5.0, "hold", "boat20")]
+    replies, k = [], 0
+    try:
+        while not d.done and world.time() < 20.0:
+            while k < len(script) and world.time() >= script[k][0]:
+                _, action, target = script[k]
+                d.operator.submit(CtlRequest(k + 1, action, target, "test@lockstep", 1, 0.0, 3.0),
+                                  lambda r, final, a=(action, target): replies.append((*a, r)))
+                k += 1
+            world.step()
+    finally:
+        world.shutdown()
+    final = {(a, t): r for a, t, r in replies}
+    est = final[("estop", "all")]
+    assert est.status == "done" and {b.boat for b in est.boats} == {b.name for b in mission.boats}
+    assert {b.outcome for b in est.boats} == {"confirmed"}
+    assert [r.cmds.stats.estop_copies for r in d.radios] == [15, 15]    # a burst on each radio
+    rel = final[("release", "all")]
+    assert rel.status == "done" and {b.outcome for b in rel.boats} == {"released"}, rel
+    hold = final[("hold", "boat20")]
+    assert hold.status == "done" and [(b.boat, b.outcome) for b in hold.boats] == [("boat20", "held")]
+    holds = [m for t, m in world.record.topic("/daemon/command") if m["command"] == "hold"
+             and m["event"] == "acked" and t < 5.9e6]
+    assert {m["boat"] for m in holds} == {20}, holds
