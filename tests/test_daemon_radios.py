@@ -533,3 +533,20 @@ def test_the_operator_estops_and_releases_both_radios_boats_and_holds_one_of_rad
     holds = [m for t, m in world.record.topic("/daemon/command") if m["command"] == "hold"
              and m["event"] == "acked" and t < 5.9e6]
     assert {m["boat"] for m in holds} == {20}, holds
+
+
+def test_onboard_switching_on_two_radios_reaches_both_radios_boats(tmp_path, capsys):
+    """switching: onboard: each radio bridge broadcasts the setup and counts on its channel and
+    passes its boats' reports on; boats of both radios draw and report switches. (At 20 Hz
+    the setup and counts put each radio over its budget: the loader says so; 15 Hz fits.)"""
+    text = TWO.read_text() + "switching: onboard\n"
+    with pytest.raises(MissionError, match=r"radios\[0\]: radio 0: 15 boats at 20 Hz pose need"):
+        load_mission(_write(tmp_path, text, "onboard20.yaml"))
+    path = _write(tmp_path, _mutate(text, "  pose_rate_hz: 20", "  pose_rate_hz: 15"), "onboard.yaml")
+    assert main(["run", str(path), "--sim", "--duration", "6", "--seed", "4",
+                 "--log", str(tmp_path / "o.mcap"), "--json", "--quiet"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    per = s["switches_per_boat"]
+    assert sum(per[f"boat{i}"] for i in RADIO0) > 0 and sum(per[f"boat{i}"] for i in RADIO1) > 0, per
+    assert s["onboard"]["reports"] > 0 and s["onboard"]["lost_reports"] == 0, s["onboard"]
+    assert all(r["commands"]["failed"] == 0 for r in s["link"]["radios"])
