@@ -8,9 +8,10 @@ import numpy as np
 from ..errors import ModelError, UsageError
 from ..model.gains import convergence_rate, residual
 from ..model.master import MAX_STATES, MasterEquation, n_states
-from ..model.moments import mean_ode, moment_ode, stationary_moments
+from ..model.moments import mean_ode, moment_ode, moment_switch_rate, stationary_moments
 from ..model.rates import EdgeRates
 from ..plotting import check_plot_path, pyplot, save_figure
+from .step_notice import slow_step
 
 # Largest transient solve (multiply-adds, see MasterEquation.transient_cost)
 # the command does on its own: about a second on one core.
@@ -71,6 +72,14 @@ def _design_beta(mission):
     return result.beta, f"auto ({result.method})", result
 
 
+def _count(n):
+    """A whole number for people: ``123,456`` or, past 10^12, ``about 1.83e+302``."""
+    if n < 10 ** 12:
+        return f"{n:,}"
+    e = len(str(n)) - 1
+    return f"about {n // 10 ** (e - 2) / 100:.2f}e+{e}"
+
+
 def _stationary(rates, mission):
     """Dict with the predicted stationary law and the method that produced it."""
     n, m = mission.n_robots, mission.n_tasks
@@ -95,10 +104,11 @@ def _stationary(rates, mission):
         try:
             mean, cov = stationary_moments(rates, n, target=mission.target, names=mission.task_names)
         except ModelError as err:
-            out["note"] = (f"{s:,} states exceed the exact limit of {MAX_STATES:,} and {err}")
+            out["note"] = (f"{_count(s)} states exceed the exact limit of {MAX_STATES:,} and {err}")
             return out
         out["method"] = "moments"
-        out["note"] = f"{s:,} states exceed the exact limit of {MAX_STATES:,}"
+        out["note"] = f"{_count(s)} states exceed the exact limit of {MAX_STATES:,}"
+        out["expected_switch_rate"] = moment_switch_rate(rates, mean, cov)
     var = np.diag(cov)
     rv = np.where(mean > 1e-12, var / np.where(mean > 1e-12, mean, 1.0), 0.0)
     out.update(mean=mean.tolist(), variance=var.tolist(), covariance=cov.tolist(),
@@ -191,7 +201,8 @@ def _plot(path, mission, rates, K, stat):
             sigma = np.sqrt(np.maximum(np.diagonal(covs, axis1=1, axis2=2), 0))
             source = "moment ODE"
         except ModelError as err:
-            source = ("no band: the exact transient is too costly and the moment closure is invalid "
+            why = "the moment closure is invalid" if "reverses" in str(err) else "the moment ODE is too large"
+            source = (f"no band: the exact transient is too costly and {why} "
                       f"({'rates reverse' if 'reverses' in str(err) else err})")
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for k, name in enumerate(mission.task_names):
@@ -209,12 +220,22 @@ def _plot(path, mission, rates, K, stat):
 
 
 def run(args):
+    from threadpoolctl import threadpool_limits
+
+    # The matrices here are at most a few hundred on a side: a threaded BLAS on
+    # them spins more than it computes (3-4x the CPU time on a loaded machine).
+    with threadpool_limits(1, "blas"):
+        return _run(args)
+
+
+def _run(args):
     from ..mission.loader import load_mission
 
     for option, path in (("--plot", args.plot), ("--plot-beta", args.plot_beta)):
         if path:
             check_plot_path(path, option)
-    mission = load_mission(args.mission)
+    with slow_step(NAME, "reading the mission and designing its gains"):
+        mission = load_mission(args.mission)
     K = np.asarray(mission.K, dtype=float)
     designed = None
     if args.beta == "auto" or mission.beta_auto:
@@ -224,12 +245,15 @@ def run(args):
     else:
         beta, beta_rule = np.asarray(mission.beta, dtype=float), mission.beta_rule
     rates = EdgeRates(K, beta, mission.edges)
-    stat = _stationary(rates, mission)
+    with slow_step(NAME, f"predicting the stationary law ({mission.n_robots} robots, {mission.n_tasks} tasks)"):
+        stat = _stationary(rates, mission)
     if args.plot:
-        _plot(args.plot, mission, rates, K, stat)
+        with slow_step(NAME, f"drawing {args.plot}"):
+            _plot(args.plot, mission, rates, K, stat)
     from ..model.beta_sweep import command_extras
 
-    extra, beta_lines = command_extras(mission, designed, args.plot_beta)
+    with slow_step(NAME, "checking the betas"):
+        extra, beta_lines = command_extras(mission, designed, args.plot_beta)
     _report(mission, K, beta, beta_rule, stat, args, extra)
     if beta_lines and not args.json:
         print("\n".join(beta_lines))

@@ -139,6 +139,10 @@ def _solve_qp(weights, A_ub, b_ub, lo, hi):
     def feasible(x):
         return np.all(A_ub @ x - b_ub <= tol) and np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9)
 
+    if np.all(w > 0):
+        x = _least_distance(w, A_ub, b_ub, lo, hi)
+        if x is not None and feasible(x):
+            return x
     cons = [{"type": "ineq", "fun": lambda x: b_ub - A_ub @ x, "jac": lambda x: -A_ub}]
     res = minimize(lambda x: float(np.sum(w * x * x)), lp.x, jac=lambda x: 2 * w * x,
                    bounds=bounds, constraints=cons, method="SLSQP",
@@ -154,6 +158,37 @@ def _solve_qp(weights, A_ub, b_ub, lo, hi):
     if not feasible(x):
         raise DesignError(f"the gain-design QP did not converge: {res.message}")
     return x
+
+
+def _least_distance(w, A_ub, b_ub, lo, hi):
+    """Exact minimiser of ``sum w x^2`` (all ``w > 0``) under ``A_ub x <= b_ub``, ``lo <= x <= hi``.
+
+    With ``y = sqrt(w) x`` this is a least-distance program ``min ||y||`` s.t.
+    ``G y >= h``, solved as Lawson and Hanson do (the same reduction SLSQP
+    uses for its subproblems): ``u = argmin_{u >= 0} ||[G'; h'] u - e||`` by
+    the active-set NNLS, then ``y = -r[:n] / r[n]`` for the residual ``r``.
+    Finite active-set steps, so the answer is exact to rounding at any size
+    (SLSQP's outer iterations cost O(n^3) each and did not scale past a few
+    dozen tasks). None when NNLS reports infeasibility.
+    """
+    from scipy.optimize import nnls
+
+    n = w.size
+    root = np.sqrt(w)
+    finite = np.isfinite(hi)
+    G = np.vstack([-A_ub, np.eye(n), -np.eye(n)[finite]]) / root
+    h = np.concatenate([-b_ub, lo, -hi[finite]])
+    E = np.vstack([G.T, h[None, :]])
+    f = np.zeros(n + 1)
+    f[n] = 1.0
+    try:
+        u, _ = nnls(E, f, maxiter=50 * E.shape[1])
+    except RuntimeError:   # iteration limit
+        return None
+    r = E @ u - f
+    if not abs(r[n]) > 1e-12:
+        return None
+    return np.clip(-r[:n] / r[n] / root, lo, hi)
 
 
 def _connected(nodes, edges):

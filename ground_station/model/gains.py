@@ -74,18 +74,22 @@ def closed_class(K):
     Tasks outside it drain; raises :class:`GainError` if there is not exactly
     one closed communicating class.
     """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
     K = np.asarray(K, dtype=float)
     m = K.shape[0]
-    reach = (K.T > ATOL) | np.eye(m, dtype=bool)  # reach[j, i]: one step j -> i
-    reach = reach.astype(np.int64)
-    for _ in range(m):
-        reach = ((reach @ reach) > 0).astype(np.int64)
-    reach = reach.astype(bool)
-    closed = [j for j in range(m) if all(reach[i, j] for i in range(m) if reach[j, i])]
-    classes = {frozenset(i for i in range(m) if reach[j, i] and reach[i, j]) for j in closed}
-    if len(classes) != 1:
-        raise GainError(f"K has {len(classes)} closed classes of tasks; it must have exactly one")
-    return sorted(next(iter(classes)))
+    step = K.T > ATOL                      # step[j, i]: one robot can go j -> i
+    np.fill_diagonal(step, False)
+    # Strongly connected components; a class is closed when no step leaves it.
+    # (Linear in the edges; the transitive closure by m matrix squarings was O(m^4).)
+    _, label = connected_components(csr_matrix(step), directed=True, connection="strong")
+    src, dst = np.nonzero(step)
+    leaving = np.unique(label[src[label[src] != label[dst]]])
+    closed = np.setdiff1d(np.unique(label), leaving)
+    if closed.size != 1:
+        raise GainError(f"K has {closed.size} closed classes of tasks; it must have exactly one")
+    return [int(i) for i in np.flatnonzero(label == closed[0])]
 
 
 def convergence_rate(K):

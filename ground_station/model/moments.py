@@ -27,12 +27,17 @@ is ``q_j = floor(K[j,i] / b) + 1``. Detection rule (:func:`check_closure`):
 """
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import expm, schur
+from scipy.linalg.lapack import dtrsyl
+from threadpoolctl import threadpool_limits
 
 from ..errors import ModelError
 from .gains import GainError, convergence_rate, stationary_mean
 
 Z_SIGMA = 4.0
+# moment_ode takes expm of a dense (M + M^2)-square matrix: 2,550 unknowns (M = 50)
+# is 52 MB and about a second per time; M = 200 would be 13 GB.
+MOMENT_ODE_MAX_UNKNOWNS = 2550
 
 
 def gain_from_rates(rates):
@@ -137,6 +142,9 @@ def moment_ode(rates, x0, times, names=None, check=True):
     """
     x0 = np.asarray(x0, dtype=float)
     m = rates.n_tasks
+    if m + m * m > MOMENT_ODE_MAX_UNKNOWNS:
+        raise ModelError(f"the moment ODE of {m} tasks has {m + m * m:,} unknowns, more than the "
+                         f"{MOMENT_ODE_MAX_UNKNOWNS:,} its dense matrix exponential handles")
     n = float(x0.sum())
     L = _moment_generator(rates)
     z0 = np.concatenate([x0, np.outer(x0, x0).ravel()])
@@ -155,43 +163,125 @@ def moment_ode(rates, x0, times, names=None, check=True):
     return means, covs
 
 
+def _lyapunov_solver(K):
+    """``solve(R)`` returning ``C`` with ``K C + C K' = R`` for every ``R`` with ``R 1 = 0``, ``1'R = 0``.
+
+    ``K`` is singular (``1'K = 0``), so it is replaced by ``Kt = K - v 1'`` with
+    ``1'v = s > 0``: only the zero eigenvalue moves (to ``-s``; ``1`` is then a
+    left eigenvector), and for any ``C`` with ``C 1 = 0`` and ``1'C = 0``,
+    ``Kt C + C Kt' = K C + C K'``. The Lyapunov equation in ``Kt`` has a unique
+    solution (with one closed class every other eigenvalue of K has a negative
+    real part, so no two eigenvalues of ``Kt`` sum to 0), and that solution has
+    ``C 1 = 0``: multiplying by ``1`` gives ``(Kt - s I) C 1 = 0``, and
+    ``Kt - s I`` is regular. ``s`` is the mean exit rate (1/s), which keeps
+    ``Kt`` scaled like K. One real Schur form ``Kt = U T U'`` serves every
+    solve, each a quasi-triangular Sylvester solve (LAPACK ``trsyl``), O(M^3).
+    """
+    m = K.shape[0]
+    s = max(float(np.mean(-np.diag(K))), np.finfo(float).tiny)
+    T, U = schur(K - np.full((m, m), s / m), output="real")
+
+    def in_schur(R):  # Y with T Y + Y T' = R
+        Y, scale, info = dtrsyl(T, T, R, tranb="T")
+        if info < 0 or not scale > 0:
+            raise ModelError("the stationary moment equations have no unique solution")
+        return Y / scale
+
+    def solve(R):
+        return U @ in_schur(U.T @ R @ U) @ U.T
+
+    return solve, in_schur, U
+
+
+def _incidence(rates):
+    """(M, E) matrix whose column e is ``w_e = e_i - e_j`` for edge e = {i, j}."""
+    n_e = len(rates.edges)
+    W = np.zeros((rates.n_tasks, n_e))
+    W[rates.i, np.arange(n_e)] = 1.0
+    W[rates.j, np.arange(n_e)] = -1.0
+    return W
+
+
+def stationary_covariance(rates, mu):
+    """Stationary covariance (robots^2) of the closed moment equations, given the mean ``mu``.
+
+    With ``S = C + mu mu'`` and ``K mu = 0`` the stationary second-moment
+    equation (module docstring) reads::
+
+        K C + C K' + sum_e w_e w_e' (d_e - 2 b_e C_ij) = 0,
+        d_e = K[j,i] mu_i + K[i,j] mu_j - 2 b_e mu_i mu_j,
+
+    a Lyapunov equation plus one rank-one term per edge with beta, whose
+    weight is the unknown neighbour covariance ``c_e = C_ij``. With ``L`` the
+    Lyapunov operator (:func:`_lyapunov_solver`),
+    ``C = L^-1(-Q0) + sum_e 2 b_e c_e L^-1(w_e w_e')``; reading entry (i_f, j_f)
+    of both sides gives a linear system of the size of the edges with beta,
+    ``(I - A) c = c0``. One Schur form, one Sylvester solve per such edge and
+    a last one for ``C``: O((E_b + 1) M^3) time and O(M^2 + E_b^2) memory,
+    never the (M^2 x M^2) system.
+    """
+    m = rates.n_tasks
+    K = gain_from_rates(rates)
+    mu = np.asarray(mu, dtype=float)
+    W = _incidence(rates)
+    d = rates.k_ji * mu[rates.i] + rates.k_ij * mu[rates.j] - 2.0 * rates.b * mu[rates.i] * mu[rates.j]
+    solve, in_schur, U = _lyapunov_solver(K)
+    C0 = solve(-(W * d) @ W.T)
+    with_b = np.flatnonzero(rates.b != 0)
+    if with_b.size:
+        P, R = U[rates.i[with_b]], U[rates.j[with_b]]   # rows of U at the two ends of each edge
+        A = np.empty((with_b.size, with_b.size))
+        for col, e in enumerate(with_b):
+            g = U.T @ W[:, e]
+            Y = in_schur(np.outer(g, g))   # L^-1(w_e w_e') = U Y U'
+            A[:, col] = 2.0 * rates.b[e] * ((P @ Y) * R).sum(axis=1)   # U[i_f] Y U[j_f]'
+        c0 = C0[rates.i[with_b], rates.j[with_b]]
+        try:
+            c = np.linalg.solve(np.eye(with_b.size) - A, c0)
+        except np.linalg.LinAlgError:
+            raise ModelError("the stationary moment equations have no unique solution") from None
+        coef = d.copy()
+        coef[with_b] -= 2.0 * rates.b[with_b] * c
+        C = solve(-(W * coef) @ W.T)
+    else:
+        C = C0
+    C = 0.5 * (C + C.T)
+    # The equation itself, in full, as the check (O(M^3)).
+    cij = C[rates.i, rates.j]
+    res = K @ C + C @ K.T + (W * (d - 2.0 * rates.b * cij)) @ W.T
+    scale = max(1.0, float(np.abs(K).max())) * max(1.0, float(np.abs(C).max()), float(np.abs(d).max()))
+    if not np.all(np.isfinite(C)) or np.abs(res).max() > 1e-8 * scale or \
+            np.abs(C.sum(axis=1)).max() > 1e-8 * max(1.0, float(np.abs(C).max())) * m:
+        raise ModelError("the stationary moment equations have no unique solution")
+    return C
+
+
+def moment_switch_rate(rates, mu, cov):
+    """Expected switches per second (all robots) for mean ``mu`` and covariance ``cov``.
+
+    ``sum_e E[a_ij + a_ji] = sum_e K[j,i] mu_i + K[i,j] mu_j - 2 b_e E[X_i X_j]``:
+    exact while no rate reverses (the closure's own condition).
+    """
+    mu = np.asarray(mu, dtype=float)
+    cov = np.asarray(cov, dtype=float)
+    second = cov[rates.i, rates.j] + mu[rates.i] * mu[rates.j]
+    return float(np.sum(rates.k_ji * mu[rates.i] + rates.k_ij * mu[rates.j] - 2.0 * rates.b * second))
+
+
 def stationary_moments(rates, n_robots, target=None, names=None, check=True):
     """Stationary mean (M,) and covariance (M, M) of the closed moment equations.
 
     Solves ``K C + C K' + D(C) = 0`` with ``C 1 = 0`` (the total never
-    changes) and ``C = C'``; the mean is the null vector of K scaled to N.
+    changes) and ``C = C'`` (:func:`stationary_covariance`); the mean is the
+    null vector of K scaled to N.
     """
     K = gain_from_rates(rates)
-    m = rates.n_tasks
     try:
         mu = stationary_mean(K, n_robots)
     except GainError as err:
         raise ModelError(f"no unique stationary moments: {err}") from None
-    L = _moment_generator(rates)
-    # In terms of S: L_SS s + L_Sm mu = 0; then C = S - mu mu'.
-    A_s = L[m:, m:]
-    rhs = -L[m:, :m] @ mu
-    cons_rows, cons_rhs = [], []
-    for a in range(m):  # S 1 = N mu  <=>  C 1 = 0
-        row = np.zeros(m * m)
-        row[a * m:(a + 1) * m] = 1.0
-        cons_rows.append(row)
-        cons_rhs.append(n_robots * mu[a])
-    for a in range(m):  # symmetry
-        for b in range(a + 1, m):
-            row = np.zeros(m * m)
-            row[a * m + b], row[b * m + a] = 1.0, -1.0
-            cons_rows.append(row)
-            cons_rhs.append(0.0)
-    A = np.vstack([A_s, np.array(cons_rows)])
-    y = np.concatenate([rhs, cons_rhs])
-    s, _, rank, _ = np.linalg.lstsq(A, y, rcond=None)
-    scale = max(1.0, np.abs(A).max()) * max(1.0, float(n_robots) ** 2)
-    if rank < m * m or np.linalg.norm(A @ s - y) > 1e-8 * scale:
-        raise ModelError("the stationary moment equations have no unique solution")
-    S = s.reshape(m, m)
-    C = S - np.outer(mu, mu)
-    C = 0.5 * (C + C.T)
+    with threadpool_limits(1, "blas"):  # M x M products: threads cost more than they save here
+        C = stationary_covariance(rates, mu)
     if check:
         check_closure(rates, mu, C, n_robots, target=target, names=names, when=" at the stationary law")
     return mu, C
