@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 from scipy import stats
 
 from ground_station.sim.prng import (ZIG_FE, ZIG_KE, ZIG_R, ZIG_WE, draws_exponential, draws_u64,
@@ -54,3 +55,14 @@ def test_negative_seed_is_refused():
         assert "seed" in str(err)
     else:
         raise AssertionError("negative seed accepted")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2024, 2**32 - 1, 2**32, 2**64 + 5, 3**90])
+def test_vectorised_seeding_is_numpys_seed_sequence_word_for_word(seed):
+    from ground_station.sim.prng import seed_sequence_states
+
+    for first in (0, 7, 123_456, 2**32 - 20):
+        keys = np.arange(first, first + 20, dtype=np.uint64)
+        want = np.array([np.random.SeedSequence(seed, spawn_key=(int(k),)).generate_state(4, np.uint64)
+                         for k in keys])
+        np.testing.assert_array_equal(seed_sequence_states(seed, keys), want)

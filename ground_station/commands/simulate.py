@@ -164,7 +164,7 @@ def report(mission, result, beta, settle_s):
         "relative_variance": _nan_to_none(st.relative_variance),
         "switches": {
             "mean": float(result.switches.mean()),
-            "per_run": [int(v) for v in result.switches],
+            "per_run": result.switches.tolist(),
             "rate_after_per_s": result.switch_rate(),
         },
         "events": result.events,

@@ -74,22 +74,20 @@ def closed_class(K):
     Tasks outside it drain; raises :class:`GainError` if there is not exactly
     one closed communicating class.
     """
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import connected_components
-
     K = np.asarray(K, dtype=float)
     m = K.shape[0]
-    step = K.T > ATOL                      # step[j, i]: one robot can go j -> i
-    np.fill_diagonal(step, False)
-    # Strongly connected components; a class is closed when no step leaves it.
-    # (Linear in the edges; the transitive closure by m matrix squarings was O(m^4).)
-    _, label = connected_components(csr_matrix(step), directed=True, connection="strong")
-    src, dst = np.nonzero(step)
-    leaving = np.unique(label[src[label[src] != label[dst]]])
-    closed = np.setdiff1d(np.unique(label), leaving)
-    if closed.size != 1:
-        raise GainError(f"K has {closed.size} closed classes of tasks; it must have exactly one")
-    return [int(i) for i in np.flatnonzero(label == closed[0])]
+    reach = ((K.T > ATOL) | np.eye(m, dtype=bool)).astype(float)  # reach[j, i]: one step j -> i
+    # Transitive closure by repeated squaring: ceil(log2 m) products, not m.
+    # Float products (BLAS) of 0/1 matrices are exact: entries stay below m.
+    for _ in range(max(1, int(np.ceil(np.log2(max(m, 2)))))):
+        reach = ((reach @ reach) > 0).astype(float)
+    reach = reach > 0
+    mutual = reach & reach.T
+    closed = np.all(~reach | reach.T, axis=1)   # j reaches only tasks that reach j back
+    classes = {frozenset(np.flatnonzero(mutual[j]).tolist()) for j in np.flatnonzero(closed)}
+    if len(classes) != 1:
+        raise GainError(f"K has {len(classes)} closed classes of tasks; it must have exactly one")
+    return sorted(next(iter(classes)))
 
 
 def convergence_rate(K):

@@ -29,7 +29,6 @@ is ``q_j = floor(K[j,i] / b) + 1``. Detection rule (:func:`check_closure`):
 import numpy as np
 from scipy.linalg import expm, schur
 from scipy.linalg.lapack import dtrsyl
-from threadpoolctl import threadpool_limits
 
 from ..errors import ModelError
 from .gains import GainError, convergence_rate, stationary_mean
@@ -280,6 +279,8 @@ def stationary_moments(rates, n_robots, target=None, names=None, check=True):
         mu = stationary_mean(K, n_robots)
     except GainError as err:
         raise ModelError(f"no unique stationary moments: {err}") from None
+    from threadpoolctl import threadpool_limits  # here: `flotilla simulate` needs only burn_in_s
+
     with threadpool_limits(1, "blas"):  # M x M products: threads cost more than they save here
         C = stationary_covariance(rates, mu)
     if check:
