@@ -210,3 +210,12 @@ def test_a_slow_step_says_so_on_a_terminal_and_a_quick_one_does_not():
         time.sleep(0.3)
     text = "".join(tty.lines)
     assert "design: the moments ..." in text and "design: the moments: done in" in text
+
+
+def test_beta_auto_beyond_the_exact_solver_refuses_a_search_it_cannot_finish(tmp_path, capsys):
+    path = tmp_path / "ring200.yaml"
+    path.write_text(ring_mission_yaml(200, 10_000, beta_fraction=0))
+    assert main(["design", str(path), "--beta", "auto"]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "simulation search would take at least" in err and "give the betas in the mission" in err

@@ -44,6 +44,10 @@ OBJECTIVE_TEXT = ("max over tasks with positive stationary mean of Var(X_k)/mean
                   "(stationary, {how}); ties: lower expected switch rate")
 SEARCH_SPAN = 3.0            # search each edge on [0, SEARCH_SPAN x reversal onset at the mean]
 SIM_GRID = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0)  # multiples of the onset (simulation search)
+# The simulation search refuses up front when it would need more SSA events
+# than this (about 15 minutes at the kernel's ~30 M events/s per core).
+SIM_BUDGET_EVENTS = 3e10
+SIM_SWEEPS = 2
 BALANCE_RTOL = 1e-9
 
 
@@ -183,7 +187,7 @@ def _search_exact(obj, starts, bounds, active):
     return _polish(obj, x, bounds, active)
 
 
-def _search_simulated(obj, onset_mean, active, sweeps=2):
+def _search_simulated(obj, onset_mean, active, sweeps=SIM_SWEEPS):
     x = np.zeros(len(obj.edges))
     best = obj(x)
     for _ in range(sweeps):
@@ -227,6 +231,34 @@ def _absorption(obj, values, target):
     return out
 
 
+def _check_simulation_budget(K, edges, n_robots, runs, searched=True):
+    """Refuse (:class:`ModelError`) a simulation search that could not finish in minutes.
+
+    Estimate: ``runs`` replicas over the statistics window alone (50 time
+    constants of the mean) at the beta = 0 stationary switch rate
+    ``sum_e K[j,i] mu_i + K[i,j] mu_j``, times the most evaluations the
+    search can make (three when the target can be made absorbing and no search
+    runs). A lower bound on the real work (the burn-in is left out).
+    """
+    from .gains import GainError, convergence_rate, stationary_mean
+
+    try:
+        mu = stationary_mean(K, n_robots)
+    except GainError:
+        return  # the objective itself says why
+    rate = convergence_rate(K)
+    if not rate > 0:
+        return
+    churn = sum(K[j, i] * mu[i] + K[i, j] * mu[j] for i, j in edges)   # switches/s at beta = 0
+    evaluations = 3 + (SIM_SWEEPS * len(edges) * len(SIM_GRID) if searched else 0)
+    events = runs * (50.0 / rate) * churn * evaluations
+    if events > SIM_BUDGET_EVENTS:
+        raise ModelError(
+            f"beta: auto for N={n_robots} robots on {K.shape[0]} tasks is beyond the exact solver and its "
+            f"simulation search would take at least {events:.2g} SSA events (about "
+            f"{events / 3e7 / 3600:.2g} h at 30 M events/s); give the betas in the mission instead")
+
+
 def design_beta_for(K, edges, n_robots, initial, target, names=None, given=None, limit=MAX_STATES, sim_runs=200, seed=0, threads=None):
     """Design per-edge betas for gains ``K`` (1/s) on ``edges`` with ``n_robots``.
 
@@ -242,6 +274,8 @@ def design_beta_for(K, edges, n_robots, initial, target, names=None, given=None,
     if exact:
         obj = ExactObjective(K, edges, n_robots, initial, limit=limit)
     else:
+        absorbing_possible = absorbing_betas(K, edges, target, names)[0] is not None
+        _check_simulation_budget(K, edges, n_robots, sim_runs, searched=not absorbing_possible)
         obj = SimulatedObjective(K, edges, n_robots, initial, runs=sim_runs, seed=seed, threads=threads)
     onset_t = reversal_onset(K, edges, target)
     onset_m = reversal_onset(K, edges, obj.mu)
