@@ -76,13 +76,15 @@ def closed_class(K):
     """
     K = np.asarray(K, dtype=float)
     m = K.shape[0]
-    reach = (K.T > ATOL) | np.eye(m, dtype=bool)  # reach[j, i]: one step j -> i
-    reach = reach.astype(np.int64)
-    for _ in range(m):
-        reach = ((reach @ reach) > 0).astype(np.int64)
-    reach = reach.astype(bool)
-    closed = [j for j in range(m) if all(reach[i, j] for i in range(m) if reach[j, i])]
-    classes = {frozenset(i for i in range(m) if reach[j, i] and reach[i, j]) for j in closed}
+    reach = ((K.T > ATOL) | np.eye(m, dtype=bool)).astype(float)  # reach[j, i]: one step j -> i
+    # Transitive closure by repeated squaring: ceil(log2 m) products, not m.
+    # Float products (BLAS) of 0/1 matrices are exact: entries stay below m.
+    for _ in range(max(1, int(np.ceil(np.log2(max(m, 2)))))):
+        reach = ((reach @ reach) > 0).astype(float)
+    reach = reach > 0
+    mutual = reach & reach.T
+    closed = np.all(~reach | reach.T, axis=1)   # j reaches only tasks that reach j back
+    classes = {frozenset(np.flatnonzero(mutual[j]).tolist()) for j in np.flatnonzero(closed)}
     if len(classes) != 1:
         raise GainError(f"K has {len(classes)} closed classes of tasks; it must have exactly one")
     return sorted(next(iter(classes)))
