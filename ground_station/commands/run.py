@@ -136,6 +136,9 @@ def add_arguments(parser):
     parser.add_argument("--replay-ctl", metavar="LOG", default=None,
                         help="--sim: apply the operator requests recorded in LOG (an earlier run's "
                              "MCAP, same --seed) at the simulated times they were applied there")
+    parser.add_argument("--faults", metavar="FILE", default=None,
+                        help="--sim: a HIL fault script (YAML: mocap dropouts, radio loss, link "
+                             "down, boats off ...; docs/hil.md) carried out at its simulated times")
     parser.add_argument("--processes", action="store_true",
                         help="hardware runs: each component in its own process on the Zenoh bus")
     parser.add_argument("--json", action="store_true", help="print one JSON object at the end")
@@ -163,7 +166,7 @@ def _log_path(args, mission):
 
 def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_aware=None,
             progress=None, record=None, tlog=None, serve_ctl=False, realtime=None, replay=(),
-            say=None):
+            say=None, faults=()):
     """The daemon on the lockstep HIL; returns (world, daemon). ``progress(t_s, daemon)``
     is called after every step (it decides itself how often to show anything).
     ``record``: the record to fill (a :class:`~ground_station.recorder.StreamingRecord`
@@ -175,7 +178,9 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     as it goes). ``replay``: ``[(t_us, CtlRequest or str)]`` submitted to the desk so that
     each is applied at the step of simulated time ``t_us``
     (:func:`~ground_station.daemon.operator.recorded_requests` of an earlier run).
-    ``say(line)``: where the operator-control line goes."""
+    ``say(line)``: where the operator-control line goes. ``faults``: parsed HIL faults
+    (:func:`hil_tests.run.load_script`: mocap dropouts, radio loss, link down, boats
+    switched off ...) the world carries out at their simulated times."""
     from hil_tests.world import LockstepWorld
 
     from ..daemon.station import DaemonStation
@@ -187,7 +192,8 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
                              rng=np.random.default_rng(seq), duration_s=duration_s, policy=policy,
                              transit_aware=transit_aware, module=mission.radio["module"], tlog=tlog)
 
-    world = LockstepWorld(mission, seed=seed, agents=agents, station=station, record=record)
+    world = LockstepWorld(mission, seed=seed, agents=agents, station=station, record=record,
+                          faults=faults)
     daemon = world.station
     limit_s = daemon.ready_timeout_s + daemon.duration_s + SETTLE_S
     bus = server = pacer = None
@@ -345,6 +351,16 @@ def _run(args, mission, log, progress):
     if args.realtime is not None and not 0 < args.realtime <= MAX_REALTIME:
         raise UsageError(f"--realtime must be in (0, {MAX_REALTIME:g}], got {args.realtime:g}")
     replay = _replay_requests(args.replay_ctl, args.seed) if args.replay_ctl else ()
+    faults = ()
+    if args.faults:
+        if not args.sim:
+            raise UsageError("--faults scripts the HIL's faults: it goes with --sim")
+        from hil_tests.run import load_script
+
+        faults, commands = load_script(mission, args.faults)
+        if commands:
+            raise UsageError(f"--faults {args.faults}: has commands; the daemon gives the commands "
+                             "(the script's faults only)")
     # streamed as it is made (docs/daemon.md, "Recording"); a hardware run keeps nothing in memory
     record = StreamingRecord(str(log), metadata={"mission": mission.source, "seed": args.seed,
                                                  "clock": "simulated" if args.sim else "wall"},
@@ -359,7 +375,7 @@ def _run(args, mission, log, progress):
                                     args.transit_aware, progress, record=record, 
                                     tlog=tlog_paths(log, len(mission.radio_list)),
                                     serve_ctl=args.ctl, realtime=args.realtime, replay=replay,
-                                    say=say)
+                                    say=say, faults=faults)
             agents = sorted(set(world.kinds))
             record.close(metadata={"agents": ",".join(world.kinds)})
         else:

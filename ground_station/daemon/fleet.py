@@ -303,6 +303,12 @@ class Fleet:
         w = int(self._where[self._ix(boat)])
         return None if w < 0 else w
 
+    def arrived_counts(self):
+        """Boats physically at each task now (arrived inside the capture radius, int[M]),
+        whatever X counts them at: what the tank shows, for convergence figures."""
+        homes = self._home[self._arrived & (self._home >= 0)]
+        return np.bincount(homes, minlength=len(self.task_xy_m))
+
     @property
     def team_size(self):
         """N': boats in X now."""
