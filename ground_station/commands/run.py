@@ -86,6 +86,22 @@ all in this one (`flotilla component` runs one of them, on this host or
 another; docs/daemon.md "Processes"); the allocation process answers
 `flotilla ctl`, and switching: onboard works there too.
 
+--dashboard serves a live page on http://127.0.0.1:8750/ (--dashboard-port P,
+0 for a free port): the tank from above with the tasks, their capture
+circles and the boats (heading, colour by state), the counts against the
+target and the predicted band over time, the switch log, each boat's pose
+age and link health, and the operator's buttons (pause, resume, hold,
+release, and e-stop, one click, always on screen). The daemon prints the
+page's address and a token at start; commands from the page need the token
+(viewing does not). --foxglove serves the same run to Foxglove
+(ws://127.0.0.1:8765, --foxglove-port P): poses as foxglove.FrameTransforms
+and foxglove.PosesInFrame (the topics of the MCAP recording), the tasks as a
+foxglove.SceneUpdate, the counts and the switches; open
+config/foxglove_layout.json in Foxglove for the 3D and plot panels
+(docs/dashboard.md). With either, a --sim run is paced at the wall clock
+(as --realtime 1; --realtime X sets another factor), and its first Ctrl-C or
+SIGTERM ends the mission early, as on hardware: every boat held.
+
 Exit status 0 when the mission ran (also after SIGTERM and a clean stop),
 130 after Ctrl-C (SIGINT) and a clean stop, 2 for bad input or a fleet that
 is not ready (one line names each problem), 1 otherwise.
@@ -100,11 +116,14 @@ Examples:
   flotilla run config/missions/tank_experiment.yaml --sim --replay-ctl runs/a.mcap --log runs/b.mcap
   flotilla run config/missions/tank_experiment.yaml --key fleet.key --processes
   flotilla run config/missions/example1_30_two_radios.yaml --sim --duration 20
+  flotilla run config/missions/tank_experiment.yaml --sim --dashboard
+  flotilla run config/missions/hil_fleet50.yaml --sim --dashboard --dashboard-port 0 --foxglove
 """
 
 MAX_DURATION_S = 24 * 3600.0
 MAX_REALTIME = 1000.0
 SETTLE_S = 10.0           # after duration_s: time for the final holds to be acknowledged
+CATCH_UP_S = 0.1          # --realtime: a run further behind the wall clock than this drops the lag
 
 
 def add_arguments(parser):
@@ -138,6 +157,17 @@ def add_arguments(parser):
                              "MCAP, same --seed) at the simulated times they were applied there")
     parser.add_argument("--processes", action="store_true",
                         help="hardware runs: each component in its own process on the Zenoh bus")
+    parser.add_argument("--dashboard", action="store_true",
+                        help="serve the live dashboard on 127.0.0.1 (the address and the token "
+                             "for commands are printed at start; docs/dashboard.md); a --sim run "
+                             "is then paced at the wall clock")
+    parser.add_argument("--dashboard-port", type=int, default=None, metavar="P",
+                        help="the dashboard's TCP port on 127.0.0.1 (default 8750; 0: a free one)")
+    parser.add_argument("--foxglove", action="store_true",
+                        help="serve the run live to Foxglove (foxglove-sdk WebSocket server on "
+                             "127.0.0.1); a --sim run is then paced at the wall clock")
+    parser.add_argument("--foxglove-port", type=int, default=None, metavar="P",
+                        help="the Foxglove WebSocket port (default 8765; 0: a free one)")
     parser.add_argument("--json", action="store_true", help="print one JSON object at the end")
     parser.add_argument("--quiet", action="store_true",
                         help="no status while it runs (default: a live table on a terminal, "
@@ -163,7 +193,7 @@ def _log_path(args, mission):
 
 def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_aware=None,
             progress=None, record=None, tlog=None, serve_ctl=False, realtime=None, replay=(),
-            say=None):
+            say=None, stop=None):
     """The daemon on the lockstep HIL; returns (world, daemon). ``progress(t_s, daemon)``
     is called after every step (it decides itself how often to show anything).
     ``record``: the record to fill (a :class:`~ground_station.recorder.StreamingRecord`
@@ -172,7 +202,9 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     ``serve_ctl``: answer ``flotilla ctl`` on the mission's bus section while it runs
     (the desk applies each request at the end of the allocation's next lockstep step).
     ``realtime``: pace the steps to ``realtime`` times the wall clock (None: as fast
-    as it goes). ``replay``: ``[(t_us, CtlRequest or str)]`` submitted to the desk so that
+    as it goes); a run more than ``CATCH_UP_S`` behind (a loaded machine) goes on from
+    there rather than catching up at full speed. ``stop()``: True ends the mission early
+    (every boat held, as a signal does on hardware). ``replay``: ``[(t_us, CtlRequest or str)]`` submitted to the desk so that
     each is applied at the step of simulated time ``t_us``
     (:func:`~ground_station.daemon.operator.recorded_requests` of an earlier run).
     ``say(line)``: where the operator-control line goes."""
@@ -213,8 +245,16 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
             while k < len(replay) and replay[k][0] <= end_us:
                 daemon.operator.submit(replay[k][1])
                 k += 1
+            if stop is not None and stop():
+                if daemon.started_s is None:
+                    break                           # nothing sent to move a boat yet
+                if daemon.finished_s is None:       # the station's own end: holds, phase
+                    daemon.duration_s = max(0.0, world.time() - daemon.started_s)
+                    limit_s = min(limit_s, world.time() + SETTLE_S)
             if pacer is not None:
-                pacer.wait(steps)
+                lag_s = pacer.wait(steps)
+                if lag_s > CATCH_UP_S:
+                    pacer.origin_s += lag_s         # behind: go on from now, no fast-forward burst
             world.step()
             steps += 1
             if progress is not None:
@@ -299,15 +339,116 @@ def run(args):
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     if args.duration is not None and not 0 < args.duration <= MAX_DURATION_S:
         raise UsageError(f"--duration must be in (0, {MAX_DURATION_S:g}] s, got {args.duration:g}")
+    _check_live_flags(args)
     log = _log_path(args, mission)
     if args.processes:
+        if args.dashboard or args.foxglove:
+            raise UsageError("--dashboard and --foxglove need the station in this process: "
+                             "not with --processes")
         return _processes(args, mission, log)
+    if args.sim and args.realtime is None and (args.dashboard or args.foxglove):
+        args.realtime = 1.0               # something to watch goes at the wall clock
     display, reporter = _status_display(args)
-    with display:
-        daemon, record, agents, world, wall, stopped_by = _run(args, mission, log, reporter)
-        if reporter is not None:
-            reporter.final(daemon)
-    return _report(args, mission, log, daemon, record, agents, world, wall, stopped_by)
+    live = _live_views(args)              # bound and listening before the run: a busy port is one line
+    try:
+        progress = _chain(reporter, *live)
+        with display:
+            daemon, record, agents, world, wall, stopped_by = _run(args, mission, log, progress)
+            if reporter is not None:
+                reporter.final(daemon)
+            for view in live:
+                view.final(daemon)
+    finally:
+        for view in live:
+            view.close()
+    extra = {}
+    for view in live:
+        extra.update(view.stats())
+    return _report(args, mission, log, daemon, record, agents, world, wall, stopped_by, extra)
+
+
+def _check_live_flags(args):
+    for flag, port in (("--dashboard-port", args.dashboard_port), ("--foxglove-port", args.foxglove_port)):
+        if port is not None and not 0 <= port <= 65535:
+            raise UsageError(f"{flag} must be a TCP port 0..65535 (0: a free one), got {port}")
+    if args.dashboard_port is not None and not args.dashboard:
+        raise UsageError("--dashboard-port goes with --dashboard")
+    if args.foxglove_port is not None and not args.foxglove:
+        raise UsageError("--foxglove-port goes with --foxglove")
+
+
+def _live_views(args):
+    """The dashboard and the Foxglove server the flags ask for, started; each a progress
+    callback with final(), stats() and close(). Their addresses go to stderr."""
+    views = []
+    try:
+        if args.dashboard:
+            from ..dashboard.server import DEFAULT_PORT, Dashboard
+
+            port = DEFAULT_PORT if args.dashboard_port is None else args.dashboard_port
+            dash = Dashboard(port=port).start()
+            views.append(dash)
+            print(f"flotilla run: dashboard {dash.url}#token={dash.token}\n"
+                  f"flotilla run: commands from the dashboard need the token {dash.token}",
+                  file=sys.stderr, flush=True)
+        if args.foxglove:
+            from ..dashboard.foxglove_live import DEFAULT_PORT, FoxgloveLive
+
+            port = DEFAULT_PORT if args.foxglove_port is None else args.foxglove_port
+            fox = FoxgloveLive(port=port).start()
+            views.append(fox)
+            print(f"flotilla run: foxglove ws://127.0.0.1:{fox.port} (layout "
+                  f"config/foxglove_layout.json)", file=sys.stderr, flush=True)
+    except BaseException:
+        for view in views:
+            view.close()
+        raise
+    return views
+
+
+def _chain(*callbacks):
+    """One progress callback calling each of ``callbacks`` (None ones left out)."""
+    cbs = [c for c in callbacks if c is not None]
+    if not cbs:
+        return None
+    if len(cbs) == 1:
+        return cbs[0]
+
+    def progress(t_s, station):
+        for cb in cbs:
+            cb(t_s, station)
+    return progress
+
+
+class _SimSignals:
+    """A paced --sim run: the first SIGINT or SIGTERM ends the mission early (``stop()``
+    turns True, the station holds every boat), a second one stops at once."""
+
+    def __init__(self):
+        import signal
+
+        self.stopped_by = None
+        self._saved = []
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._saved.append((sig, signal.signal(sig, self._on)))
+
+    def _on(self, sig, frame):
+        import signal
+
+        if self.stopped_by is not None:
+            raise KeyboardInterrupt
+        self.stopped_by = signal.Signals(sig).name
+        print(f"flotilla run: {self.stopped_by}: ending the mission, holding every boat",
+              file=sys.stderr, flush=True)
+
+    def __call__(self):
+        return self.stopped_by is not None
+
+    def restore(self):
+        import signal
+
+        for sig, old in self._saved:
+            signal.signal(sig, old)
 
 
 def _status_display(args):
@@ -355,11 +496,17 @@ def _run(args, mission, log, progress):
                 if not args.quiet:
                     print(f"flotilla run: {line}", file=sys.stderr, flush=True)
 
-            world, daemon = run_sim(mission, args.seed, args.agents, args.duration, args.policy,
-                                    args.transit_aware, progress, record=record, 
-                                    tlog=tlog_paths(log, len(mission.radio_list)),
-                                    serve_ctl=args.ctl, realtime=args.realtime, replay=replay,
-                                    say=say)
+            signals = _SimSignals() if args.realtime else None
+            try:
+                world, daemon = run_sim(mission, args.seed, args.agents, args.duration, args.policy,
+                                        args.transit_aware, progress, record=record,
+                                        tlog=tlog_paths(log, len(mission.radio_list)),
+                                        serve_ctl=args.ctl,
+                                        realtime=args.realtime, replay=replay, say=say, stop=signals)
+            finally:
+                if signals is not None:
+                    signals.restore()
+                    stopped_by = signals.stopped_by
             agents = sorted(set(world.kinds))
             record.close(metadata={"agents": ",".join(world.kinds)})
         else:
@@ -382,8 +529,9 @@ def _run(args, mission, log, progress):
     return daemon, record, agents, world, wall, stopped_by
 
 
-def _report(args, mission, log, daemon, record, agents, world, wall, stopped_by=None):
-    """Print the summary; the exit status: 130 after Ctrl-C (SIGINT), else 0."""
+def _report(args, mission, log, daemon, record, agents, world, wall, stopped_by=None, extra=None):
+    """Print the summary (``extra``: more keys for --json); the exit status: 130 after
+    Ctrl-C (SIGINT), else 0."""
     from ..daemon.status import BAND_SIGMAS, link_summary, station_prediction
 
     summary = daemon.summary()
@@ -395,9 +543,10 @@ def _report(args, mission, log, daemon, record, agents, world, wall, stopped_by=
                         "tasks": {n: {"mean": pred.mean[i], "variance": pred.variance[i],
                                       "band": list(pred.band(i))}
                                   for i, n in enumerate(mission.task_names)}}})
-    if not args.sim:
+    summary.update(extra or {})
+    if not args.sim or stopped_by is not None:
         summary["stopped_by"] = stopped_by
-    else:
+    if args.sim:
         summary["operator"] = {"served": bool(args.ctl), "replayed_from": args.replay_ctl,
                                "requests": len({m["request_id"] for _, m in record.topic("/daemon/operator")
                                                 if "request_id" in m})}

@@ -1,0 +1,1 @@
+"""What the operator watches live: the web dashboard and the Foxglove stream (docs/dashboard.md)."""
