@@ -1,0 +1,88 @@
+"""The dashboard's server and data without a browser: snapshots of a lockstep run, the
+Host check, the flags' errors (the browser test is tests/test_dashboard_browser.py)."""
+
+import http.client
+import json
+import socket
+
+import pytest
+
+from ground_station.cli import main
+from ground_station.commands.run import run_sim
+from ground_station.dashboard.server import Dashboard
+from ground_station.dashboard.snapshot import Snapshotter, mission_info
+from ground_station.mission.loader import load_mission
+from tests.browser import fast_tank
+
+
+def test_snapshots_follow_the_station_and_the_switch_log_is_the_decisions(tmp_path):
+    mission = load_mission(fast_tank(tmp_path / "fast.yaml", k=0.3))
+    snaps, holder = [], {}
+
+    def progress(t_s, station):          # a snapshot after every step: no switch merged
+        if "s" not in holder:
+            holder["s"] = Snapshotter(station)
+        snaps.append(holder["s"].snapshot())
+        holder["station"] = station
+
+    world, daemon = run_sim(mission, seed=2, duration_s=8.0, progress=progress)
+    info = mission_info(daemon)
+    assert info["boats"] == ["boat1", "boat2", "boat3", "boat4"]
+    assert info["site_size_m"] == [4.5, 3.0] and info["capture_radius_m"] == 0.5
+    running = [s for s in snaps if s["phase"] == "running"]
+    assert running
+    for s in running[::50]:
+        b = s["boats"]
+        assert sum(s["counts"]) == s["team"] == 4
+        assert all(0 < x < 4.5 for x in b["x_m"]) and all(0 < y < 3.0 for y in b["y_m"])
+        assert [b["task"].count(i) for i in range(4)] == s["counts"]
+    # the page's switch log is the allocator's decisions (boat, from, to), in order
+    decided = [(m["boat"], m["src"], m["dst"]) for t, m in world.record.topic("/daemon/switch")]
+    names = {link.system_id: name for name, link in daemon.boats.items()}
+    logged = [(b, src, dst) for t, b, src, dst in holder["s"].switch_log]
+    assert len(decided) > 5
+    assert logged == [(names.get(b, b), s, d) for b, s, d in decided][-len(logged):]
+    assert snaps[-1]["switches"] == len(decided)
+
+
+def _get(port, host):
+    c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    c.request("GET", "/", headers={"Host": host})
+    r = c.getresponse()
+    return r.status, r.read()
+
+
+def test_the_page_is_served_to_localhost_names_only():
+    with Dashboard(port=0) as dash:
+        status, body = _get(dash.port, f"127.0.0.1:{dash.port}")
+        assert status == 200 and b"E-STOP" in body and dash.token.encode() not in body
+        assert _get(dash.port, f"localhost:{dash.port}")[0] == 200
+        assert _get(dash.port, "rebound.example.com")[0] == 400     # DNS rebinding
+        c = http.client.HTTPConnection("127.0.0.1", dash.port, timeout=10)
+        c.request("POST", "/api/ctl", body=json.dumps({"action": "estop", "target": "all"}),
+                  headers={"X-Flotilla-Token": dash.token, "Content-Type": "application/json"})
+        r = c.getresponse()
+        assert r.status == 503 and json.loads(r.read())["status"] == "refused"   # no daemon yet
+
+
+@pytest.mark.parametrize("argv, problem", [
+    (["--dashboard-port", "8750"], "--dashboard-port goes with --dashboard"),
+    (["--sim", "--dashboard", "--dashboard-port", "70000"], "--dashboard-port must be a TCP port"),
+    (["--foxglove-port", "8765"], "--foxglove-port goes with --foxglove"),
+    (["--realtime"], "--realtime paces the HIL: it goes with --sim"),
+])
+def test_flag_errors_are_one_line(argv, problem, capsys, tmp_path):
+    rc = main(["run", "config/missions/tank_experiment.yaml", "--log", str(tmp_path / "r.mcap"), *argv])
+    err = capsys.readouterr().err
+    assert rc == 2 and problem in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_busy_dashboard_port_is_one_line(capsys, tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        port = s.getsockname()[1]
+        rc = main(["run", "config/missions/tank_experiment.yaml", "--sim", "--dashboard",
+                   "--dashboard-port", str(port), "--log", str(tmp_path / "r.mcap")])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"cannot listen on 127.0.0.1:{port}" in err, err
