@@ -53,10 +53,14 @@ def test_the_page_loads(live):
 def test_boats_move(live):
     page = live["page"]
     page.wait_for_function("window.flotilla.drawnBoats.length === 4", timeout=20_000)
+    # the mission started and every boat says it is under way (GO) or circling (CIRCLE)
+    page.wait_for_function("window.flotilla.state.phase === 'running' && "
+                           "window.flotilla.state.boats.telemetry.every(s => s === 1 || s === 2)",
+                           timeout=20_000)
     t0, before = state(page)["t_s"], {n: (x, y) for n, x, y in page.evaluate("window.flotilla.drawnBoats")}
     time.sleep(1.5)
     t1, after = state(page)["t_s"], {n: (x, y) for n, x, y in page.evaluate("window.flotilla.drawnBoats")}
-    assert t1 - t0 > 0.8                          # paced at the wall clock: about 1.5 s
+    assert 0.8 < t1 - t0 < 2.5                    # paced at the wall clock: about 1.5 s
     moved = {n: abs(after[n][0] - before[n][0]) + abs(after[n][1] - before[n][1]) for n in before}
     assert all(d >= 3 for d in moved.values()), moved      # pixels on the tank canvas
 

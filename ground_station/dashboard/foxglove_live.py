@@ -117,6 +117,9 @@ class FoxgloveLive:
             self._tasks.log(self._scene(station, x, t_us), log_time=t_us * 1000)
         self._last_x = x
 
+    def stats(self):
+        return {"foxglove": {"port": self.port, "pose_messages": self.published}}
+
     def final(self, station):
         self._next_pose = self._next_tasks = self._next_counts = 0.0
         self(None, station)

@@ -111,7 +111,10 @@ class Dashboard:
         now = self.wall()
         if now < self._next:
             return
-        self._next = now + self.period_s
+        # on a fixed grid (a pass 5 ms late does not push every later snapshot back),
+        # unless more than a period behind: then from now
+        self._next = self._next + self.period_s if now < self._next + self.period_s \
+            else now + self.period_s
         t0 = time.perf_counter()
         if self.station is not station:
             self._attach(station)
@@ -143,6 +146,12 @@ class Dashboard:
         self.info_version += 1
         info["info_version"] = self.info_version
         self.mission = json.dumps(info)
+
+    def stats(self):
+        """For the run's --json summary: the snapshots made and their cost on the daemon's thread."""
+        n = self.published
+        return {"dashboard": {"url": self.url, "snapshots": n,
+                              "build_ms_mean": round(1e3 * self.build_s / n, 3) if n else None}}
 
     def final(self, station):
         """The last snapshot (the run ended): shown until the page is closed or the server stops."""

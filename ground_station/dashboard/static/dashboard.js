@@ -12,7 +12,7 @@ const TABLE_PERIOD_MS = 200;   // tables redrawn at most 5 times a second; canva
 
 // what the tests and the bench read
 const flotilla = window.flotilla = {
-  updates: 0, drawn: 0, seqGaps: 0, lastSeq: null, rate: null, state: null, mission: null,
+  updates: 0, drawn: 0, busyMs: 0, seqGaps: 0, lastSeq: null, rate: null, state: null, mission: null,
   drawnBoats: [], ctl: [],
 };
 const $ = (id) => document.getElementById(id);
@@ -116,14 +116,20 @@ function drawTank(st) {
 function drawPlot(st) {
   const c = $("plot"), g = c.getContext("2d");
   const L = 36, R = 8, Tp = 8, B = 24, W = c.width - L - R, H = c.height - Tp - B;
-  const N = mission.n_robots, tEnd = Math.max(10, st.t_s);
+  let N = 1;                           // the y axis: up to the largest count, target or band edge
+  for (const t of mission.tasks) N = Math.max(N, t.target, t.band ? t.band[1] : 0);
+  for (const [, x] of countHistory) for (const v of x) N = Math.max(N, v);
+  N = Math.ceil(N + 0.5);
+  const tEnd = Math.max(10, st.t_s);
   const X = (t) => L + (t / tEnd) * W, Y = (v) => Tp + H - (v / N) * H;
   g.clearRect(0, 0, c.width, c.height);
   g.strokeStyle = "#999"; g.strokeRect(L, Tp, W, H);
   g.fillStyle = "#445"; g.font = "11px system-ui";
   g.fillText("0", L - 12, Y(0) + 4); g.fillText(String(N), L - 8 - 7 * String(N).length, Y(N) + 4);
-  g.fillText("robots", 2, Tp + 10);
+  g.fillText(String(Math.round(N / 2)), L - 8 - 7 * String(Math.round(N / 2)).length, Y(Math.round(N / 2)) + 4);
+  g.save(); g.translate(10, Tp + H / 2 + 20); g.rotate(-Math.PI / 2); g.fillText("robots", 0, 0); g.restore();
   g.fillText("0 s", L, c.height - 6); g.fillText(`${tEnd.toFixed(0)} s`, L + W - 30, c.height - 6);
+  g.fillText("station time (s)", L + W / 2 - 40, c.height - 6);
   mission.tasks.forEach((t, i) => {
     const col = taskColour(i);
     if (t.band) { g.fillStyle = col + "26"; g.fillRect(L, Y(t.band[1]), W, Y(t.band[0]) - Y(t.band[1])); }
@@ -207,6 +213,7 @@ function onState(st) {
   drawPlot(st);
   if (now - lastTables >= TABLE_PERIOD_MS) { lastTables = now; drawTables(st); }
   flotilla.drawn++;
+  flotilla.busyMs += performance.now() - now;      // this page's own time per update
 }
 
 async function loadMission() {
