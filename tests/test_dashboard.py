@@ -1,5 +1,6 @@
 """The dashboard's server and data without a browser: snapshots of a lockstep run, the
-Host check, the flags' errors (the browser test is tests/test_dashboard_browser.py)."""
+Host check, the flags' errors, and the dashboard on the daemon's hardware path against
+the wall-clock HIL (the browser test is tests/test_dashboard_browser.py)."""
 
 import http.client
 import json
@@ -86,3 +87,79 @@ def test_a_busy_dashboard_port_is_one_line(capsys, tmp_path):
                    "--dashboard-port", str(port), "--log", str(tmp_path / "r.mcap")])
     err = capsys.readouterr().err
     assert rc == 2 and f"cannot listen on 127.0.0.1:{port}" in err, err
+
+
+def test_the_dashboard_on_the_hardware_path_e_stops_the_fleet(tmp_path):
+    """run_hardware (pyserial on a pty, NatNet, the wall clock, the supervisor's asyncio
+    loop) against the wall-clock HIL, with the Dashboard as its progress callback: a
+    snapshot reaches a WebSocket client, and an e-stop with the token is done for every boat."""
+    import asyncio
+    import threading
+    import time
+
+    import websockets
+
+    from ground_station.daemon.hardware import run_hardware
+    from ground_station.recorder import Record
+    from hil_tests.wallclock import WallClockWorld
+    from tests.test_daemon_ctl import TANK, fast_mission_text
+
+    world = WallClockWorld(load_mission(TANK), seed=4, free_ports=True, external_station=True,
+                           transport="unicast")
+    text = fast_mission_text().replace("port: /dev/ttyUSB0", f"port: {world.station_module.port}")
+    text = text.replace("transport: multicast", "transport: unicast")
+    text = text.replace("command_port: 1510", f"command_port: {world.publisher.command_port}")
+    text += "\nbus:\n  listen: [\"tcp/127.0.0.1:0\"]\n"
+    (tmp_path / "m.yaml").write_text(text)
+    mission = load_mission(tmp_path / "m.yaml")
+    done, holder = threading.Event(), {}
+
+    def steps():
+        world.start()
+        k = 0
+        while not done.is_set() and k < 6000:
+            world.pacer.wait(k)
+            world.step()
+            k += 1
+
+    with Dashboard(port=0) as dash:
+        def daemon():
+            try:
+                run_hardware(mission, Record(), key=world.key, seed=3, duration_s=60.0,
+                             progress=dash, stop=done.is_set)
+            except BaseException as err:     # noqa: BLE001 - reported below
+                holder["error"] = err
+        threads = [threading.Thread(target=f, daemon=True) for f in (steps, daemon)]
+        for th in threads:
+            th.start()
+        try:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and "error" not in holder and not (
+                    dash.station is not None and dash.station.started_s is not None):
+                time.sleep(0.05)
+            assert "error" not in holder, holder.get("error")
+            assert dash.station.started_s is not None
+
+            async def one_snapshot():          # the first after the start
+                async with websockets.connect(f"ws://127.0.0.1:{dash.port}/ws") as ws:
+                    async with asyncio.timeout(10):
+                        while (snap := json.loads(await ws.recv()))["phase"] != "running":
+                            pass
+                        return snap
+            snap = asyncio.run(one_snapshot())
+            assert snap["type"] == "state" and snap["phase"] == "running" and snap["team"] == 4
+
+            c = http.client.HTTPConnection("127.0.0.1", dash.port, timeout=15)
+            c.request("POST", "/api/ctl", body=json.dumps({"action": "estop", "target": "all"}),
+                      headers={"X-Flotilla-Token": dash.token, "Content-Type": "application/json"})
+            r = c.getresponse()
+            answer = json.loads(r.read())
+            assert r.status == 200 and answer["status"] == "done", answer
+            assert sorted(b[0] for b in answer["boats"]) == ["boat1", "boat2", "boat3", "boat4"]
+            assert {b[1] for b in answer["boats"]} == {"confirmed"}
+            assert answer["detail"] == "every boat confirmed"
+        finally:
+            done.set()
+            for th in threads:
+                th.join(timeout=15)
+            world.shutdown()
