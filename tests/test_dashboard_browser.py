@@ -27,7 +27,7 @@ def live(tmp_path_factory):
     log = tmp / "run.mcap"
     run = RunChild(mission, "--seed", "5", "--duration", "60", "--log", log, "--json")
     try:
-        with chromium_page(tmp / "chromium-profile") as page:
+        with chromium_page(tmp / "chromium-profile", viewport=(1400, 700)) as page:
             page.goto(run.url + "#token=" + run.token)
             yield {"run": run, "page": page, "tmp": tmp, "log": log}
     finally:
@@ -45,7 +45,14 @@ def test_the_page_loads(live):
     assert page.title() == "Flotilla: tank_experiment"
     assert page.text_content("#conn") == "live"
     assert page.evaluate("window.flotilla.mission.boats") == ["boat1", "boat2", "boat3", "boat4"]
-    assert page.is_visible("#estop")
+    # the e-stop is on screen wherever the page is scrolled to (one click, at all times)
+    for y in (0, 10_000):
+        page.evaluate(f"window.scrollTo(0, {y})")
+        box = page.locator("#estop").bounding_box()
+        assert box and box["y"] >= 0 and box["y"] + box["height"] <= page.viewport_size["height"]
+        assert page.evaluate("document.elementFromPoint(%f, %f).id" % (box["x"] + box["width"] / 2,
+                                                                       box["y"] + box["height"] / 2)) == "estop"
+    page.evaluate("window.scrollTo(0, 0)")
     # the token is not in the page's address any more, nor anywhere the server gives out
     assert run.token not in page.url and run.token not in page.content()
 
