@@ -5,6 +5,9 @@ Two parts, both with Debian's headless Chromium on the page (tests/browser.py):
 1. The page alone: snapshots of a 50-boat lockstep run (hil_fleet50, recorded
    in this process first) replayed through the dashboard's own server at 20
    and at 60 a second: does the page receive and draw every one?
+3. The daemon's cost: the same 50-boat lockstep run, as fast as it goes, with
+   and without the dashboard as its progress callback (its server running),
+   interleaved; CPU seconds of this process.
 2. The whole thing: `flotilla run config/missions/hil_fleet50.yaml --sim --dashboard` (paced at the
 wall clock, host agents) and Debian's headless Chromium on the page
 (tests/browser.py). Once the mission has started, for WINDOW_S seconds of wall
@@ -102,12 +105,45 @@ def page_alone(tmp, rates=(20.0, 60.0), window_s=8.0):
                       f"(load average {os.getloadavg()[0]:.1f})")
 
 
+def loop_cost(pairs=2, duration_s=2.0):
+    """CPU seconds of a 50-boat lockstep run without and with the dashboard (server up): of
+    the loop's own thread, and of the whole process (the server's thread and the thread that
+    solves the model's band once, which the terminal status also does, on the loop)."""
+    from ground_station.commands.run import run_sim
+    from ground_station.dashboard.server import Dashboard
+    from ground_station.mission.loader import load_mission
+
+    mission = load_mission(FLEET50)
+    out = {"without": [], "with": []}
+    for _ in range(pairs):
+        for kind in ("without", "with"):
+            dash = Dashboard(port=0).start() if kind == "with" else None
+            t0, p0 = time.thread_time(), time.process_time()
+            run_sim(mission, seed=1, duration_s=duration_s, progress=dash)
+            if dash is not None:
+                while dash._prediction._thread.is_alive():
+                    time.sleep(0.05)
+                snaps = dash.published
+                dash.close()
+            out[kind].append((time.thread_time() - t0, time.process_time() - p0))
+    fmt = lambda k, i: " ".join(f"{v[i]:.2f}" for v in out[k])
+    mean = lambda k, i: sum(v[i] for v in out[k]) / pairs
+    print(f"daemon loop cost: 50-boat lockstep run ({duration_s:g} s of allocation, as fast as it goes; "
+          f"load average {os.getloadavg()[0]:.1f}), CPU s without / with the dashboard "
+          f"({snaps} snapshots in the last run):")
+    print(f"  the loop's thread: {fmt('without', 0)} / {fmt('with', 0)}: ratio "
+          f"{mean('with', 0) / mean('without', 0):.3f}")
+    print(f"  the whole process: {fmt('without', 1)} / {fmt('with', 1)}: ratio "
+          f"{mean('with', 1) / mean('without', 1):.3f}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--window", type=float, default=15.0, help="seconds measured in the HIL run (15)")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="flotilla-dashboard-bench-"))
     page_alone(tmp)
+    loop_cost()
     run = RunChild(FLEET50, "--seed", "1", "--duration", str(args.window + 15), "--json",
                    "--log", tmp / "run.mcap", timeout_s=120)
     try:
@@ -138,7 +174,7 @@ def main():
           f"({(s1 - s0) / wall:.2f}x real time)")
     d = summary.get("dashboard", {})
     rt = summary.get("realtime", {})
-    print(f"  daemon: snapshot build {d.get('build_ms_mean')} ms mean over {d.get('snapshots')} snapshots; "
+    print(f"  daemon: snapshot build {d.get('build_cpu_ms_mean')} ms of CPU mean over {d.get('snapshots')} snapshots; "
           f"CPU {c1 - c0:.1f} s in the window ({100 * (c1 - c0) / wall:.0f}% of a core); "
           f"late steps {rt.get('late_steps')}, max lag {rt.get('max_lag_s')} s")
     print(f"  screenshot {tmp / 'dashboard50.png'}")

@@ -92,7 +92,7 @@ class Dashboard:
         self.latest = None             # the newest encoded snapshot
         self.published = 0             # snapshots handed to the server
         self.info_version = 0          # +1 each time the static part changes (the band arrives)
-        self.build_s = 0.0             # wall seconds spent building them on the daemon's thread
+        self.build_s = 0.0             # CPU seconds spent building them on the daemon's thread
         self._next = 0.0
         self._clients = set()
         self._loop = None
@@ -115,7 +115,7 @@ class Dashboard:
         # unless more than a period behind: then from now
         self._next = self._next + self.period_s if now < self._next + self.period_s \
             else now + self.period_s
-        t0 = time.perf_counter()
+        t0 = time.thread_time()               # CPU of the daemon's thread, not wall time
         if self.station is not station:
             self._attach(station)
         if self.snapshotter.prediction is None:
@@ -125,7 +125,7 @@ class Dashboard:
                 self._info(pred)
         snap = self.snapshotter.snapshot()
         snap["info_version"] = self.info_version
-        self.build_s += time.perf_counter() - t0
+        self.build_s += time.thread_time() - t0
         self.published += 1
         if self._loop is not None:
             self._loop.call_soon_threadsafe(self._publish, snap)
@@ -151,7 +151,7 @@ class Dashboard:
         """For the run's --json summary: the snapshots made and their cost on the daemon's thread."""
         n = self.published
         return {"dashboard": {"url": self.url, "snapshots": n,
-                              "build_ms_mean": round(1e3 * self.build_s / n, 3) if n else None}}
+                              "build_cpu_ms_mean": round(1e3 * self.build_s / n, 3) if n else None}}
 
     def final(self, station):
         """The last snapshot (the run ended): shown until the page is closed or the server stops."""
