@@ -121,6 +121,8 @@ function drawPlot(st) {
   for (const [, x] of countHistory) for (const v of x) N = Math.max(N, v);
   N = Math.ceil(N + 0.5);
   const tEnd = Math.max(10, st.t_s);
+  const b0 = mission.tasks[0].band;
+  const sameBand = !!b0 && mission.tasks.every((t) => t.band && t.band[0] === b0[0] && t.band[1] === b0[1]);
   const X = (t) => L + (t / tEnd) * W, Y = (v) => Tp + H - (v / N) * H;
   g.clearRect(0, 0, c.width, c.height);
   g.strokeStyle = "#999"; g.strokeRect(L, Tp, W, H);
@@ -132,7 +134,10 @@ function drawPlot(st) {
   g.fillText("station time (s)", L + W / 2 - 40, c.height - 6);
   mission.tasks.forEach((t, i) => {
     const col = taskColour(i);
-    if (t.band) { g.fillStyle = col + "26"; g.fillRect(L, Y(t.band[1]), W, Y(t.band[0]) - Y(t.band[1])); }
+    if (t.band && !(sameBand && i > 0)) {         // one grey band when every task has the same
+      g.fillStyle = sameBand ? "#00000018" : col + "26";
+      g.fillRect(L, Y(t.band[1]), W, Y(t.band[0]) - Y(t.band[1]));
+    }
     g.setLineDash([6, 4]); g.strokeStyle = col; g.beginPath();
     g.moveTo(L, Y(t.target)); g.lineTo(L + W, Y(t.target)); g.stroke(); g.setLineDash([]);
     g.lineWidth = 2; g.beginPath();
