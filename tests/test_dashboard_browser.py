@@ -80,7 +80,8 @@ def test_counts_update(live):
     assert sum(first) == 4
     changed = wait_until(lambda: cells() != first and cells(), 20, f"the counts to change from {first}")
     assert sum(changed) == 4
-    assert changed == state(page)["counts"] or cells() == state(page)["counts"]
+    # the table (redrawn 5 times a second) shows the counts of the newest snapshot
+    wait_until(lambda: cells() == state(page)["counts"], 10, "the table to show the snapshot's X")
     assert page.text_content("#switch-log") != "no switch yet"
 
 
