@@ -99,13 +99,15 @@ def test_a_live_sim_run_streams_poses_to_a_foxglove_client(tmp_path):
     assert sum(counts["x"]) == counts["team"] == 4 and counts["target"] == [1, 1, 1, 1]
 
     # the layout shipped in config/ draws what the live server advertises: the 3D panel's
-    # topics and the counts plot's paths (the other panels read topics of the recording)
+    # topics, the counts plot's paths, the switch panel's topic (the link plot reads the
+    # recording's /daemon/link_stats)
     layout = json.loads((ROOT / "config/foxglove_layout.json").read_text())
     advertised = set(got["advertised"])
     panels = layout["configById"]
     assert set(panels["3D!flotilla-tank"]["topics"]) <= advertised
     assert {p["value"].split(".")[0] for p in panels["Plot!flotilla-counts"]["paths"]} <= advertised
     assert got["advertised"]["/foxglove/tasks"]["schemaName"] == "foxglove.SceneUpdate"
+    assert panels["RawMessages!flotilla-switch"]["topicPath"] in advertised
     assert got["advertised"]["/foxglove/tf"]["schemaName"] == "foxglove.FrameTransforms"
 
     def leaves(node):

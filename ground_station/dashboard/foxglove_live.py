@@ -14,6 +14,8 @@ MCAP recording):
 * ``/foxglove/tasks`` (``foxglove.SceneUpdate``, the SDK's own encoding):
   each task's circle (radius ``circle_radius_m``), its capture circle and its
   name with its count and target, once a second and when X changes;
+* ``/daemon/switch``: each switch (boat system id, src, dst: 0-based tasks),
+  the record's fields, read from each boat's switch counter at the pose rate;
 * ``/daemon/counts``: X and the team, as the record's topic of that name,
   plus the targets and the predicted band (robots), on change and twice a
   second, for the Plot panel (``/daemon/counts.x[0]``).
@@ -37,6 +39,10 @@ TASKS_PERIOD_S = 1.0
 COUNTS_PERIOD_S = 0.5
 TASKS_TOPIC = "/foxglove/tasks"
 COUNTS_TOPIC = "/daemon/counts"
+SWITCH_TOPIC = "/daemon/switch"
+SWITCH_SCHEMA = {"title": "flotilla.daemon.switch", "type": "object",
+                 "properties": {"t_s": {"type": "number"}, "boat": {"type": "integer"},
+                                "src": {"type": ["integer", "null"]}, "dst": {"type": ["integer", "null"]}}}
 COUNTS_SCHEMA = {
     "title": "flotilla.daemon.counts", "type": "object",
     "properties": {"t_s": {"type": "number"}, "x": {"type": "array", "items": {"type": "integer"}},
@@ -88,6 +94,8 @@ class FoxgloveLive:
                            (fp.POSES_TOPIC, "foxglove.PosesInFrame"))}
         self._counts = json_channel(COUNTS_TOPIC, "flotilla.daemon.counts",
                                     json.dumps(COUNTS_SCHEMA).encode())
+        self._switch = json_channel(SWITCH_TOPIC, "flotilla.daemon.switch",
+                                    json.dumps(SWITCH_SCHEMA).encode())
         self._tasks = SceneUpdateChannel(TASKS_TOPIC, context=ctx)
         return self
 
@@ -107,6 +115,7 @@ class FoxgloveLive:
         if now >= self._next_pose:
             self._next_pose = now + 1.0 / POSE_RATE_HZ
             self._poses(station, t_us)
+            self._switches(station, t_us)
         changed = x != self._last_x
         if changed or now >= self._next_counts:
             self._next_counts = now + COUNTS_PERIOD_S
@@ -135,6 +144,19 @@ class FoxgloveLive:
         self._have_band = False
         self._bands = {"target": [int(v) for v in m.target]}     # the band once the model is solved
         self._sysids = [link.system_id for link in station.boats.values()]
+        self._sw = dict(station.switches)
+        self._cmd = {name: station.fleet.commanded(name) for name in station.boats}
+
+    def _switches(self, station, t_us):
+        fleet = station.fleet
+        for name, n in station.switches.items():
+            cmd = fleet.commanded(name)
+            if n != self._sw.get(name, 0):
+                self._sw[name] = n
+                self._switch.log(json.dumps({"t_s": t_us / 1e6, "boat": station.boats[name].system_id,
+                                             "src": self._cmd.get(name), "dst": cmd}).encode(),
+                                 log_time=t_us * 1000)
+            self._cmd[name] = cmd
 
     def _poses(self, station, t_us):
         poses = station.poses
