@@ -176,7 +176,7 @@ def main():
     rt = summary.get("realtime", {})
     print(f"  daemon: snapshot build {d.get('build_cpu_ms_mean')} ms of CPU mean over {d.get('snapshots')} snapshots; "
           f"CPU {c1 - c0:.1f} s in the window ({100 * (c1 - c0) / wall:.0f}% of a core); "
-          f"late steps {rt.get('late_steps')}, max lag {rt.get('max_lag_s')} s")
+          f"late steps {rt.get('overruns')}, max lag {rt.get('max_lag_s')} s")
     print(f"  screenshot {tmp / 'dashboard50.png'}")
 
 

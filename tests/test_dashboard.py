@@ -70,7 +70,7 @@ def test_the_page_is_served_to_localhost_names_only():
     (["--dashboard-port", "8750"], "--dashboard-port goes with --dashboard"),
     (["--sim", "--dashboard", "--dashboard-port", "70000"], "--dashboard-port must be a TCP port"),
     (["--foxglove-port", "8765"], "--foxglove-port goes with --foxglove"),
-    (["--realtime"], "--realtime paces the HIL: it goes with --sim"),
+    (["--dashboard", "--processes"], "--dashboard and --foxglove need the station in this process"),
 ])
 def test_flag_errors_are_one_line(argv, problem, capsys, tmp_path):
     rc = main(["run", "config/missions/tank_experiment.yaml", "--log", str(tmp_path / "r.mcap"), *argv])
