@@ -120,3 +120,18 @@ def test_the_missions_daemon_section_sets_the_policy_and_flags_override_it(capsy
     assert (s["policy"], s["transit_aware"]) == ("commanded", False)
     s = run_json(capsys, path, "--sim", "--duration", 5, "--log", tmp_path / "m.mcap")
     assert (s["policy"], s["transit_aware"]) == ("arrivals", True)
+
+
+def test_a_fault_script_runs_under_the_daemon(capsys, tmp_path):
+    """--faults: 30 % of the frames on every link lost for the whole run; the daemon retries
+    until each go is acknowledged and none is given up (and without --sim it is refused)."""
+    script = tmp_path / "loss.yaml"
+    script.write_text("faults:\n  - {at_s: 0, until_s: 1000, kind: loss, node: all, p: 0.3}\n")
+    clean = run_json(capsys, TANK, "--sim", "--seed", 3, "--duration", 30, "--log", tmp_path / "a.mcap")
+    lossy = run_json(capsys, TANK, "--sim", "--seed", 3, "--duration", 30, "--log", tmp_path / "b.mcap",
+                     "--faults", script)
+    assert clean["commands"]["retries"] == 0
+    assert lossy["commands"]["retries"] > 0 and lossy["commands"]["failed"] == 0
+    assert lossy["commands"]["acked"] >= 4 + lossy["switches"]
+    assert main(["run", TANK, "--faults", str(script), "--log", str(tmp_path / "c.mcap")]) == 2
+    assert "--faults" in capsys.readouterr().err
