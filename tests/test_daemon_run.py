@@ -135,3 +135,23 @@ def test_a_fault_script_runs_under_the_daemon(capsys, tmp_path):
     assert lossy["commands"]["acked"] >= 4 + lossy["switches"]
     assert main(["run", TANK, "--faults", str(script), "--log", str(tmp_path / "c.mcap")]) == 2
     assert "--faults" in capsys.readouterr().err
+
+
+def test_a_boat_that_dies_and_reboots_20_s_later_is_lost_then_readmitted():
+    """The fault script switches boat2 off 20 s into the run and on again 20 s later (a
+    reboot: its code starts from scratch): the daemon marks it lost and the team X counts
+    shrinks to 3, and when it answers again it is re-admitted (team 4) and switched again."""
+    from hil_tests.run import load_script
+
+    mission = load_mission(TANK)
+    faults, _ = load_script(mission, {"faults": [
+        {"at_s": 20.0, "until_s": 40.0, "kind": "boat_off", "boat": "boat2"}]})
+    world, daemon = run_sim(mission, seed=4, duration_s=70, faults=faults)
+    team = [(t / 1e6, m["team"]) for t, m in world.record.topic("/daemon/counts")]
+    lost = [t for t, n in team if n == 3 and t > 10.0]     # (boats are counted one by one at the start)
+    assert lost, "the team never shrank while boat2 was off"
+    assert 20.0 < lost[0] < 26.0                      # silent, then lost, within a few seconds
+    back = [t for t, n in team if n == 4 and t > lost[0]]
+    assert back and 40.0 < back[0] < 50.0             # re-admitted once it answers again
+    assert team[-1][1] == 4
+    assert daemon.summary()["commands"]["acked"] > 0
