@@ -50,12 +50,21 @@ class HostAgent(Agent):
 
     Options: ``wrap_in_ms`` (start the tick counter that many ms before it
     wraps), ``start_ticks`` (start it there), ``uart_any_one`` (UART.any()
-    says 1, not the count, as some ports do).
+    says 1, not the count, as some ports do), ``every_pass`` (run the boat's
+    loop on every step, not only when it is due).
+
+    A step that brings no bytes within the boat's ``idle_ms()`` of its last
+    pass only advances its clock: that loop pass would change nothing but the uptime it
+    adds up (which the next pass adds all the same), so the motors, state and
+    (empty) output are those of the last pass. At 50 boats this skips about
+    half of the passes; ``every_pass=True`` gives the same record to the bit
+    (tests/test_hil_fast_paths.py).
     """
 
     kind = "host"
 
-    def __init__(self, system_id=3, key=None, wrap_in_ms=None, start_ticks=None, uart_any_one=False):
+    def __init__(self, system_id=3, key=None, wrap_in_ms=None, start_ticks=None, uart_any_one=False,
+                 every_pass=False):
         if key is not None and len(key) != 32:
             raise AgentError(f"host agent: key has {len(key)} bytes, a MAVLink signing key has 32")
         self.system_id = system_id
@@ -65,6 +74,10 @@ class HostAgent(Agent):
         self.uart_any_one = uart_any_one
         self.boat = None
         self._pending = None
+        self.every_pass = bool(every_pass)
+        self._idle_ms = 0           # the boat's idle_ms() after its last pass
+        self._owed_ms = 0           # ms of the steps skipped since (not yet on its clock)
+        self._idle = None           # what a skipped pass reports
 
     def start(self):
         m = _onboard()
@@ -89,15 +102,29 @@ class HostAgent(Agent):
             raise AgentError("host agent: step before start()")
         if type(dt_ms) is not int or not 0 < dt_ms < 1 << 29 or type(rx) is not bytes:
             check_step_args(self.kind, dt_ms, rx)     # (what it accepts without a word, too)
+        owed = self._owed_ms + dt_ms
+        if not rx and owed < self._idle_ms and not self.uart.rx:
+            # nothing came, nothing is left unread (uart_any_one: 256 reads a pass at
+            # most) and nothing is due: the pass would change nothing the world sees;
+            # the clock catches up at the next pass (ticks_add of the sum)
+            self._owed_ms = owed
+            self._pending = self._idle
+            return
+        self._owed_ms = 0
+        self.clock.advance(owed)
         if rx:
             self.uart.inject(rx)
-        self.clock.advance(dt_ms)
         boat.step()
         left, right = self.left, self.right
         pl, pr = left.pulse_ns(), right.pulse_ns()
-        self._pending = Observation(self.uart.take_tx(), left.value, right.value,
-                                    boat.state(), boat.failsafe,
-                                    (NAN if pl < 0 else pl / 1000.0, NAN if pr < 0 else pr / 1000.0))
+        out = Observation(self.uart.take_tx(), left.value, right.value, boat.state(), boat.failsafe,
+                          (NAN if pl < 0 else pl / 1000.0, NAN if pr < 0 else pr / 1000.0))
+        self._pending = out
+        if self.every_pass:
+            return
+        self._idle_ms = boat.idle_ms()
+        self._idle = out if not out.tx else Observation(b"", out.left, out.right, out.state,
+                                                        out.failsafe, out.pulse_us)
 
     def finish_step(self):
         out, self._pending = self._pending, None
@@ -106,7 +133,9 @@ class HostAgent(Agent):
         return out
 
     def jump_ms(self, ms):
-        self.clock.advance(int(ms))
+        self.clock.advance(self._owed_ms + int(ms))
+        self._owed_ms = 0
+        self._idle_ms = 0           # (its deadlines may all have passed)
 
     def close(self):
         self.boat = None

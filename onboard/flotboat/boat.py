@@ -118,6 +118,47 @@ class Boat:
                 nxt = self.clock.ticks_add(now, C.TELEMETRY_PERIOD_MS)
             self.next_telemetry = nxt
 
+    def idle_ms(self):
+        """How many ms after the last ``step()`` a step with no byte waiting on the UART
+        still does nothing but add to the uptime (so a loop may skip it); 0: the next
+        step may act, whenever it runs.
+
+        The deadlines are the next control and telemetry ticks and the instants at
+        which the pose and heartbeat timeouts and their age limits pass; one already
+        passed at the last step had its effect then. With onboard switching on
+        (counts held or a draw armed) any step may act. The HIL's host agent steps
+        a boat only when bytes came or this is due (hil_tests/agents/inprocess.py);
+        a board's loop steps every pass.
+        """
+        sw = self.switcher
+        if sw.have_counts or sw.armed:
+            return 0
+        if self.thrust != (0, 0):
+            st = self.state()
+            if st != D.FLOTILLA_BOAT_STATE_GO and st != D.FLOTILLA_BOAT_STATE_CIRCLE:
+                return 0    # (never so after a step: its motors are cut at once)
+        diff = self.clock.ticks_diff
+        last = self.last_now
+        ms = diff(self.next_control, last)
+        d = diff(self.next_telemetry, last)
+        if d < ms:
+            ms = d
+        age = diff(last, self.pose_at)
+        d = C.POSE_TIMEOUT_MS + 1 - age
+        if 0 < d < ms:
+            ms = d
+        d = C.AGE_LIMIT_MS + 1 - age
+        if 0 < d < ms:
+            ms = d
+        age = diff(last, self.gcs_at)
+        d = C.GCS_TIMEOUT_MS + 1 - age
+        if 0 < d < ms:
+            ms = d
+        d = C.AGE_LIMIT_MS + 1 - age
+        if 0 < d < ms:
+            ms = d
+        return ms if ms > 0 else 0
+
     def state(self):
         if self.estop:
             return D.FLOTILLA_BOAT_STATE_ESTOP

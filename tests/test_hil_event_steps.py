@@ -1,0 +1,127 @@
+"""The host agent runs a boat's loop only when bytes came or ``Boat.idle_ms()`` says a
+deadline is due; that must give exactly what running it on every step gives.
+
+Both ways are run side by side: in the lockstep world on a tank mission whose
+script touches every timer of the boat (poses lost and back, the heartbeat
+lost and back, a boat powered off and on, a link down, e-stop, resume, hold,
+continue, re-tasking), and agent against agent on the bytes a boat received
+in a real run, with irregular steps, bursts, ``uart_any_one`` and clock jumps.
+"""
+
+import random
+
+import pytest
+
+from ground_station.mission.loader import load_mission
+from hil_tests.agents import inprocess
+from hil_tests.agents.inprocess import HostAgent
+from hil_tests.run import run_mission
+from scenarios import runtimes
+
+TANK = runtimes.ROOT / "config" / "missions" / "tank_experiment.yaml"
+
+
+def script(mission):
+    go = [{"at_s": 2, "send": "go", "boat": b.name, "task": t}
+          for b, t in zip(mission.boats, mission.task_names)]
+    return {"faults": [{"at_s": 3, "until_s": 4.5, "kind": "mocap_dropout", "body": 3},
+                       {"at_s": 4, "until_s": 8, "kind": "boat_off", "boat": "boat2"},
+                       {"at_s": 6, "until_s": 10, "kind": "heartbeat_off"},
+                       {"at_s": 11, "until_s": 12, "kind": "link_down", "node": "boat4"},
+                       {"at_s": 21, "until_s": 23, "kind": "poses_off"}],
+            "commands": go + [{"at_s": 12, "send": "estop", "boat": "boat1"},
+                              {"at_s": 14, "send": "resume", "boat": "boat1"},
+                              {"at_s": 15, "send": "hold", "boat": "boat3"},
+                              {"at_s": 17, "send": "continue", "boat": "boat3"},
+                              {"at_s": 18, "send": "go", "boat": "boat1", "task": "t3"}]}
+
+
+def loop_passes(monkeypatch):
+    """A list that gets one entry per Boat.step() any host agent runs."""
+    boat = inprocess._onboard()["Boat"]
+    step, passes = boat.step, []
+
+    def counting(self):
+        passes.append(id(self))
+        step(self)
+
+    monkeypatch.setattr(boat, "step", counting)
+    return passes
+
+
+def counted_run(monkeypatch, every_pass):
+    """The scripted tank run, with the passes the boats' loops ran counted, and the steps."""
+    init, send = HostAgent.__init__, HostAgent.send_step
+    steps = []
+
+    def patched_init(self, *a, **kw):
+        init(self, *a, **kw)
+        self.every_pass = every_pass
+
+    def counting_send(self, dt_ms, rx):
+        steps.append(dt_ms)
+        send(self, dt_ms, rx)
+
+    monkeypatch.setattr(inprocess.HostAgent, "__init__", patched_init)
+    monkeypatch.setattr(inprocess.HostAgent, "send_step", counting_send)
+    passes = loop_passes(monkeypatch)
+    m = load_mission(TANK)
+    res = run_mission(m, script(m), seed=7, agents="host", duration_s=30.0)
+    monkeypatch.undo()
+    return res, len(passes), len(steps)
+
+
+def test_stepping_when_due_gives_the_record_of_stepping_always(monkeypatch):
+    ref, ref_passes, steps = counted_run(monkeypatch, True)
+    new, new_passes, new_steps = counted_run(monkeypatch, False)
+    assert ref_passes == steps == new_steps
+    assert new_passes < 0.8 * steps            # the skipping is in use (4 boats, 20 Hz relays: a third)
+    assert new.record.entries == ref.record.entries
+    assert new.world.air.stats() == ref.world.air.stats()
+    # the script did what it says: failsafes, the reboot, the e-stop all happened
+    states = {(m["boat"], m["state"]) for _t, m in new.record.topic("/boat/state")}
+    assert {(1, 4), (2, 3), (3, 3)} <= states       # ESTOP, FAILSAFE (pose), FAILSAFE (heartbeat)
+    assert [m["boat"] for _t, m in new.record.events("boat_off_end")] == ["boat2"]
+
+
+@pytest.fixture(scope="module")
+def boat_rx():
+    """(t_us, bytes) that reached boat1's UART in a real run of the script."""
+    m = load_mission(TANK)
+    res = run_mission(m, script(m), seed=3, agents="host", duration_s=20.0)
+    return [(t, bytes.fromhex(x["data"])) for t, x in res.record.topic("/uart")
+            if x["node"] == "boat1" and x["direction"] == "host_rx"]
+
+
+@pytest.mark.parametrize("any_one", [False, True])
+def test_agent_against_agent_on_real_bytes(any_one, boat_rx, monkeypatch):
+    rx = boat_rx
+    rng = random.Random(11 + any_one)
+    a = HostAgent(1, every_pass=True, uart_any_one=any_one)
+    b = HostAgent(1, uart_any_one=any_one)
+    a.start(), b.start()
+    passes = loop_passes(monkeypatch)
+    t_ms, k, steps, bursts = 0, 0, 0, 0
+    end_ms = rx[-1][0] // 1000 + 5000
+    while t_ms < end_ms:
+        dt = rng.choice((10, 10, 10, 9, 11, 1, 37))
+        t_ms += dt
+        chunk = b""
+        while k < len(rx) and rx[k][0] // 1000 <= t_ms:
+            chunk += rx[k][1]
+            k += 1
+        quiet = k >= len(rx) or rx[k][0] // 1000 > t_ms + 12
+        if any_one and chunk and quiet and rng.random() < 0.5:
+            chunk = bytes(300) + chunk           # a burst: more than 256 reads of one byte
+            bursts += 1                          # (the frame behind it waits for the next pass)
+        if rng.random() < 0.002:
+            for agent in (a, b):
+                agent.jump_ms(70_000)            # past every timeout and age limit at once
+        oa, ob = a.step(dt, chunk), b.step(dt, chunk)
+        steps += 1
+        assert ob == oa, t_ms
+    assert passes.count(id(a.boat)) == steps and bursts >= 10 * any_one
+    assert passes.count(id(b.boat)) < 0.9 * steps       # b skipped some (a third without bursts)
+
+    for name in ("uptime_ms", "last_now", "pose_at", "gcs_at", "failsafe", "mode", "thrust"):
+        assert getattr(b.boat, name) == getattr(a.boat, name), name
