@@ -122,19 +122,39 @@ def check_step_args(kind, dt_ms, rx):
 _table_done = []
 
 
+def table_key():
+    """What build/onboard/mavlink_table.py is made from: the dialect's cache key (its XML
+    files, pymavlink's version, the wire protocol) and the source of drivers/mavlink/*.py
+    (the table's generator and the protocol and switching constants it copies)."""
+    import hashlib
+
+    from drivers.mavlink import codegen
+
+    h = hashlib.sha256(codegen.cache_key().encode())
+    for src in sorted(codegen.HERE.glob("*.py")):
+        h.update(src.name.encode() + b"\0" + src.read_bytes())
+    return h.hexdigest()
+
+
 def ensure_table():
-    """Generate build/onboard/mavlink_table.py from the dialect (atomic; once per process)."""
+    """build/onboard/mavlink_table.py from the dialect (atomic; checked once per process).
+
+    Building it takes about 0.4 s (the dialect's bindings and pymavlink's XML parser),
+    so a table whose first line names :func:`table_key` is kept as it is."""
     target = BUILD / "mavlink_table.py"
     if _table_done:
         return target
-    from drivers.mavlink.onboard_table import write_onboard_table
+    from drivers.mavlink.onboard_table import build_table, render_table
 
+    head = f"# table key {table_key()}\n"
+    if target.is_file():
+        with open(target) as fh:
+            if fh.readline() == head:
+                _table_done.append(True)
+                return target
     BUILD.mkdir(parents=True, exist_ok=True)
     tmp = BUILD / f".mavlink_table.{os.getpid()}.py"
-    write_onboard_table(tmp)
-    if target.is_file() and target.read_bytes() == tmp.read_bytes():
-        tmp.unlink()
-    else:
-        os.replace(tmp, target)
+    tmp.write_text(head + render_table(build_table()))
+    os.replace(tmp, target)
     _table_done.append(True)
     return target
