@@ -25,6 +25,7 @@ import fcntl
 import hashlib
 import importlib.util
 import os
+import py_compile
 import re
 import shutil
 import subprocess
@@ -152,6 +153,15 @@ def load_dialect(xml_path=None):
     path = generated_python_path(xml_path)
     key = str(path)
     if key not in _loaded:
+        # the bindings are 1.8 MB of Python: compiling them takes 0.3 s, so their
+        # bytecode is cached beside them even where PYTHONDONTWRITEBYTECODE is set
+        # (the import checks it against the source's mtime and size, as for any .pyc)
+        pyc = importlib.util.cache_from_source(key)
+        if not os.path.isfile(pyc):
+            try:
+                py_compile.compile(key, cfile=pyc, doraise=True)
+            except OSError:
+                pass            # a cache that cannot be written: the import compiles, slower
         mod_name = f"_flotilla_mavlink_{path.parent.name}"
         spec = importlib.util.spec_from_file_location(mod_name, path)
         module = importlib.util.module_from_spec(spec)
