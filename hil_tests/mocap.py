@@ -351,7 +351,8 @@ class VirtualMocap:
         ``z_drop``, ``z_jitter``: standard normal draws, turned into uniforms when used."""
         self.stats["frames"] += 1
         if not self._lost and not self.undefined:          # the common case: every body tracked
-            poses = {rb: Pose(x, y, yaw, t_s, True) for rb, (x, y, yaw) in zip(self.ids, rows)}
+            new = tuple.__new__          # Pose(...) without its keyword-taking __new__: a third of the time
+            poses = {rb: new(Pose, (x, y, yaw, t_s, True)) for rb, (x, y, yaw) in zip(self.ids, rows)}
         else:
             poses = self._poses_with_losses(t_s, rows)
         if self._dropouts and any(active(f, t_s) for f in self._dropouts):

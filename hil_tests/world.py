@@ -43,6 +43,7 @@ FIO_CLOCK_PPM = 5000.0          # Arduino Fio: 8 MHz ceramic resonator, +-0.5 %
 BOARD_CLOCK_PPM = 30.0          # ESP32 / RP2040 boards: quartz crystal, tens of ppm
 FIO_UART_BAUD = 58_824          # 57,600 requested at 8 MHz with U2X: UBRR 16 -> 8e6 / (8 * 17)
 _DIGI_OUI = 0x0013A200_00000000
+_NO_PULSE = (math.nan, math.nan)
 
 
 class HilError(FlotillaError):
@@ -126,12 +127,13 @@ class RecordedSerial:
     def read(self, size=1):
         data = self._s.read(size)
         if data:
-            self._record.add("/uart", self._clock.now_us, node=self.node, direction="host_rx", data=data)
+            self._record.add("/uart", self._clock.now_us, node=self.node, direction="host_rx",
+                             data=data.hex())
         return data
 
     def write(self, data):
         self._record.add("/uart", self._clock.now_us, node=self.node, direction="host_tx",
-                         data=bytes(data))
+                         data=bytes(data).hex())
         return self._s.write(data)
 
 
@@ -252,6 +254,7 @@ class LockstepWorld(WorldBookkeeping):
                 my16=real.get("my16", 0xFFFE), channel=real.get("channel", own["channel"]),
                 pan_id=real.get("pan_id", 0x3332)))
         self.kinds = kinds
+        self._clock_rate = [1.0 + ppm * 1e-6 for ppm in self.clock_ppm]    # boat ms per world ms
 
         # boats' real code
         self.agents = []
@@ -300,12 +303,12 @@ class LockstepWorld(WorldBookkeeping):
         self.air.advance(t_us)
         live, rxs = [], []
         agents, modules, powered = self.agents, self.modules, self.powered
-        boot_us, clock_ppm, local_ms = self.boot_us, self.clock_ppm, self._local_ms
+        boot_us, rate, local_ms = self.boot_us, self._clock_rate, self._local_ms
         for i in range(len(agents)):
             if not powered[i] or t1 <= boot_us[i]:
                 continue
             # the boat's own milliseconds in this step: 10, now and then 9 or 11
-            local = int((t1 - boot_us[i]) * (1.0 + clock_ppm[i] * 1e-6)) // 1000
+            local = int((t1 - boot_us[i]) * rate[i]) // 1000
             if local <= local_ms[i]:
                 continue            # switched on less than a millisecond ago
             rx = modules[i].host_read(t_us)
@@ -314,18 +317,20 @@ class LockstepWorld(WorldBookkeeping):
             live.append(i)
             rxs.append(rx)
         outs = [agents[i].finish_step() for i in live]
-        pulses = np.full((len(agents), 2), np.nan)
-        add, boats = self.record.add, self.boats
+        rows = [_NO_PULSE] * len(agents)
+        add, boats, states = self.record.add, self.boats, self._states
         for i, rx, out in zip(live, rxs, outs):
             if rx:
-                add("/uart", t_us, node=boats[i].name, direction="host_rx", data=rx)
+                add("/uart", t_us, node=boats[i].name, direction="host_rx", data=rx.hex())
             if out.tx:
                 # written where in the step the boat's loop runs (its boot phase)
                 tw = t_us + boot_us[i] % self.step_us
                 modules[i].host_write(tw, out.tx)
-                add("/uart", tw, node=boats[i].name, direction="host_tx", data=out.tx)
-            pulses[i] = out.pulse_us
-            self._boat_state(i, t1, out)
+                add("/uart", tw, node=boats[i].name, direction="host_tx", data=out.tx.hex())
+            rows[i] = out.pulse_us
+            if out.state is not None and (out.state, out.failsafe) != states.get(i):
+                self._boat_state(i, t1, out)
+        pulses = np.array(rows, dtype=float)
         self._motors(t_us, pulses, outs, live)     # they act from the step's start
         self.physics.step(self.step_us / 1e6, t_us / 1e6, pulses)
         self.clock.advance(self.step_us)

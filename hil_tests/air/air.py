@@ -24,7 +24,7 @@ import math
 
 from drivers.xbee import airtime as A
 from drivers.xbee import frames as fr
-from drivers.xbee.module_core import ModuleCore
+from drivers.xbee.module_core import TX_OPTION_BROADCAST_PAN, ModuleCore
 
 from .channel import Channel
 from .faults import LinkFault, LinkFaults
@@ -152,6 +152,24 @@ class Air:
         src = (sender.name, sender.address64)
         faults = self.faults if self.faults.faults else None
         heard = Heard(sender)
+        job = j.job
+        if (faults is None and not job.broadcast and job.dest64 is not None
+                and job.dest16 != fr.BROADCAST16):
+            # a unicast without faults: only the module at dest64 may take it; every other
+            # one on the PAN counts it "not for me" (what LockstepModule._receive does)
+            dest64, pan_id, pan_bytes = job.dest64, heard.pan_id, sender.core.settings["ID"]
+            any_pan = job.options & TX_OPTION_BROADCAST_PAN
+            for r in nodes:
+                if r is sender:
+                    continue
+                core = r.core
+                if core.address64 != dest64:
+                    if any_pan or core.settings["ID"] == pan_bytes or core.pan_id == pan_id:
+                        r.mac["not_for_me"] += 1
+                    continue
+                if r._receive(t, sender, j, None, 0.0, heard):
+                    self._at(t + A.TURNAROUND_US, self._ack_start, r, sender, j, tx)
+            return
         for r in nodes:
             if r is sender:
                 continue

@@ -271,6 +271,8 @@ class UartLine:
         """Bytes ready by ``t_us`` not read before (decode first)."""
         base = self._base
         lo = self._read - base
+        if lo >= len(self.data):
+            return b""                   # nothing unread (most reads of most lines)
         if self.exact:
             hi = self._first_after(self._read, t_us) - base
         else:
