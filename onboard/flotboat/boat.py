@@ -102,9 +102,11 @@ class Boat:
         self.uptime_ms += diff(now, self.last_now)
         self.last_now = now
         self._update_failsafe(now)
-        dst = self.switcher.poll(now, self.task, self.state(), self.clock, self.uptime_ms)
-        if dst >= 0:
-            self._switch_to(dst, now)
+        sw = self.switcher
+        if sw.have_counts or sw.armed or sw.due is not None:   # else poll() would say -1
+            dst = sw.poll(now, self.task, self.state(), self.clock, self.uptime_ms)
+            if dst >= 0:
+                self._switch_to(dst, now)
         if diff(now, self.next_control) >= 0:
             self._control()
             nxt = self.clock.ticks_add(self.next_control, C.CONTROL_PERIOD_MS)
@@ -168,23 +170,28 @@ class Boat:
 
     # --- failsafes and control ---------------------------------------------------
     def _update_failsafe(self, now):
-        fs = 0
         diff = self.clock.ticks_diff
         # an age past the limit is held there, so that after 2**29 ms of
         # silence ticks_diff cannot wrap it back to a fresh-looking one
-        if diff(now, self.pose_at) > C.AGE_LIMIT_MS:
+        pose_age = diff(now, self.pose_at)
+        if pose_age > C.AGE_LIMIT_MS:
             self.pose_at = self.clock.ticks_add(now, -C.AGE_LIMIT_MS)
-        if diff(now, self.gcs_at) > C.AGE_LIMIT_MS:
+            pose_age = C.AGE_LIMIT_MS
+        gcs_age = diff(now, self.gcs_at)
+        if gcs_age > C.AGE_LIMIT_MS:
             self.gcs_at = self.clock.ticks_add(now, -C.AGE_LIMIT_MS)
-        if self.pose is None or diff(now, self.pose_at) > C.POSE_TIMEOUT_MS:
+            gcs_age = C.AGE_LIMIT_MS
+        fs = 0
+        if self.pose is None or pose_age > C.POSE_TIMEOUT_MS:
             fs |= D.FLOTILLA_FAILSAFE_POSE_LOST
-        if self.gcs_seen and diff(now, self.gcs_at) > C.GCS_TIMEOUT_MS:
+        if self.gcs_seen and gcs_age > C.GCS_TIMEOUT_MS:
             fs |= D.FLOTILLA_FAILSAFE_GCS_LOST
         if self.failsafe and not fs and self.mode == D.FLOTILLA_BOAT_STATE_CIRCLE:
             self.mode = D.FLOTILLA_BOAT_STATE_GO   # resume the go command from scratch
         self.failsafe = fs
-        if self.state() in (D.FLOTILLA_BOAT_STATE_GO, D.FLOTILLA_BOAT_STATE_CIRCLE):
-            return
+        if not fs and not self.estop and (self.mode == D.FLOTILLA_BOAT_STATE_GO
+                                          or self.mode == D.FLOTILLA_BOAT_STATE_CIRCLE):
+            return      # state() is GO or CIRCLE
         if self.thrust != (0, 0):
             self._set_motors(0, 0)   # at once, not at the next control tick
 

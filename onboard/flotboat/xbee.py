@@ -68,10 +68,8 @@ def parse_rx64(frame_data):
     """(source64, rssi_minus_dbm, options, payload) of an RX64 frame, or None."""
     if len(frame_data) < RX64_HEADER or frame_data[0] != RX64:
         return None
-    src = 0
-    for i in range(1, 9):
-        src = (src << 8) | frame_data[i]
-    return src, frame_data[9], frame_data[10], frame_data[RX64_HEADER:]
+    return (int.from_bytes(frame_data[1:9], "big"), frame_data[9], frame_data[10],
+            frame_data[RX64_HEADER:])
 
 
 class Decoder:
