@@ -214,21 +214,26 @@ class RadioBridge:
             # one record a frame, columns per boat: a pose each would be 6,000
             # records a second for 50 boats at 120 Hz
             ids, xs, ys, yaws, valids = [], [], [], [], []
-            by_body, on_pose, seen, poses = self.by_body, self.on_pose, self.bodies_seen, self.poses
+            by_body, seen, poses = self.by_body, self.bodies_seen, self.poses
+            # (the hook is skipped where no subclass fills it: 6,000 calls a second at 50 boats)
+            on_pose = None if type(self).on_pose is RadioBridge.on_pose else self.on_pose
             for body_id, pose in frame.poses.items():
                 boat = by_body.get(body_id)
                 if boat is None:
                     continue
-                ids.append(boat.system_id)
-                xs.append(pose.x_m)
-                ys.append(pose.y_m)
-                yaws.append(pose.yaw_rad)
-                valids.append(pose.valid)
-                on_pose(boat, pose, now)
-                if not pose.valid:
+                x, y, yaw, valid = pose.x_m, pose.y_m, pose.yaw_rad, pose.valid
+                sid = boat.system_id
+                ids.append(sid)
+                xs.append(x)
+                ys.append(y)
+                yaws.append(yaw)
+                valids.append(valid)
+                if on_pose is not None:
+                    on_pose(boat, pose, now)
+                if not valid:
                     continue
                 seen.add(body_id)
-                poses[boat.system_id] = (pose.x_m, pose.y_m, pose.yaw_rad, now)
+                poses[sid] = (x, y, yaw, now)
             self.mocap_frame = frame.frame_number
             if ids:
                 self.record.add("/mocap/frame", self.clock.now_us, frame=frame.frame_number,
