@@ -103,13 +103,17 @@ class HostAgent(Agent):
         if type(dt_ms) is not int or not 0 < dt_ms < 1 << 29 or type(rx) is not bytes:
             check_step_args(self.kind, dt_ms, rx)     # (what it accepts without a word, too)
         owed = self._owed_ms + dt_ms
-        if not rx and owed < self._idle_ms and not self.uart.rx:
-            # nothing came, nothing is left unread (uart_any_one: 256 reads a pass at
-            # most) and nothing is due: the pass would change nothing the world sees;
-            # the clock catches up at the next pass (ticks_add of the sum)
-            self._owed_ms = owed
-            self._pending = self._idle
-            return
+        if not rx and not self.uart.rx and not self.every_pass:
+            idle = self._idle_ms
+            if idle is None:        # asked at the first quiet step after a pass (the boat's
+                idle = self._idle_ms = boat.idle_ms()    # state is still that pass's)
+            if owed < idle:
+                # nothing came, nothing is left unread (uart_any_one: 256 reads a pass
+                # at most) and nothing is due: the pass would change nothing the world
+                # sees; the clock catches up at the next pass (ticks_add of the sum)
+                self._owed_ms = owed
+                self._pending = self._idle
+                return
         self._owed_ms = 0
         self.clock.advance(owed)
         if rx:
@@ -120,9 +124,7 @@ class HostAgent(Agent):
         out = Observation(self.uart.take_tx(), left.value, right.value, boat.state(), boat.failsafe,
                           (NAN if pl < 0 else pl / 1000.0, NAN if pr < 0 else pr / 1000.0))
         self._pending = out
-        if self.every_pass:
-            return
-        self._idle_ms = boat.idle_ms()
+        self._idle_ms = None
         self._idle = out if not out.tx else Observation(b"", out.left, out.right, out.state,
                                                         out.failsafe, out.pulse_us)
 

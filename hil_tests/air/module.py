@@ -102,8 +102,11 @@ class LockstepModule:
         """Bytes on the host's RX line fully arrived by ``t_us`` (advances the air to ``t_us``)."""
         if t_us > self.air.now_us:
             self.air.advance(t_us)
-        self.to_host.decode(t_us)
-        return self.to_host.read(t_us)
+        line = self.to_host
+        if line.exact and line._read - line._base >= len(line.data):
+            return b""          # nothing unread: what decode() and read() would conclude
+        line.decode(t_us)
+        return line.read(t_us)
 
     def host_waiting(self, t_us) -> int:
         if t_us > self.air.now_us:
