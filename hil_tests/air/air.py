@@ -157,7 +157,7 @@ class Air:
                 and job.dest16 != fr.BROADCAST16):
             # a unicast without faults: only the module at dest64 may take it; every other
             # one on the PAN counts it "not for me" (what LockstepModule._receive does)
-            dest64, pan_id, pan_bytes = job.dest64, heard.pan_id, sender.core.settings["ID"]
+            dest64, pan_id, pan_bytes = job.dest64, heard.pan_id, heard.pan_bytes
             any_pan = job.options & TX_OPTION_BROADCAST_PAN
             for r in nodes:
                 if r is sender:

@@ -54,11 +54,12 @@ class Heard:
     Digi header (MM 0/3), 16-bit source address (or None), and the host bytes
     (``ModuleCore.rx_to_host``, a pure function) per receiving configuration."""
 
-    __slots__ = ("pan_id", "digi_header", "source16", "host_bytes")
+    __slots__ = ("pan_id", "pan_bytes", "digi_header", "source16", "host_bytes")
 
     def __init__(self, sender):
         core = sender.core
         self.pan_id = core.pan_id
+        self.pan_bytes = core.settings["ID"]     # equal bytes: equal PAN ids, read faster
         self.digi_header = core.mm in (0, 3)
         self.source16 = core.my16 if core.short_source else None
         self.host_bytes = {}
@@ -289,13 +290,11 @@ class LockstepModule:
         core = self.core
         if heard is None:
             heard = Heard(sender)
-        if heard.pan_id != core.pan_id and not (job.options & TX_OPTION_BROADCAST_PAN):
+        if (core.settings["ID"] != heard.pan_bytes and heard.pan_id != core.pan_id
+                and not (job.options & TX_OPTION_BROADCAST_PAN)):
             return False
-        if job.broadcast:
-            dest64, dest16 = None, fr.BROADCAST16
-        else:
-            dest64, dest16 = job.dest64, job.dest16
-        if not core.accepts(dest64, dest16) or (self.spoofing and not job.broadcast):
+        # a broadcast (to 0xFFFF) is for every module: core.accepts(None, BROADCAST16)
+        if not job.broadcast and (not core.accepts(job.dest64, job.dest16) or self.spoofing):
             self.mac["not_for_me"] += 1      # a spoofer hears broadcasts, and the owner's unicasts are the owner's
             return False
         if verdict is not None:
