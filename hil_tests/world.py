@@ -272,6 +272,7 @@ class LockstepWorld(WorldBookkeeping):
         self._rx = [b""] * n
         self._last_pulse = {}
         self._states = {}
+        self._last_out = [None] * n      # each boat's last Observation (the same object: no news)
 
         self.station_serials = [RecordedSerial(m.serial(), self.record, self.clock, name)
                                 for m, name in zip(self.station_modules, self.station_names)]
@@ -318,8 +319,12 @@ class LockstepWorld(WorldBookkeeping):
             rxs.append(rx)
         outs = [agents[i].finish_step() for i in live]
         rows = [_NO_PULSE] * len(agents)
-        add, boats, states = self.record.add, self.boats, self._states
+        add, boats, states, last = self.record.add, self.boats, self._states, self._last_out
         for i, rx, out in zip(live, rxs, outs):
+            if out is last[i] and not rx:
+                rows[i] = out.pulse_us      # a skipped pass (host agent): nothing new to see
+                continue
+            last[i] = out
             if rx:
                 add("/uart", t_us, node=boats[i].name, direction="host_rx", data=rx.hex())
             if out.tx:
