@@ -13,7 +13,9 @@ Poisson with mean 72,000 (95 % interval +-526).
 Printed: the resident memory (RSS) at the start of the hour and at its end
 (and every simulated 10 minutes), the switches against that interval, and
 whether every record reached the file (the MCAP read back: every switch and
-every count change in it).
+every count change in it). The resident memory grows only with the MCAP's
+index: the writer keeps one chunk index (about 300 B) per 50 ms chunk for the
+file's summary, about 20 MiB an hour; ``--no-record`` shows the rest flat.
 
     python bench/daemon_soak.py [--boats 1000] [--tasks 10] [--hours 1]
 """
@@ -96,7 +98,20 @@ class FakeFleet:
         self.radio.step(now, ready=True)
 
 
-def soak(n_boats, n_tasks, hours, seed, say=print):
+class NoRecord:
+    """A record that keeps nothing: the same run with the MCAP writer out of it."""
+
+    def add(self, *a, **k):
+        pass
+
+    def poll(self, t_us):
+        pass
+
+    def close(self, *a, **k):
+        pass
+
+
+def soak(n_boats, n_tasks, hours, seed, say=print, record_to_file=True):
     template = load_mission(ROOT / "config" / "missions" / "tank_experiment.yaml")
     mission = ring_mission(template, n_tasks, n_boats, K_PER_S)
     boats = [Boat(f"b{i:04d}", 1 + i % 254, 0x0013A20000000000 + i, i + 1) for i in range(n_boats)]
@@ -105,7 +120,7 @@ def soak(n_boats, n_tasks, hours, seed, say=print):
     clock.monotonic = lambda: clock.now_us / 1e6
     bus = LockstepBus(mission.site)
     path = Path(tempfile.mkdtemp(prefix="flotilla-soak-")) / "soak.mcap"
-    record = StreamingRecord(str(path), keep=False)
+    record = StreamingRecord(str(path), keep=False) if record_to_file else NoRecord()
     alloc = AllocationComponent(mission, bus, clock, record, np.random.default_rng(seed),
                                 duration_s=duration, boats=boats, ready_timeout_s=30.0)
     fake = FakeFleet(bus, mission, boats, clock)
@@ -137,7 +152,7 @@ def soak(n_boats, n_tasks, hours, seed, say=print):
     mean = 2 * K_PER_S * n_boats * duration
     half = 1.96 * mean ** 0.5
     in_file = {"/daemon/switch": 0, "/daemon/counts": 0}
-    for topic, _schema, _t, _m in iter_mcap(str(path)):
+    for topic, _schema, _t, _m in (iter_mcap(str(path)) if record_to_file else ()):
         if topic in in_file:
             in_file[topic] += 1
     return {"boats": n_boats, "tasks": n_tasks, "hours": hours, "switches": switches,
@@ -146,7 +161,7 @@ def soak(n_boats, n_tasks, hours, seed, say=print):
             "switches_in_file": in_file["/daemon/switch"], "counts_in_file": in_file["/daemon/counts"],
             "commands_answered": fake.commands, "rss_start_mib": rss0, "rss_end_mib": rss1,
             "cpu_s": time.process_time() - cpu0, "wall_s": time.perf_counter() - wall0,
-            "file_mib": path.stat().st_size / 2**20}
+            "file_mib": path.stat().st_size / 2**20 if record_to_file else 0.0}
 
 
 def main(argv=None):
@@ -155,10 +170,13 @@ def main(argv=None):
     ap.add_argument("--tasks", type=int, default=10)
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--no-record", action="store_true",
+                    help="the same run without the MCAP file (what the writer's index costs)")
     args = ap.parse_args(argv)
     print(f"soak: {args.boats} boats, {args.tasks} tasks, {args.hours:g} h simulated, "
           f"load {os.getloadavg()[0]:.1f}", flush=True)
-    r = soak(args.boats, args.tasks, args.hours, args.seed, say=lambda s: print(s, flush=True))
+    r = soak(args.boats, args.tasks, args.hours, args.seed, say=lambda s: print(s, flush=True),
+             record_to_file=not args.no_record)
     lo, hi = r["interval"]
     print(f"switches {r['switches']} (expected {r['expected']:.0f}, 95 % interval {lo:.0f}..{hi:.0f}: "
           f"{'inside' if r['in_interval'] else 'OUTSIDE'})")
