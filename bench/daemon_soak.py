@@ -181,7 +181,7 @@ def main(argv=None):
     print(f"switches {r['switches']} (expected {r['expected']:.0f}, 95 % interval {lo:.0f}..{hi:.0f}: "
           f"{'inside' if r['in_interval'] else 'OUTSIDE'})")
     print(f"record: {r['switches_in_file']} switches and {r['counts_in_file']} count changes read back "
-          f"from the {r['file_mib']:.1f} MiB MCAP ({'none lost' if r['switches_in_file'] == r['switches'] else 'LOST'})")
+          f"from the {r['file_mib']:.1f} MiB MCAP ({'no file' if args.no_record else 'none lost' if r['switches_in_file'] == r['switches'] else 'LOST'})")
     print(f"RSS {r['rss_start_mib']:.1f} MiB at the start of the hour, {r['rss_end_mib']:.1f} MiB at its end "
           f"({r['rss_end_mib'] - r['rss_start_mib']:+.1f} MiB); {r['cpu_s']:.0f} s CPU, {r['wall_s']:.0f} s wall")
 
