@@ -5,9 +5,11 @@ every edge, no beta, boats spread evenly. The boats are simulated
 kinematically (straight to their commanded task at 0.2 m/s, no physics),
 so arrivals, transits and re-tasking happen as in the tank; telemetry at
 1 Hz per boat, staggered. Per frame, in the daemon's order: allocator
-``advance(t)``, then the frame's poses (one ``update_poses``; and, in a
-second run of the same configuration, one ``update_pose`` per boat, the
-daemon's call today) and telemetry, then ``fleet.tick(t)``. Timed: ``advance`` alone, and the whole
+``advance(t)``, then the frame's poses (one ``update_poses`` of arrays; and,
+in a second run of the same configuration, the daemon's own intake: the bus
+``MocapFrame``'s pose tuples, as the mocap bridge builds them, through the
+allocation component's ``frame_to_fleet``) and telemetry, then
+``fleet.tick(t)``. Timed: ``advance`` alone, and the whole
 middle of the data path (poses -> X -> decisions), both as this thread's CPU
 time (``time.thread_time_ns``: the work, free of preemption by other jobs on
 a shared machine) and the frame's wall time (what preemption adds; the load
@@ -22,12 +24,15 @@ import os
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from drivers.bus.messages import Pose  # noqa: E402
 from ground_station.daemon.allocator import Allocator  # noqa: E402
+from ground_station.daemon.components.allocation import body_lut, frame_to_fleet  # noqa: E402
 from ground_station.daemon.fleet import Fleet  # noqa: E402
 from ground_station.mission.loader import load_mission  # noqa: E402
 from ground_station.mission.synthetic import ring_mission  # noqa: E402
@@ -41,9 +46,10 @@ TASKS = (4, 20, 100)
 TARGET_US = 1000.0
 
 
-def run(template, n_boats, n_tasks, seconds, k, seed, per_boat=False):
-    """One configuration; ``per_boat``: the frame's poses go in as one ``update_pose`` call per
-    boat (what the daemon's ``on_pose`` does today) instead of one ``update_poses``."""
+def run(template, n_boats, n_tasks, seconds, k, seed, daemon=False):
+    """One configuration; ``daemon``: the frame's poses go in as the daemon's allocation
+    takes them (a tuple of bus ``Pose`` tuples through ``frame_to_fleet``, body ids 1..N)
+    instead of one ``update_poses`` of arrays."""
     mission = ring_mission(template, n_tasks, n_boats, k)
     fleet = Fleet(mission, CAPTURE_M)
     task_xy = fleet.task_xy_m
@@ -51,7 +57,8 @@ def run(template, n_boats, n_tasks, seconds, k, seed, per_boat=False):
     pos = task_xy[home].copy()
     goal = home.copy()
     ids = np.arange(n_boats)
-    id_list = ids.tolist()
+    bodies = (ids + 1).tolist()
+    lut = body_lut([SimpleNamespace(rigid_body_id=b) for b in bodies])
     tel_phase = (ids * FRAME_HZ) // n_boats            # staggered 1 Hz telemetry
     status = {"state": 2}
     step = SPEED_MPS / FRAME_HZ
@@ -74,14 +81,16 @@ def run(template, n_boats, n_tasks, seconds, k, seed, per_boat=False):
         move = dist > 0.05
         pos[move] += d[move] * (np.minimum(step, dist[move]) / dist[move])[:, None]
         heard = np.flatnonzero(tel_phase == f % FRAME_HZ).tolist()
+        if daemon:             # the bus frame, as the mocap bridge builds it (not timed)
+            poses = tuple([Pose(b, x, y, 0.0, True)
+                           for b, x, y in zip(bodies, pos[:, 0].tolist(), pos[:, 1].tolist())])
         v0 = fleet.version
         w0 = wall()
         t0 = clock()
         decisions = alloc.advance(t)
         t1 = clock()
-        if per_boat:
-            for b, x, y in zip(id_list, pos[:, 0].tolist(), pos[:, 1].tolist()):
-                fleet.update_pose(b, x, y, 0.0, t)
+        if daemon:
+            frame_to_fleet(fleet, lut, poses, t)
         else:
             fleet.update_poses(ids, pos[:, 0], pos[:, 1], t)
         for b in heard:
@@ -115,22 +124,24 @@ def main(argv=None):
           "CPU microseconds per frame (wall p99: the same frames on the wall clock); load average "
           + " ".join(f"{v:.1f}" for v in os.getloadavg()) + f" on {os.cpu_count()} cores")
     print("frame = allocator advance + the frame's poses into the fleet (one update_poses call) + telemetry + "
-          "tick; per-boat = the same with one update_pose call per boat, as the daemon's on_pose does today")
+          "tick; daemon = the same with the poses as the bus frame's tuples through the allocation's "
+          "frame_to_fleet, as the daemon takes them")
     print(f"{'boats':>6} {'tasks':>5} {'switch/s':>9} {'chg/frm':>8} {'adv p50':>8} {'adv p99':>8} "
-          f"{'frame p50':>9} {'frame p99':>9} {'max':>8} {'p99/boat':>9} {'wall p99':>9} {'per-boat p99':>12}")
+          f"{'frame p50':>9} {'frame p99':>9} {'max':>8} {'p99/boat':>9} {'wall p99':>9} {'daemon p99':>10}")
     rows = []
     for n in BOATS:
         for m in TASKS:
             r = run(template, n, m, a.seconds, a.k, a.seed)
-            r["per_boat_p99"] = run(template, n, m, a.seconds, a.k, a.seed, per_boat=True)["p99"]
+            r["daemon_p99"] = run(template, n, m, a.seconds, a.k, a.seed, daemon=True)["p99"]
             rows.append(r)
             print(f"{n:>6} {m:>5} {r['switch_per_s']:>9.2f} {r['changes_per_frame']:>8.3f} {r['adv_p50']:>8.1f} "
                   f"{r['adv_p99']:>8.1f} {r['p50']:>9.1f} {r['p99']:>9.1f} {r['max']:>8.0f} "
-                  f"{r['p99'] / n:>9.3f} {r['wall_p99']:>9.0f} {r['per_boat_p99']:>12.1f}", flush=True)
+                  f"{r['p99'] / n:>9.3f} {r['wall_p99']:>9.0f} {r['daemon_p99']:>10.1f}", flush=True)
     at = {(r["boats"], r["tasks"]): r for r in rows}
     big = at[(1000, 100)]
     print(f"1,000 boats, 100 tasks: frame p99 {big['p99']:.0f} us CPU = {big['p99'] / TARGET_US:.2f} x the 1 ms "
-          f"target (wall p99 {big['wall_p99']:.0f} us; per-boat pose calls {big['per_boat_p99']:.0f} us)")
+          f"target (wall p99 {big['wall_p99']:.0f} us; the daemon's intake {big['daemon_p99']:.0f} us = "
+          f"{big['daemon_p99'] / TARGET_US:.2f} x)")
     print("growth of the frame p99 (linear in the boats would be 10x per step of 10x boats):")
     for m in TASKS:
         g = [at[(n, m)]["p99"] for n in BOATS]

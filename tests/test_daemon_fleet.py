@@ -242,3 +242,29 @@ def test_every_change_bumps_the_version_and_names_its_tasks(tank):
     assert fleet.version == v + 1 and fleet.changed_s == clock.t_s
     assert fleet.take_dirty() == {0, 3}
     assert math.isclose(fleet.changed_s, clock.t_s)
+
+
+def test_a_whole_bus_frame_goes_into_the_fleet_in_one_call(tank):
+    """The allocation's intake (frame_to_fleet): the bus frame's pose tuples land on the boats
+    their rigid bodies name; an untracked pose, an unknown body and a negative id change nothing."""
+    from drivers.bus.messages import Pose
+    from ground_station.daemon.components.allocation import body_lut, frame_to_fleet
+
+    fleet = Fleet(tank, CAPTURE_M)
+    lut = body_lut(tank.boats)
+    ids = {b.name: b.rigid_body_id for b in tank.boats}
+    x0, y0 = xy(tank, 0)
+    x2, y2 = xy(tank, 2)
+    poses = (Pose(ids["boat1"], x0, y0, 0.0, True), Pose(ids["boat3"], x2, y2, 1.0, True),
+             Pose(ids["boat2"], x2, y2, 0.0, False),            # untracked: no pose taken
+             Pose(999, x2, y2, 0.0, True), Pose(-1, x2, y2, 0.0, True))
+    frame_to_fleet(fleet, lut, poses, 0.5)
+    frame_to_fleet(fleet, lut, (), 0.5)                          # an empty frame: nothing
+    for b in fleet.boats:
+        fleet.update_telemetry(b, CIRCLING, 0.5)
+    fleet.tick(0.5)
+    assert fleet.counted_at("boat1") == 0 and fleet.counted_at("boat3") == 2
+    assert fleet.counted_at("boat2") is None and fleet.counted_at("boat4") is None
+    assert fleet.counts().tolist() == [1, 0, 1, 0]
+    fleet.tick(0.65)                     # 150 ms on: boat1's and boat3's poses are stale
+    assert fleet.state("boat1") == "stale" and fleet.state("boat3") == "stale"

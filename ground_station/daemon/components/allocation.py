@@ -46,6 +46,7 @@ to the radio bridges as ``operator`` orders).
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -69,6 +70,31 @@ STALL_S = SILENT_S            # a gap between two steps longer than this: this p
 
 class DaemonError(FlotillaError):
     exit_status = 2
+
+
+def body_lut(team):
+    """Rigid body id -> boat index (-1: no boat) as an array, for :func:`frame_to_fleet`."""
+    bodies = [b.rigid_body_id for b in team]
+    lut = np.full(max([0, *bodies]) + 1, -1, dtype=np.int64)
+    lut[[i for i in bodies if i >= 0]] = [k for k, i in enumerate(bodies) if i >= 0]
+    return lut
+
+
+def frame_to_fleet(fleet, lut, poses, t_s):
+    """A bus :class:`~drivers.bus.MocapFrame`'s poses (``(body_id, x_m, y_m, yaw_rad, valid)``
+    tuples) into ``fleet`` at ``t_s`` in one :meth:`Fleet.update_poses` call: the valid poses
+    of the bodies ``lut`` (:func:`body_lut`) names. The tuples are flattened with
+    ``np.fromiter`` (a third of what ``np.array`` of the tuples costs at 1,000 bodies)."""
+    n = len(poses)
+    if not n:
+        return
+    a = np.fromiter(itertools.chain.from_iterable(poses), dtype=float, count=5 * n).reshape(n, 5)
+    body = a[:, 0].astype(np.int64)
+    inside = (body >= 0) & (body < len(lut))
+    ix = np.where(inside, lut[np.where(inside, body, 0)], -1)
+    keep = (ix >= 0) & (a[:, 4] > 0)
+    if keep.any():
+        fleet.update_poses(ix[keep], a[keep, 1], a[keep, 2], t_s)
 
 
 def daemon_settings(mission):
@@ -97,9 +123,7 @@ class AllocationComponent:
         names = [b.name for b in team]
         self.boat_of_body = {b.rigid_body_id: b.name for b in team}
         # rigid body id -> boat index, as an array: a frame's poses go to the fleet in one call
-        bodies = [b.rigid_body_id for b in team]
-        self._body_lut = np.full(max([0, *bodies]) + 1, -1, dtype=np.int64)
-        self._body_lut[[i for i in bodies if i >= 0]] = [k for k, i in enumerate(bodies) if i >= 0]
+        self._body_lut = body_lut(team)
         self.fleet = Fleet(mission, mission.circle_radius_m + cfg["capture_margin_m"],
                            stale_s=cfg["pose_stale_s"], lost_s=cfg["pose_lost_s"],
                            policy=self.policy, boats=names)
@@ -175,15 +199,8 @@ class AllocationComponent:
     def _inputs(self, now):
         fleet, lut = self.fleet, self._body_lut
         for _key, msg in self._mocap.drain():
-            if type(msg) is not MocapFrame or not msg.poses:
-                continue
-            a = np.array(msg.poses, dtype=float)          # body_id, x_m, y_m, yaw_rad, valid
-            body = a[:, 0].astype(np.int64)
-            inside = (body >= 0) & (body < len(lut))
-            ix = np.where(inside, lut[np.where(inside, body, 0)], -1)
-            keep = (ix >= 0) & (a[:, 4] > 0)
-            if keep.any():
-                fleet.update_poses(ix[keep], a[keep, 1], a[keep, 2], now)
+            if type(msg) is MocapFrame:
+                frame_to_fleet(fleet, lut, msg.poses, now)
         if self.onboard is not None:
             self.onboard.take_reports(now)     # before the telemetry that may follow a switch
         for key, msg in self._tel.drain():
