@@ -32,6 +32,7 @@ machine preemption lands in the tail.
 """
 
 import argparse
+import multiprocessing
 import os
 import sys
 import tempfile
@@ -47,7 +48,8 @@ sys.path.insert(0, str(ROOT))
 import ground_station.daemon.hardware as hw  # noqa: E402
 from ground_station.daemon.station import DaemonStation  # noqa: E402
 from ground_station.mission.loader import load_mission  # noqa: E402
-from ground_station.recorder import Record  # noqa: E402
+from ground_station.daemon.tlog import tlog_path  # noqa: E402
+from ground_station.recorder import StreamingRecord  # noqa: E402
 from hil_tests.wallclock import WallClockWorld  # noqa: E402
 
 TANK = ROOT / "config" / "missions" / "tank_experiment.yaml"
@@ -69,12 +71,12 @@ class _Probe:
 class _TimedSerial:
     """The station's serial port, timestamping each write that carries a pose relay."""
 
-    def __init__(self, ser, probe):
-        self._ser, self._probe = ser, probe
+    def __init__(self, ser, probe, carried):
+        self._ser, self._probe, self._carried = ser, probe, carried
 
     def write(self, data):
         if POSE_RELAY_ID in bytes(data):
-            self._probe.written.append((time.monotonic(), self._probe.last_taken))
+            self._probe.written.append((time.monotonic(), self._carried()))
         return self._ser.write(data)
 
     def __getattr__(self, name):
@@ -119,29 +121,83 @@ def _instrument_world(world, probe):
     core.handle = handle_frame
 
 
-def measure(seconds, step_s, seed=3):
-    """One hardware-path run of ``seconds`` against a fresh wall-clock HIL; latencies in ms."""
-    tank = load_mission(TANK)
-    world = WallClockWorld(tank, seed=seed, free_ports=True, external_station=True, transport="unicast")
+class _HilThread:
+    """The wall-clock HIL stepped in a thread of this process (it shares the interpreter
+    lock with the daemon, as in tests/test_daemon_hardware.py)."""
+
+    def __init__(self, seed):
+        self.world = WallClockWorld(load_mission(TANK), seed=seed, free_ports=True,
+                                    external_station=True, transport="unicast")
+        self.probe = _Probe()
+        _instrument_world(self.world, self.probe)
+        self.port, self.command_port = self.world.station_module.port, self.world.publisher.command_port
+        self.key = self.world.key
+        self._done = threading.Event()
+        self._th = threading.Thread(target=_step_world, args=(self.world, self._done.is_set),
+                                    daemon=True)
+        self._th.start()
+
+    def finish(self):
+        """Stop the world; returns (probe, HIL step overruns)."""
+        self._done.set()
+        self._th.join(timeout=10)
+        overruns = self.world.pacer.overruns if self.world.pacer else 0
+        self.world.shutdown()
+        return self.probe, overruns
+
+
+def _step_world(world, stopped):
+    world.start()
+    k = 0
+    while not stopped():
+        world.pacer.wait(k)
+        world.step()
+        k += 1
+
+
+def _hil_child(conn, seed):
+    world = WallClockWorld(load_mission(TANK), seed=seed, free_ports=True, external_station=True,
+                           transport="unicast")
     probe = _Probe()
     _instrument_world(world, probe)
-    done = threading.Event()
+    conn.send((world.station_module.port, world.publisher.command_port, world.key))
+    _step_world(world, conn.poll)
+    conn.recv()
+    overruns = world.pacer.overruns if world.pacer else 0
+    world.shutdown()
+    conn.send((probe.sent, probe.on_pty, overruns))
+    conn.close()
 
-    def steps():
-        world.start()
-        k = 0
-        while not done.is_set():
-            world.pacer.wait(k)
-            world.step()
-            k += 1
 
-    th = threading.Thread(target=steps, daemon=True)
-    th.start()
+class _HilProcess:
+    """The same world in a child process (forked): the daemon has this interpreter to
+    itself, as on a station computer; ``time.monotonic`` is one clock for both."""
+
+    def __init__(self, seed):
+        ctx = multiprocessing.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_hil_child, args=(child, seed), daemon=True)
+        self._proc.start()
+        self.port, self.command_port, self.key = self._conn.recv()
+
+    def finish(self):
+        self._conn.send("stop")
+        sent, on_pty, overruns = self._conn.recv()
+        self._proc.join(timeout=10)
+        probe = _Probe()
+        probe.sent, probe.on_pty = sent, on_pty
+        return probe, overruns
+
+
+def measure(seconds, step_s, seed=3, hil="process"):
+    """One hardware-path run of ``seconds`` against a fresh wall-clock HIL; latencies in ms."""
+    world = (_HilProcess if hil == "process" else _HilThread)(seed)
+    probe = _Probe()             # the daemon's side: taken, written
     tmp = Path(tempfile.mkdtemp(prefix="flotilla-latency-"))
     text = TANK.read_text()
-    text = text.replace("port: /dev/ttyUSB0", f"port: {world.station_module.port}")
+    text = text.replace("port: /dev/ttyUSB0", f"port: {world.port}")
     text = text.replace("transport: multicast", "transport: unicast")
-    text = text.replace("command_port: 1510", f"command_port: {world.publisher.command_port}")
+    text = text.replace("command_port: 1510", f"command_port: {world.command_port}")
     (tmp / "tank_here.yaml").write_text(text)
     mission = load_mission(tmp / "tank_here.yaml")
     real_step = DaemonStation.step
@@ -149,62 +205,75 @@ def measure(seconds, step_s, seed=3):
 
     def timed_step(self):
         # the station's own port and mocap source, whatever the hardware path wraps them in
-        if not isinstance(self.ser, _TimedSerial):
-            self.ser, self.mocap = _TimedSerial(self.ser, probe), _TimedMocap(self.mocap, probe)
+        if not isinstance(self.radio.ser, _TimedSerial):
+            radio = self.radio        # the relay carries the newest frame the radio bridge took
+            radio.ser = _TimedSerial(radio.ser, probe, lambda: radio.mocap_frame)
+            self.mocap_bridge.source = _TimedMocap(self.mocap_bridge.source, probe)
         n, c0 = len(probe.written), time.thread_time_ns()
         real_step(self)
         if len(probe.written) > n:                       # a pass that relayed
             pass_cpu.append((time.thread_time_ns() - c0) / 1e6)
 
     DaemonStation.step = timed_step
+    # recorded as `flotilla run` records: streamed to an MCAP (50 ms chunks) and a .tlog
+    record = StreamingRecord(str(tmp / "run.mcap"), names={b.system_id: b.name for b in mission.boats},
+                             keep=False)
     try:
-        daemon = hw.run_hardware(mission, Record(), key=world.key, seed=seed, duration_s=seconds,
-                                 step_s=step_s)
+        sup = hw.run_hardware(mission, record, key=world.key, seed=seed, duration_s=seconds,
+                              step_s=step_s, tlog=tlog_path(str(tmp / "run.mcap")))
     finally:
         DaemonStation.step = real_step
-        done.set()
-        th.join(timeout=10)
-        overruns = world.pacer.overruns if world.pacer else 0
-        world.shutdown()
+        record.close()
+        hil_probe, overruns = world.finish()
     time.sleep(0.05)
-    n = min(len(probe.written), len(probe.on_pty))
+    sent, on_pty = hil_probe.sent, hil_probe.on_pty
+    n = min(len(probe.written), len(on_pty))
     rows = []
-    for (t_w, frame), t_p in zip(probe.written[:n], probe.on_pty[:n]):
-        if frame is None or frame not in probe.sent:
+    for (t_w, frame), t_p in zip(probe.written[:n], on_pty[:n]):
+        if frame is None or frame not in sent:
             continue
-        rows.append((probe.sent[frame], probe.taken[frame], t_w, t_p))
+        rows.append((sent[frame], probe.taken[frame], t_w, t_p))
     a = np.array(rows) * 1e3
     return {"step_ms": step_s * 1e3, "relays": len(rows), "written": len(probe.written),
-            "on_pty": len(probe.on_pty), "frames_sent": len(probe.sent), "frames_taken": len(probe.taken),
+            "on_pty": len(on_pty), "frames_sent": len(sent), "frames_taken": len(probe.taken),
             "end_to_end": a[:, 3] - a[:, 0], "wait": a[:, 1] - a[:, 0], "work": a[:, 3] - a[:, 1],
             "write_to_pty": a[:, 3] - a[:, 2], "pass_cpu": np.array(pass_cpu),
-            "acked": daemon.cmds.stats.acked, "hil_overruns": overruns}
+            "acked": sup.daemon.cmds.stats.acked, "hil_overruns": overruns,
+            "woken": sup.wake.by_data}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=20.0, help="mission seconds per step setting (20)")
-    ap.add_argument("--steps-ms", default="10,1", help="daemon pass periods to run, ms (10,1)")
+    ap.add_argument("--seconds", type=float, default=30.0, help="mission seconds per row (30)")
+    ap.add_argument("--steps-ms", default="10", help="daemon timer periods to run, ms (10; e.g. 10,1)")
+    ap.add_argument("--hil", default="process",
+                    help="where the HIL runs: process (a child: the daemon has its interpreter to "
+                         "itself), thread (shares it), or both: process,thread")
     a = ap.parse_args(argv)
     print(f"tank experiment, 4 host boats, wall clock, NatNet unicast on loopback, station XBee on a pty; "
           f"{a.seconds:g} s per row; load average " + " ".join(f"{v:.1f}" for v in os.getloadavg())
           + f" on {os.cpu_count()} cores")
     print("ms per relay: end to end = NatNet frame sent -> relay on the pty; wait = sent -> taken by "
           "the daemon's pass; work = taken -> on the pty; pass CPU = the relaying pass's own CPU time "
-          "(thread time: free of preemption)")
-    print(f"{'step ms':>7} {'relays':>6} {'e2e p50':>8} {'e2e p99':>8} {'e2e max':>8} {'wait p50':>8} "
-          f"{'wait p99':>8} {'work p50':>8} {'work p99':>8} {'work max':>8} {'wr->pty p99':>11} {'pass CPU p50':>12} {'p99':>6}")
-    for step in (float(s) for s in a.steps_ms.split(",")):
-        r = measure(a.seconds, step / 1e3)
-        p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
-        print(f"{step:>7g} {r['relays']:>6d} {p(r['end_to_end'], 50):>8.2f} {p(r['end_to_end'], 99):>8.2f} "
-              f"{r['end_to_end'].max():>8.2f} {p(r['wait'], 50):>8.2f} {p(r['wait'], 99):>8.2f} "
-              f"{p(r['work'], 50):>8.2f} {p(r['work'], 99):>8.2f} {r['work'].max():>8.2f} "
-              f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 50):>12.2f} {p(r['pass_cpu'], 99):>6.2f}", flush=True)
-        if r["relays"] < 0.9 * r["written"]:
-            print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
-        print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays written, "
-              f"{r['on_pty']} on the pty; HIL step overruns {r['hil_overruns']}")
+          "(thread time: free of preemption); woken = passes run because a link had data")
+    print(f"{'HIL':>7} {'step ms':>7} {'relays':>6} {'e2e p50':>8} {'e2e p99':>8} {'e2e max':>8} "
+          f"{'wait p50':>8} {'wait p99':>8} {'work p50':>8} {'work p99':>8} {'wr->pty p99':>11} "
+          f"{'pass CPU p50':>12} {'p99':>6} {'woken':>6} {'load':>5}")
+    for hil in a.hil.split(","):
+        if hil not in ("process", "thread"):
+            ap.error(f"--hil: {hil!r} is not process or thread")
+        for step in (float(s) for s in a.steps_ms.split(",")):
+            r = measure(a.seconds, step / 1e3, hil=hil)
+            p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
+            print(f"{hil:>7} {step:>7g} {r['relays']:>6d} {p(r['end_to_end'], 50):>8.2f} "
+                  f"{p(r['end_to_end'], 99):>8.2f} {r['end_to_end'].max():>8.2f} {p(r['wait'], 50):>8.2f} "
+                  f"{p(r['wait'], 99):>8.2f} {p(r['work'], 50):>8.2f} {p(r['work'], 99):>8.2f} "
+                  f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 50):>12.2f} "
+                  f"{p(r['pass_cpu'], 99):>6.2f} {r['woken']:>6d} {os.getloadavg()[0]:>5.1f}", flush=True)
+            if r["relays"] < 0.9 * r["written"]:
+                print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
+            print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays "
+                  f"written, {r['on_pty']} on the pty; HIL step overruns {r['hil_overruns']}")
     print(f"target: end to end <= {TARGET_MS:g} ms p99")
 
 

@@ -50,6 +50,12 @@ class MocapSource(ABC):
     def rigid_body_names(self):
         """{rigid_body_id: name} as the source describes its bodies."""
 
+    def filenos(self):
+        """File descriptors that turn readable when a frame may be waiting (the sockets
+        of a network source), so an event loop can wait on them and call ``poll(0)``;
+        empty (the default): only ``poll(timeout_s)`` waits for frames."""
+        return ()
+
     @property
     def stats(self):
         """Counters: frames received, dropped by reason."""

@@ -47,6 +47,9 @@ class NatNetSource(MocapSource):
     def close(self):
         self.client.close()
 
+    def filenos(self):
+        return self.client.filenos()
+
     @property
     def rigid_body_names(self):
         return self.client.rigid_body_names

@@ -288,6 +288,11 @@ class NatNetClient:
         self.stats["datagrams"] += 1
         return (data,)
 
+    def filenos(self):
+        """The sockets' file descriptors (data, then command; empty before :meth:`connect`):
+        an event loop may wait on them and call ``poll(0)`` when one is readable."""
+        return tuple(s.fileno() for s in (self._data, self._cmd) if s is not None)
+
     @property
     def rigid_body_names(self):
         return self.model_defs.rigid_body_names

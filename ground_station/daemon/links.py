@@ -19,12 +19,17 @@ path hands it its in-memory endpoints unchanged):
   worth sending fresh, and the command manager resends a command until the
   boat acknowledges it.
 * :class:`ReconnectingMocap`: a MocapSource whose :meth:`~ReconnectingMocap.poll`
-  never waits (it hands over the frames its task received). The task polls
-  the real source in a worker thread (the NatNet client waits on its
-  sockets with ``select``); no frame for ``quiet_s`` (0.5 s, 60 frames at
-  Motive's 120 Hz) or an error takes it down: the source is closed and a new
-  one connected (a fresh handshake: a restarted Motive streams to clients
-  that said hello again).
+  never waits (it hands over the frames its task received). A source with
+  sockets (``filenos()``: the NatNet client's) is read by the event loop the
+  moment a datagram arrives (a reader on each socket, ``poll(0)`` until it
+  is empty); any other source is polled in a worker thread. No frame for
+  ``quiet_s`` (0.5 s, 60 frames at Motive's 120 Hz) or an error takes it
+  down: the source is closed and a new one connected (a fresh handshake: a
+  restarted Motive streams to clients that said hello again).
+
+Both call ``on_data()`` (when set: the supervisor's wake-up) as soon as new
+bytes or frames are waiting, so the station's pass that takes them runs at
+once rather than at its next 10 ms deadline.
 
 Backoff (:class:`Backoff`): attempt n waits ``min(cap_s, base_s * 2**n)``
 scaled by a uniform draw in [0.5, 1) from a seeded generator (jitter: two
@@ -97,6 +102,7 @@ class _Reconnecting:
         self.attempts = 0
         self.down_reason = None
         self._down = None           # future: resolved by the reader/writer when the link fails
+        self.on_data = None         # callable: new bytes or frames are waiting (wakes the loop)
 
     def _event(self, event, line, **fields):
         self.record.add("/daemon/link", self.clock.now_us, link=self.kind, name=self.name,
@@ -281,6 +287,8 @@ class ReconnectingSerial(_Reconnecting):
             over = len(self._rx) - RX_LIMIT
             self.rx_dropped += over
             del self._rx[:over]
+        if self.on_data is not None:
+            self.on_data()
 
     def _drain(self):
         try:
@@ -312,6 +320,9 @@ class ReconnectingMocap(_Reconnecting, MocapSource):
         self._src = None
         self._frames = deque(maxlen=FRAMES_KEPT)
         self._names = {}
+        self._loop = None
+        self._reading = ()               # the source's sockets the loop reads while up
+        self._last_frame_s = None
         self.frames = 0
         self._stats_before = {"frames": 0, "dropped": {}}
 
@@ -379,16 +390,68 @@ class ReconnectingMocap(_Reconnecting, MocapSource):
             if frames:
                 self.frames += len(frames)
                 self._frames.extend(frames)
+                if self.on_data is not None:
+                    self.on_data()
                 return None
             if self.clock.monotonic() - start_s > self.quiet_s:
                 return f"no frame in {self.quiet_s:g} s"
 
     async def _serve_until_down(self):
+        fds = tuple(self._src.filenos()) if self._src is not None else ()
+        if fds:
+            return await self._serve_reading(fds)
         while True:
             why = await self._next_frame()
             if why is not None:
                 self.up = False
                 return why
+
+    async def _serve_reading(self, fds):
+        """Read the source whenever one of its sockets is readable (in the loop's thread:
+        no hand-off between threads for a frame); down after ``quiet_s`` without a frame
+        or on an error."""
+        loop = self._loop = asyncio.get_running_loop()
+        self._down = loop.create_future()
+        self._last_frame_s = self.clock.monotonic()
+        self._reading = fds
+        for fd in fds:
+            loop.add_reader(fd, self._on_readable)
+        try:
+            while True:
+                left = self._last_frame_s + self.quiet_s - self.clock.monotonic()
+                if left <= 0:
+                    self.up = False
+                    return f"no frame in {self.quiet_s:g} s"
+                try:
+                    return await asyncio.wait_for(asyncio.shield(self._down), left)
+                except TimeoutError:
+                    continue
+        finally:
+            self._stop_reading()
+
+    def _on_readable(self):
+        n = 0
+        try:
+            while n < FRAMES_KEPT:
+                frame = self._src.poll(0.0)
+                if frame is None:
+                    break
+                self._frames.append(frame)
+                n += 1
+        except (FlotillaError, OSError) as err:
+            self._fail(f"poll failed: {err}")
+            return
+        if n:
+            self.frames += n
+            self._last_frame_s = self.clock.monotonic()
+            if self.on_data is not None:
+                self.on_data()
+
+    def _stop_reading(self):
+        if self._reading and self._loop is not None:
+            for fd in self._reading:
+                self._loop.remove_reader(fd)
+        self._reading = ()
 
     async def _reopen(self):
         """Connect a new source; up only once a frame comes through it."""
@@ -408,6 +471,7 @@ class ReconnectingMocap(_Reconnecting, MocapSource):
         return None
 
     def _teardown(self):
+        self._stop_reading()
         if self._src is not None:
             with contextlib.suppress(Exception):
                 self._src.close()

@@ -6,7 +6,11 @@ endpoint: this code does not know which), API frames from
 ``drivers.mavlink.link.MavlinkEndpoint`` (signed when ``radio.signing``):
 
 * the motion-capture poses of every boat, relayed as FLOTILLA_POSE_RELAY
-  broadcasts at ``radio.pose_rate_hz`` (only poses fresher than 0.1 s);
+  broadcasts at ``radio.pose_rate_hz`` (only poses fresher than 0.1 s); with
+  :attr:`RadioBridge.relay_on_frame` (the wall clock, where a pass runs when a
+  frame arrives) the relay due goes out from the pass that takes the next
+  frame, so it carries a frame taken a moment ago, not one up to a frame
+  period old (at most ``relay_grace_s`` late: two frame periods);
 * the GCS HEARTBEAT at ``radio.heartbeat_hz``;
 * commands: :meth:`send` (a unicast with a frame id whose TX status is
   tracked, or a broadcast to system 0);
@@ -36,6 +40,7 @@ from ground_station.errors import FlotillaError
 
 SIGNING_EPOCH_S = 1.8e9          # lockstep signing clock: fixed Unix time + simulated time
 POSE_FRESH_S = 0.1               # only poses newer than this are relayed
+RELAY_GRACE_FRAMES = 2           # relay_on_frame: a due relay waits for a frame this many periods
 
 
 class FleetNotReady(FlotillaError):
@@ -127,6 +132,8 @@ class RadioBridge:
         self.bodies_seen = set()
         self.mocap_frame = 0        # the newest mocap frame number taken (the relay's `frame`)
         self.next_pose_s = 0.0
+        self.relay_on_frame = False      # True: a due relay waits for the pass taking a new frame
+        self.relay_grace_s = RELAY_GRACE_FRAMES / mission.mocap["rate_hz"]
         self.next_hb_s = 0.0
         self._frame_id = 0
         self._frame_boat = {}    # frame id of a unicast -> boat name
@@ -181,8 +188,11 @@ class RadioBridge:
             self._write_frame(XF.at_command(0x52, "SH"))
             self.at_sent_s = now
         self._read(now)
-        self._mocap(now)
-        if now + 1e-9 >= self.next_pose_s:
+        taken = self._mocap(now)
+        due = now + 1e-9 >= self.next_pose_s
+        if due and self.relay_on_frame and not taken and now < self.next_pose_s + self.relay_grace_s:
+            due = False          # the pass that takes the next frame relays it
+        if due:
             self._relay(now)
             self.next_pose_s += self.pose_period_s
             if self.next_pose_s <= now:
@@ -206,10 +216,13 @@ class RadioBridge:
         """A MAVLink message from a boat (subclasses)."""
 
     def _mocap(self, now):
+        """Take every frame waiting; returns how many."""
+        taken = 0
         while True:
             frame = self.mocap.poll(0.0)
             if frame is None:
-                return
+                return taken
+            taken += 1
             self.stats.mocap_frame(frame.frame_number)
             # one record a frame, columns per boat: a pose each would be 6,000
             # records a second for 50 boats at 120 Hz

@@ -16,8 +16,14 @@ the wall clock on a tank; it does not know which):
 
 One :meth:`step`: the bus delivers what was published in the last step,
 then the mocap bridge, the radio bridge and the allocation each take a
-step. The same components run as separate processes on the Zenoh bus
-(``flotilla component``, docs/daemon.md "Processes").
+step. With ``relay_on_frame`` (the hardware path, whose supervisor runs a
+pass as soon as a frame arrives) the frames the mocap bridge took are
+delivered at once, inside the pass, and the pose relay due waits for the
+pass that takes a new frame (:attr:`RadioBridge.relay_on_frame`): frame in
+to relay bytes in one pass. Off in lockstep, where every hop costs a step
+and a run replays as before. The same components run as separate
+processes on the Zenoh bus (``flotilla component``, docs/daemon.md
+"Processes").
 
 The mission starts the moment the fleet is ready (every rigid body seen,
 every boat heard, the station's module answering, every boat at a task):
@@ -137,12 +143,13 @@ class DaemonStation:
 
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
                  duration_s=None, policy=None, transit_aware=None, ready_timeout_s=None,
-                 module="xbee-802.15.4", boats=None, signing_clock=None, tlog=None, wire=False):
+                 module="xbee-802.15.4", boats=None, signing_clock=None, tlog=None, wire=False,
+                 relay_on_frame=False):
         """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
         ``daemon`` section (``flotilla run`` flags override it). ``serial``: the station's
         port, or with several radios a list of ports (radio 0 first). ``tlog``: a path for
         the radio's raw MAVLink stream (:mod:`.tlog`), a list of paths (one per radio), or
-        None."""
+        None. ``relay_on_frame``: see the module docstring."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         self.mission = mission
@@ -181,6 +188,9 @@ class DaemonStation:
         if n_radios > 1:            # mission order, whatever radio carries each
             self._boats = {b.name: self._boats[b.name] for b in mission.boats}
         self._poses = self.radio.poses if n_radios == 1 else _MergedPoses(self.radios)
+        self.relay_on_frame = bool(relay_on_frame)
+        for r in self.radios:
+            r.relay_on_frame = self.relay_on_frame
         self.onboard = self.allocation.onboard           # under switching: onboard, else None
         self.operator = self.allocation.operator         # the desk: OperatorDesk.submit
         self.recording = DaemonRecording(self, tlog)     # rates, link statistics, the .tlogs
@@ -190,6 +200,8 @@ class DaemonStation:
         try:
             for c in self.components:
                 c.step()                # the allocation drains the operator desk at its step's end
+                if c is self.mocap_bridge and self.relay_on_frame:
+                    self.bus.step()     # the frames just taken, to the radio bridges in this pass
         except FleetNotReady:
             if len(self.radios) == 1:
                 raise

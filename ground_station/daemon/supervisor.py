@@ -7,7 +7,11 @@ here): one task per link (:mod:`ground_station.daemon.links`: the station's
 XBee serial port, the Motive stream), each reconnecting with backoff on its
 own, and one task that steps the :class:`~ground_station.daemon.station.DaemonStation`
 every ``step_s`` (10 ms) at absolute deadlines k * step_s (a late pass
-never turns into drift). Nothing outlives the group: when the loop ends
+never turns into drift), and also at once whenever a link has new data
+(a mocap frame queued, bytes from the serial port: the links' ``on_data``),
+so a frame is taken, and the pose relay due goes out, in the pass woken by
+its arrival instead of up to 10 ms later. Such a pass does not use up a
+deadline: the timer passes go on at k * step_s. Nothing outlives the group: when the loop ends
 (the mission finished, a signal, the time limit) the link tasks are
 cancelled and their ports closed; when any task fails, the others are
 cancelled and the error comes out as the one line it carries.
@@ -53,6 +57,47 @@ def _leaf(exc):
     return exc
 
 
+class _Wake:
+    """The loop's alarm: its next deadline or data from a link, whichever comes first."""
+
+    def __init__(self):
+        self.pending = False        # data came while no one waited (during a pass)
+        self.by_data = 0            # passes woken by data
+        self._waiter = None
+
+    def data(self):
+        """A link has new data (called from the event loop: the links' callbacks)."""
+        self.pending = True
+        w = self._waiter
+        if w is not None and not w.done():
+            w.set_result(True)
+
+    @staticmethod
+    def _ring(w):
+        if not w.done():
+            w.set_result(False)
+
+    async def until(self, delay_s):
+        """Wait ``delay_s`` seconds at most; True when data woke it first (or was waiting)."""
+        if self.pending or delay_s <= 0:
+            woke = self.pending and delay_s > 0
+            self.pending = False
+            await asyncio.sleep(0)       # the links' callbacks run before the next pass
+            self.by_data += woke
+            return woke
+        loop = asyncio.get_running_loop()
+        w = self._waiter = loop.create_future()
+        alarm = loop.call_later(delay_s, self._ring, w)
+        try:
+            woke = await w
+        finally:
+            alarm.cancel()
+            self._waiter = None
+        self.pending = False
+        self.by_data += woke
+        return woke
+
+
 class Supervisor:
     """Run ``daemon`` over ``links`` (objects with ``start()``, ``run()``, ``close()``,
     ``up``, ``name``: :mod:`~ground_station.daemon.links`) on ``clock`` (``.monotonic()``).
@@ -73,6 +118,9 @@ class Supervisor:
         self.stop = stop
         self.stopped_by = None
         self.late_steps = 0             # passes that began more than one step late
+        self.wake = _Wake()
+        for link in self.links:
+            link.on_data = self.wake.data
         self._signals = 0
         self._ready_sent = False
         self._next_status_s = 0.0
@@ -138,15 +186,17 @@ class Supervisor:
             self._restore(loop, saved)
 
     async def _until(self, k):
-        """Sleep until step k's deadline (at once, yielding to the links, when late)."""
+        """Wait for step k's deadline (at once, yielding to the links, when late) or for
+        new data from a link; True when the data came first (the deadline still stands)."""
         delay = k * self.step_s - self.clock.monotonic()
         if delay < -self.step_s:
             self.late_steps += 1
-        await asyncio.sleep(delay if delay > 0 else 0)
+        return await self.wake.until(delay)
 
     async def _steps(self, link_tasks):
         d = self.daemon
         k = 0
+        woke = False
         try:
             while not d.done and self.clock.monotonic() < self.limit_s and not self._stopping():
                 try:
@@ -159,8 +209,9 @@ class Supervisor:
                     await self._hold_all(k)
                     raise
                 self._report(k)
-                k += 1
-                await self._until(k)
+                if not woke:
+                    k += 1                      # this pass was deadline k's
+                woke = await self._until(k)
             if self._stopping() and not d.done:
                 await self._hold_all(k)
         finally:
@@ -179,16 +230,18 @@ class Supervisor:
         elif d.finished_s is None:
             d.duration_s = max(0.0, now - d.started_s)   # the station's own end: holds, phase
         end_s = now + HOLD_S
+        woke = False
         while self._signals < 2 and self.clock.monotonic() < end_s:
             try:
                 d.step()
             except FlotillaError:
                 break
-            k += 1
+            if not woke:
+                k += 1
             if d.done or (d.finished_s is None and not any(d.cmds.pending(b.system_id)
                                                             for b in d.boats.values())):
                 break
-            await self._until(k)
+            woke = await self._until(k)
         left = [b.name for b in d.boats.values() if d.cmds.pending(b.system_id)]
         self.say("every boat held" if not left else
                  f"holds not acknowledged by {', '.join(left)} in {HOLD_S:g} s "
