@@ -351,10 +351,14 @@ class WallClockWorld(WorldBookkeeping):
         if self.station_link is not None:
             os.unlink(self.station_link)
 
-    def replug_station(self):
+    def replug_station(self, **settings):
         """Plugged back: a fresh module (same address and settings) on a new pty, named
-        again by ``station_link``. For an external station (it opens the link itself)."""
-        self.station_module = self._module(*self._station_args)
+        again by ``station_link``. For an external station (it opens the link itself).
+        ``settings`` (``channel``, ``pan_id``, ``api_mode``, ``baud``, as in
+        ``simulation.station_radio``) make it come back otherwise, as a module
+        reconfigured or swapped for a spare while it was away."""
+        cls, address, radio, over, api = self._station_args
+        self.station_module = self._module(cls, address, radio, {**over, **settings}, api)
         if self.station_link is not None:
             self._link_station()
 

@@ -29,7 +29,10 @@ path hands it its in-memory endpoints unchanged):
 
 Both call ``on_data()`` (when set: the supervisor's wake-up) as soon as new
 bytes or frames are waiting, so the station's pass that takes them runs at
-once rather than at its next 10 ms deadline.
+once rather than at its next 10 ms deadline, and ``on_reconnect()`` (when
+set) once they are up again after an outage: the radio bridge then checks
+that the XBee it finds behind the port is set as the one before
+(:mod:`.module_check`).
 
 Backoff (:class:`Backoff`): attempt n waits ``min(cap_s, base_s * 2**n)``
 scaled by a uniform draw in [0.5, 1) from a seeded generator (jitter: two
@@ -103,6 +106,7 @@ class _Reconnecting:
         self.down_reason = None
         self._down = None           # future: resolved by the reader/writer when the link fails
         self.on_data = None         # callable: new bytes or frames are waiting (wakes the loop)
+        self.on_reconnect = None    # callable: the link is up again after an outage
 
     def _event(self, event, line, **fields):
         self.record.add("/daemon/link", self.clock.now_us, link=self.kind, name=self.name,
@@ -115,6 +119,8 @@ class _Reconnecting:
         self.down_reason = None
         if attempt is not None:
             self._event("up", f"{self.name}: back up after {attempt} attempt(s)", attempt=attempt)
+            if self.on_reconnect is not None:
+                self.on_reconnect()
 
     def _fail(self, reason):
         """Called from the I/O callbacks: the link is down (the task reconnects)."""

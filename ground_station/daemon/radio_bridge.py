@@ -18,7 +18,10 @@ endpoint: this code does not know which), API frames from
 
 Readiness, one clear line per problem instead of a hang: the station's own
 module must answer an AT command (a module in transparent mode, AP=0, does
-not); every boat's rigid body must be seen by the mocap; every boat must be
+not), and when its port comes back (:meth:`RadioBridge.port_reconnected`) it
+is asked again, and its API mode, channel and PAN id compared with the
+start's (:mod:`.module_check`): a module that came back otherwise makes
+the bridge not ready, with one line saying what changed; every boat's rigid body must be seen by the mocap; every boat must be
 heard from the address the mission gives (a boat whose radio has a 16-bit
 address MY != FFFE arrives as RX16 and is named; a wrong ``xbee_address``
 gets TX status "no ACK").
@@ -37,6 +40,8 @@ from drivers.xbee import frames as XF
 from drivers.xbee.decoder import FrameDecoder
 from drivers.xbee.link import tx_frame_data
 from ground_station.errors import FlotillaError
+
+from .module_check import FRAME_IDS, ModuleCheck
 
 SIGNING_EPOCH_S = 1.8e9          # lockstep signing clock: fixed Unix time + simulated time
 POSE_FRESH_S = 0.1               # only poses newer than this are relayed
@@ -140,7 +145,10 @@ class RadioBridge:
         self.ready_timeout_s = float(ready_timeout_s)
         self.at_answered = False
         self.at_sent_s = None
+        self.module_check = ModuleCheck(radio["api_mode"])
+        self.say = None              # optional: one line for the operator (the module check's)
         self.ready = False
+        self.was_ready = False
         self.suppress = {"heartbeat": False, "poses": False}
         self.stats = StationStats()
 
@@ -185,9 +193,13 @@ class RadioBridge:
         """One pass at the clock's current time: read, relay, heartbeat, then :meth:`tick`."""
         now = self.clock.monotonic()
         if self.at_sent_s is None:
-            self._write_frame(XF.at_command(0x52, "SH"))
+            for cmd in self.module_check.first_queries():
+                self._ask(cmd)
             self.at_sent_s = now
         self._read(now)
+        got = self.module_check.step(now, self._ask)
+        if got is not None:
+            self._module_event(*got)
         taken = self._mocap(now)
         due = now + 1e-9 >= self.next_pose_s
         if due and self.relay_on_frame and not taken and now < self.next_pose_s + self.relay_grace_s:
@@ -203,8 +215,26 @@ class RadioBridge:
                 self.stats.heartbeats_sent += 1
             self.next_hb_s += self.hb_period_s
         self.tick(now)
-        if not self.ready and now >= self.ready_timeout_s:
+        if self.ready:
+            self.was_ready = True
+        elif not self.was_ready and now >= self.ready_timeout_s:
             self.check_ready(now)
+
+    def port_reconnected(self):
+        """The serial port was reopened (a link's ``on_reconnect``): check the module again."""
+        self.module_check.port_back()
+
+    def _ask(self, cmd):
+        self._write_frame(XF.at_command(FRAME_IDS[cmd], cmd))
+
+    def _module_event(self, event, line, changed):
+        self.record.add("/daemon/module", self.clock.now_us, event=event, line=line,
+                        changed={k: list(v) for k, v in changed.items()},
+                        settings=dict(self.module_check.reference))
+        if self.module_check.problem is not None:
+            self.ready = False
+        if self.say is not None:
+            self.say(line)
 
     def tick(self, now):
         """What decides and sends commands (subclasses)."""
@@ -273,6 +303,7 @@ class RadioBridge:
             self.stats.frames_in += 1
             if isinstance(fr, XF.AtResponse):
                 self.at_answered = True
+                self.module_check.on_answer(fr)
             elif isinstance(fr, (XF.TxStatus802, XF.TxStatus)):
                 self._tx_status(fr, now)
             elif isinstance(fr, (XF.Rx64Packet, XF.RxPacket)):
@@ -313,6 +344,8 @@ class RadioBridge:
     def problems(self, now):
         """One line per reason the fleet is not ready (empty: ready)."""
         out = []
+        if self.module_check.problem is not None:
+            out.append(self.module_check.problem)
         if not self.at_answered:
             out.append(f"{self.label}: no answer to AT command SH in {now:.1f} s: the module is not "
                        f"in API mode {self.radio['api_mode']} (AP=0 transparent mode, or a "

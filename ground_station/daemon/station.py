@@ -144,12 +144,15 @@ class DaemonStation:
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
                  duration_s=None, policy=None, transit_aware=None, ready_timeout_s=None,
                  module="xbee-802.15.4", boats=None, signing_clock=None, tlog=None, wire=False,
-                 relay_on_frame=False):
+                 relay_on_frame=False, check_module_settings=False):
         """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
         ``daemon`` section (``flotilla run`` flags override it). ``serial``: the station's
         port, or with several radios a list of ports (radio 0 first). ``tlog``: a path for
         the radio's raw MAVLink stream (:mod:`.tlog`), a list of paths (one per radio), or
-        None. ``relay_on_frame``: see the module docstring."""
+        None. ``relay_on_frame``: see the module docstring. ``check_module_settings``:
+        each radio bridge reads its XBee's AP, CH and ID at the start, to compare them when
+        its port comes back (:mod:`.module_check`; the hardware path: the lockstep HIL's
+        ports never go away, and its bytes stay as they were)."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         self.mission = mission
@@ -191,6 +194,7 @@ class DaemonStation:
         self.relay_on_frame = bool(relay_on_frame)
         for r in self.radios:
             r.relay_on_frame = self.relay_on_frame
+            r.module_check.settings = bool(check_module_settings)
         self.onboard = self.allocation.onboard           # under switching: onboard, else None
         self.operator = self.allocation.operator         # the desk: OperatorDesk.submit
         self.recording = DaemonRecording(self, tlog)     # rates, link statistics, the .tlogs

@@ -21,8 +21,10 @@ every boat is sent a hold. :attr:`done` when every hold was acknowledged
 ``/daemon/switch``, ``/daemon/counts``.
 
 Safe reaction: while the radio bridge or the mocap bridge is lost
-(:mod:`.liveness`) no switch is issued (a decision could not reach its boat,
-or would be drawn on poses nobody updates); the boats keep their last
+(:mod:`.liveness`), or a radio bridge says it is not ready (its XBee came
+back with other settings, :mod:`~ground_station.daemon.module_check`), no
+switch is issued (a decision could not reach its boat, or would be drawn on
+poses nobody updates); the boats keep their last
 command. When both are back the allocator's clock is redrawn from that
 instant (exponential clocks are memoryless, so this is still the exact law).
 Likewise after a stall of its own (no step for ``STALL_S``: the process
@@ -223,6 +225,9 @@ class AllocationComponent:
             return
         for n in self.needs:
             (self.pause if not self.presence.peers[n].alive else self.resume)(f"{n} lost")
+        for n in self.radio_nodes:              # alive, but its XBee is not as it was
+            radio = self.presence.peers[n]
+            (self.pause if radio.alive and not radio.ready else self.resume)(f"{n} not ready")
 
     def _radios_ready(self):
         """Every radio bridge heard and ready (each its own module answering, its boats heard)."""
