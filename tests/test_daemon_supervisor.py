@@ -368,6 +368,52 @@ def test_station_radio_pulled_out_mid_mission_and_plugged_back(hil_factory, tmp_
         assert after[:2] in ([GO, IDLE], [CIRCLE, IDLE], [GO, CIRCLE, IDLE][:2]), (i, after)
 
 
+def test_station_radio_plugged_back_on_another_channel_pauses_switching_until_it_is_right(
+        hil_factory, tmp_path, capsys):
+    """Mid mission (k_ij = 1/s: switches several times a second) the station's module is
+    pulled out and a module on channel 0x0E plugged back: the daemon says so in one line,
+    records /daemon/module, and the allocation pauses ("radio not ready"): no switch until the
+    module on the mission's channel is back, then it resumes."""
+    hil = hil_factory(station_link=tmp_path / "ttyUSB0", gains=1.0)
+    w = hil.world
+    marks = {}
+
+    def swap():
+        hil.wait_all((GO, CIRCLE))                       # the mission started
+        time.sleep(0.5)
+        w.unplug_station()
+        time.sleep(0.3)
+        w.replug_station(channel=0x0E)
+        time.sleep(1.5)
+        marks["fix_s"] = time.monotonic()
+        w.unplug_station()
+        time.sleep(0.3)
+        w.replug_station()
+
+    th = threading.Thread(target=swap, daemon=True)
+    th.start()
+    log = tmp_path / "swap.mcap"
+    rc = _run(hil, log, 5.5, seed=2)
+    th.join(timeout=20)
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    assert "fix_s" in marks, "the mission ended before the module was put right"
+    assert "station radio: came back with other settings: channel CH 0xE, was 0xC" in out.err
+    entries = read_mcap(log)
+    module = [(us, m) for t, us, m in entries if t == "/daemon/module"]
+    assert [m["event"] for _, m in module] == ["changed", "ok"], module
+    assert module[0][1]["changed"] == {"CH": [0x0C, 0x0E]}
+    phases = [(us, m) for t, us, m in entries if t == "/daemon/phase" and m["phase"] != "stalled"]
+    paused = [us for us, m in phases if m["phase"] == "paused" and m["reason"] == "radio not ready"]
+    resumed = [us for us, m in phases if m["phase"] == "resumed"]
+    assert len(paused) == 1 and resumed and resumed[-1] > paused[0]
+    # the radio's readiness crosses the bus to the allocation: a step or two after the check
+    assert 0 <= paused[0] - module[0][0] <= 100_000
+    switches = [us for t, us, _ in entries if t == "/daemon/switch"]
+    assert not [us for us in switches if paused[0] < us < resumed[-1]]
+    assert sum(us < module[0][0] for us in switches) >= 1 and sum(us > resumed[-1] for us in switches) >= 1
+
+
 def test_mocap_stream_silent_for_two_seconds_no_switch_in_the_gap(hil_factory, tmp_path, capsys):
     """The NatNet server sends nothing for 2 s, 1 s into the mission: the mocap link goes
     down (no frame in 0.5 s) and reconnects; every boat turns stale, so no switch is drawn

@@ -279,4 +279,6 @@ class Supervisor:
         else:
             text = "mission finished, holding every boat"
         down = [l.name for l in self.links if not l.up]
-        return text + (f"; down: {', '.join(down)}" if down else "")
+        module = d.radio.module_check.problem          # the station's XBee came back otherwise
+        return (text + (f"; down: {', '.join(down)}" if down else "")
+                + (f"; {module}" if module and d.started_s is not None else ""))
