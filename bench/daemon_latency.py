@@ -65,6 +65,8 @@ class _Probe:
         self.taken = {}         # frame number -> s (first time the daemon took it)
         self.last_taken = None
         self.written = []       # (s, frame number carried)
+        self.to_write_cpu = []  # ms of the pass's CPU time from its start to the relay's write
+        self.pass_cpu0 = 0
         self.on_pty = []        # s
 
 
@@ -77,6 +79,7 @@ class _TimedSerial:
     def write(self, data):
         if POSE_RELAY_ID in bytes(data):
             self._probe.written.append((time.monotonic(), self._carried()))
+            self._probe.to_write_cpu.append((time.thread_time_ns() - self._probe.pass_cpu0) / 1e6)
         return self._ser.write(data)
 
     def __getattr__(self, name):
@@ -210,6 +213,7 @@ def measure(seconds, step_s, seed=3, hil="process"):
             radio.ser = _TimedSerial(radio.ser, probe, lambda: radio.mocap_frame)
             self.mocap_bridge.source = _TimedMocap(self.mocap_bridge.source, probe)
         n, c0 = len(probe.written), time.thread_time_ns()
+        probe.pass_cpu0 = c0
         real_step(self)
         if len(probe.written) > n:                       # a pass that relayed
             pass_cpu.append((time.thread_time_ns() - c0) / 1e6)
@@ -217,7 +221,7 @@ def measure(seconds, step_s, seed=3, hil="process"):
     DaemonStation.step = timed_step
     # recorded as `flotilla run` records: streamed to an MCAP (50 ms chunks) and a .tlog
     record = StreamingRecord(str(tmp / "run.mcap"), names={b.system_id: b.name for b in mission.boats},
-                             keep=False)
+                             keep=False, flush_on_add=False)
     try:
         sup = hw.run_hardware(mission, record, key=world.key, seed=seed, duration_s=seconds,
                               step_s=step_s, tlog=tlog_path(str(tmp / "run.mcap")))
@@ -238,6 +242,7 @@ def measure(seconds, step_s, seed=3, hil="process"):
             "on_pty": len(on_pty), "frames_sent": len(sent), "frames_taken": len(probe.taken),
             "end_to_end": a[:, 3] - a[:, 0], "wait": a[:, 1] - a[:, 0], "work": a[:, 3] - a[:, 1],
             "write_to_pty": a[:, 3] - a[:, 2], "pass_cpu": np.array(pass_cpu),
+            "to_write_cpu": np.array(probe.to_write_cpu),
             "acked": sup.daemon.cmds.stats.acked, "hil_overruns": overruns,
             "woken": sup.wake.by_data}
 
@@ -255,10 +260,11 @@ def main(argv=None):
           + f" on {os.cpu_count()} cores")
     print("ms per relay: end to end = NatNet frame sent -> relay on the pty; wait = sent -> taken by "
           "the daemon's pass; work = taken -> on the pty; pass CPU = the relaying pass's own CPU time "
-          "(thread time: free of preemption); woken = passes run because a link had data")
+          "(thread time: free of preemption); to write = that CPU time from the pass's start to the relay's "
+          "write; woken = passes run because a link had data")
     print(f"{'HIL':>7} {'step ms':>7} {'relays':>6} {'e2e p50':>8} {'e2e p99':>8} {'e2e max':>8} "
           f"{'wait p50':>8} {'wait p99':>8} {'work p50':>8} {'work p99':>8} {'wr->pty p99':>11} "
-          f"{'pass CPU p50':>12} {'p99':>6} {'woken':>6} {'load':>5}")
+          f"{'pass CPU p50':>12} {'p99':>6} {'to write p99':>12} {'woken':>6} {'load':>5}")
     for hil in a.hil.split(","):
         if hil not in ("process", "thread"):
             ap.error(f"--hil: {hil!r} is not process or thread")
@@ -269,7 +275,8 @@ def main(argv=None):
                   f"{p(r['end_to_end'], 99):>8.2f} {r['end_to_end'].max():>8.2f} {p(r['wait'], 50):>8.2f} "
                   f"{p(r['wait'], 99):>8.2f} {p(r['work'], 50):>8.2f} {p(r['work'], 99):>8.2f} "
                   f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 50):>12.2f} "
-                  f"{p(r['pass_cpu'], 99):>6.2f} {r['woken']:>6d} {os.getloadavg()[0]:>5.1f}", flush=True)
+                  f"{p(r['pass_cpu'], 99):>6.2f} {p(r['to_write_cpu'], 99):>12.2f} {r['woken']:>6d} "
+                  f"{os.getloadavg()[0]:>5.1f}", flush=True)
             if r["relays"] < 0.9 * r["written"]:
                 print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
             print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays "

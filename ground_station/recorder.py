@@ -228,10 +228,15 @@ class StreamingRecord(Record):
     ``keep=False`` (long tank runs): entries are hashed into the digest and
     dropped once written, so memory stays bounded; ``digest()`` still covers
     every entry, ``topic()`` sees only the ones not written yet.
+
+    ``flush_on_add=False``: only :meth:`poll` flushes (the hardware daemon
+    polls at the end of every pass, so a chunk's encoding and compression,
+    about 1 ms, never falls between a mocap frame and its pose relay); the
+    promise is the same, T - ``flush_every_s`` - one pass.
     """
 
     def __init__(self, path, metadata=None, names=None, flush_every_s=FLUSH_EVERY_S, keep=True,
-                 fsync=False):
+                 fsync=False, flush_on_add=True):
         super().__init__()
         self.path = path
         self._fh = open(path, "wb")
@@ -243,12 +248,13 @@ class StreamingRecord(Record):
         self._written = 0
         self._keep = bool(keep)
         self._fsync = bool(fsync)
+        self._flush_on_add = bool(flush_on_add)
         self.chunks = 0
         self.closed = False
 
     def add(self, topic, t_us, **fields):
         Record.add(self, topic, t_us, **fields)
-        if t_us >= self._next_us:
+        if self._flush_on_add and t_us >= self._next_us:
             self.flush(t_us)
 
     def poll(self, t_us):

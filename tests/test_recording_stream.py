@@ -309,3 +309,21 @@ def test_a_hardware_run_streams_its_record_and_tlog_on_unix_time(tank_hil, tmp_p
     assert len(acks) == len(rx) >= 8
     origin = clock[1] - clock[0] / 1e6           # Unix time at record time 0
     assert all(abs((a - origin) - r / 1e6) < 0.02 for a, r in zip(acks, rx))
+
+
+def test_without_flush_on_add_only_poll_writes_a_chunk(tmp_path):
+    """The hardware daemon's record: entries never flush (a pass is not held up in its
+    middle); the poll at the end of the pass does, on the same 50 ms rule."""
+    rec = StreamingRecord(str(tmp_path / "p.mcap"), flush_on_add=False)
+    for k in range(20):
+        rec.add("/x", k * 10_000, k=k)
+    assert rec.chunks == 0
+    rec.poll(190_000)
+    assert rec.chunks == 1
+    rec.add("/x", 200_000, k=20)
+    rec.poll(200_000)                      # not 50 ms since the last flush yet
+    assert rec.chunks == 1
+    rec.poll(240_000)
+    assert rec.chunks == 2
+    rec.close()
+    assert [m["k"] for _, _, m in read_mcap(tmp_path / "p.mcap")] == list(range(21))

@@ -505,7 +505,8 @@ def _run(args, mission, log, progress):
     # streamed as it is made (docs/daemon.md, "Recording"); a hardware run keeps nothing in memory
     record = StreamingRecord(str(log), metadata={"mission": mission.source, "seed": args.seed,
                                                  "clock": "simulated" if args.sim else "wall"},
-                             names={b.system_id: b.name for b in mission.boats}, keep=args.sim)
+                             names={b.system_id: b.name for b in mission.boats}, keep=args.sim,
+                             flush_on_add=args.sim)     # hardware: at a pass's end, not inside it
     try:
         if args.sim:
             def say(line):
