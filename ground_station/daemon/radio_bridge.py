@@ -21,8 +21,9 @@ module must answer an AT command (a module in transparent mode, AP=0, does
 not), and when its port comes back (:meth:`RadioBridge.port_reconnected`) it
 is asked again, and its API mode, channel and PAN id compared with the
 start's (:mod:`.module_check`): a module that came back otherwise makes
-the bridge not ready, with one line saying what changed; every boat's rigid body must be seen by the mocap; every boat must be
-heard from the address the mission gives (a boat whose radio has a 16-bit
+the bridge not ready, with one line saying what changed; every boat's rigid
+body must be seen by the mocap; every boat must be heard from the address
+the mission gives (a boat whose radio has a 16-bit
 address MY != FFFE arrives as RX16 and is named; a wrong ``xbee_address``
 gets TX status "no ACK").
 

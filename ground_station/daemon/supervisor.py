@@ -11,10 +11,11 @@ never turns into drift), and also at once whenever a link has new data
 (a mocap frame queued, bytes from the serial port: the links' ``on_data``),
 so a frame is taken, and the pose relay due goes out, in the pass woken by
 its arrival instead of up to 10 ms later. Such a pass does not use up a
-deadline: the timer passes go on at k * step_s. Nothing outlives the group: when the loop ends
-(the mission finished, a signal, the time limit) the link tasks are
-cancelled and their ports closed; when any task fails, the others are
-cancelled and the error comes out as the one line it carries.
+deadline: the timer passes go on at k * step_s. Nothing outlives the
+group: when the loop ends (the mission finished, a signal, the time
+limit) the link tasks are cancelled and their ports closed; when any task
+fails, the others are cancelled and the error comes out as the one line
+it carries.
 
 A link that is down leaves the station safe without telling it anything:
 no poses means every boat turns stale after 100 ms, then lost after 1 s,
