@@ -45,6 +45,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from drivers.bus import free_loopback_endpoint  # noqa: E402
 import ground_station.daemon.hardware as hw  # noqa: E402
 from ground_station.daemon.station import DaemonStation  # noqa: E402
 from ground_station.mission.loader import load_mission  # noqa: E402
@@ -201,6 +202,7 @@ def measure(seconds, step_s, seed=3, hil="process"):
     text = text.replace("port: /dev/ttyUSB0", f"port: {world.port}")
     text = text.replace("transport: multicast", "transport: unicast")
     text = text.replace("command_port: 1510", f"command_port: {world.command_port}")
+    text += f"\nbus:\n  listen: [\"{free_loopback_endpoint()}\"]\n"   # not the default 7447
     (tmp / "tank_here.yaml").write_text(text)
     mission = load_mission(tmp / "tank_here.yaml")
     real_step = DaemonStation.step
