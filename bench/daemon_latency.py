@@ -34,6 +34,7 @@ machine preemption lands in the tail.
 import argparse
 import multiprocessing
 import os
+import resource
 import sys
 import tempfile
 import threading
@@ -225,9 +226,11 @@ def measure(seconds, step_s, seed=3, hil="process"):
     record = StreamingRecord(str(tmp / "run.mcap"), names={b.system_id: b.name for b in mission.boats},
                              keep=False, flush_on_add=False)
     try:
+        cpu0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
         sup = hw.run_hardware(mission, record, key=world.key, seed=seed, duration_s=seconds,
                               step_s=step_s, tlog=tlog_path(str(tmp / "run.mcap")))
     finally:
+        cpu1, wall1 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
         DaemonStation.step = real_step
         record.close()
         hil_probe, overruns = world.finish()
@@ -246,7 +249,11 @@ def measure(seconds, step_s, seed=3, hil="process"):
             "write_to_pty": a[:, 3] - a[:, 2], "pass_cpu": np.array(pass_cpu),
             "to_write_cpu": np.array(probe.to_write_cpu),
             "acked": sup.daemon.cmds.stats.acked, "hil_overruns": overruns,
-            "woken": sup.wake.by_data if hasattr(sup, "wake") else 0}
+            "woken": sup.wake.by_data if hasattr(sup, "wake") else 0,
+            # this process's CPU (user + system) per second of the run: the daemon's alone
+            # when the HIL is a child process
+            "cpu_pct": 100 * ((cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime))
+            / (wall1 - wall0)}
 
 
 def main(argv=None):
@@ -263,10 +270,11 @@ def main(argv=None):
     print("ms per relay: end to end = NatNet frame sent -> relay on the pty; wait = sent -> taken by "
           "the daemon's pass; work = taken -> on the pty; pass CPU = the relaying pass's own CPU time "
           "(thread time: free of preemption); to write = that CPU time from the pass's start to the relay's "
-          "write; <=2ms = share of relays within the target; woken = passes run because a link had data")
+          "write; <=2ms = share of relays within the target; woken = passes run because a link had data; "
+          "CPU % = this process's CPU per second of the run (the daemon's alone with --hil process)")
     print(f"{'HIL':>7} {'step ms':>7} {'relays':>6} {'e2e p50':>8} {'e2e p99':>8} {'e2e max':>8} "
           f"{'wait p50':>8} {'wait p99':>8} {'work p50':>8} {'work p99':>8} {'wr->pty p99':>11} "
-          f"{'pass CPU p50':>12} {'p99':>6} {'to write p99':>12} {'<=2ms':>6} {'woken':>6} {'load':>5}")
+          f"{'pass CPU p50':>12} {'p99':>6} {'to write p99':>12} {'<=2ms':>6} {'woken':>6} {'CPU %':>6} {'load':>5}")
     for hil in a.hil.split(","):
         if hil not in ("process", "thread"):
             ap.error(f"--hil: {hil!r} is not process or thread")
@@ -279,6 +287,7 @@ def main(argv=None):
                   f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 50):>12.2f} "
                   f"{p(r['pass_cpu'], 99):>6.2f} {p(r['to_write_cpu'], 99):>12.2f} "
                   f"{100 * float(np.mean(r['end_to_end'] <= TARGET_MS)):>5.1f}% {r['woken']:>6d} "
+                  f"{r['cpu_pct']:>6.1f} "
                   f"{os.getloadavg()[0]:>5.1f}", flush=True)
             if r["relays"] < 0.9 * r["written"]:
                 print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
