@@ -280,6 +280,7 @@ class Supervisor:
         else:
             text = "mission finished, holding every boat"
         down = [l.name for l in self.links if not l.up]
-        module = d.radio.module_check.problem          # the station's XBee came back otherwise
+        # a station XBee that came back otherwise
+        modules = [r.module_check.problem for r in d.radios if r.module_check.problem]
         return (text + (f"; down: {', '.join(down)}" if down else "")
-                + (f"; {module}" if module and d.started_s is not None else ""))
+                + "".join(f"; {m}" for m in modules if d.started_s is not None))
