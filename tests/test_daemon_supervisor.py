@@ -505,10 +505,14 @@ def test_a_signal_holds_every_boat_writes_the_log_and_systemd_hears_the_run(hil_
     assert f"STOPPING=1\nSTATUS={sig.name}: holding every boat" in got[ready:]
     # every boat held: the HIL saw each go from its task to IDLE after the signal and never
     # move again (once the daemon is gone its relays stop: 1 s later the boat's own failsafe)
+    # (the daemon, woken at once, may hold a boat inside the very HIL step the signal left in,
+    # so the hold is looked for after each boat's last go or circle up to that step)
     for i in range(len(w.boats)):
-        assert [st for t, st, _ in hil.states(i) if t <= sig_us][-1] in (GO, CIRCLE)
-        after = [st for t, st, _ in hil.states(i) if sig_us < t <= exit_us]
-        assert after[:1] == [IDLE] and set(after) <= {IDLE, FAILSAFE}, hil.states(i)
+        states = hil.states(i)
+        going = [k for k, (t, st, _) in enumerate(states) if st in (GO, CIRCLE) and t <= sig_us]
+        assert going, states                                     # sent to its task first
+        after = [st for t, st, _ in states[going[-1] + 1:] if t <= exit_us]
+        assert after[:1] == [IDLE] and set(after) <= {IDLE, FAILSAFE}, states
     entries = read_mcap(log)
     assert _phases(entries) == ["started", "finished"]
     held = {m["boat"] for t, _, m in entries if t == "/daemon/command" and m["event"] == "acked"
