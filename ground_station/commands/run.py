@@ -222,7 +222,8 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     def station(mission, serial, mocap, clock, record, key):
         return DaemonStation(mission, serial, mocap, clock, record, key=key,
                              rng=np.random.default_rng(seq), duration_s=duration_s, policy=policy,
-                             transit_aware=transit_aware, module=mission.radio["module"], tlog=tlog)
+                             transit_aware=transit_aware, module=mission.radio["module"], tlog=tlog,
+                             seed=seed)
 
     world = LockstepWorld(mission, seed=seed, agents=agents, station=station, record=record,
                           faults=faults)

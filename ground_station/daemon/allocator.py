@@ -27,6 +27,13 @@ Call order per frame at ``t``: :meth:`advance` ``(t)`` first (events due up
 to ``t`` under the rates that held until ``t``), send its decisions, then
 feed the frame's poses and telemetry to the fleet and ``fleet.tick(t)``;
 the allocator picks the change up (at ``fleet.changed_s``) on the next call.
+
+What it consumes, for replay (:mod:`ground_station.replay`): the fleet's
+changes (``Fleet.journal``), the times it was asked to look at them
+(:meth:`on_change`, heard by :attr:`Allocator.journal` as ``journal(t_s,
+advanced_s)``, with the horizon of the last :meth:`advance` before it) and the
+horizon of its last :meth:`advance`. Those, the generator's state at the start
+and the same beta give the same decisions.
 """
 
 import math
@@ -84,6 +91,8 @@ class Allocator:
         self._next_s = math.inf           # time of the next switch under the current rates, s
         self._t_s = float(start_s)        # time of the last redraw, s
         self._seen = None
+        self.advanced_s = -math.inf       # the horizon of the last advance(), s
+        self.journal = None               # callable(t_s, advanced_s) on every on_change, or None
         fleet.take_dirty()
         self._sync(range(n_e), self._t_s)
 
@@ -110,6 +119,11 @@ class Allocator:
 
     def on_change(self, t_s):
         """X or eligibility changed at ``t_s``: recompute the affected edges and redraw the clock."""
+        if self.journal is not None:
+            self.journal(t_s, self.advanced_s)
+        self._redraw(t_s)
+
+    def _redraw(self, t_s):
         edges = {e for task in self.fleet.take_dirty() for e in self._incident[task]}
         self._sync(sorted(edges), max(float(t_s), self._t_s))
 
@@ -136,6 +150,7 @@ class Allocator:
         while True:
             self._catch_up()
             if self._next_s > t_s:
+                self.advanced_s = max(self.advanced_s, float(t_s))
                 return out
             out.append(self._fire(self._next_s))
 
@@ -147,6 +162,6 @@ class Allocator:
         src, dst = self.src[tr], self.dst[tr]
         k = int(self.rng.integers(self.fleet.n_eligible(src, self.transit_aware)))
         boat = self.fleet.pick(src, k, self.transit_aware)
-        self.fleet.command_sent(boat, dst, t_s)
-        self.on_change(t_s)  # the decision changed X or eligibility; at least renew the clock
+        self.fleet.command_sent(boat, dst, t_s, by="decision")
+        self._redraw(t_s)  # the decision changed X or eligibility; at least renew the clock
         return Decision(self.fleet.boats[boat], int(boat), int(src), int(dst), float(t_s))

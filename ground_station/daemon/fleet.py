@@ -28,6 +28,17 @@ silent; *settled* ones are eligible and not in transit (the transit-aware
 allocator draws only from those). Counts and eligible sets are kept
 incrementally: :meth:`tick` compares the derived state of every boat in a
 few numpy operations and touches Python objects only for boats that changed.
+
+:attr:`Fleet.journal` (None, or a callable) hears every change as it is made:
+``journal(by, t_s, boats, where, eligible, settled, subject)`` with ``by`` what
+made it (``"tick"``, ``"command"``, ``"decision"``: a command from the
+allocator, ``"held"``), ``subject`` the boat index a command or hold was for
+(None for a tick) and per boat that moved (indices, in the order they were
+applied) its new task counted at, eligible at and settled at (-1: none). A
+decision is journaled even when it moved nothing. The daemon
+records it (``/daemon/fleet``) and :mod:`ground_station.replay` feeds it back
+through :meth:`apply_changes`, which makes the same changes in the same order,
+so the eligible sets (and the allocator's pick by position) come out the same.
 """
 
 import math
@@ -112,6 +123,7 @@ class Fleet:
         self.changed_s = -math.inf  # time of the latest such change, s
         self._dirty = set()         # tasks whose count or eligible sets changed since take_dirty()
         self._all = np.arange(n)
+        self.journal = None         # callable(by, t_s, boats, where, eligible, settled, subject) or None
 
     # ---- inputs ---------------------------------------------------------
     def _ix(self, boat):
@@ -149,25 +161,28 @@ class Fleet:
         state = status.get("state")
         self._estop[i] = state == ESTOP_STATE or (isinstance(state, str) and state.upper() == "ESTOP")
 
-    def command_sent(self, boat, task, t_s):
+    def command_sent(self, boat, task, t_s, by="command"):
         """A go command to ``task`` (0-based) was sent at ``t_s``. Takes effect at once
-        (the allocator's next draw in the same frame must see it); idempotent."""
+        (the allocator's next draw in the same frame must see it); idempotent. ``by``:
+        who sent it, for the :attr:`journal` (``"decision"``: the allocator)."""
         i = self._ix(boat)
         task = int(task)
         if not 0 <= task < self.n_tasks:
             raise ValueError(f"task {task} is not one of the mission's {self.n_tasks} tasks")
         if self._cmd[i] == task:
+            if by == "decision" and self.journal is not None:
+                self.journal(by, t_s, [], [], [], [], int(i))
             return
         self._cmd[i] = task
         self._arrived[i] = False
-        self._apply(np.array([i]), t_s)
+        self._apply(np.array([i]), t_s, by, int(i))
 
     def set_held(self, boat, held, t_s):
         """The operator holds (or e-stops) ``boat``, or releases it, at ``t_s``: a held
         boat is out of X until released. Takes effect at once, like :meth:`command_sent`."""
         i = self._ix(boat)
         self._held[i] = bool(held)
-        self._apply(np.array([i]), t_s)
+        self._apply(np.array([i]), t_s, "held", int(i))
 
     def tick(self, t_s):
         """Arrivals, placements and timeouts at ``t_s``; updates X and the eligible sets.
@@ -175,7 +190,7 @@ class Fleet:
         Returns True when X or an eligible set changed.
         """
         self._arrivals()
-        return self._apply(slice(None), t_s)
+        return self._apply(slice(None), t_s, "tick")
 
     # ---- derivation -----------------------------------------------------
     def _arrivals(self):
@@ -223,28 +238,44 @@ class Fleet:
         code = np.where(lost, LOST, code)
         return where, elig, settled, code
 
-    def _apply(self, sel, t_s):
+    def _apply(self, sel, t_s, by, subject=None):
         where, elig, settled, code = self._derive(sel, t_s)
         self._code[sel] = code
         idx = self._all if isinstance(sel, slice) else sel
         moved = np.flatnonzero((where != self._where[sel]) | (elig != self._elig[sel])
                                | (settled != self._settled[sel]))
         if moved.size == 0:
+            if by == "decision" and self.journal is not None:
+                self.journal(by, t_s, [], [], [], [], subject)
             return False
+        change = (idx[moved].tolist(), where[moved].tolist(), elig[moved].tolist(),
+                  settled[moved].tolist())
+        self._commit(*change, t_s)
+        if self.journal is not None:
+            self.journal(by, t_s, *change, subject)
+        return True
+
+    def apply_changes(self, boats, where, eligible, settled, t_s):
+        """Make recorded changes (a :attr:`journal` entry) at ``t_s``: per boat index its
+        new task counted at, eligible at, settled at (-1 none). For replay: the states
+        and positions (poses, telemetry) behind them are not needed."""
+        self._commit([int(b) for b in boats], [int(w) for w in where],
+                     [int(e) for e in eligible], [int(s) for s in settled], t_s)
+
+    def _commit(self, boats, where, elig, settled, t_s):
         dirty = self._dirty
-        for k in moved.tolist():
-            i = int(idx[k])
-            old, new = int(self._where[i]), int(where[k])
-            if old != new:
+        for i, new_w, new_e, new_s in zip(boats, where, elig, settled):
+            old = int(self._where[i])
+            if old != new_w:
                 if old >= 0:
                     self._counts[old] -= 1
                     dirty.add(old)
-                if new >= 0:
-                    self._counts[new] += 1
-                    dirty.add(new)
-                self._where[i] = new
-            for table, sets, new in ((self._elig, self._eligible, int(elig[k])),
-                                     (self._settled, self._settled_sets, int(settled[k]))):
+                if new_w >= 0:
+                    self._counts[new_w] += 1
+                    dirty.add(new_w)
+                self._where[i] = new_w
+            for table, sets, new in ((self._elig, self._eligible, new_e),
+                                     (self._settled, self._settled_sets, new_s)):
                 old = int(table[i])
                 if old != new:
                     if old >= 0:
@@ -256,7 +287,6 @@ class Fleet:
                     table[i] = new
         self.version += 1
         self.changed_s = max(self.changed_s, t_s)
-        return True
 
     # ---- queries --------------------------------------------------------
     def counts(self):

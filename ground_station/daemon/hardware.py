@@ -122,7 +122,7 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
                                key=key, rng=rng,
                                duration_s=duration_s, policy=policy, transit_aware=transit_aware,
                                ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
-                               signing_clock=time.time, tlog=tlog)
+                               signing_clock=time.time, tlog=tlog, seed=seed)
         server = OperatorServer(bus, daemon.operator)
         bus.announce("daemon")
         limit_s = daemon.ready_timeout_s + daemon.duration_s + settle_s

@@ -62,7 +62,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .components.allocation import AllocationComponent, DaemonError, daemon_settings
+from .components.allocation import AllocationComponent, DaemonError, daemon_settings, rng_state
 from .components.lockstep_bus import LockstepBus
 from .components.mocap_bridge import MocapBridge
 from .commands import CommandStats
@@ -132,17 +132,41 @@ class RadioCommands:
         return out
 
 
+CONFIG_FORMAT = 1      # of /daemon/config: what a reader may rely on
+
+
+def run_config(mission, rng, seed=None):
+    """What a report or a replay needs that the mission file and the flags decide: the
+    mission's text and path, the seed, the generator's seed entropy and state (as JSON)."""
+    from pathlib import Path
+
+    from .. import __version__
+
+    try:
+        text = Path(mission.source).read_text()
+    except OSError:
+        text = None
+    seq = getattr(rng.bit_generator, "seed_seq", None)
+    entropy = getattr(seq, "entropy", None)
+    return {"format": CONFIG_FORMAT, "flotilla": __version__, "mission_path": str(mission.source),
+            "mission_name": mission.name, "mission_text": text,
+            "seed": None if seed is None else int(seed),
+            "seed_entropy": None if entropy is None else str(entropy),
+            "rng_state": rng_state(rng)}
+
+
 class DaemonStation:
     """See the module docstring. ``wire=True`` carries every bus message as its bytes."""
 
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
                  duration_s=None, policy=None, transit_aware=None, ready_timeout_s=None,
-                 module="xbee-802.15.4", boats=None, signing_clock=None, tlog=None, wire=False):
+                 module="xbee-802.15.4", boats=None, signing_clock=None, tlog=None, wire=False,
+                 seed=None):
         """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
         ``daemon`` section (``flotilla run`` flags override it). ``serial``: the station's
         port, or with several radios a list of ports (radio 0 first). ``tlog``: a path for
         the radio's raw MAVLink stream (:mod:`.tlog`), a list of paths (one per radio), or
-        None."""
+        None. ``seed``: the run's --seed, for the record (``/daemon/config``)."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         self.mission = mission
@@ -157,6 +181,7 @@ class DaemonStation:
         if len(serials) != n_radios:
             raise DaemonError(f"daemon: {len(serials)} serial port(s) for the mission's "
                               f"{n_radios} radio(s)")
+        config = run_config(mission, rng, seed)         # before the first draw
         first_ids = [int(rng.integers(1, 65536)) for _ in range(n_radios)]  # before the allocator's
         self.mocap_bridge = MocapBridge(self.bus, mocap, clock)
         if n_radios == 1:
@@ -184,6 +209,12 @@ class DaemonStation:
         self.onboard = self.allocation.onboard           # under switching: onboard, else None
         self.operator = self.allocation.operator         # the desk: OperatorDesk.submit
         self.recording = DaemonRecording(self, tlog)     # rates, link statistics, the .tlogs
+        a = self.allocation
+        record.add("/daemon/config", clock.now_us, **config, duration_s=a.duration_s,
+                   policy=a.policy, transit_aware=a.transit_aware,
+                   ready_timeout_s=self.radio.ready_timeout_s,
+                   capture_radius_m=a.fleet.capture_radius_m, boats=list(a.fleet.boats),
+                   switching="onboard" if self.onboard is not None else "station")
 
     def step(self):
         self.bus.step()

@@ -17,7 +17,7 @@ from .sections import read_bus, read_daemon, read_mocap, read_radio
 from .simulation import read_simulation
 from .switching import read_switching
 from .types import Boat, Mission, Task
-from .yamltree import parse_file
+from .yamltree import parse_file, parse_text
 
 TOP_KEYS = (
     "name", "site", "duration_s", "circle_radius_m", "tasks", "graph", "team",
@@ -37,9 +37,10 @@ XBEE_BROADCAST = 0xFFFF
 MAX_ROBOTS = 1_000_000
 
 
-def load_mission(path):
-    """Parse, validate and build the :class:`Mission` in the YAML file at ``path``."""
-    root = parse_file(path)
+def load_mission(path, text=None):
+    """Parse, validate and build the :class:`Mission` in the YAML file at ``path`` (or in
+    ``text``, named ``path`` in errors and as the mission's source: a recorded mission)."""
+    root = parse_file(path) if text is None else parse_text(text, str(path))
     top = f.mapping(root, TOP_KEYS, REQUIRED, what="a mapping of mission keys")
     name = f.string(top["name"], IDENT, "an identifier of a-z, 0-9, _ and -")
     site = f.string(top["site"], IDENT, "an identifier of a-z, 0-9, _ and -")

@@ -18,7 +18,12 @@ The mission starts when the radio bridge is ready and every boat is within
 task it counts at and the allocator's clock starts; ``duration_s`` later
 every boat is sent a hold. :attr:`done` when every hold was acknowledged
 (or given up) as the radio's telemetry reports. Records ``/daemon/phase``,
-``/daemon/switch``, ``/daemon/counts``.
+``/daemon/switch``, ``/daemon/counts``, and what the allocator consumed, so a
+run replays (:mod:`ground_station.replay`): ``/daemon/fleet`` (every change of
+the fleet: who made it, the boats that moved and their new task, eligible and
+settled task) and ``/daemon/alloc`` (``start``: the generator's state and the
+beta the allocator starts with; ``on_change``: each time it looked at the
+fleet's changes, with the horizon of its last advance; ``end``: its last horizon).
 
 Safe reaction: while the radio bridge or the mocap bridge is lost
 (:mod:`.liveness`) no switch is issued (a decision could not reach its boat,
@@ -69,6 +74,21 @@ STALL_S = SILENT_S            # a gap between two steps longer than this: this p
 
 class DaemonError(FlotillaError):
     exit_status = 2
+
+
+def rng_state(rng):
+    """A numpy Generator's bit-generator state as JSON (its big integers as hex strings)."""
+    st = rng.bit_generator.state
+    inner = {k: hex(v) if isinstance(v, int) else v for k, v in st["state"].items()}
+    return {**st, "state": inner}
+
+
+def rng_from_state(state):
+    """The Generator :func:`rng_state` wrote down, at that state."""
+    bg = getattr(np.random, state["bit_generator"])()
+    bg.state = {**state, "state": {k: int(v, 16) if isinstance(v, str) else v
+                                   for k, v in state["state"].items()}}
+    return np.random.Generator(bg)
 
 
 def daemon_settings(mission):
@@ -131,6 +151,7 @@ class AllocationComponent:
         if (getattr(mission, "switching", None) or {}).get("mode") == "onboard":
             self.onboard = OnboardSwitching(self, bus, rng, self.transit_aware)
         self.operator = OperatorDesk(self, bus)
+        self.fleet.journal = self._journal_fleet
 
     # --- the loop ---------------------------------------------------------------
     def step(self):
@@ -265,14 +286,31 @@ class AllocationComponent:
             if self.pauses:
                 self.onboard.pause(now)
         else:
+            state = rng_state(self.rng)            # before the allocator's first draw
             self.allocator = Allocator(self.mission, self.fleet, self.rng,
                                        transit_aware=self.transit_aware, start_s=now)
+            self.record.add("/daemon/alloc", self.clock.now_us, call="start", time_s=float(now),
+                            rng_state=state, transit_aware=self.transit_aware,
+                            beta=self.allocator.edge_rates.b.tolist(),
+                            edges=[list(e) for e in self.allocator.edge_rates.edges])
+            self.allocator.journal = self._journal_alloc
         self._last_t = now
 
     def _switch(self, d):
         self.switches[d.boat] += 1
         self.record.add("/daemon/switch", int(round(d.t_s * 1e6)), boat=d.boat, src=d.src, dst=d.dst)
         self._go(d.boat, d.dst)
+
+    def _journal_fleet(self, by, t_s, boats, where, eligible, settled, subject):
+        a = self.allocator
+        h = getattr(a, "advanced_s", None)
+        self.record.add("/daemon/fleet", self.clock.now_us, by=by, time_s=float(t_s), boats=boats,
+                        where=where, eligible=eligible, settled=settled, subject=subject,
+                        advanced_s=h if h is not None and math.isfinite(h) else None)
+
+    def _journal_alloc(self, t_s, advanced_s):
+        self.record.add("/daemon/alloc", self.clock.now_us, call="on_change", time_s=float(t_s),
+                        advanced_s=advanced_s if math.isfinite(advanced_s) else None)
 
     def _accumulate(self, now):
         t = min(now, self.started_s + self.duration_s)
@@ -290,11 +328,17 @@ class AllocationComponent:
         self.finished_s = now
         if self.onboard is not None:
             self.onboard.finish(now)
+        else:
+            h = self.allocator.advanced_s
+            self.record.add("/daemon/alloc", self.clock.now_us, call="end",
+                            advanced_s=h if math.isfinite(h) else None)
         for name in self.fleet.boats:
             seq = self._hold_seq[name] = self._next_seq(name)
             self._cmd[name].put(Order(seq, "hold"))
         self.record.add("/daemon/phase", self.clock.now_us, phase="finished",
-                        x=[int(c) for c in self.fleet.counts()])
+                        x=[int(c) for c in self.fleet.counts()],
+                        end_s=float(min(now, self.started_s + self.duration_s)),
+                        started_s=float(self.started_s), paused_s=float(self.paused_s))
 
     def pending(self, name):
         """A command to ``name`` not acknowledged (nor given up) yet, as the radio reports it."""

@@ -1,0 +1,229 @@
+"""Replay: the allocator re-run on what it consumed in a recorded run, decision by decision.
+
+The allocator (:class:`~ground_station.daemon.allocator.Allocator`) reads
+only the fleet's counts and eligible sets, the times it is asked to look at
+their changes, the horizon it is advanced to, its generator and its beta.
+The daemon records all of it (docs/report.md, "Replay"): ``/daemon/fleet``
+(every change of the fleet, in the order it was made), ``/daemon/alloc``
+(``start``: the generator's state and the beta; ``on_change``: each look,
+with the horizon of the last advance before it; ``end``) and
+``/daemon/config`` (the mission's text, the seed's entropy and the
+generator's state when the daemon was built). :func:`replay` builds a fleet
+that makes the recorded changes (:meth:`Fleet.apply_changes`: the same
+eligible sets in the same order, so the uniform pick by position picks the
+same boat), an allocator on it with the recorded generator, and walks the
+record: each change applied, each look and advance made where the run made
+it. Every decision it draws is compared with the run's ``/daemon/switch``
+(time to the microsecond, boat, source, destination) and with the fleet
+change the run's decision made (exact time); the first difference stops it.
+
+:func:`iter_replay` yields the decisions as they are re-made (the hook a
+dashboard can watch a run through); :func:`replay` checks them all.
+Under ``switching: onboard`` the boats drew the switches themselves: there
+is no station decision to re-make, and :func:`replay` says so.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..daemon.allocator import Allocator
+from ..daemon.components.allocation import rng_from_state
+from ..daemon.fleet import Fleet
+from .run import RunFileError, seed_entropy
+
+JOURNAL = ("/daemon/fleet", "/daemon/alloc")
+
+
+class NotReplayable(RunFileError):
+    """The recording cannot be replayed (one line why; exit 2)."""
+
+
+@dataclass(frozen=True)
+class Step:
+    """One decision re-made: ``n`` (1-based), the run's (``expected``) and the replay's
+    (``got``), each ``(t_us, boat, src, dst)`` or None; ``ok`` when they agree."""
+
+    n: int
+    expected: tuple | None
+    got: tuple | None
+
+    @property
+    def ok(self):
+        return self.expected == self.got
+
+
+class Mismatch(Exception):
+    """The replay differs from the run: ``step`` (a :class:`Step`), ``why``."""
+
+    def __init__(self, step, why):
+        super().__init__(why)
+        self.step, self.why = step, why
+
+
+def describe(ev, tasks):
+    if ev is None:
+        return "no switch"
+    t_us, boat, src, dst = ev
+    return f"{boat} {tasks[src]}->{tasks[dst]} at {t_us / 1e6:.6f} s"
+
+
+class _ReplayFleet(Fleet):
+    """A fleet whose changes come from the record; the allocator's own commands take the
+    change the run's decision made (checked: the same boat at the same instant)."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.decisions = deque()          # the run's decision changes not yet re-made
+
+    def command_sent(self, boat, task, t_s, by="command"):
+        if by != "decision":
+            raise AssertionError("the replayed fleet takes commands from the allocator only")
+        got = (self.boats[int(boat)], float(t_s))
+        if not self.decisions:
+            raise _Diverged(f"the run made no decision here; the replay sent {got[0]} at {t_s:.6f} s")
+        m = self.decisions.popleft()
+        want = (self.boats[m["subject"]], float(m["time_s"]))
+        if want != got:
+            raise _Diverged(f"the run's decision went to {want[0]} at {want[1]:.6f} s, "
+                            f"the replay's to {got[0]} at {got[1]:.6f} s")
+        self.apply_changes(m["boats"], m["where"], m["eligible"], m["settled"], t_s)
+
+
+class _Diverged(Exception):
+    pass
+
+
+def _beta(n_tasks, edges, b):
+    beta = np.zeros((n_tasks, n_tasks))
+    for (i, j), v in zip(edges, b):
+        beta[i, j] = beta[j, i] = v
+    return beta
+
+
+def check_seed(run):
+    """``(ok, line)``: does the recorded seed entropy give the generator state the daemon
+    recorded when it was built? (None when the recording holds no entropy.)"""
+    cfg = run.config
+    ent = seed_entropy(cfg)
+    if ent is None or cfg.get("rng_state") is None:
+        return None, "no seed entropy recorded"
+    from ..daemon.components.allocation import rng_state
+
+    rng = np.random.default_rng(np.random.SeedSequence(ent))
+    ok = rng_state(rng) == cfg["rng_state"]
+    return ok, (f"seed {run.seed} (entropy {ent}) gives the recorded generator" if ok else
+                f"seed entropy {ent} does not give the generator state recorded at the start")
+
+
+def iter_replay(run):
+    """Re-make the run's decisions; yields a :class:`Step` per decision (the run's or the
+    replay's). Raises :class:`NotReplayable` (one line) before the first when the
+    recording lacks what replay needs, :class:`Mismatch` at the first difference."""
+    cfg = run.config
+    if cfg is None:
+        raise NotReplayable(f"{run.path}: no /daemon/config record (recorded before replay "
+                            "existed, or a component's own record): nothing to replay from")
+    if cfg.get("switching") == "onboard":
+        raise NotReplayable(f"{run.path}: switching: onboard: the boats drew the switches "
+                            "themselves, there is no station decision to replay")
+    starts = [m for _t, m in run.topic("/daemon/alloc") if m.get("call") == "start"]
+    if not starts:
+        raise NotReplayable(f"{run.path}: the mission never started (no /daemon/alloc start record)")
+    mission = run.mission()
+    tasks = mission.task_names
+    fleet = _ReplayFleet(mission, cfg["capture_radius_m"], policy=cfg["policy"], boats=cfg["boats"])
+    expected = deque((t, m["boat"], m["src"], m["dst"]) for t, m in run.topic("/daemon/switch"))
+    alloc = None
+    n = 0
+
+    def advance(h):
+        nonlocal n
+        try:
+            decisions = alloc.advance(h)
+        except _Diverged as err:
+            n += 1
+            exp = expected[0] if expected else None
+            raise Mismatch(Step(n, exp, None), str(err)) from None
+        for d in decisions:
+            n += 1
+            got = (int(round(d.t_s * 1e6)), d.boat, d.src, d.dst)
+            step = Step(n, expected.popleft() if expected else None, got)
+            if not step.ok:
+                raise Mismatch(step, f"switch {n}: expected {describe(step.expected, tasks)}, "
+                                     f"got {describe(got, tasks)}")
+            yield step
+
+    last_decision_s = None
+    ended = False
+    for tp, _t, m in run.entries:
+        if tp not in JOURNAL:
+            continue
+        if tp == "/daemon/fleet":
+            if m["by"] == "decision":
+                fleet.decisions.append(m)
+                last_decision_s = m["time_s"]
+                continue
+            h = m.get("advanced_s")
+            if alloc is not None and h is not None and h > alloc.advanced_s:
+                yield from advance(h)
+            fleet.apply_changes(m["boats"], m["where"], m["eligible"], m["settled"], m["time_s"])
+        elif m["call"] == "start":
+            er = mission.K, _beta(mission.n_tasks, m["edges"], m["beta"])
+            alloc = Allocator(mission, fleet, rng_from_state(m["rng_state"]),
+                              transit_aware=m["transit_aware"], beta=er[1], start_s=m["time_s"])
+        elif alloc is not None:
+            h = m.get("advanced_s")
+            if h is not None and h > alloc.advanced_s:
+                yield from advance(h)
+            if m["call"] == "on_change":
+                alloc.on_change(m["time_s"])
+            elif m["call"] == "end":
+                ended = True
+                break
+    if alloc is not None and not ended and last_decision_s is not None \
+            and last_decision_s > alloc.advanced_s:
+        # a file cut short: no end record; the run advanced at least to its last decision
+        yield from advance(last_decision_s)
+    if fleet.decisions or (expected and ended):
+        n += 1
+        exp = expected[0] if expected else None
+        raise Mismatch(Step(n, exp, None), f"switch {n}: expected {describe(exp, tasks)}, "
+                                           "got no switch (the replay ended)")
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """``decisions`` re-made and matched; ``mismatch`` (a :class:`Mismatch`) or None;
+    ``complete``: the record has its end (a cut file is checked up to its last record);
+    ``seed``: :func:`check_seed`'s (ok, line)."""
+
+    decisions: int
+    mismatch: Mismatch | None
+    complete: bool
+    seed: tuple
+
+    @property
+    def ok(self):
+        return self.mismatch is None and self.seed[0] is not False
+
+
+def replay(run):
+    """Check every decision of ``run``; a :class:`ReplayResult`."""
+    seed = check_seed(run)
+    n, bad = 0, None
+    try:
+        for _step in iter_replay(run):
+            n += 1
+    except Mismatch as err:
+        bad = err
+    complete = any(m.get("call") == "end" for _t, m in run.topic("/daemon/alloc"))
+    return ReplayResult(n, bad, complete, seed)
+
+
+__all__ = ["Mismatch", "NotReplayable", "ReplayResult", "Step", "check_seed", "iter_replay",
+           "replay", "describe"]
