@@ -30,7 +30,7 @@ import numpy as np
 
 BOAT_STATES = ("IDLE", "GO", "CIRCLE", "FAILSAFE", "ESTOP")
 FAILSAFE_BITS = ((1, "POSE_LOST"), (2, "GCS_LOST"))
-COMMAND_TROUBLE = ("failed", "unresponsive", "superseded")
+COMMAND_TROUBLE = ("failed", "unresponsive")    # superseded: a newer go replaced it (normal)
 
 
 def _s(t_us):
@@ -220,7 +220,8 @@ def events(run, mission):
         out.append((_s(t), "safety", " ".join(f"{k}={v}" for k, v in m.items())))
     for t, m in run.topic("/daemon/command"):
         if m.get("event") in COMMAND_TROUBLE:
-            out.append((_s(t), "command", f"{m.get('boat')}: {m.get('command')} id {m.get('command_id')} "
+            name = boats.get(m.get("boat"), m.get("boat"))
+            out.append((_s(t), "command", f"{name}: {m.get('command')} id {m.get('command_id')} "
                         f"{m.get('event')} after {m.get('attempts')} attempt(s)"))
     last = {}
     for t, m in run.topic("/station/rx"):
@@ -236,7 +237,8 @@ def events(run, mission):
         name = boats.get(sid, f"boat{sid}")
         sname = BOAT_STATES[state] if 0 <= state < len(BOAT_STATES) else str(state)
         if bad[0] or bad[1]:
-            out.append((_s(t), "failsafe", f"{name}: {sname}, failsafe {_failsafe_names(fs)}"))
+            out.append((_s(t), "failsafe", f"{name}: {sname}" + (f", failsafe {_failsafe_names(fs)}"
+                                                                     if fs else "")))
         else:
             out.append((_s(t), "failsafe", f"{name}: back to {sname} (failsafe cleared)"))
     out.sort(key=lambda e: e[0])

@@ -99,6 +99,17 @@ def load_run(path):
     return Run(p, entries, topics, read_metadata(p), cfg[0][1] if cfg else None, tail == MAGIC)
 
 
+def run_from_record(record, path="(in memory)", metadata=None):
+    """A :class:`Run` of an in-memory :class:`~ground_station.recorder.Record` (a lockstep
+    run in a test, a dashboard watching a run being made): the same reading as a file's."""
+    entries = list(record.entries)
+    topics = {}
+    for tp, t, m in entries:
+        topics.setdefault(tp, []).append((t, m))
+    cfg = topics.get("/daemon/config")
+    return Run(Path(path), entries, topics, dict(metadata or {}), cfg[0][1] if cfg else None, True)
+
+
 def seed_entropy(config):
     """The recorded seed entropy (an int or a list of ints), or None."""
     e = (config or {}).get("seed_entropy")

@@ -184,14 +184,20 @@ class AllocationComponent:
                 self._start(now)
             elif now >= self.ready_timeout_s:
                 self.check_ready(now)
+        self.publish_counts(now)
+        self.operator.apply(now)        # after the switches due by now: actions take effect at now
+        self.publish_counts(now)        # X as the operator's holds left it, at now
+        self.operator.poll(now)
+
+    def publish_counts(self, now):
+        """Record and publish X when it changed: at the end of every step, before and after
+        the operator's actions of the step (a hold takes a boat out of X at that instant)."""
         counts = self.fleet.counts()
         if self._last_counts is None or not np.array_equal(counts, self._last_counts):
             self._last_counts = counts.copy()
             x = [int(c) for c in counts]
             self.record.add("/daemon/counts", self.clock.now_us, x=x, team=int(self.fleet.team_size))
             self._state.put(AllocationState(float(now), tuple(x)))
-        self.operator.apply(now)        # after the switches due by now: actions take effect at now
-        self.operator.poll(now)
 
     def _inputs(self, now):
         fleet, lut = self.fleet, self._body_lut
