@@ -169,7 +169,7 @@ def _travel(plt, fig_data, mission):
         axes[1].set_yticks(range(len(k)), k)
         axes[1].legend(frameon=False)
     axes[1].set_xlabel("mean travel time (s)")
-    axes[1].set_ylabel("from->to")
+    axes[1].set_ylabel("task pair")
     fig.tight_layout(pad=0.3)
     return fig
 

@@ -73,29 +73,45 @@ def describe(ev, tasks):
 
 
 class _ReplayFleet(Fleet):
-    """A fleet whose changes come from the record; the allocator's own commands take the
-    change the run's decision made (checked: the same boat at the same instant)."""
+    """A fleet whose changes come from the record. The allocator's own commands are its
+    decisions: each is compared, as it is made, with the run's next ``/daemon/switch``
+    and the fleet change the run's decision made (the same boat at the same instant),
+    and takes that change; the first difference raises :class:`Mismatch`."""
 
-    def __init__(self, *a, **kw):
-        super().__init__(*a, **kw)
+    def __init__(self, mission, capture_radius_m, policy, boats, expected):
+        super().__init__(mission, capture_radius_m, policy=policy, boats=boats)
+        self.tasks = mission.task_names
         self.decisions = deque()          # the run's decision changes not yet re-made
+        self.expected = expected          # the run's /daemon/switch (t_us, boat, src, dst) not yet met
+        self.made = []                    # Steps re-made and matched, not yet handed out
+        self.n = 0
+        self.tail = False                 # the end of a cut file: a decision's switch record may be lost
 
     def command_sent(self, boat, task, t_s, by="command"):
         if by != "decision":
             raise AssertionError("the replayed fleet takes commands from the allocator only")
-        got = (self.boats[int(boat)], float(t_s))
-        if not self.decisions:
-            raise _Diverged(f"the run made no decision here; the replay sent {got[0]} at {t_s:.6f} s")
-        m = self.decisions.popleft()
-        want = (self.boats[m["subject"]], float(m["time_s"]))
-        if want != got:
-            raise _Diverged(f"the run's decision went to {want[0]} at {want[1]:.6f} s, "
-                            f"the replay's to {got[0]} at {got[1]:.6f} s")
+        i = int(boat)
+        self.n += 1
+        got = (int(round(t_s * 1e6)), self.boats[i], int(self._elig[i]), int(task))
+        m = self.decisions[0] if self.decisions else None
+        if self.expected:
+            want = self.expected[0]
+        else:   # cut between a decision's fleet change and its switch record: the change tells
+            want = got if self.tail and m is not None else None
+        step = Step(self.n, want, got)
+        if not step.ok or m is None or (m["subject"], float(m["time_s"])) != (i, float(t_s)):
+            why = f"switch {self.n}: expected {describe(step.expected, self.tasks)}, " \
+                  f"got {describe(got, self.tasks)}"
+            if step.ok:          # the switch records agree, the decision's fleet change does not
+                why += (" (the run's decision changed the fleet for " +
+                        ("nothing" if m is None else
+                         f"{self.boats[m['subject']]} at {float(m['time_s']):.6f} s") + ")")
+            raise Mismatch(step, why)
+        if self.expected:
+            self.expected.popleft()
+        self.decisions.popleft()
         self.apply_changes(m["boats"], m["where"], m["eligible"], m["settled"], t_s)
-
-
-class _Diverged(Exception):
-    pass
+        self.made.append(step)
 
 
 def _beta(n_tasks, edges, b):
@@ -136,27 +152,14 @@ def iter_replay(run):
         raise NotReplayable(f"{run.path}: the mission never started (no /daemon/alloc start record)")
     mission = run.mission()
     tasks = mission.task_names
-    fleet = _ReplayFleet(mission, cfg["capture_radius_m"], policy=cfg["policy"], boats=cfg["boats"])
     expected = deque((t, m["boat"], m["src"], m["dst"]) for t, m in run.topic("/daemon/switch"))
+    fleet = _ReplayFleet(mission, cfg["capture_radius_m"], cfg["policy"], cfg["boats"], expected)
     alloc = None
-    n = 0
 
     def advance(h):
-        nonlocal n
-        try:
-            decisions = alloc.advance(h)
-        except _Diverged as err:
-            n += 1
-            exp = expected[0] if expected else None
-            raise Mismatch(Step(n, exp, None), str(err)) from None
-        for d in decisions:
-            n += 1
-            got = (int(round(d.t_s * 1e6)), d.boat, d.src, d.dst)
-            step = Step(n, expected.popleft() if expected else None, got)
-            if not step.ok:
-                raise Mismatch(step, f"switch {n}: expected {describe(step.expected, tasks)}, "
-                                     f"got {describe(got, tasks)}")
-            yield step
+        alloc.advance(h)                  # each decision checked as it is made (the fleet)
+        yield from fleet.made
+        fleet.made.clear()
 
     last_decision_s = None
     ended = False
@@ -188,9 +191,10 @@ def iter_replay(run):
     if alloc is not None and not ended and last_decision_s is not None \
             and last_decision_s > alloc.advanced_s:
         # a file cut short: no end record; the run advanced at least to its last decision
+        fleet.tail = True
         yield from advance(last_decision_s)
     if fleet.decisions or (expected and ended):
-        n += 1
+        n = fleet.n + 1
         exp = expected[0] if expected else None
         raise Mismatch(Step(n, exp, None), f"switch {n}: expected {describe(exp, tasks)}, "
                                            "got no switch (the replay ended)")

@@ -28,7 +28,8 @@ class Run:
     """One recorded run: ``path``, ``entries`` ``[(topic, t_us, msg)]`` in record order,
     ``topics`` {topic: [(t_us, msg)]}, ``metadata`` {name: {key: value}}, ``config``
     (the ``/daemon/config`` message, or None for a recording made before it existed),
-    ``finished`` (the file has its MCAP summary: the writer closed it)."""
+    ``finished`` (the file has its MCAP footer: the writer closed it), ``last_us`` the
+    latest record time in the file (the end of what a cut file holds), µs."""
 
     path: Path
     entries: list
@@ -36,15 +37,11 @@ class Run:
     metadata: dict
     config: dict | None
     finished: bool
+    last_us: int = 0
     _mission: object = field(default=None, repr=False)
 
     def topic(self, name):
         return self.topics.get(name, [])
-
-    @property
-    def last_us(self):
-        """The latest record time in the file, µs (the end of what a cut file holds)."""
-        return max((t for _tp, t, _m in self.entries), default=0)
 
     @property
     def seed(self):
@@ -71,32 +68,69 @@ class Run:
         return self._mission
 
 
+# topics a report and a replay never read: not decoded (a third of a HIL record's messages)
+UNREAD = frozenset(("/uart", "/boat/motors", "/truth/pose"))
+
+
+def read_run_file(path):
+    """One pass over an MCAP (finished or cut short): ``(entries, metadata, last_us,
+    finished)``: the entries ``[(topic, t_us, msg)]`` in record order without the
+    :data:`UNREAD` topics and the Foxglove views, every metadata record, the latest log
+    time of any message (µs) and whether the file ends with its footer (closed)."""
+    import struct
+
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Footer, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    entries, meta, last, finished = [], {}, 0, False
+    schemas, channels = {}, {}
+    loads = json.loads
+    with open(path, "rb") as fh:
+        try:
+            for rec in StreamReader(fh, skip_magic=False).records:
+                if isinstance(rec, Message):
+                    t_us = rec.log_time // 1000
+                    if t_us > last:
+                        last = t_us
+                    topic = channels[rec.channel_id]
+                    if topic is not None:
+                        msg = loads(rec.data)
+                        msg.pop("t_s", None)
+                        entries.append((topic, t_us, msg))
+                elif isinstance(rec, Channel):
+                    schema = schemas.get(rec.schema_id, "")
+                    keep = rec.topic not in UNREAD and not schema.startswith("foxglove.")
+                    channels[rec.id] = rec.topic if keep else None
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+                elif isinstance(rec, Metadata):
+                    meta.setdefault(rec.name, {}).update(rec.metadata)
+                elif isinstance(rec, Footer):
+                    finished = True
+        except (McapError, struct.error, EOFError, ValueError, KeyError):
+            pass                              # a file cut short ends at its last whole record
+    return entries, meta, last, finished
+
+
 def load_run(path):
     """Read ``path`` (an MCAP of ``flotilla run``) into a :class:`Run`; one-line errors."""
-    from ..recorder import read_mcap, read_metadata
-
     p = Path(path)
     if not p.is_file():
         raise RunFileError(f"{p}: no such file")
     with open(p, "rb") as fh:
         head = fh.read(len(MAGIC))
-        fh.seek(0, 2)
-        size = fh.tell()
-        tail = b""
-        if size >= 2 * len(MAGIC):
-            fh.seek(size - len(MAGIC))
-            tail = fh.read(len(MAGIC))
     if head != MAGIC:
         raise RunFileError(f"{p}: not an MCAP file (no MCAP magic at its start)")
-    entries = read_mcap(p)
+    entries, meta, last_us, finished = read_run_file(p)
     topics = {}
     for tp, t, m in entries:
         topics.setdefault(tp, []).append((t, m))
     if not any(tp.startswith("/daemon/") for tp in topics):
-        raise RunFileError(f"{p}: no daemon records ({len(entries)} messages, none on /daemon/*): "
-                           "not a recording of flotilla run")
+        raise RunFileError(f"{p}: no daemon records ({len(entries)} messages read, none on "
+                           "/daemon/*): not a recording of flotilla run")
     cfg = topics.get("/daemon/config")
-    return Run(p, entries, topics, read_metadata(p), cfg[0][1] if cfg else None, tail == MAGIC)
+    return Run(p, entries, topics, meta, cfg[0][1] if cfg else None, finished, last_us=last_us)
 
 
 def run_from_record(record, path="(in memory)", metadata=None):
@@ -107,7 +141,8 @@ def run_from_record(record, path="(in memory)", metadata=None):
     for tp, t, m in entries:
         topics.setdefault(tp, []).append((t, m))
     cfg = topics.get("/daemon/config")
-    return Run(Path(path), entries, topics, dict(metadata or {}), cfg[0][1] if cfg else None, True)
+    return Run(Path(path), entries, topics, dict(metadata or {}), cfg[0][1] if cfg else None, True,
+               last_us=max((t for _tp, t, _m in entries), default=0))
 
 
 def seed_entropy(config):
