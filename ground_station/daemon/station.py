@@ -137,7 +137,7 @@ CONFIG_FORMAT = 1      # of /daemon/config: what a reader may rely on
 
 def run_config(mission, rng, seed=None):
     """What a report or a replay needs that the mission file and the flags decide: the
-    mission's text and path, the seed, the generator's seed entropy and state (as JSON)."""
+    mission's text, the seed, the generator's seed entropy and state (as JSON)."""
     from pathlib import Path
 
     from .. import __version__
@@ -148,7 +148,9 @@ def run_config(mission, rng, seed=None):
         text = None
     seq = getattr(rng.bit_generator, "seed_seq", None)
     entropy = getattr(seq, "entropy", None)
-    return {"format": CONFIG_FORMAT, "flotilla": __version__, "mission_path": str(mission.source),
+    # not the mission's path: the same mission from another file must give the same record
+    # (its digest); the MCAP's metadata names the file
+    return {"format": CONFIG_FORMAT, "flotilla": __version__,
             "mission_name": mission.name, "mission_text": text,
             "seed": None if seed is None else int(seed),
             "seed_entropy": None if entropy is None else str(entropy),

@@ -58,13 +58,18 @@ def _occupancy(plt, fig_data, mission, model):
     win = fig_data["window"]
     t0 = win["start_s"] if win else 0.0
     m = len(names)
-    cols = 2 if m > 1 else 1
+    cols = 1 if m == 1 else (2 if m <= 6 else 3)
     rows = -(-m // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(WIDTH_IN, 1.25 * rows + 0.5), sharex=True,
+    fig, axes = plt.subplots(rows, cols, figsize=(WIDTH_IN, (1.25 if cols < 3 else 1.0) * rows + 0.5),
+                             sharex=True,
                              sharey=True, squeeze=False)
     t, x = fig_data["_counts"]
     end = win["end_s"] if win else (t[-1] if len(t) else 0.0)
-    keep = t <= end
+    # X over the window: the value at the start, then each change up to the end
+    k0 = max(int(np.searchsorted(t, t0, side="right")) - 1, 0)
+    keep = np.arange(len(t)) > k0
+    keep &= t <= end
+    ts = np.r_[t0, t[keep], end] - t0
     band = (model or {}).get("band")
     for k, ax in enumerate(axes.flat):
         if k >= m:
@@ -75,18 +80,22 @@ def _occupancy(plt, fig_data, mission, model):
         if band is not None:
             lo, hi = band["tasks"][name]["band"]
             ax.axhspan(lo, hi, color="tab:blue", alpha=0.15, lw=0, label="model band (±2 sd)")
-        ax.step(np.r_[t[keep], end] - t0, np.r_[x[keep, k], x[keep, k][-1:]] if keep.any() else [],
-                where="post", color="k", label="X")
+        if len(t):
+            xs = np.r_[x[k0, k], x[keep, k]]
+            ax.step(ts, np.r_[xs, xs[-1:]], where="post", color="k", label="X")
         ax.axhline(mission.target[k], color="tab:red", ls="--", label="target")
         ta = fig_data["time_average"][name]["mean"]
         ax.axhline(ta, color="tab:green", ls=":", label="time average")
         ax.set_title(name, pad=2)
         if k % cols == 0:
             ax.set_ylabel("boats (count)")
-        if k >= m - cols:
-            ax.set_xlabel("time since the start (s)")
-    axes.flat[0].legend(frameon=False, loc="upper right")
-    fig.tight_layout(pad=0.3)
+        if k + cols >= m:                      # the lowest panel of its column
+            ax.set_xlabel("time since the start (s)" if cols < 3 else "time (s)")
+            ax.xaxis.set_tick_params(labelbottom=True)
+    axes.flat[0].set_ylim(bottom=0)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=4, frameon=False, fontsize=6)
+    fig.tight_layout(pad=0.3, rect=(0, 0, 1, 1 - 0.3 / fig.get_size_inches()[1]))
     return fig
 
 

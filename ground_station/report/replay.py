@@ -224,7 +224,7 @@ def replay(run):
         for _step in iter_replay(run):
             n += 1
     except Mismatch as err:
-        bad = err
+        bad, n = err, err.step.n - 1      # the decisions before it matched
     complete = any(m.get("call") == "end" for _t, m in run.topic("/daemon/alloc"))
     return ReplayResult(n, bad, complete, seed)
 

@@ -52,18 +52,19 @@ class Run:
 
     def mission(self):
         """The run's mission: from the text recorded in ``/daemon/config`` (the file as it was
-        when the run started), else from the path the metadata names."""
+        when the run started), else from the file the metadata names."""
         if self._mission is None:
             from ..mission.loader import load_mission
 
             cfg = self.config or {}
             text = cfg.get("mission_text")
-            src = cfg.get("mission_path") or self.metadata.get("flotilla", {}).get("mission")
+            src = self.metadata.get("flotilla", {}).get("mission")
             if text is None and src is None:
                 raise RunFileError(f"{self.path}: names no mission (no /daemon/config, no metadata)")
             if text is None and not Path(src).is_file():
                 raise RunFileError(f"{self.path}: recorded no mission text and its mission {src} "
                                    "is not there")
+            src = src or f"{self.path} (/daemon/config)"
             self._mission = load_mission(src, text=text)
         return self._mission
 

@@ -30,7 +30,7 @@ def report_run(path, replicas=REPLICAS, model_seed=0, model=True):
         "complete": run.finished and bool(win and win["finished"]),
         "last_record_s": run.last_us / 1e6,
         "mission": mission.name,
-        "mission_path": cfg.get("mission_path", mission.source),
+        "mission_path": mission.source,
         "seed": run.seed,
         "policy": cfg.get("policy"),
         "transit_aware": cfg.get("transit_aware"),

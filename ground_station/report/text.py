@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 
+MAX_BOATS_LISTED = 12      # more boats: only those that switched are named
+
+
 def _r(v, d=2):
     return "-" if v is None else f"{v:.{d}f}"
 
@@ -26,8 +29,11 @@ def render_run(rep):
                  f"of switching, {win['paused_s']:.1f} s paused; X0 {rep['x0']}")
     m = rep["model"] or {}
     ex, ssa = m.get("exact"), m.get("ssa")
+    per = rep["switches_per_boat"]
+    shown = per if len(per) <= MAX_BOATS_LISTED else {k: v for k, v in per.items() if v}
+    rest = "" if len(shown) == len(per) else f"; {len(per) - len(shown)} others 0"
     line = f"  switches {rep['switches']} (per boat: " + ", ".join(
-        f"{k} {v}" for k, v in rep["switches_per_boat"].items()) + ")"
+        f"{k} {v}" for k, v in shown.items()) + rest + ")"
     if ex:
         line += f"; model E {ex['switches']:.2f}"
     if ssa:
