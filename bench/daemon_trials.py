@@ -46,6 +46,8 @@ from ground_station.daemon.components.allocation import daemon_settings  # noqa:
 from ground_station.mission.loader import load_mission  # noqa: E402
 from ground_station.model.master import MasterEquation  # noqa: E402
 from ground_station.model.rates import EdgeRates  # noqa: E402
+from ground_station.report.figures import travel  # noqa: E402
+from ground_station.report.run import run_from_record  # noqa: E402
 from ground_station.reproduce.compute import scenario_beta  # noqa: E402
 
 MISSIONS = ROOT / "config" / "missions"
@@ -73,47 +75,19 @@ def capture_margin_m(mission):
 def transit_stats(record, mission, started_s, duration_s):
     """Travel as the record shows it: per go command, the seconds from the command to
     the first mocap pose inside the capture radius of its task (what the fleet calls
-    an arrival), and the commands given to a boat still travelling to its previous task.
+    an arrival), and the commands given to a boat still travelling to its previous task
+    (``flotilla report``'s reading, :func:`ground_station.report.figures.travel`).
 
     Returns counts and seconds: ``transits`` (switches), ``arrived`` (of them, reached
     before the next command or the end), ``retasked_in_transit``, ``transit_s``
     (mean, median, max of the arrived ones) and ``transit_fraction`` (boat-seconds
     in transit over boat-seconds of the mission).
     """
-    capture = mission.circle_radius_m + capture_margin_m(mission)
-    task_xy = np.array([t.position_m for t in mission.tasks])
-    names = {b.rigid_body_id: b.name for b in mission.boats}
-    poses = {n: [] for n in names.values()}
-    for t_us, m in record.topic("/mocap/frame"):          # one record a frame, columns per boat
-        for sid, x, y, ok in zip(m["boat"], m["x_m"], m["y_m"], m["valid"]):
-            if ok and sid in names:
-                poses[names[sid]].append((t_us / 1e6, x, y))
-    poses = {n: np.array(v).reshape(-1, 3) for n, v in poses.items()}
-    switches = {n: [] for n in names.values()}
-    for t_us, m in record.topic("/daemon/switch"):
-        switches[m["boat"]].append((t_us / 1e6, m["dst"]))
-    end_s = started_s + duration_s
-    durations, retasked, in_transit_s, n = [], 0, 0.0, 0
-    for name, cmds in switches.items():
-        p = poses[name]
-        for k, (t0, dst) in enumerate(cmds):
-            n += 1
-            t_next = cmds[k + 1][0] if k + 1 < len(cmds) else math.inf
-            after = p[p[:, 0] >= t0]
-            inside = np.hypot(after[:, 1] - task_xy[dst, 0], after[:, 2] - task_xy[dst, 1]) <= capture
-            t_arr = after[np.argmax(inside), 0] if inside.any() else math.inf
-            if t_arr <= t_next:
-                if t_arr < math.inf:
-                    durations.append(t_arr - t0)
-            else:
-                retasked += 1       # the next command came before the boat got there
-            in_transit_s += max(0.0, min(t_arr, t_next, end_s) - t0)
-    d = np.array(durations)
-    return {"transits": n, "arrived": int(d.size), "retasked_in_transit": retasked,
-            "transit_s": {"mean": float(d.mean()) if d.size else None,
-                          "median": float(np.median(d)) if d.size else None,
-                          "max": float(d.max()) if d.size else None},
-            "transit_fraction": float(in_transit_s / (len(names) * duration_s))}
+    win = {"start_s": started_s, "end_s": started_s + duration_s}
+    out = travel(run_from_record(record), mission, win,
+                 mission.circle_radius_m + capture_margin_m(mission))
+    return {k: out[k] for k in ("transits", "arrived", "retasked_in_transit", "transit_s",
+                                "transit_fraction")}
 
 
 def trial(path, kind, seed, policy="commanded", transit_aware=False, duration_s=None, progress=None):
