@@ -170,3 +170,24 @@ def test_onboard_and_old_recordings_say_why_they_do_not_replay(capsys, tmp_path)
                   lambda es: [e for e in es if e[0] != "/daemon/config"])
     rc, line = replay_line(capsys, old)
     assert rc == 2 and "no /daemon/config record" in line
+
+
+def test_the_allocation_as_a_process_records_its_configuration():
+    """`flotilla component allocation` (and `run --processes`) writes its own record: it
+    starts with the /daemon/config a replay needs, its generator the seed's."""
+    from ground_station.daemon.components.lockstep_bus import LockstepBus
+    from ground_station.daemon.components.process import build
+    from ground_station.recorder import Record
+    from ground_station.report.replay import check_seed
+    from hil_tests.clock import SimClock
+
+    mission = load_mission(TANK)
+    record = Record()
+    built = build("allocation", mission, LockstepBus(mission.site), SimClock(), record, seed=7)
+    built.close()
+    run = run_from_record(record, metadata={"flotilla": {"mission": str(TANK)}})
+    cfg = run.config
+    assert cfg["seed"] == 7 and cfg["switching"] == "station" and cfg["boats"] == [
+        b.name for b in mission.boats]
+    assert cfg["mission_text"] == TANK.read_text()
+    assert check_seed(run) == (True, "seed 7 (entropy 7) gives the recorded generator")

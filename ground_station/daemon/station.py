@@ -211,12 +211,7 @@ class DaemonStation:
         self.onboard = self.allocation.onboard           # under switching: onboard, else None
         self.operator = self.allocation.operator         # the desk: OperatorDesk.submit
         self.recording = DaemonRecording(self, tlog)     # rates, link statistics, the .tlogs
-        a = self.allocation
-        record.add("/daemon/config", clock.now_us, **config, duration_s=a.duration_s,
-                   policy=a.policy, transit_aware=a.transit_aware,
-                   ready_timeout_s=self.radio.ready_timeout_s,
-                   capture_radius_m=a.fleet.capture_radius_m, boats=list(a.fleet.boats),
-                   switching="onboard" if self.onboard is not None else "station")
+        self.allocation.record_config(config, "onboard" if self.onboard is not None else "station")
 
     def step(self):
         self.bus.step()

@@ -153,6 +153,15 @@ class AllocationComponent:
         self.operator = OperatorDesk(self, bus)
         self.fleet.journal = self._journal_fleet
 
+    def record_config(self, config, switching):
+        """``/daemon/config``: ``config`` (:func:`ground_station.daemon.station.run_config`:
+        the mission's text, the seed, the generator) and this allocation's settings."""
+        self.record.add("/daemon/config", self.clock.now_us, **config, duration_s=self.duration_s,
+                        policy=self.policy, transit_aware=self.transit_aware,
+                        ready_timeout_s=self.ready_timeout_s,
+                        capture_radius_m=self.fleet.capture_radius_m, boats=list(self.fleet.boats),
+                        switching=switching)
+
     # --- the loop ---------------------------------------------------------------
     def step(self):
         now = self.clock.monotonic()

@@ -98,10 +98,14 @@ def build(name, mission, bus, clock, record, key=None, seed=None, duration_s=Non
         return Built(name, comp, [ser.close])
     if name == "allocation":
         from ..operator import OperatorServer
+        from ..station import run_config
 
+        config = run_config(mission, rng, seed)          # before the allocator's draws
         comp = AllocationComponent(mission, bus, clock, record, rng, duration_s=duration_s,
                                    policy=policy, transit_aware=transit_aware,
                                    ready_timeout_s=ready_timeout_s)
+        # its own record replays (docs/report.md)
+        comp.record_config(config, "onboard" if comp.onboard is not None else "station")
         server = OperatorServer(bus.bus, comp.operator)     # flotilla ctl: flotilla/<site>/ctl
         return Built(name, comp, [server.close])
     return Built(name, BusRecorder(bus, clock, record))
