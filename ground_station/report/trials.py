@@ -44,7 +44,8 @@ def paper_five_trial_mean(mission_path, beta):
 def setting_key(rep):
     return (rep["mission"], beta_label(rep["model"]), ",".join(sorted(set((rep["agents"] or "?")
                                                                          .split(",")))),
-            rep["policy"], bool(rep["transit_aware"]), round(rep["duration_s"] or 0.0, 3))
+            rep["policy"] or "?", "?" if rep["transit_aware"] is None else bool(rep["transit_aware"]),
+            round(rep["duration_s"] or 0.0, 3))     # "?": a recording from before /daemon/config
 
 
 def _mean_sd(v):
@@ -59,7 +60,7 @@ def tables(reports, models):
     for rep in reports:
         groups.setdefault(setting_key(rep), []).append(rep)
     out = []
-    for key in sorted(groups, key=lambda k: (k[0], k[1] != "beta = 0", k[1], k[2:])):
+    for key in sorted(groups, key=lambda k: (k[0], k[1] != "beta = 0", k[1], str(k[2:]))):
         reps = groups[key]
         sw = [r["switches"] for r in reps]
         mean, sd = _mean_sd(sw)
@@ -109,7 +110,7 @@ def render_tables(tab):
     rows = []
     for s in tab["settings"]:
         sd = "-" if s["switches_sd"] is None else f"{s['switches_sd']:.1f}"
-        variant = s["policy"] + (", transit-aware" if s["transit_aware"] else "")
+        variant = _variant(s)
         rows.append((f"{s['mission']}, {s['beta']}", s["agents"], variant, str(s["trials"]),
                      f"{s['switches_mean']:.1f} ({sd})",
                      " ".join(map(str, s["switches"])),
@@ -119,12 +120,13 @@ def render_tables(tab):
     L += _table(head, rows)
     L += ["", "Allocation (mean over trials of each trial's time-averaged mean and variance per task; "
           "final counts summed):", ""]
-    head = ("setting", "task", "time-avg mean", "model E", "model 95% one trial", "time-avg variance",
-            "model E", "model 95% one trial", "final (sum)")
+    head = ("setting", "variant", "trials", "task", "time-avg mean", "model E", "model 95% one trial",
+            "time-avg variance", "model E", "model 95% one trial", "final (sum)")
     rows = []
     for s in tab["settings"]:
         for t, a in s["allocation"].items():
-            rows.append((f"{s['mission']}, {s['beta']}", t, f"{a['mean']:.2f}",
+            rows.append((f"{s['mission']}, {s['beta']}", _variant(s), str(s["trials"]), t,
+                         f"{a['mean']:.2f}",
                          "-" if a["model_mean"] is None else f"{a['model_mean']:.2f}",
                          _rng(a["model_mean_range"], 2), f"{a['variance']:.2f}",
                          "-" if a["model_variance"] is None else f"{a['model_variance']:.2f}",
@@ -134,6 +136,10 @@ def render_tables(tab):
     if cut:
         L += ["", "cut short (reported up to their last record): " + ", ".join(cut)]
     return "\n".join(L)
+
+
+def _variant(s):
+    return s["policy"] + {True: ", transit-aware", False: "", "?": ", ?"}[s["transit_aware"]]
 
 
 def _table(head, rows):
