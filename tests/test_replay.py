@@ -191,3 +191,27 @@ def test_the_allocation_as_a_process_records_its_configuration():
         b.name for b in mission.boats]
     assert cfg["mission_text"] == TANK.read_text()
     assert check_seed(run) == (True, "seed 7 (entropy 7) gives the recorded generator")
+
+
+from test_daemon_hardware import tank_hil  # noqa: E402,F401  (the wall-clock HIL behind a pty)
+
+
+def test_a_hardware_run_on_the_wall_clock_replays_and_reports_its_summary(tank_hil, tmp_path, capsys):
+    """The daemon's hardware path (pyserial on a pty, NatNet, the wall clock, a record
+    that keeps nothing in memory) against the wall-clock HIL, at 1/s a direction."""
+    import json
+
+    from test_report import assert_same_figures
+
+    mission, key, _world = tank_hil
+    mission.write_text(mission.read_text().replace('": 0.01\n', '": 1.0\n'))
+    log = tmp_path / "hw.mcap"
+    assert main(["run", str(mission), "--key", str(key), "--duration", "3", "--seed", "2",
+                 "--log", str(log), "--json", "--quiet"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["switches"] >= 5
+    rc, line = replay_line(capsys, log)
+    assert rc == 0 and f"{summary['switches']} decision(s) replayed, all the same" in line, line
+    assert "seed 2 (entropy 2) gives the recorded generator" in line
+    assert main(["report", str(log), "--json", "--replicas", "0"]) == 0
+    assert_same_figures(json.loads(capsys.readouterr().out), summary)

@@ -6,11 +6,14 @@ All from the record, in seconds of the record's clock (simulated in
 * the window: the mission's start (``/daemon/alloc`` start, else
   ``/daemon/phase`` started), its end (``/daemon/phase`` finished
   ``end_s``, else its record time; a file cut short ends at its last
-  record) and the pauses (``/daemon/phase`` paused / resumed);
+  record) and the pauses (``/daemon/phase`` paused / resumed, at their
+  ``time_s``: the allocation's step, which on the wall clock comes a little
+  before the record's time);
 * switches: ``/daemon/switch``, total, per boat, their times;
-* occupancy: ``/daemon/counts``, X as a step function, and its time average
-  and variance over the window without the paused time, exactly as the
-  daemon's summary integrates it (X recorded at a pass holds until the next);
+* occupancy: ``/daemon/counts``, X as a step function from each record's
+  ``time_s`` (the step it holds from), and its time average and variance over
+  the window without the paused time, exactly as the daemon's summary
+  integrates it;
 * travel: per switch, the go command to the first mocap pose (``/mocap/frame``)
   within the capture radius of its task, per pair of tasks, and the
   boat-time in transit;
@@ -61,9 +64,9 @@ def window(run):
     for t, m in phases:
         ph = m.get("phase")
         if ph == "paused" and open_at is None:
-            open_at = _s(t)
+            open_at = m.get("time_s", _s(t))
         elif ph == "resumed" and open_at is not None:
-            pauses.append([open_at, _s(t)])
+            pauses.append([open_at, m.get("time_s", _s(t))])
             open_at = None
     if open_at is not None:
         pauses.append([open_at, end])
@@ -76,7 +79,7 @@ def window(run):
 def counts_series(run):
     """(times s, X rows): every recorded X, in record order."""
     rows = run.topic("/daemon/counts")
-    return (np.array([_s(t) for t, _m in rows]),
+    return (np.array([m.get("time_s", _s(t)) for t, m in rows]),
             np.array([m["x"] for _t, m in rows], dtype=float).reshape(len(rows), -1))
 
 

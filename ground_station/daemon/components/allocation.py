@@ -205,7 +205,10 @@ class AllocationComponent:
         if self._last_counts is None or not np.array_equal(counts, self._last_counts):
             self._last_counts = counts.copy()
             x = [int(c) for c in counts]
-            self.record.add("/daemon/counts", self.clock.now_us, x=x, team=int(self.fleet.team_size))
+            # time_s: the step X holds from (what the summary integrates; on the wall clock
+            # the record's time is read later)
+            self.record.add("/daemon/counts", self.clock.now_us, x=x, team=int(self.fleet.team_size),
+                            time_s=self._step_time())
             self._state.put(AllocationState(float(now), tuple(x)))
 
     def _inputs(self, now):
@@ -248,6 +251,10 @@ class AllocationComponent:
         return all(self.presence.peers[n].alive and self.presence.peers[n].ready
                    for n in self.radio_nodes)
 
+    def _step_time(self):
+        """The time of this component's latest step, s: where the summary's integrals cut."""
+        return float(self.clock.monotonic() if self._last_step_s is None else self._last_step_s)
+
     @property
     def paused(self):
         return bool(self.pauses)
@@ -261,7 +268,7 @@ class AllocationComponent:
             if self.onboard is not None:
                 self.onboard.pause(self.clock.monotonic())     # the boats stop drawing
             self.record.add("/daemon/phase", self.clock.now_us, phase="paused", reason=reason,
-                            x=[int(c) for c in self.fleet.counts()])
+                            x=[int(c) for c in self.fleet.counts()], time_s=self._step_time())
 
     def resume(self, reason):
         """Drop one reason to pause; with none left, switching goes on from now."""
@@ -275,7 +282,7 @@ class AllocationComponent:
             else:
                 self.allocator.on_change(now)   # redraw the clock from now (memoryless)
             self.record.add("/daemon/phase", self.clock.now_us, phase="resumed",
-                            x=[int(c) for c in self.fleet.counts()])
+                            x=[int(c) for c in self.fleet.counts()], time_s=self._step_time())
 
     # --- what goes out ------------------------------------------------------------
     def _next_seq(self, name):
