@@ -24,6 +24,7 @@ import numpy as np
 from ..plotting import check_plot_dir, pyplot, save_figure
 
 WIDTH_IN = 3.4
+MAX_BOAT_LINES = 8        # more boats: switches.png shows the fleet's line only
 DPI = 300
 RC = {"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 6,
       "xtick.labelsize": 7, "ytick.labelsize": 7, "lines.linewidth": 1.0}
@@ -43,13 +44,15 @@ def _switches(plt, fig_data, mission):
     times = np.array(sw["times_s"])
     ax.step(np.r_[t0, times, t1] - t0, np.r_[0, np.arange(1, len(times) + 1), len(times)],
             where="post", color="k", label=f"all boats ({sw['total']})")
-    for boat in sw["per_boat"]:
-        bt = np.array([t for t, b, _s, _d in sw["list"] if b == boat])
-        ax.step(np.r_[t0, bt, t1] - t0, np.r_[0, np.arange(1, len(bt) + 1), len(bt)], where="post",
-                label=f"{boat} ({len(bt)})")
+    if len(sw["per_boat"]) <= MAX_BOAT_LINES:     # a line a boat while they stay readable
+        for boat in sw["per_boat"]:
+            bt = np.array([t for t, b, _s, _d in sw["list"] if b == boat])
+            ax.step(np.r_[t0, bt, t1] - t0, np.r_[0, np.arange(1, len(bt) + 1), len(bt)],
+                    where="post", label=f"{boat} ({len(bt)})")
     ax.set_xlabel("time since the start (s)")
     ax.set_ylabel("switches (count)")
     ax.legend(ncol=2, frameon=False)
+    fig.tight_layout(pad=0.3)
     return fig
 
 
@@ -157,8 +160,9 @@ def _time_average(plt, fig_data, mission, model):
         ax.set_xlabel("task")
         ax.set_ylabel(label)
         ax.set_ylim(bottom=0)
-    axes[0].legend(frameon=False, fontsize=5)
-    fig.tight_layout(pad=0.3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=2, frameon=False, fontsize=6)
+    fig.tight_layout(pad=0.3, rect=(0, 0, 1, 0.9))
     return fig
 
 
@@ -190,8 +194,9 @@ def _link(plt, fig_data, mission):
     t = np.array(s["t_s"]) - t0
     fig, axes = plt.subplots(3, 1, figsize=(WIDTH_IN, 3.2), sharex=True)
     axes[0].plot(t, [np.nan if v is None else v for v in s["mocap_hz"]], "k")
-    axes[0].axhline(mission.mocap.get("rate_hz", 120.0),
-                    color="0.6", ls="--", lw=0.6)
+    nominal = float(mission.mocap.get("rate_hz", 120.0))
+    axes[0].axhline(nominal, color="0.6", ls="--", lw=0.6)
+    axes[0].set_ylim(0, 1.25 * nominal)           # no offset notation around a steady rate
     axes[0].set_ylabel("mocap (Hz)")
     axes[1].plot(t, s["bytes_out_per_s"], label="out")
     axes[1].plot(t, s["bytes_in_per_s"], label="in")
@@ -200,6 +205,9 @@ def _link(plt, fig_data, mission):
     axes[2].step(t, s["mocap_frames_lost"], where="post", label="mocap frames lost")
     axes[2].step(t, s["tx_failures"], where="post", label="TX failures")
     axes[2].step(t, s["no_ack"], where="post", label="no-ACK reports")
+    axes[2].set_ylim(bottom=0, top=max(1.0, *[max(s[k]) for k in
+                                              ("mocap_frames_lost", "tx_failures", "no_ack")
+                                              if s[k] and None not in s[k]]) * 1.1)
     axes[2].set_ylabel("total (count)")
     axes[2].set_xlabel("time since the start (s)")
     axes[2].legend(frameon=False, fontsize=5)
