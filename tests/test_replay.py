@@ -172,10 +172,20 @@ def test_onboard_and_old_recordings_say_why_they_do_not_replay(capsys, tmp_path)
     assert rc == 2 and "no /daemon/config record" in line
 
 
-def test_the_allocation_as_a_process_records_its_configuration():
+def test_the_allocation_as_a_process_records_its_configuration(monkeypatch):
     """`flotilla component allocation` (and `run --processes`) writes its own record: it
     starts with the /daemon/config a replay needs, its generator the seed's."""
+    import ground_station.daemon.operator as operator
     from ground_station.daemon.components.lockstep_bus import LockstepBus
+
+    class NoServer:                 # the ctl queryable wants a zenoh session: not needed here
+        def __init__(self, bus, desk):
+            pass
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(operator, "OperatorServer", NoServer)
     from ground_station.daemon.components.process import build
     from ground_station.recorder import Record
     from ground_station.report.replay import check_seed
@@ -183,7 +193,9 @@ def test_the_allocation_as_a_process_records_its_configuration():
 
     mission = load_mission(TANK)
     record = Record()
-    built = build("allocation", mission, LockstepBus(mission.site), SimClock(), record, seed=7)
+    bus = LockstepBus(mission.site)
+    bus.bus = None                  # the zenoh session a ZenohBus holds (NoServer takes none)
+    built = build("allocation", mission, bus, SimClock(), record, seed=7)
     built.close()
     run = run_from_record(record, metadata={"flotilla": {"mission": str(TANK)}})
     cfg = run.config
