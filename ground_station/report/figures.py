@@ -173,18 +173,21 @@ def travel(run, mission, win, capture_radius_m, pose_table=None):
             "legs": legs}
 
 
-def link(run):
-    """``/daemon/link_stats`` as columns (``t_s``, ``mocap_hz``, ``bytes_out_per_s``,
-    ``bytes_in_per_s``, ``tx_failures``, ``mocap_frames_lost``, ``no_ack``: totals) and
-    the run's extremes."""
-    rows = run.topic("/daemon/link_stats")
+def link(run, radio=0):
+    """``/daemon/link_stats`` of one radio (``radio``: its index; a mission with several
+    records one row per radio a period) as columns (``t_s``, ``mocap_hz``,
+    ``bytes_out_per_s``, ``bytes_in_per_s``, ``tx_failures``, ``mocap_frames_lost``,
+    ``no_ack``: totals) and the run's extremes; ``radios``: how many radios recorded."""
+    every = run.topic("/daemon/link_stats")
+    radios = sorted({m.get("radio", 0) for _t, m in every})
+    rows = [(t, m) for t, m in every if m.get("radio", 0) == radio]
     col = {k: [m.get(k) for _t, m in rows] for k in ("mocap_hz", "bytes_out_per_s", "bytes_in_per_s",
                                                      "tx_failures", "mocap_frames_lost")}
     col["t_s"] = [_s(t) for t, _m in rows]
     col["no_ack"] = [sum((m.get("no_ack") or {}).values()) for _t, m in rows]
     last = rows[-1][1] if rows else {}
     hz = [v for v in col["mocap_hz"] if v is not None]
-    return {"series": col, "samples": len(rows),
+    return {"series": col, "samples": len(rows), "radio": radio, "radios": len(radios),
             "mocap_hz_min": min(hz) if hz else None, "mocap_hz_mean": float(np.mean(hz)) if hz else None,
             "bytes_out_per_s_max": max((v for v in col["bytes_out_per_s"] if v is not None), default=None),
             "bytes_in_per_s_max": max((v for v in col["bytes_in_per_s"] if v is not None), default=None),
@@ -275,6 +278,8 @@ def figures(run, mission):
                          for n, a, b, c in zip(names, mean, var, rv)},
         "travel": travel(run, mission, win, capture),
         "link": link(run),
+        "links": [link(run, k) for k in sorted({m.get("radio", 0) for _t, m in
+                                                run.topic("/daemon/link_stats")})],
         "events": events(run, mission),
         "capture_radius_m": capture,
     }

@@ -52,6 +52,7 @@ def report_run(path, replicas=REPLICAS, model_seed=0, model=True):
         "legs": [{"boat": b, "t_s": t0, "arrived_s": ta, "src": mission.task_names[s],
                   "dst": mission.task_names[d]} for b, t0, ta, s, d in legs],
         "link": {k: v for k, v in fig["link"].items() if k != "series"},
+        "links": [{k: v for k, v in lk.items() if k != "series"} for lk in fig["links"]],
         "events": [{"t_s": t, "kind": k, "text": s} for t, k, s in fig["events"]],
         "model": None if pred is None else {k: v for k, v in pred.items() if k != "ssa"},
     }

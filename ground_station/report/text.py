@@ -68,14 +68,19 @@ def render_run(rep):
              + f" ({tr['in_transit_s']:.1f} boat-s)")
     for pair, v in tr["by_pair"].items():
         L.append(f"    {pair:<10} {v['n']:3d} x  mean {v['mean_s']:5.1f} s  max {v['max_s']:5.1f} s")
-    lk = rep["link"]
     L.append("")
-    L.append(f"  link: {lk['samples']} samples; mocap mean {_r(lk['mocap_hz_mean'], 1)} Hz, "
-             f"min {_r(lk['mocap_hz_min'], 1)} Hz, {lk['mocap_frames_lost']} frames lost; UART peak "
-             f"{_r(lk['bytes_out_per_s_max'], 0)} B/s out, {_r(lk['bytes_in_per_s_max'], 0)} B/s in; "
-             f"{lk['tx_failures']} TX failures, {lk['no_ack']} no-ACK reports")
+    for lk in rep["links"] or [rep["link"]]:
+        _link_line(L, lk)
     L.append("")
     L.append(f"  events ({len(rep['events'])}): failsafes, e-stops, operator actions, pauses, outages")
     for e in rep["events"]:
         L.append(f"    {e['t_s']:9.3f} s  {e['kind']:<9} {e['text']}")
     return "\n".join(L)
+
+
+def _link_line(L, lk):
+    radio = f" (radio {lk['radio']})" if lk.get("radios", 1) > 1 else ""
+    L.append(f"  link{radio}: {lk['samples']} samples; mocap mean {_r(lk['mocap_hz_mean'], 1)} Hz, "
+             f"min {_r(lk['mocap_hz_min'], 1)} Hz, {lk['mocap_frames_lost']} frames lost; UART peak "
+             f"{_r(lk['bytes_out_per_s_max'], 0)} B/s out, {_r(lk['bytes_in_per_s_max'], 0)} B/s in; "
+             f"{lk['tx_failures']} TX failures, {lk['no_ack']} no-ACK reports")
