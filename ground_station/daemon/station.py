@@ -68,7 +68,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .components.allocation import AllocationComponent, DaemonError, daemon_settings
+from .components.allocation import AllocationComponent, DaemonError, daemon_settings, rng_state
 from .components.lockstep_bus import LockstepBus
 from .components.mocap_bridge import MocapBridge
 from .commands import CommandStats
@@ -138,13 +138,38 @@ class RadioCommands:
         return out
 
 
+CONFIG_FORMAT = 1      # of /daemon/config: what a reader may rely on
+
+
+def run_config(mission, rng, seed=None):
+    """What a report or a replay needs that the mission file and the flags decide: the
+    mission's text, the seed, the generator's seed entropy and state (as JSON)."""
+    from pathlib import Path
+
+    from .. import __version__
+
+    try:
+        text = Path(mission.source).read_text()
+    except OSError:
+        text = None
+    seq = getattr(rng.bit_generator, "seed_seq", None)
+    entropy = getattr(seq, "entropy", None)
+    # not the mission's path: the same mission from another file must give the same record
+    # (its digest); the MCAP's metadata names the file
+    return {"format": CONFIG_FORMAT, "flotilla": __version__,
+            "mission_name": mission.name, "mission_text": text,
+            "seed": None if seed is None else int(seed),
+            "seed_entropy": None if entropy is None else str(entropy),
+            "rng_state": rng_state(rng)}
+
+
 class DaemonStation:
     """See the module docstring. ``wire=True`` carries every bus message as its bytes."""
 
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
                  duration_s=None, policy=None, transit_aware=None, ready_timeout_s=None,
                  module="xbee-802.15.4", boats=None, signing_clock=None, tlog=None, wire=False,
-                 relay_on_frame=False, check_module_settings=False):
+                 relay_on_frame=False, check_module_settings=False, seed=None):
         """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
         ``daemon`` section (``flotilla run`` flags override it). ``serial``: the station's
         port, or with several radios a list of ports (radio 0 first). ``tlog``: a path for
@@ -152,7 +177,8 @@ class DaemonStation:
         None. ``relay_on_frame``: see the module docstring. ``check_module_settings``:
         each radio bridge reads its XBee's AP, CH and ID at the start, to compare them when
         its port comes back (:mod:`.module_check`; the hardware path: the lockstep HIL's
-        ports never go away, and its bytes stay as they were)."""
+        ports never go away, and its bytes stay as they were). ``seed``: the run's --seed, for the record
+        (``/daemon/config``)."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         self.mission = mission
@@ -167,6 +193,7 @@ class DaemonStation:
         if len(serials) != n_radios:
             raise DaemonError(f"daemon: {len(serials)} serial port(s) for the mission's "
                               f"{n_radios} radio(s)")
+        config = run_config(mission, rng, seed)         # before the first draw
         first_ids = [int(rng.integers(1, 65536)) for _ in range(n_radios)]  # before the allocator's
         self.mocap_bridge = MocapBridge(self.bus, mocap, clock)
         if n_radios == 1:
@@ -198,6 +225,7 @@ class DaemonStation:
         self.onboard = self.allocation.onboard           # under switching: onboard, else None
         self.operator = self.allocation.operator         # the desk: OperatorDesk.submit
         self.recording = DaemonRecording(self, tlog)     # rates, link statistics, the .tlogs
+        self.allocation.record_config(config, "onboard" if self.onboard is not None else "station")
 
     def step(self):
         self.bus.step()

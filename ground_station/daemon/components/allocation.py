@@ -18,7 +18,12 @@ The mission starts when the radio bridge is ready and every boat is within
 task it counts at and the allocator's clock starts; ``duration_s`` later
 every boat is sent a hold. :attr:`done` when every hold was acknowledged
 (or given up) as the radio's telemetry reports. Records ``/daemon/phase``,
-``/daemon/switch``, ``/daemon/counts``.
+``/daemon/switch``, ``/daemon/counts``, and what the allocator consumed, so a
+run replays (:mod:`ground_station.replay`): ``/daemon/fleet`` (every change of
+the fleet: who made it, the boats that moved and their new task, eligible and
+settled task) and ``/daemon/alloc`` (``start``: the generator's state and the
+beta the allocator starts with; ``on_change``: each time it looked at the
+fleet's changes, with the horizon of its last advance; ``end``: its last horizon).
 
 Safe reaction: while the radio bridge or the mocap bridge is lost
 (:mod:`.liveness`), or a radio bridge says it is not ready (its XBee came
@@ -99,6 +104,21 @@ def frame_to_fleet(fleet, lut, poses, t_s):
         fleet.update_poses(ix[keep], a[keep, 1], a[keep, 2], t_s)
 
 
+def rng_state(rng):
+    """A numpy Generator's bit-generator state as JSON (its big integers as hex strings)."""
+    st = rng.bit_generator.state
+    inner = {k: hex(v) if isinstance(v, int) else v for k, v in st["state"].items()}
+    return {**st, "state": inner}
+
+
+def rng_from_state(state):
+    """The Generator :func:`rng_state` wrote down, at that state."""
+    bg = getattr(np.random, state["bit_generator"])()
+    bg.state = {**state, "state": {k: int(v, 16) if isinstance(v, str) else v
+                                   for k, v in state["state"].items()}}
+    return np.random.Generator(bg)
+
+
 def daemon_settings(mission):
     """The mission's ``daemon`` section over its defaults (policy, thresholds, timeout)."""
     return {**DAEMON_DEFAULTS, **(getattr(mission, "daemon", None) or {})}
@@ -157,6 +177,16 @@ class AllocationComponent:
         if (getattr(mission, "switching", None) or {}).get("mode") == "onboard":
             self.onboard = OnboardSwitching(self, bus, rng, self.transit_aware)
         self.operator = OperatorDesk(self, bus)
+        self.fleet.journal = self._journal_fleet
+
+    def record_config(self, config, switching):
+        """``/daemon/config``: ``config`` (:func:`ground_station.daemon.station.run_config`:
+        the mission's text, the seed, the generator) and this allocation's settings."""
+        self.record.add("/daemon/config", self.clock.now_us, **config, duration_s=self.duration_s,
+                        policy=self.policy, transit_aware=self.transit_aware,
+                        ready_timeout_s=self.ready_timeout_s,
+                        capture_radius_m=self.fleet.capture_radius_m, boats=list(self.fleet.boats),
+                        switching=switching)
 
     # --- the loop ---------------------------------------------------------------
     def step(self):
@@ -189,14 +219,23 @@ class AllocationComponent:
                 self._start(now)
             elif now >= self.ready_timeout_s:
                 self.check_ready(now)
+        self.publish_counts(now)
+        self.operator.apply(now)        # after the switches due by now: actions take effect at now
+        self.publish_counts(now)        # X as the operator's holds left it, at now
+        self.operator.poll(now)
+
+    def publish_counts(self, now):
+        """Record and publish X when it changed: at the end of every step, before and after
+        the operator's actions of the step (a hold takes a boat out of X at that instant)."""
         counts = self.fleet.counts()
         if self._last_counts is None or not np.array_equal(counts, self._last_counts):
             self._last_counts = counts.copy()
             x = [int(c) for c in counts]
-            self.record.add("/daemon/counts", self.clock.now_us, x=x, team=int(self.fleet.team_size))
+            # time_s: the step X holds from (what the summary integrates; on the wall clock
+            # the record's time is read later)
+            self.record.add("/daemon/counts", self.clock.now_us, x=x, team=int(self.fleet.team_size),
+                            time_s=self._step_time())
             self._state.put(AllocationState(float(now), tuple(x)))
-        self.operator.apply(now)        # after the switches due by now: actions take effect at now
-        self.operator.poll(now)
 
     def _inputs(self, now):
         fleet, lut = self.fleet, self._body_lut
@@ -234,6 +273,10 @@ class AllocationComponent:
         return all(self.presence.peers[n].alive and self.presence.peers[n].ready
                    for n in self.radio_nodes)
 
+    def _step_time(self):
+        """The time of this component's latest step, s: where the summary's integrals cut."""
+        return float(self.clock.monotonic() if self._last_step_s is None else self._last_step_s)
+
     @property
     def paused(self):
         return bool(self.pauses)
@@ -247,7 +290,7 @@ class AllocationComponent:
             if self.onboard is not None:
                 self.onboard.pause(self.clock.monotonic())     # the boats stop drawing
             self.record.add("/daemon/phase", self.clock.now_us, phase="paused", reason=reason,
-                            x=[int(c) for c in self.fleet.counts()])
+                            x=[int(c) for c in self.fleet.counts()], time_s=self._step_time())
 
     def resume(self, reason):
         """Drop one reason to pause; with none left, switching goes on from now."""
@@ -261,7 +304,7 @@ class AllocationComponent:
             else:
                 self.allocator.on_change(now)   # redraw the clock from now (memoryless)
             self.record.add("/daemon/phase", self.clock.now_us, phase="resumed",
-                            x=[int(c) for c in self.fleet.counts()])
+                            x=[int(c) for c in self.fleet.counts()], time_s=self._step_time())
 
     # --- what goes out ------------------------------------------------------------
     def _next_seq(self, name):
@@ -287,14 +330,31 @@ class AllocationComponent:
             if self.pauses:
                 self.onboard.pause(now)
         else:
+            state = rng_state(self.rng)            # before the allocator's first draw
             self.allocator = Allocator(self.mission, self.fleet, self.rng,
                                        transit_aware=self.transit_aware, start_s=now)
+            self.record.add("/daemon/alloc", self.clock.now_us, call="start", time_s=float(now),
+                            rng_state=state, transit_aware=self.transit_aware,
+                            beta=self.allocator.edge_rates.b.tolist(),
+                            edges=[list(e) for e in self.allocator.edge_rates.edges])
+            self.allocator.journal = self._journal_alloc
         self._last_t = now
 
     def _switch(self, d):
         self.switches[d.boat] += 1
         self.record.add("/daemon/switch", int(round(d.t_s * 1e6)), boat=d.boat, src=d.src, dst=d.dst)
         self._go(d.boat, d.dst)
+
+    def _journal_fleet(self, by, t_s, boats, where, eligible, settled, subject):
+        a = self.allocator
+        h = getattr(a, "advanced_s", None)
+        self.record.add("/daemon/fleet", self.clock.now_us, by=by, time_s=float(t_s), boats=boats,
+                        where=where, eligible=eligible, settled=settled, subject=subject,
+                        advanced_s=h if h is not None and math.isfinite(h) else None)
+
+    def _journal_alloc(self, t_s, advanced_s):
+        self.record.add("/daemon/alloc", self.clock.now_us, call="on_change", time_s=float(t_s),
+                        advanced_s=advanced_s if math.isfinite(advanced_s) else None)
 
     def _accumulate(self, now):
         t = min(now, self.started_s + self.duration_s)
@@ -312,11 +372,17 @@ class AllocationComponent:
         self.finished_s = now
         if self.onboard is not None:
             self.onboard.finish(now)
+        else:
+            h = self.allocator.advanced_s
+            self.record.add("/daemon/alloc", self.clock.now_us, call="end",
+                            advanced_s=h if math.isfinite(h) else None)
         for name in self.fleet.boats:
             seq = self._hold_seq[name] = self._next_seq(name)
             self._cmd[name].put(Order(seq, "hold"))
         self.record.add("/daemon/phase", self.clock.now_us, phase="finished",
-                        x=[int(c) for c in self.fleet.counts()])
+                        x=[int(c) for c in self.fleet.counts()],
+                        end_s=float(min(now, self.started_s + self.duration_s)),
+                        started_s=float(self.started_s), paused_s=float(self.paused_s))
 
     def pending(self, name):
         """A command to ``name`` not acknowledged (nor given up) yet, as the radio reports it."""
