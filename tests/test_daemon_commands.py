@@ -183,7 +183,9 @@ def test_a_retry_is_a_new_signed_frame_the_replay_window_accepts():
     assert len(frames) == 2 and frames[0] != frames[1]
     first = boat.feed(frames[0])
     assert len(first) == 1
-    assert boat.feed(frames[0]) == [] and boat.stats.bad_signature == 1   # the same bytes: a replay
+    # the same bytes again are never acted on twice: this endpoint counts them a duplicate
+    # (the boats' own parser, a replay: its timestamp is not newer)
+    assert boat.feed(frames[0]) == [] and boat.stats.duplicates == 1 and boat.stats.garbage_bytes == 0
     second = boat.feed(frames[1])
     assert len(second) == 1 and second[0].get_seq() != first[0].get_seq()
     assert P.command_id_of(second[0]) == P.command_id_of(first[0]) == 500

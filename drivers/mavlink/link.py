@@ -171,7 +171,7 @@ class MavlinkEndpoint:
             if msg is None:
                 self._skip_marker()
                 continue
-            if msg is False and buf[2] & IFLAG_SIGNED:
+            if msg is False and buf[2] & IFLAG_SIGNED and not self._duplicate:
                 # CRC good, signature rejected: the signature block is not
                 # covered by the CRC, so trust only header+payload+CRC and
                 # look for the next frame inside the 13 signature bytes.
@@ -189,6 +189,7 @@ class MavlinkEndpoint:
     def _decode(self, frame):
         """Message, False (well-framed but rejected: consume it) or None (resync)."""
         d = self._d
+        self._duplicate = False      # True: the rejected frame is one already accepted, whole
         try:
             msg = self._rx.decode(bytearray(frame))
         except d.MAVError as err:
@@ -206,6 +207,7 @@ class MavlinkEndpoint:
             # a radio's retry or a repeater heard twice: the same frame, already acted on. Not 255
             # frames lost, and (when signed) not a replay attack either: it was accepted once.
             self.stats.duplicates += 1
+            self._duplicate = True   # its signature bytes are known good: consume it whole
             return False
         signed = bool(frame[2] & IFLAG_SIGNED)
         if self._key is not None:
