@@ -146,7 +146,12 @@ class RadioBridge:
         self.ready_timeout_s = float(ready_timeout_s)
         self.at_answered = False
         self.at_sent_s = None
-        self.module_check = ModuleCheck(radio["api_mode"])
+        # a radios list states each radio's channel (and maybe its address): check the module
+        expect = None
+        if getattr(mission, "radios", ()):
+            expect = {"channel": radio.get("channel"), "address": radio.get("address"),
+                      "where": f"radios[{radio.get('index', 0)}]"}
+        self.module_check = ModuleCheck(radio["api_mode"], expect=expect, label=label)
         self.say = None              # optional: one line for the operator (the module check's)
         self.ready = False
         self.was_ready = False
