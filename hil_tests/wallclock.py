@@ -413,12 +413,14 @@ class WallClockWorld(WorldBookkeeping):
         if self._k % self.truth_every == 0:
             self._truth(t1)
 
-    def run(self, duration_s, progress=None):
-        """Run until nominal ``duration_s``, each step at its wall-clock deadline."""
+    def run(self, duration_s, progress=None, stop=None):
+        """Run until nominal ``duration_s``, each step at its wall-clock deadline; ``stop``:
+        a callable, the run ends early at the first step it is true before (a test's
+        ``threading.Event().is_set``, with the world stepping in its own thread)."""
         if not self._started:
             self.start()
         end_k = int(round(duration_s / self.dt_s))
-        while self._k < end_k:
+        while self._k < end_k and not (stop is not None and stop()):
             self.pacer.wait(self._k)
             t0 = time.monotonic()
             self.step()

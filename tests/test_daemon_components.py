@@ -243,13 +243,8 @@ def wallclock_tank(tmp_path):
                            transport="unicast")
     done = threading.Event()
 
-    def steps():
-        world.start()
-        k = 0
-        while not done.is_set() and k < 12000:         # 120 s at most
-            world.pacer.wait(k)
-            world.step()
-            k += 1
+    def steps():    # 120 s at most
+        world.run(120.0, stop=done.is_set)
 
     th = threading.Thread(target=steps, daemon=True)
     th.start()

@@ -81,13 +81,8 @@ def running_daemon(tmp_path, seed=4):
     mission = load_mission(mission_path)
     holder = {"record": Record(), "endpoint": endpoint}
 
-    def steps():
-        world.start()
-        k = 0
-        while not done.is_set() and k < 12000:         # 120 s at most
-            world.pacer.wait(k)
-            world.step()
-            k += 1
+    def steps():    # 120 s at most
+        world.run(120.0, stop=done.is_set)
 
     def daemon():
         try:

@@ -26,13 +26,8 @@ def tank_hil(tmp_path):
     world = WallClockWorld(tank, seed=9, free_ports=True, external_station=True, transport="unicast")
     done = threading.Event()
 
-    def steps():
-        world.start()
-        k = 0
-        while not done.is_set() and k < 3000:          # 30 s at most
-            world.pacer.wait(k)
-            world.step()
-            k += 1
+    def steps():    # 30 s at most
+        world.run(30.0, stop=done.is_set)
 
     th = threading.Thread(target=steps, daemon=True)
     th.start()

@@ -371,12 +371,7 @@ def test_processes_run_one_radio_bridge_per_radio(tmp_path):
     done = threading.Event()
 
     def steps():
-        world.start()
-        k = 0
-        while not done.is_set() and k < 9000:
-            world.pacer.wait(k)
-            world.step()
-            k += 1
+        world.run(90.0, stop=done.is_set)
 
     th = threading.Thread(target=steps, daemon=True)
     th.start()
@@ -428,12 +423,7 @@ def test_hardware_run_loses_one_radios_port_and_keeps_the_other_radios_boats_swi
     done, marks = threading.Event(), {}
 
     def steps():
-        world.start()
-        k = 0
-        while not done.is_set() and k < 6000:
-            world.pacer.wait(k)
-            world.step()
-            k += 1
+        world.run(60.0, stop=done.is_set)
 
     def pull():
         while not (world._states and all(world._states.get(i, (None,))[0] in (1, 2)

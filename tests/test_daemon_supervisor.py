@@ -277,13 +277,7 @@ class _Hil:
         self.key.chmod(0o600)
 
     def _steps(self, limit_s):
-        w = self.world
-        w.start()
-        k = 0
-        while not self._done.is_set() and k < limit_s / w.dt_s:
-            w.pacer.wait(k)
-            w.step()
-            k += 1
+        self.world.run(limit_s, stop=self._done.is_set)
 
     def states(self, i):
         """[(t_us, state, failsafe)] of boat i as the HIL recorded them."""

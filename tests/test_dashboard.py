@@ -115,12 +115,7 @@ def test_the_dashboard_on_the_hardware_path_e_stops_the_fleet(tmp_path):
     done, holder = threading.Event(), {}
 
     def steps():
-        world.start()
-        k = 0
-        while not done.is_set() and k < 6000:
-            world.pacer.wait(k)
-            world.step()
-            k += 1
+        world.run(60.0, stop=done.is_set)
 
     with Dashboard(port=0) as dash:
         def daemon():

@@ -253,3 +253,14 @@ def test_an_external_station_finds_the_pty_and_the_natnet_server_waiting(tank):
     assert heard == {b.xbee_address for b in world.boats}
     assert bodies == {b.rigid_body_id for b in world.boats}
     assert world.pacing()["frames_received"] is None
+
+
+def test_run_ends_at_the_first_step_its_stop_says_so(tank):
+    """``stop``: how a test stepping the world in a thread ends it (before: six copies of the
+    loop in the tests)."""
+    world = WallClockWorld(tank, seed=2, free_ports=True, transport="unicast")
+    try:
+        world.run(30.0, stop=lambda: world._k >= 40)
+        assert world._k == 40
+    finally:
+        world.shutdown()
