@@ -117,7 +117,6 @@ def soak(n_boats, n_tasks, hours, seed, say=print, record_to_file=True):
     boats = [Boat(f"b{i:04d}", 1 + i % 254, 0x0013A20000000000 + i, i + 1) for i in range(n_boats)]
     duration = hours * 3600.0
     clock = SimClock()
-    clock.monotonic = lambda: clock.now_us / 1e6
     bus = LockstepBus(mission.site)
     path = Path(tempfile.mkdtemp(prefix="flotilla-soak-")) / "soak.mcap"
     record = StreamingRecord(str(path), keep=False) if record_to_file else NoRecord()

@@ -69,7 +69,8 @@ def run_micropython(runs, seed, say=print, timeout_s=1800):
     if reason:
         raise SystemExit(f"fuzz: {reason}")
     ensure_table()
-    corpus = TARGETS["mavlink"][0]() + TARGETS["xbee"][0]() + _mpy_seeds()
+    mav = TARGETS["mavlink"][0]()
+    corpus = mav + TARGETS["xbee"][0]() + _mpy_seeds(mav)
     rng = random.Random(f"{seed}:{MPY_TARGET}")
     inputs = [corpus[i] if i < len(corpus) else mutate(rng, corpus, max_len=600) for i in range(runs)]
     blob = b"".join(struct.pack("<I", len(d)) + d for d in inputs)
@@ -87,11 +88,11 @@ def run_micropython(runs, seed, say=print, timeout_s=1800):
     return True
 
 
-def _mpy_seeds():
+def _mpy_seeds(mavlink_frames):
     """Radio payloads as a boat receives them: the XBee frame data of RX64 packets carrying MAVLink."""
     from drivers.xbee import frames as xf
 
-    return [xf.rx64_packet(0x0013A20040A1B2C1, f) for f in TARGETS["mavlink"][0]()[:6]]
+    return [xf.rx64_packet(0x0013A20040A1B2C1, f) for f in mavlink_frames[:6]]
 
 
 def _failed(name, seed, index, data, reason):
