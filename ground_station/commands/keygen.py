@@ -27,9 +27,6 @@ fingerprint (the first 8 hex digits of the key's SHA-256) tells two copies
 apart without showing the key.
 """
 
-KEY_BYTES = 32
-
-
 def add_arguments(parser):
     parser.add_argument("path", metavar="PATH", help="the key file to create (its folder must exist)")
 
@@ -40,6 +37,7 @@ def fingerprint(key):
 
 def write_key(path, key=None):
     """Create ``path`` with mode 0600 holding ``key`` (fresh random bytes when None)."""
+    from ..daemon.hardware import KEY_BYTES     # the one the daemon reads back
     key = secrets.token_bytes(KEY_BYTES) if key is None else bytes(key)
     try:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
@@ -58,5 +56,5 @@ def write_key(path, key=None):
 
 def run(args):
     key = write_key(args.path)
-    print(f"wrote a {KEY_BYTES}-byte fleet key to {args.path} (mode 0600, fingerprint {fingerprint(key)})")
+    print(f"wrote a {len(key)}-byte fleet key to {args.path} (mode 0600, fingerprint {fingerprint(key)})")
     return 0
