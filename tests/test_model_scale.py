@@ -200,7 +200,7 @@ class _Tty:
 def test_a_slow_step_says_so_on_a_terminal_and_a_quick_one_does_not():
     import time
 
-    from ground_station.commands.step_notice import slow_step
+    from ground_station.step_notice import slow_step
 
     tty = _Tty()
     with slow_step("design", "quick", stream=tty, after_s=0.5):

@@ -11,7 +11,7 @@ from ..model.master import MAX_STATES, MasterEquation, n_states
 from ..model.moments import mean_ode, moment_ode, moment_switch_rate, stationary_moments
 from ..model.rates import EdgeRates
 from ..plotting import check_plot_path, pyplot, save_figure
-from .step_notice import slow_step
+from ..step_notice import slow_step
 
 # Largest transient solve (multiply-adds, see MasterEquation.transient_cost)
 # the command does on its own: about a second on one core.
