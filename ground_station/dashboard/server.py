@@ -14,6 +14,10 @@
   slow gets the newest snapshot, never a backlog (each connection holds one
   slot). ``/`` is the page (``static/index.html`` and ``static/dashboard.js``:
   no build step), ``/api/mission`` the static part.
+* ``flotilla replay RUN.mcap --dashboard`` shows a recorded run on the same
+  page: :meth:`Dashboard.show` takes a
+  :class:`~ground_station.dashboard.replay_view.ReplayView` in place of a
+  station, and the page's commands are refused (409: a recording takes none).
 * ``POST /api/ctl`` ``{"action": ..., "target": ...}`` is ``flotilla ctl``
   from the page: a :class:`~drivers.bus.messages.CtlRequest` submitted to the
   station's :class:`~ground_station.daemon.operator.OperatorDesk` (the same
@@ -100,26 +104,56 @@ class Dashboard:
         self._thread = None
         self._started = threading.Event()
         self._closed = False
+        self.readonly = None           # why the page's commands are refused (a recorded run)
 
     @property
     def url(self):
         return f"http://{HOST}:{self.port}/"
 
+    @property
+    def pages(self):
+        """How many pages are connected now (their WebSockets)."""
+        return len(self._clients)
+
     # --- the daemon's thread --------------------------------------------------------
     def __call__(self, t_s, station):
         """The run's progress callback: a snapshot at most every ``period_s`` of wall time."""
+        if not self._due():
+            return
+        if self.station is not station:
+            self._attach(station)
+        self._build(station)
+
+    def show(self, view):
+        """A recorded run instead of a station (``flotilla replay --dashboard``): ``view`` (a
+        :class:`~ground_station.dashboard.replay_view.ReplayView`) makes the snapshots and
+        the static part; at the same rate as a live run. The page's commands are refused."""
+        if not self._due():
+            return
+        if self.snapshotter is not view:
+            from .snapshot import LatePrediction
+
+            self.snapshotter = view
+            self._info_of = view.mission_info
+            self._prediction = LatePrediction()
+            self.readonly = view.readonly
+            self._info(None)
+        self._build(view)
+
+    def _due(self):
         now = self.wall()
         if now < self._next:
-            return
+            return False
         # on a fixed grid (a pass 5 ms late does not push every later snapshot back),
         # unless more than a period behind: then from now
         self._next = self._next + self.period_s if now < self._next + self.period_s \
             else now + self.period_s
+        return True
+
+    def _build(self, source):
         t0 = time.thread_time()               # CPU of the daemon's thread, not wall time
-        if self.station is not station:
-            self._attach(station)
         if self.snapshotter.prediction is None:
-            pred = self._prediction.get(station)
+            pred = self._prediction.get(source)
             if pred is not None:
                 self.snapshotter.prediction = pred
                 self._info(pred)
@@ -131,18 +165,17 @@ class Dashboard:
             self._loop.call_soon_threadsafe(self._publish, snap)
 
     def _attach(self, station):
-        from .snapshot import LatePrediction, Snapshotter
+        from .snapshot import LatePrediction, Snapshotter, mission_info
 
         self.station = station
         self.snapshotter = Snapshotter(station, None)
+        self._info_of = lambda prediction: mission_info(station, prediction)
         self._prediction = LatePrediction()
         self._info(None)
 
     def _info(self, prediction):
         """The static part again (the band comes once the mission started and the model is solved)."""
-        from .snapshot import mission_info
-
-        info = mission_info(self.station, prediction)
+        info = self._info_of(prediction)
         self.info_version += 1
         info["info_version"] = self.info_version
         self.mission = json.dumps(info)
@@ -157,6 +190,11 @@ class Dashboard:
         """The last snapshot (the run ended): shown until the page is closed or the server stops."""
         self._next = 0.0
         self(None, station)
+
+    def final_view(self, view):
+        """The last snapshot of a recorded run (:meth:`show`), whatever the rate."""
+        self._next = 0.0
+        self.show(view)
 
     # --- the server's thread ------------------------------------------------------
     def _publish(self, snap):
@@ -234,6 +272,8 @@ class Dashboard:
         from drivers.bus.messages import CtlRequest
 
         peer = f"{request.client.host}:{request.client.port}" if request.client else "?"
+        if self.readonly is not None:
+            return JSONResponse({"status": "refused", "detail": self.readonly}, status_code=409)
         given = request.headers.get(TOKEN_HEADER, "")
         station = self.station
         if not given or not hmac.compare_digest(given.encode(), self.token.encode()):

@@ -71,8 +71,14 @@ def site_size_m(mission):
 
 
 def mission_info(station, prediction=None):
-    """The page's static part (dict)."""
-    m = station.mission
+    """The page's static part (dict) for a running station."""
+    return mission_info_of(station.mission, list(station.boats), station.fleet.capture_radius_m,
+                           station.duration_s, prediction)
+
+
+def mission_info_of(m, boats, capture_radius_m, duration_s, prediction=None):
+    """The page's static part (dict) of mission ``m`` with the fleet ``boats`` (names, in the
+    fleet's order), the capture radius (metres) and the run's duration (seconds)."""
     names = m.task_names
     bands = [None if prediction is None else [round(v, 3) for v in prediction.band(i)]
              for i in range(len(names))]
@@ -82,14 +88,14 @@ def mission_info(station, prediction=None):
         "site": getattr(m, "site", None),
         "site_size_m": list(site_size_m(m)),
         "circle_radius_m": float(m.circle_radius_m),
-        "capture_radius_m": float(station.fleet.capture_radius_m),
+        "capture_radius_m": float(capture_radius_m),
         "tasks": [{"name": n, "x_m": float(t.position_m[0]), "y_m": float(t.position_m[1]),
                    "target": int(m.target[i]), "band": bands[i],
                    "predicted_mean": None if prediction is None else round(prediction.mean[i], 3)}
                   for i, (n, t) in enumerate(zip(names, m.tasks))],
-        "boats": list(station.boats),
+        "boats": list(boats),
         "n_robots": int(m.n_robots),
-        "duration_s": float(station.duration_s),
+        "duration_s": float(duration_s),
         "prediction_method": None if prediction is None else prediction.method,
         "band_sigmas": S.BAND_SIGMAS,
         "boat_states": list(BOAT_STATES),

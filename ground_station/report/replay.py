@@ -17,8 +17,9 @@ it. Every decision it draws is compared with the run's ``/daemon/switch``
 (time to the microsecond, boat, source, destination) and with the fleet
 change the run's decision made (exact time); the first difference stops it.
 
-:func:`iter_replay` yields the decisions as they are re-made (the hook a
-dashboard can watch a run through); :func:`replay` checks them all.
+:class:`Replayer` is the walk one record at a time (what ``flotilla replay
+--dashboard`` steps through as it plays the run), :func:`iter_replay` yields
+the decisions as they are re-made, :func:`replay` checks them all.
 Under ``switching: onboard`` the boats drew the switches themselves: there
 is no station decision to re-make, and :func:`replay` says so.
 """
@@ -136,68 +137,97 @@ def check_seed(run):
                 f"seed entropy {ent} does not give the generator state recorded at the start")
 
 
+class Replayer:
+    """The replay's walk, one record at a time: :meth:`feed` each entry of the run in
+    record order (any topic; only the journal is read), :meth:`finish` at the end of the
+    record; each returns the :class:`Step` s re-made by it. ``fleet`` is the replay's
+    fleet as of the last entry fed (counts, eligible and settled sets: a dashboard shows
+    it), ``allocator`` the re-built allocator once the mission started (None before).
+    Raises :class:`NotReplayable` (one line) when built on a recording that lacks what
+    replay needs, :class:`Mismatch` at the first difference."""
+
+    def __init__(self, run):
+        cfg = run.config
+        if cfg is None:
+            raise NotReplayable(f"{run.path}: no /daemon/config record (recorded before replay "
+                                "existed, or a component's own record): nothing to replay from")
+        if cfg.get("switching") == "onboard":
+            raise NotReplayable(f"{run.path}: switching: onboard: the boats drew the switches "
+                                "themselves, there is no station decision to replay")
+        if not any(m.get("call") == "start" for _t, m in run.topic("/daemon/alloc")):
+            raise NotReplayable(f"{run.path}: the mission never started (no /daemon/alloc start record)")
+        self.mission = run.mission()
+        self.tasks = self.mission.task_names
+        self.expected = deque((t, m["boat"], m["src"], m["dst"])
+                              for t, m in run.topic("/daemon/switch"))
+        self.fleet = _ReplayFleet(self.mission, cfg["capture_radius_m"], cfg["policy"],
+                                  cfg["boats"], self.expected)
+        self.allocator = None
+        self.ended = False
+        self._last_decision_s = None
+
+    def _advance(self, h):
+        self.allocator.advance(h)         # each decision checked as it is made (the fleet)
+        made = list(self.fleet.made)
+        self.fleet.made.clear()
+        return made
+
+    def feed(self, tp, _t_us, m):
+        """One record entry; the decisions it let the allocator re-make."""
+        if self.ended or tp not in JOURNAL:
+            return []
+        fleet, alloc, made = self.fleet, self.allocator, []
+        if tp == "/daemon/fleet":
+            if m["by"] == "decision":
+                fleet.decisions.append(m)
+                self._last_decision_s = m["time_s"]
+                return made
+            h = m.get("advanced_s")
+            if alloc is not None and h is not None and h > alloc.advanced_s:
+                made = self._advance(h)
+            fleet.apply_changes(m["boats"], m["where"], m["eligible"], m["settled"], m["time_s"])
+        elif m["call"] == "start":
+            beta = _beta(self.mission.n_tasks, m["edges"], m["beta"])
+            self.allocator = Allocator(self.mission, fleet, rng_from_state(m["rng_state"]),
+                                       transit_aware=m["transit_aware"], beta=beta,
+                                       start_s=m["time_s"])
+        elif alloc is not None:
+            h = m.get("advanced_s")
+            if h is not None and h > alloc.advanced_s:
+                made = self._advance(h)
+            if m["call"] == "on_change":
+                alloc.on_change(m["time_s"])
+            elif m["call"] == "end":
+                self.ended = True
+        return made
+
+    def finish(self):
+        """The end of the record: a file cut short is advanced to its last decision; the
+        decisions the run made and the replay did not are a :class:`Mismatch`."""
+        fleet, alloc, made = self.fleet, self.allocator, []
+        if alloc is not None and not self.ended and self._last_decision_s is not None \
+                and self._last_decision_s > alloc.advanced_s:
+            # a file cut short: no end record; the run advanced at least to its last decision
+            fleet.tail = True
+            made = self._advance(self._last_decision_s)
+        if fleet.decisions or (self.expected and self.ended):
+            n = fleet.n + 1
+            exp = self.expected[0] if self.expected else None
+            raise Mismatch(Step(n, exp, None), f"switch {n}: expected {describe(exp, self.tasks)}, "
+                                               "got no switch (the replay ended)")
+        return made
+
+
 def iter_replay(run):
     """Re-make the run's decisions; yields a :class:`Step` per decision (the run's or the
     replay's). Raises :class:`NotReplayable` (one line) before the first when the
     recording lacks what replay needs, :class:`Mismatch` at the first difference."""
-    cfg = run.config
-    if cfg is None:
-        raise NotReplayable(f"{run.path}: no /daemon/config record (recorded before replay "
-                            "existed, or a component's own record): nothing to replay from")
-    if cfg.get("switching") == "onboard":
-        raise NotReplayable(f"{run.path}: switching: onboard: the boats drew the switches "
-                            "themselves, there is no station decision to replay")
-    starts = [m for _t, m in run.topic("/daemon/alloc") if m.get("call") == "start"]
-    if not starts:
-        raise NotReplayable(f"{run.path}: the mission never started (no /daemon/alloc start record)")
-    mission = run.mission()
-    tasks = mission.task_names
-    expected = deque((t, m["boat"], m["src"], m["dst"]) for t, m in run.topic("/daemon/switch"))
-    fleet = _ReplayFleet(mission, cfg["capture_radius_m"], cfg["policy"], cfg["boats"], expected)
-    alloc = None
-
-    def advance(h):
-        alloc.advance(h)                  # each decision checked as it is made (the fleet)
-        yield from fleet.made
-        fleet.made.clear()
-
-    last_decision_s = None
-    ended = False
-    for tp, _t, m in run.entries:
-        if tp not in JOURNAL:
-            continue
-        if tp == "/daemon/fleet":
-            if m["by"] == "decision":
-                fleet.decisions.append(m)
-                last_decision_s = m["time_s"]
-                continue
-            h = m.get("advanced_s")
-            if alloc is not None and h is not None and h > alloc.advanced_s:
-                yield from advance(h)
-            fleet.apply_changes(m["boats"], m["where"], m["eligible"], m["settled"], m["time_s"])
-        elif m["call"] == "start":
-            er = mission.K, _beta(mission.n_tasks, m["edges"], m["beta"])
-            alloc = Allocator(mission, fleet, rng_from_state(m["rng_state"]),
-                              transit_aware=m["transit_aware"], beta=er[1], start_s=m["time_s"])
-        elif alloc is not None:
-            h = m.get("advanced_s")
-            if h is not None and h > alloc.advanced_s:
-                yield from advance(h)
-            if m["call"] == "on_change":
-                alloc.on_change(m["time_s"])
-            elif m["call"] == "end":
-                ended = True
-                break
-    if alloc is not None and not ended and last_decision_s is not None \
-            and last_decision_s > alloc.advanced_s:
-        # a file cut short: no end record; the run advanced at least to its last decision
-        fleet.tail = True
-        yield from advance(last_decision_s)
-    if fleet.decisions or (expected and ended):
-        n = fleet.n + 1
-        exp = expected[0] if expected else None
-        raise Mismatch(Step(n, exp, None), f"switch {n}: expected {describe(exp, tasks)}, "
-                                           "got no switch (the replay ended)")
+    r = Replayer(run)
+    for tp, t_us, m in run.entries:
+        yield from r.feed(tp, t_us, m)
+        if r.ended:
+            break
+    yield from r.finish()
 
 
 @dataclass(frozen=True)
@@ -229,5 +259,5 @@ def replay(run):
     return ReplayResult(n, bad, complete, seed)
 
 
-__all__ = ["Mismatch", "NotReplayable", "ReplayResult", "Step", "check_seed", "iter_replay",
+__all__ = ["Mismatch", "NotReplayable", "ReplayResult", "Replayer", "Step", "check_seed", "iter_replay",
            "replay", "describe"]

@@ -234,6 +234,14 @@ async function start() {
   mission = flotilla.mission = await loadMission();
   $("name").textContent = mission.name;
   document.title = `Flotilla: ${mission.name}`;
+  if (mission.replay) {               // flotilla replay --dashboard: a recording takes no commands
+    document.title += " (replay)";
+    $("replay").hidden = false;
+    $("replay").textContent = `REPLAY of ${mission.replay.file} at ${mission.replay.speed}x`;
+    for (const el of [$("estop"), document.querySelector(".controls"), $("ctl-log"), $("ctl-head")]) {
+      el.style.display = "none";       // (the stylesheet's display would beat the hidden attribute)
+    }
+  }
   for (const name of mission.boats) {
     const o = document.createElement("option"); o.value = o.textContent = name; $("target").append(o);
   }
@@ -246,7 +254,7 @@ async function start() {
 
 function connect() {
   const ws = new WebSocket(`ws://${location.host}/ws`);
-  ws.onopen = () => { $("conn").textContent = "live"; };
+  ws.onopen = () => { $("conn").textContent = mission.replay ? "replay" : "live"; };
   ws.onmessage = (ev) => onState(JSON.parse(ev.data));
   ws.onclose = () => { $("conn").textContent = "disconnected"; setTimeout(connect, 1000); };
 }
