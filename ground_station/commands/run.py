@@ -187,8 +187,11 @@ def _log_path(args, mission):
         raise UsageError(f"--log {path}: is a directory")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "ab"):
+        existed = path.exists()
+        with open(path, "ab"):            # writable? (the recorder opens it once the run starts)
             pass
+        if not existed:
+            path.unlink()                 # a start refused later leaves no empty file behind
     except OSError as err:
         raise UsageError(f"--log {path}: cannot write ({err.strerror})") from None
     return path
@@ -503,6 +506,13 @@ def _run(args, mission, log, progress):
         if commands:
             raise UsageError(f"--faults {args.faults}: has commands; the daemon gives the commands "
                              "(the script's faults only)")
+    key = None
+    if not args.sim:          # before the log is opened: a start refused for its key leaves no file
+        from ..daemon.hardware import read_key
+
+        key = read_key(args.key) if args.key else None
+        if mission.radio.get("signing") and key is None:
+            raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
     # streamed as it is made (docs/daemon.md, "Recording"); a hardware run keeps nothing in memory
     record = StreamingRecord(str(log), metadata={"mission": mission.source, "seed": args.seed,
                                                  "clock": "simulated" if args.sim else "wall"},
@@ -529,9 +539,8 @@ def _run(args, mission, log, progress):
             agents = sorted(set(world.kinds))
             record.close(metadata={"agents": ",".join(world.kinds)})
         else:
-            from ..daemon.hardware import read_key, run_hardware
+            from ..daemon.hardware import run_hardware
 
-            key = read_key(args.key) if args.key else None
             agents = ["hardware"]
 
             def say(line):      # sys.stderr now: the live status redirects it above its table
