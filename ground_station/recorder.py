@@ -137,6 +137,12 @@ class Record:
         return path
 
 
+def _index_dir(fh):
+    """The directory of an open file's path (None: a stream with no file name)."""
+    name = getattr(fh, "name", None)
+    return os.path.dirname(os.path.abspath(name)) if isinstance(name, str) else None
+
+
 FLUSH_EVERY_S = 0.05          # a chunk closed at least this often (record clock), < the 100 ms promise
 
 
@@ -149,12 +155,20 @@ class McapSink:
     """Record entries to an MCAP stream: JSON messages, one JSON schema per topic
     (``flotilla.<topic with dots>``), plus Foxglove pose messages
     (:mod:`ground_station.foxglove_poses`) beside each pose. ``names``: boat system
-    id -> name for the Foxglove frames (default ``boat<id>``)."""
+    id -> name for the Foxglove frames (default ``boat<id>``).
 
-    def __init__(self, fh, names=None):
-        from mcap.writer import CompressionType, Writer
+    The chunk indexes wait on disk until :meth:`finish` (:mod:`ground_station.mcap_writer`:
+    the library keeps one Python object per chunk, and a record closes 20 a second), in
+    ``index_dir``: by default the directory of ``fh``'s file (the system's temporary
+    directory for a stream without a file name)."""
 
-        self._w = Writer(fh, chunk_size=1 << 30, compression=CompressionType.ZSTD)
+    def __init__(self, fh, names=None, index_dir=None):
+        from mcap.writer import CompressionType
+
+        from .mcap_writer import SpillingWriter
+
+        self._w = SpillingWriter(fh, chunk_size=1 << 30, compression=CompressionType.ZSTD,
+                                 index_dir=_index_dir(fh) if index_dir is None else index_dir)
         self._w.start(profile="", library=f"flotilla/{SCHEMA_VERSION}")
         self._channels = {}
         self._names = dict(names or {})
@@ -372,12 +386,14 @@ def read_metadata(path):
 def recover_mcap(src, dst):
     """Rewrite the readable part of a (possibly unfinished) MCAP ``src`` as a finished,
     indexed file ``dst``; returns ``(messages, last log time in µs or None)``."""
-    from mcap.writer import CompressionType, Writer
+    from mcap.writer import CompressionType
+
+    from .mcap_writer import SpillingWriter
 
     n, last = 0, None
     meta = read_metadata(src)
     with open(dst, "wb") as fh:
-        w = Writer(fh, compression=CompressionType.ZSTD)
+        w = SpillingWriter(fh, compression=CompressionType.ZSTD, index_dir=_index_dir(fh))
         w.start(profile="", library=f"flotilla/{SCHEMA_VERSION} recovered")
         channels = {}
         for topic, schema, log_ns, data in iter_mcap(src, derived=True):
