@@ -5,9 +5,9 @@ The ``mcap`` package's :class:`mcap.writer.Writer` keeps one
 index offsets, one per channel) for every chunk of the file, for the whole
 file, so that :meth:`finish` can write them into the summary. That suits a
 file of a few large chunks; the recorder closes a chunk every 50 ms (so a
-killed daemon's file reads to within 100 ms of the kill), about 72,000
-chunks an hour, and the list grew the daemon by about 24 MiB an hour
-(``bench/daemon_soak.py``).
+killed daemon's file reads to within 100 ms of the kill), up to 72,000
+chunks an hour: in ``bench/daemon_soak.py`` (36,000 chunks in the hour) the
+list grew the process by 24.7 MiB, for what is 3.9 MiB as summary bytes.
 
 :class:`SpillingWriter` is the library's writer with two changes, nothing
 else: each chunk index is serialised, as the exact bytes the summary will
@@ -50,12 +50,11 @@ _PRIVATE = ("stream", "record_builder", "chunk_indices", "schemas", "channels", 
 
 class _SpilledChunkIndexes:
     """Stands in for the Writer's list of chunk indexes: :meth:`append` writes each as
-    its summary record to ``fh`` and keeps only the count and the byte total."""
+    its summary record to ``fh`` and keeps only their count."""
 
     def __init__(self, fh):
         self.fh = fh
         self.count = 0
-        self.nbytes = 0
         self._builder = RecordBuilder()
 
     def append(self, index):
@@ -63,7 +62,6 @@ class _SpilledChunkIndexes:
         data = self._builder.end()
         self.fh.write(data)
         self.count += 1
-        self.nbytes += len(data)
 
     def __len__(self):
         return self.count
@@ -99,11 +97,6 @@ class SpillingWriter(Writer):
         self._spill = _SpilledChunkIndexes(
             tempfile.TemporaryFile(prefix=".mcap-chunk-index-", dir=index_dir))
         self._Writer__chunk_indices = self._spill
-
-    @property
-    def chunk_index_bytes(self):
-        """Bytes of chunk index records spilled so far (what the summary will hold)."""
-        return self._spill.nbytes
 
     def finish(self):
         """The library's finish, with the summary written as it is made (its CRC

@@ -3,7 +3,8 @@
 200 simulated boats on a ring of 10 tasks for 6 simulated minutes through the real
 allocation component, the lockstep bus and a streamed MCAP: the switches are within
 the exact Poisson interval (rate 2 k N whatever the counts), every switch is in the
-file read back, and the resident memory does not grow by more than a few MiB.
+file read back (streamed, and through the summary's indexes: one chunk index per
+50 ms chunk), and the resident memory does not grow by more than a few MiB.
 """
 
 import importlib.util
@@ -21,4 +22,6 @@ def test_a_short_soak_keeps_rate_records_and_memory():
     assert r["switches"] > 1000
     assert r["switches_in_file"] == r["switches"]
     assert r["counts_in_file"] > 0
+    assert r["chunk_indexes"] == r["chunks"] > 2000      # one per pass that recorded something
+    assert r["switches_indexed"] == r["switches"]
     assert r["rss_end_mib"] - r["rss_start_mib"] < 8.0, r
