@@ -120,6 +120,12 @@ class MavlinkEndpoint:
         """Header sequence number the next encoded frame will carry."""
         return self._tx.seq
 
+    @property
+    def signing_timestamp(self):
+        """The signing timestamp (10 us ticks) the next frame carries at least: every frame
+        sent so far carried a smaller one (None when not signing)."""
+        return self._tx.signing.timestamp if self._key is not None else None
+
     def _now_ts(self):
         return max(self._tx.signing.timestamp, signing_timestamp(self._clock()))
 

@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import UsageError
 from ..mission.loader import load_mission
 from ..mission.simulation import AGENT_KINDS
-from ..recorder import StreamingRecord
+from ..recorder import FLUSH_EVERY_S, HARDWARE_FLUSH_EVERY_S, StreamingRecord
 from ..daemon.tlog import tlog_paths
 
 NAME = "run"
@@ -102,6 +102,18 @@ config/foxglove_layout.json in Foxglove for the 3D and plot panels
 (as --realtime 1; --realtime X sets another factor), and its first Ctrl-C or
 SIGTERM ends the mission early, as on hardware: every boat held.
 
+--resume RUN.mcap (hardware runs) goes on from the record of a daemon that was
+killed mid-mission (SIGKILL, a crash: the file reads up to its last whole
+record, within 100 ms of the kill): each boat is sent to the task the killed
+run had commanded it to (it may be in transit), the new command ids and MAVLink
+signing timestamps continue above everything the killed run reserved (so no
+boat takes a new command for an old one or drops the new station's frames,
+even if the wall clock went back), and the mission runs the rest of its
+duration_s with its recorded policy, on a generator of its own. The boats
+stopped on their own meanwhile (no pose relay for 1 s, no heartbeat for 3 s)
+and go on when they hear the station. A record of another mission (other
+boats, tasks or radios) is refused in one line.
+
 Exit status 0 when the mission ran (also after SIGTERM and a clean stop),
 130 after Ctrl-C (SIGINT) and a clean stop, 2 for bad input or a fleet that
 is not ready (one line names each problem), 1 otherwise.
@@ -115,6 +127,8 @@ Examples:
       (and, from another terminal: flotilla ctl estop all --mission config/missions/tank_experiment.yaml)
   flotilla run config/missions/tank_experiment.yaml --sim --replay-ctl runs/a.mcap --log runs/b.mcap
   flotilla run config/missions/tank_experiment.yaml --key fleet.key --processes
+  flotilla run config/missions/tank_experiment.yaml --key fleet.key --resume runs/killed.mcap
+      (the daemon was killed mid-mission: the boats hold on their own meanwhile)
   flotilla run config/missions/example1_30_two_radios.yaml --sim --duration 20
   flotilla run config/missions/tank_experiment.yaml --sim --dashboard
   flotilla run config/missions/hil_fleet50.yaml --sim --dashboard --dashboard-port 0 --foxglove
@@ -158,6 +172,12 @@ def add_arguments(parser):
     parser.add_argument("--faults", metavar="FILE", default=None,
                         help="--sim: a HIL fault script (YAML: mocap dropouts, radio loss, link "
                              "down, boats off ...; docs/hil.md) carried out at its simulated times")
+    parser.add_argument("--resume", metavar="RUN.mcap", default=None,
+                        help="hardware runs: go on from the record of a run that was killed "
+                             "(SIGKILL, a crash, a power cut): the boats are sent to the tasks "
+                             "it had commanded, command ids and signing timestamps continue "
+                             "above its own, and the mission runs what was left of its "
+                             "duration; the record goes to a new --log")
     parser.add_argument("--processes", action="store_true",
                         help="hardware runs: each component in its own process on the Zenoh bus")
     parser.add_argument("--dashboard", action="store_true",
@@ -303,6 +323,26 @@ def _replay_requests(path, seed):
                          "(recorded before replays were possible)") from None
 
 
+def _resume_point(args, mission):
+    """``--resume RUN.mcap``: the killed run's :class:`~ground_station.daemon.resume.ResumePoint`
+    (one line and exit 2 when it cannot be resumed, or with flags it decides itself)."""
+    if args.resume is None:
+        return None
+    if args.sim or args.processes:
+        raise UsageError("--resume is for a hardware run in one process (not with --sim or "
+                         "--processes)")
+    for flag, value in (("--duration", args.duration), ("--policy", args.policy),
+                        ("--transit-aware", args.transit_aware)):
+        if value is not None:
+            raise UsageError(f"--resume takes {flag} from the run it resumes: leave {flag} out")
+    if args.log and Path(args.log).resolve() == Path(args.resume).resolve():
+        raise UsageError(f"--log {args.log}: is the record being resumed: give the new run "
+                         "another --log")
+    from ..daemon.resume import read_resume_point
+
+    return read_resume_point(args.resume, mission)
+
+
 def _processes(args, mission, log):
     """Every component a child process (ground_station.daemon.components.supervise);
     the allocation's summary at the end (no live status: the station is in the children)."""
@@ -350,6 +390,7 @@ def run(args):
     if args.duration is not None and not 0 < args.duration <= MAX_DURATION_S:
         raise UsageError(f"--duration must be in (0, {MAX_DURATION_S:g}] s, got {args.duration:g}")
     _check_live_flags(args)
+    args.resume_point = _resume_point(args, mission)
     log = _log_path(args, mission)
     if args.processes:
         if args.dashboard or args.foxglove:
@@ -517,7 +558,8 @@ def _run(args, mission, log, progress):
     record = StreamingRecord(str(log), metadata={"mission": mission.source, "seed": args.seed,
                                                  "clock": "simulated" if args.sim else "wall"},
                              names={b.system_id: b.name for b in mission.boats}, keep=args.sim,
-                             flush_on_add=args.sim)     # hardware: at a pass's end, not inside it
+                             flush_on_add=args.sim,     # hardware: at a pass's end, not inside it
+                             flush_every_s=FLUSH_EVERY_S if args.sim else HARDWARE_FLUSH_EVERY_S)
     try:
         if args.sim:
             def say(line):
@@ -546,10 +588,15 @@ def _run(args, mission, log, progress):
             def say(line):      # sys.stderr now: the live status redirects it above its table
                 print(f"flotilla run: {line}", file=sys.stderr, flush=True)
 
+            resume = getattr(args, "resume_point", None)
+            if resume is not None:
+                say(f"resuming {resume.path}: {resume.elapsed_s:.1f} s of the mission had run, "
+                    f"{resume.remaining_s:.1f} s to go; command ids from "
+                    + ", ".join(str(i) for i in resume.first_ids))
             sup = run_hardware(mission, record, key=key, seed=args.seed, duration_s=args.duration,
                                policy=args.policy, transit_aware=args.transit_aware,
                                progress=progress, say=say,
-                               tlog=tlog_paths(log, len(mission.radio_list)))
+                               tlog=tlog_paths(log, len(mission.radio_list)), resume=resume)
             daemon, stopped_by = sup.daemon, sup.stopped_by
     finally:
         record.close()

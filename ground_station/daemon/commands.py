@@ -132,6 +132,7 @@ class CommandManager:
         self.estop_spacing_s = float(estop_spacing_s)
         self.estop_confirm_s = float(estop_confirm_s)
         self._next_id = int(first_id)
+        self.on_new_id = None    # optional f(command_id) before an id is used (the reservation)
         self._queues = {}        # boat -> deque of Command, [0] in flight once sent
         self._burst = None
         self.unresponsive = set()
@@ -246,6 +247,8 @@ class CommandManager:
     # --- inside -------------------------------------------------------------------
     def _new_id(self):
         cid = self._next_id
+        if self.on_new_id is not None:
+            self.on_new_id(cid)
         self._next_id = P.next_command_id(cid)
         return cid
 

@@ -34,6 +34,7 @@ from drivers.mocap import open_mocap
 from ..errors import UsageError
 from .links import Backoff, ReconnectingMocap, ReconnectingSerial
 from .operator import OperatorServer
+from .resume import RESUME_STREAM, FloorClock
 from .sdnotify import Notifier
 from .station import DaemonStation
 from .supervisor import STEP_S, Supervisor
@@ -78,7 +79,7 @@ def read_key(path):
 
 def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=None,
                  transit_aware=None, step_s=STEP_S, ready_timeout_s=None, settle_s=10.0,
-                 progress=None, stop=None, say=None, environ=None, tlog=None):
+                 progress=None, stop=None, say=None, environ=None, tlog=None, resume=None):
     """Run the mission on the hardware under the supervisor; returns the
     :class:`~ground_station.daemon.supervisor.Supervisor` when it ended (``.daemon``,
     ``.stopped_by``: None when the mission ran out, ``"SIGINT"``, ``"SIGTERM"``, ``"stop"``).
@@ -90,11 +91,22 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
     start, the stop). ``environ``: where ``NOTIFY_SOCKET`` is read (default
     ``os.environ``). Link reconnection delays draw from their own stream of
     ``seed``, so they never shift the switching draws. ``tlog``: a path for the
-    radio's .tlog (:mod:`.tlog`).
+    radio's .tlog (:mod:`.tlog`). ``resume``: a :class:`~.resume.ResumePoint` (``flotilla run
+    --resume``): the run goes on from a killed run's record (assignment, command ids, the
+    rest of its duration), signs above every timestamp the killed run reserved (a
+    :class:`~.resume.FloorClock`, even if the wall clock went back) and draws from its
+    own generator, ``SeedSequence([seed, RESUME_STREAM, n])``.
     """
     if mission.radio.get("signing") and key is None:
         raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
     rng = np.random.default_rng(seed)        # seed None: fresh entropy, printed by the caller
+    signing_clock = time.time
+    if resume is not None:
+        if seed is not None:
+            rng = np.random.default_rng(np.random.SeedSequence([int(seed), RESUME_STREAM,
+                                                                resume.resumes + 1]))
+        if resume.signing_floor_unix_s is not None:
+            signing_clock = FloorClock(resume.signing_floor_unix_s)
     radios = mission.radio_list
     # link streams: 0 radio 0's serial, 1 the mocap (as with one radio), 2.. radios 1, 2, ...
     serial_rngs, mocap_rng = ([np.random.default_rng(None if seed is None else
@@ -122,8 +134,8 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
                                key=key, rng=rng,
                                duration_s=duration_s, policy=policy, transit_aware=transit_aware,
                                ready_timeout_s=ready_timeout_s, module=mission.radio["module"],
-                               signing_clock=time.time, tlog=tlog, seed=seed, relay_on_frame=True,
-                               check_module_settings=True)
+                               signing_clock=signing_clock, tlog=tlog, seed=seed,
+                               relay_on_frame=True, check_module_settings=True, resume=resume)
         for ser, radio in zip(sers, daemon.radios):
             ser.on_reconnect = radio.port_reconnected        # is it the XBee it was?
             radio.say = tell

@@ -127,6 +127,7 @@ class RadioBridge:
         self.mav = MavlinkEndpoint(P.GCS_SYSTEM_ID, P.GCS_COMPONENT_ID, signing_key=key,
                                    link_id=link_id, clock=signing_clock)
         self.unix_clock = signing_clock
+        self.lease = None        # optional: .frame() after each signed encode (resume.Lease)
         self.mav_tap = None      # optional: .tx(frame), .rx(source64, payload) (the .tlog writer)
         self.decoder = FrameDecoder(escaped=self.escaped)
         self.boats = {b.name: BoatLink(b.name, b.system_id, b.xbee_address, b.rigid_body_id)
@@ -171,12 +172,16 @@ class RadioBridge:
 
     def _broadcast(self, msg):
         data = self.mav.encode(msg)
+        if self.lease is not None:
+            self.lease.frame()       # its timestamp inside the reservation on disk
         if self.mav_tap is not None:
             self.mav_tap.tx(data)
         self._write_frame(tx_frame_data(self.module, 0, XF.BROADCAST64, data))
 
     def _unicast(self, boat, msg, frame_id):
         data = self.mav.encode(msg)
+        if self.lease is not None:
+            self.lease.frame()
         if self.mav_tap is not None:
             self.mav_tap.tx(data)
         self._write_frame(tx_frame_data(self.module, frame_id, boat.address64, data))

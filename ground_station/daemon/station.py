@@ -169,7 +169,7 @@ class DaemonStation:
     def __init__(self, mission, serial, mocap, clock, record, key=None, rng=None,
                  duration_s=None, policy=None, transit_aware=None, ready_timeout_s=None,
                  module="xbee-802.15.4", boats=None, signing_clock=None, tlog=None, wire=False,
-                 relay_on_frame=False, check_module_settings=False, seed=None):
+                 relay_on_frame=False, check_module_settings=False, seed=None, resume=None):
         """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
         ``daemon`` section (``flotilla run`` flags override it). ``serial``: the station's
         port, or with several radios a list of ports (radio 0 first). ``tlog``: a path for
@@ -178,7 +178,10 @@ class DaemonStation:
         each radio bridge reads its XBee's AP, CH and ID at the start, to compare them when
         its port comes back (:mod:`.module_check`; the hardware path: the lockstep HIL's
         ports never go away, and its bytes stay as they were). ``seed``: the run's --seed, for the record
-        (``/daemon/config``)."""
+        (``/daemon/config``). ``resume``: a :class:`~ground_station.daemon.resume.ResumePoint`
+        (``flotilla run --resume``): its assignment, each radio's first command id, its
+        remaining duration, policy and transit awareness (the signing floor is the caller's
+        ``signing_clock``)."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         self.mission = mission
@@ -195,6 +198,11 @@ class DaemonStation:
                               f"{n_radios} radio(s)")
         config = run_config(mission, rng, seed)         # before the first draw
         first_ids = [int(rng.integers(1, 65536)) for _ in range(n_radios)]  # before the allocator's
+        if resume is not None:       # above every id the killed run reserved (the draws stay)
+            first_ids = list(resume.first_ids)
+            duration_s, policy = resume.remaining_s, resume.policy
+            transit_aware = resume.transit_aware
+            config["resume"] = resume.config()
         self.mocap_bridge = MocapBridge(self.bus, mocap, clock)
         if n_radios == 1:
             self.radios = [RadioComponent(mission, self.bus, serials[0], clock, record, key=key,
@@ -209,7 +217,8 @@ class DaemonStation:
         self.allocation = AllocationComponent(mission, self.bus, clock, record, rng,
                                               duration_s=duration_s, policy=policy,
                                               transit_aware=transit_aware,
-                                              ready_timeout_s=ready_timeout_s, boats=boats)
+                                              ready_timeout_s=ready_timeout_s, boats=boats,
+                                              resume=None if resume is None else resume.assignment)
         self.components = (self.mocap_bridge, *self.radios, self.allocation)
         self._cmds = self.radio.cmds if n_radios == 1 else RadioCommands(self.radios)
         self._boats = {}

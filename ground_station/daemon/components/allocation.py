@@ -126,9 +126,12 @@ def daemon_settings(mission):
 
 class AllocationComponent:
     def __init__(self, mission, bus, clock, record, rng, duration_s=None, policy=None,
-                 transit_aware=None, ready_timeout_s=None, boats=None, node=NODE):
+                 transit_aware=None, ready_timeout_s=None, boats=None, node=NODE, resume=None):
         """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
-        ``daemon`` section (``flotilla run`` flags override it)."""
+        ``daemon`` section (``flotilla run`` flags override it). ``resume``: {boat name:
+        task index} a killed run had commanded (:mod:`~ground_station.daemon.resume`):
+        the mission starts once every boat is seen and heard, wherever it is, and sends
+        each boat to that task instead of the one it is near."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         cfg = daemon_settings(mission)
@@ -174,6 +177,7 @@ class AllocationComponent:
         self._last_counts = None
         self._last_t = None
         self._last_step_s = None
+        self.resume_assignment = None if resume is None else {n: int(resume[n]) for n in names}
         if (getattr(mission, "switching", None) or {}).get("mode") == "onboard":
             self.onboard = OnboardSwitching(self, bus, rng, self.transit_aware)
         self.operator = OperatorDesk(self, bus)
@@ -214,8 +218,7 @@ class AllocationComponent:
         if self.onboard is not None:
             self.onboard.tick(now)
         if self.started_s is None:
-            if self._radios_ready() and all(self.fleet.counted_at(n) is not None
-                                            for n in self.fleet.boats):
+            if self._radios_ready() and self._fleet_ready():
                 self._start(now)
             elif now >= self.ready_timeout_s:
                 self.check_ready(now)
@@ -268,6 +271,13 @@ class AllocationComponent:
             radio = self.presence.peers[n]
             (self.pause if radio.alive and not radio.ready else self.resume)(f"{n} not ready")
 
+    def _fleet_ready(self):
+        """Every boat counted at a task; resuming: every boat seen and heard (not lost),
+        wherever it is (a boat the killed run left in transit is sent on at the start)."""
+        if self.resume_assignment is not None:
+            return all(self.fleet.state(n) != "lost" for n in self.fleet.boats)
+        return all(self.fleet.counted_at(n) is not None for n in self.fleet.boats)
+
     def _radios_ready(self):
         """Every radio bridge heard and ready (each its own module answering, its boats heard)."""
         return all(self.presence.peers[n].alive and self.presence.peers[n].ready
@@ -313,16 +323,24 @@ class AllocationComponent:
 
     def _go(self, name, task):
         x, y = self.mission.tasks[task].position_m
+        # the assignment, for a restarted station (flotilla run --resume)
+        self.record.add("/daemon/assign", self.clock.now_us, boat=name, task=int(task))
         self._cmd[name].put(Command(self._next_seq(name), int(task), float(x), float(y),
                                     float(self.mission.circle_radius_m)))
 
     def _start(self, now):
         self.started_s = now
+        resume = self.resume_assignment
         self.record.add("/daemon/phase", self.clock.now_us, phase="started",
-                        x=[int(c) for c in self.fleet.counts()])
+                        x=[int(c) for c in self.fleet.counts()],
+                        **({} if resume is None else {"resumed": True}))
         for name in self.fleet.boats:
-            task = self.fleet.counted_at(name)
-            self.fleet.command_sent(name, task, now)
+            if resume is None:
+                task = self.fleet.counted_at(name)
+                self.fleet.command_sent(name, task, now)
+            else:                   # where the killed run had sent it (replay: a fleet change)
+                task = resume[name]
+                self.fleet.command_sent(name, task, now, by="resume")
             self._go(name, task)     # a boat the operator stopped: the radio withholds it until release
         if self.onboard is not None:
             self.allocator = self.onboard
@@ -399,6 +417,12 @@ class AllocationComponent:
         if self.started_s is not None:
             return
         if self._radios_ready():
+            if self.resume_assignment is not None:
+                lost = [n for n in self.fleet.boats if self.fleet.state(n) == "lost"]
+                if lost:
+                    raise DaemonError("; ".join(f"{n}: not seen and heard at the restart "
+                                                f"(fleet state {self.fleet.state(n)})" for n in lost))
+                return
             away = [n for n in self.fleet.boats if self.fleet.counted_at(n) is None]
             if away:
                 raise DaemonError("; ".join(

@@ -45,6 +45,7 @@ from drivers.mavlink import messages as P
 
 from ..commands import CommandManager
 from ..radio_bridge import RadioBridge
+from ..resume import Lease
 from .liveness import Presence
 from .onboard_relay import OnboardRelay
 from .operator_orders import OperatorOrders
@@ -137,6 +138,10 @@ class RadioComponent(RadioBridge):
             self.where = f" on radio {self.index} (channel {self.radio['channel']})"
         site = bus.site
         self.cmds = CommandManager(self.send, clock.monotonic, first_id=first_id)
+        # ids and signing timestamps reserved ahead in the record, for a restarted station
+        # (flotilla run --resume: docs/daemon.md, "Resuming a killed run")
+        self.lease = Lease(self, record, clock)
+        self.cmds.on_new_id = self.lease.take_id
         self._intents = bus.subscriber(K.cmd_all(site))
         self._tel = {name: bus.publisher(K.telemetry(site, name)) for name in self.boats}
         self.presence = Presence(bus, node, watch=("allocation", "mocap"))
@@ -210,6 +215,7 @@ class RadioComponent(RadioBridge):
                 and now - alloc.heard_s >= self.allocation_grace_s:
             self._allocation_gone(now)
         self.cmds.poll()
+        self.lease.tick()
         for ev in self.cmds.pop_events():
             self.record.add("/daemon/command", self.clock.now_us, event=ev.kind, boat=ev.boat,
                             command_id=ev.command_id, command=ev.command_kind, result=ev.result,
