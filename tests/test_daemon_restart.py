@@ -75,7 +75,7 @@ def tank(tmp_path):
     text = TANK.read_text().replace("port: /dev/ttyUSB0", f"port: {world.station_module.port}")
     text = text.replace("transport: multicast", "transport: unicast")
     text = text.replace("command_port: 1510", f"command_port: {world.publisher.command_port}")
-    text = re.sub(r'("t\d->t\d"): [0-9.]+', r"\1: 0.1", text)   # from [4, 0, 0, 0]: 0.8 switches/s
+    text = re.sub(r'("t\d->t\d"): [0-9.]+', r"\1: 0.25", text)   # from [4, 0, 0, 0]: 2 switches/s
     text = text.replace("beta: 0.005", "beta: 0")
     from drivers.bus import free_loopback_endpoint
 
@@ -128,11 +128,11 @@ def test_station_killed_mid_mission_and_resumed_from_its_record(tank, tmp_path):
     p1 = _daemon(tmp_path, mission, key, log1, "--duration", str(DURATION_S))
     try:
         # the mission started: every boat took a go; then wait for a switch, and kill the
-        # station 150 ms after the boat took it (in transit, its go surely on disk)
+        # station once the boat has had it for 150 ms (in transit, its go surely on disk)
         _wait(lambda: all(b.cmd_id for b in boats), 30, "the mission never started", p1)
         start_task = [b.task for b in boats]
-        _wait(lambda: any(b.task != t for b, t in zip(boats, start_task)), 15, "no switch", p1)
-        time.sleep(0.15)
+        _wait(lambda: any(b.task != t and tp.task_s < time.monotonic() - 0.15
+                          for b, t, tp in zip(boats, start_task, taps)), 15, "no switch", p1)
         kill_unix, kill_mono, kill_us = time.time(), time.monotonic(), world._k * world.step_us
         p1.send_signal(signal.SIGKILL)
         p1.wait(timeout=10)
