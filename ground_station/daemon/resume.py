@@ -156,13 +156,17 @@ class FloorClock:
     is above, else ``floor_unix_s`` plus the ``monotonic`` time since the clock was made
     (a wall clock set back keeps the signing clock running on from the floor)."""
 
-    def __init__(self, floor_unix_s, now=time.time, monotonic=time.monotonic):
+    def __init__(self, floor_unix_s, now=None, monotonic=None):
         self.floor_unix_s = float(floor_unix_s)
-        self._now, self._mono = now, monotonic
-        self._mono0 = monotonic()
+        self._now, self._mono = now, monotonic      # None: time.time, time.monotonic
+        self._mono0 = self._monotonic()
+
+    def _monotonic(self):
+        return time.monotonic() if self._mono is None else self._mono()
 
     def __call__(self):
-        return max(self._now(), self.floor_unix_s + (self._mono() - self._mono0))
+        wall = time.time() if self._now is None else self._now()
+        return max(wall, self.floor_unix_s + (self._monotonic() - self._mono0))
 
 
 @dataclass(frozen=True)
