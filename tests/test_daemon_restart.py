@@ -140,17 +140,21 @@ def test_station_killed_mid_mission_and_resumed_from_its_record(tank, tmp_path):
         if p1.poll() is None:
             p1.kill()
     task_at_kill = [b.task for b in boats]
+    xy_at_kill = world.physics.hulls.eta[:, :2].copy()
     # the boats whose go is old enough to be on disk (the record lags by < 100 ms)
     settled = [i for i, tp in enumerate(taps) if tp.task_s < kill_mono - 0.1]
     moved = [i for i in settled if task_at_kill[i] != start_task[i]]
     assert moved
+    tasks = load_mission(TANK).tasks
+    for i in moved:                         # in transit: far from the task it was sent to
+        d = xy_at_kill[i] - tasks[task_at_kill[i]].position_m
+        assert (d @ d) ** 0.5 > 1.0, (names[i], xy_at_kill[i])
     cmd_at_kill = [b.cmd_id for b in boats]
     ts_at_kill = [b.parser.last_ts[STATION] for b in boats]
 
     # the cut record: read to within 100 ms of the kill
     entries = read_mcap(log1)
-    clock = next(m for t, _, m in [(tp, us, m) for tp, us, m in entries] if t == "/daemon/clock")
-    clock_us = next(us for tp, us, _ in entries if tp == "/daemon/clock")
+    clock_us, clock = next((us, m) for tp, us, m in entries if tp == "/daemon/clock")
     kill_rec_us = clock_us + (kill_unix - clock["unix_s"]) * 1e6
     last_us = max(us for _, us, _ in entries)
     gap_ms = (kill_rec_us - last_us) / 1e3
