@@ -145,8 +145,8 @@ def _index_dir(fh):
 
 FLUSH_EVERY_S = 0.05          # a chunk closed at least this often (record clock), < the 100 ms promise
 # a hardware run's record: a loaded machine delays its passes too (measured, a SIGKILL's
-# gap reached 90 ms at 50 ms under load 13); 25 ms chunks cost +0.1 % of a core there, and
-# the writer's chunk index grows 77 MB an hour instead of 44 (the tank record)
+# gap reached 90 ms at 50 ms under load 13); 25 ms chunks cost +0.1 % of a core there and
+# an 18 % larger file (the tank record)
 HARDWARE_FLUSH_EVERY_S = 0.025
 
 
