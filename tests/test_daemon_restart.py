@@ -368,3 +368,60 @@ def test_the_signing_clock_never_falls_below_the_floor():
     assert clock() == 2001.5                             # runs on from the floor
     wall[0] = 3000.0
     assert clock() == 3000.0
+
+
+def test_the_operators_stops_and_pause_are_read_from_the_cut_record(tmp_path):
+    from ground_station.daemon.resume import read_resume_point
+    from ground_station.recorder import StreamingRecord
+
+    path = _record(tmp_path / "cut.mcap")
+    rec = StreamingRecord(str(path) + ".more")
+    ops = [("hold", "boat2", "done"), ("estop", "boat3", "done"), ("hold", "boat1", "done"),
+           ("release", "boat1", "done"), ("pause", "all", "done"), ("hold", "boat4", "refused")]
+    entries = read_mcap(path)
+    for k, (action, target, result) in enumerate(ops):
+        entries.append(("/daemon/operator", 2_000_000 + k, {"action": action, "target": target,
+                        "result": result, "sender": "u@h pid 1", "detail": ""}))
+    for tp, t, m in entries:
+        rec.add(tp, t, **m)
+    rec.flush()
+    point = read_resume_point(str(path) + ".more", load_mission(TANK))
+    assert point.stopped == {"boat2": "hold", "boat3": "estop"} and point.paused
+
+
+def test_a_resumed_station_keeps_the_operators_hold_and_pause(tmp_path):
+    """In lockstep: the station resumed with boat2 held and switching paused sends boat2
+    no go (the radio withholds it), holds it, draws no switch; the others get their go."""
+    import numpy as np
+
+    from ground_station.daemon.resume import ResumePoint
+    from ground_station.daemon.station import DaemonStation
+    from hil_tests.world import LockstepWorld
+
+    m = load_mission(TANK)
+    point = ResumePoint("cut.mcap", {"boat1": 0, "boat2": 1, "boat3": 2, "boat4": 3}, (700,), None,
+                        1.0, 6.0, "commanded", False, 0, 1_000_000, 1, {"boat2": "hold"}, True)
+
+    def station(mission, serial, mocap, clock, record, key):
+        return DaemonStation(mission, serial, mocap, clock, record, key=key,
+                             rng=np.random.default_rng(4), module=mission.radio["module"],
+                             resume=point)
+
+    world = LockstepWorld(m, seed=4, station=station)
+    d = world.station
+    try:
+        while not d.done and world.time() < 12.0:
+            world.step()
+    finally:
+        world.shutdown()
+    rec = world.record
+    ops = [mm for _t, mm in rec.topic("/daemon/operator")]
+    assert ops and ops[0]["action"] == "restore" and ops[0]["stopped"] == {"boat2": "hold"}
+    assert d.operator.stopped == {"boat2": "hold"} and d.allocation.paused
+    assert not rec.topic("/daemon/switch")
+    goes = {mm["boat"] for _t, mm in rec.topic("/daemon/command")
+            if mm.get("command") == "go" and mm.get("event") == "acked"}
+    assert goes == {1, 3, 4}                        # system ids: boat2 got no go
+    held = [mm for _t, mm in rec.topic("/daemon/command")
+            if mm.get("boat") == 2 and mm.get("command") == "hold" and mm.get("event") == "acked"]
+    assert held

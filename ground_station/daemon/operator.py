@@ -197,6 +197,28 @@ class OperatorDesk:
             return f"the mission has finished and every boat is held: nothing to {r.action}"
         return None
 
+    def restore(self, stopped, paused, now):
+        """A resumed run (``flotilla run --resume``): the killed run's operator stops
+        ({boat: "hold" | "estop"}) and pause in force again, before the first go: each
+        boat held in the fleet and ordered stopped on its radio (which then withholds
+        its go until a release), the allocation paused. Recorded on ``/daemon/operator``
+        (action ``restore``)."""
+        fleet = self.allocation.fleet
+        for name, how in sorted(stopped.items()):
+            if name not in fleet.boats:
+                continue
+            fleet.set_held(name, True, now)
+            self.stopped[name] = how
+            self._order(how, name, now)
+        if paused:
+            self.allocation.pause(PAUSE_REASON)
+        a = self.allocation
+        a.record.add(TOPIC, a.clock.now_us, action="restore", target="all",
+                     sender="flotilla run --resume", result="done",
+                     detail=(f"{len(stopped)} boat(s) stopped by the operator stay stopped"
+                             + ("; switching stays paused" if paused else "")),
+                     stopped=dict(stopped), paused=bool(paused), boats=[])
+
     def _order(self, kind, target, now):
         """Publish one OperatorOrder; returns its action id."""
         self._action_id = self._action_id % 0xFFFFFFFF + 1
@@ -289,6 +311,8 @@ def recorded_requests(entries):
             continue
         if not m.get("action"):
             out.append((t_us, m["detail"]))
+            continue
+        if m["action"] == "restore":          # a resumed run's own act (OperatorDesk.restore)
             continue
         rid = m["request_id"]
         if rid in seen:

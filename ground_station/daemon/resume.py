@@ -16,6 +16,11 @@ read up to its last whole record) and starts a new run that continues the old:
   above the last it accepted from the station; the new station signs above the
   old one's reservation, whatever the wall clock says (:class:`FloorClock`: a
   clock that went back an hour does not put the station an hour behind its boats);
+* **the operator's stops and pause**: a boat the operator held or e-stopped
+  and did not release stays held (e-stopped) and its go is withheld; a pause
+  stays in force (:func:`operator_state`, put back by
+  :meth:`~ground_station.daemon.operator.OperatorDesk.restore` before the
+  first go);
 * **the mission's time**: the new run allocates for what was left of the old
   run's ``duration_s`` (the time the station was away is not counted), with its
   recorded policy and transit awareness. The allocator starts afresh on the
@@ -184,13 +189,48 @@ class ResumePoint:
     resumes: int              # how many resumes before this one (0: the record is a first run)
     last_us: int              # the latest record time in the cut file, us
     killed_run_seed: int | None
+    stopped: dict = None      # boat name -> "hold" | "estop": the operator's stops not released
+    paused: bool = False      # the operator's pause was in force
 
     def config(self):
         """For the new run's ``/daemon/config`` (``resume``)."""
         return {"from": self.path, "elapsed_s": self.elapsed_s, "remaining_s": self.remaining_s,
                 "assignment": dict(self.assignment), "first_command_ids": list(self.first_ids),
                 "signing_floor_unix_s": self.signing_floor_unix_s, "n": self.resumes + 1,
-                "record_last_us": self.last_us}
+                "record_last_us": self.last_us, "stopped": dict(self.stopped or {}),
+                "paused": self.paused}
+
+
+def operator_state(run, boats):
+    """({boat: "hold" | "estop"}, paused) in force at the end of ``run``'s record: the
+    operator's holds and e-stops not released since and its pause not lifted (from
+    ``/daemon/operator``: each answer names its action and target; a refused one did
+    nothing). A resumed station puts them in force again before its first go: a boat the
+    operator held must not sail off because the station was restarted."""
+    stopped, paused = {}, False
+    for _t, m in run.topic("/daemon/operator"):
+        action, result = m.get("action"), m.get("result")
+        if not action or result in ("refused", "error"):
+            continue
+        target = m.get("target") or "all"
+        names = list(boats) if target == "all" else [target] if target in boats else []
+        if action == "pause":
+            paused = True
+        elif action == "resume":
+            paused = False
+        elif action == "hold":
+            for n in names:
+                stopped.setdefault(n, "hold")
+        elif action == "estop":
+            for n in names:
+                stopped[n] = "estop"
+        elif action == "release":
+            for n in names:
+                stopped.pop(n, None)
+        elif action == "restore":            # a resumed run's own restore (a second resume)
+            stopped.update(m.get("stopped") or {})
+            paused = paused or bool(m.get("paused"))
+    return stopped, paused
 
 
 def read_resume_point(path, mission):
@@ -246,11 +286,12 @@ def read_resume_point(path, mission):
     elapsed = max(0.0, (run.last_us - started[-1]) / 1e6)
     duration = float(cfg["duration_s"])
     resume = cfg.get("resume") or {}
+    stopped, paused = operator_state(run, [b for b, _ in mine])
     return ResumePoint(str(path), assignment,
                        tuple(int(leases[k]["command_id_end"]) for k in sorted(leases)),
                        floor, elapsed, max(0.0, duration - elapsed), cfg["policy"],
                        bool(cfg["transit_aware"]), int(resume.get("n", 0)), int(run.last_us),
-                       run.seed)
+                       run.seed, stopped, paused)
 
 
 def _names(pairs):

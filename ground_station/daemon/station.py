@@ -218,7 +218,9 @@ class DaemonStation:
                                               duration_s=duration_s, policy=policy,
                                               transit_aware=transit_aware,
                                               ready_timeout_s=ready_timeout_s, boats=boats,
-                                              resume=None if resume is None else resume.assignment)
+                                              resume=None if resume is None else resume.assignment,
+                                              resume_stops=None if resume is None else resume.stopped,
+                                              resume_paused=resume is not None and resume.paused)
         self.components = (self.mocap_bridge, *self.radios, self.allocation)
         self._cmds = self.radio.cmds if n_radios == 1 else RadioCommands(self.radios)
         self._boats = {}

@@ -126,12 +126,15 @@ def daemon_settings(mission):
 
 class AllocationComponent:
     def __init__(self, mission, bus, clock, record, rng, duration_s=None, policy=None,
-                 transit_aware=None, ready_timeout_s=None, boats=None, node=NODE, resume=None):
+                 transit_aware=None, ready_timeout_s=None, boats=None, node=NODE, resume=None,
+                 resume_stops=None, resume_paused=False):
         """``policy``, ``transit_aware``, ``ready_timeout_s``: None takes the mission's
         ``daemon`` section (``flotilla run`` flags override it). ``resume``: {boat name:
         task index} a killed run had commanded (:mod:`~ground_station.daemon.resume`):
         the mission starts once every boat is seen and heard, wherever it is, and sends
-        each boat to that task instead of the one it is near."""
+        each boat to that task instead of the one it is near; ``resume_stops`` ({boat:
+        "hold" | "estop"}) and ``resume_paused``: the operator's stops and pause in force
+        when it was killed, put back before the first go."""
         if not isinstance(rng, np.random.Generator):
             raise DaemonError("daemon: rng must be a seeded numpy.random.Generator")
         cfg = daemon_settings(mission)
@@ -178,6 +181,7 @@ class AllocationComponent:
         self._last_t = None
         self._last_step_s = None
         self.resume_assignment = None if resume is None else {n: int(resume[n]) for n in names}
+        self.resume_stops, self.resume_paused = dict(resume_stops or {}), bool(resume_paused)
         if (getattr(mission, "switching", None) or {}).get("mode") == "onboard":
             self.onboard = OnboardSwitching(self, bus, rng, self.transit_aware)
         self.operator = OperatorDesk(self, bus)
@@ -334,6 +338,8 @@ class AllocationComponent:
         self.record.add("/daemon/phase", self.clock.now_us, phase="started",
                         x=[int(c) for c in self.fleet.counts()],
                         **({} if resume is None else {"resumed": True}))
+        if resume is not None and (self.resume_stops or self.resume_paused):
+            self.operator.restore(self.resume_stops, self.resume_paused, now)   # before any go
         for name in self.fleet.boats:
             if resume is None:
                 task = self.fleet.counted_at(name)
