@@ -157,8 +157,14 @@ def test_station_killed_mid_mission_and_resumed_from_its_record(tank, tmp_path):
     clock_us, clock = next((us, m) for tp, us, m in entries if tp == "/daemon/clock")
     kill_rec_us = clock_us + (kill_unix - clock["unix_s"]) * 1e6
     last_us = max(us for _, us, _ in entries)
-    gap_ms = (kill_rec_us - last_us) / 1e3
-    assert 0 <= gap_ms < 100, gap_ms
+    # what the station did last before the kill: its last frame a boat took (a station that
+    # the loaded machine did not run for a while did nothing to record in that time)
+    last_act_mono = max(s[0] for tp in taps for s in tp.before(kill_mono))
+    act_rec_us = kill_rec_us - (kill_mono - last_act_mono) * 1e6
+    gap_ms = (act_rec_us - last_us) / 1e3
+    print(f"record ends {(kill_rec_us - last_us) / 1e3:.1f} ms before the kill, "
+          f"{gap_ms:.1f} ms before the station's last frame")
+    assert gap_ms < 100, gap_ms
     killed_assign = {}
     for tp, _, m in entries:
         if tp == "/daemon/assign":
