@@ -14,7 +14,9 @@ Facts this module is built around (eclipse-zenoh 1.10):
   until zenoh reports a matching subscriber (or times out with BusTimeout),
   and ``Bus.wait_alive`` waits for another process's liveliness token.
 * Callbacks run on a zenoh thread holding the GIL, so the subscriber callback
-  only copies the payload into a bounded deque; decoding happens in ``recv``
+  only copies the payload into a bounded deque (and calls the subscriber's
+  ``on_arrival``, if set: a loop that waits on something else as well, a
+  socket or a deadline, is woken so); decoding happens in ``recv``
   on the caller's thread. When the deque is full the oldest sample is dropped
   and counted (``dropped``): for poses the newest matters most.
 * Everything is undeclared and the session closed explicitly by ``close``
@@ -102,6 +104,7 @@ class Subscriber:
         self.dropped = 0    # oldest samples discarded because the queue was full
         self.rejected = 0   # samples that did not decode
         self.last_error = None
+        self.on_arrival = None  # optional f(), called on the zenoh thread after each sample is queued
         self._sub = None
 
     def _on_sample(self, sample):
@@ -114,6 +117,9 @@ class Subscriber:
             self._items.append(item)
             self.received += 1
             self._cond.notify()
+        wake = self.on_arrival
+        if wake is not None:
+            wake()             # e.g. wake a loop that takes the sample with recv(0)
 
     def recv_raw(self, timeout_s):
         """The next (key, payload bytes), or None after ``timeout_s`` seconds."""

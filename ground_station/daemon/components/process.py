@@ -6,7 +6,10 @@ mission names (``mocap``: the NatNet client of the ``mocap`` section;
 port of a ``radios`` list: one process per radio); :func:`run`
 steps it every ``step_s`` of ``time.monotonic`` (deadlines from the start;
 after a stall, such as a SIGSTOP, it skips the missed steps instead of
-running them in a burst) until it is done (the allocation: its mission
+running them in a burst), and also at once when what it relays arrives
+(:mod:`.wake`: the mocap bridge when a NatNet socket is readable, the radio
+bridge when a mocap frame comes off the bus, its pose relay then leaving
+from that pass: ``relay_on_frame``), until it is done (the allocation: its mission
 ended and the holds were answered) or told to stop (SIGTERM, SIGINT, or
 ``stop()``). A radio bridge told to stop holds every boat first. The
 allocation serves the operator desk's queryable ``flotilla/<site>/ctl``
@@ -26,6 +29,7 @@ from .allocation import AllocationComponent, daemon_settings
 from .mocap_bridge import MocapBridge
 from .radio import RadioComponent
 from .recorder import BusRecorder
+from .wake import Wake
 
 NAMES = ("mocap", "radio", "allocation", "recorder")
 STEP_S = 0.01
@@ -34,10 +38,12 @@ RESYNC_S = 0.5          # later than this behind its deadlines, a loop skips the
 
 
 class Built:
-    """A component and what must be closed after it."""
+    """A component and what must be closed after it; ``fds`` and ``subscribers``: what
+    wakes its loop between deadlines (:mod:`.wake`)."""
 
-    def __init__(self, name, component, closers=()):
+    def __init__(self, name, component, closers=(), fds=(), subscribers=()):
         self.name, self.component, self.closers = name, component, list(closers)
+        self.fds, self.subscribers = tuple(fds), tuple(subscribers)
 
     def close(self):
         for close in [self.component.close, *self.closers]:
@@ -78,7 +84,7 @@ def build(name, mission, bus, clock, record, key=None, seed=None, duration_s=Non
 
         src = open_mocap("natnet", **mission.mocap)
         src.connect()
-        return Built(name, MocapBridge(bus, src, clock), [src.close])
+        return Built(name, MocapBridge(bus, src, clock), [src.close], fds=src.filenos())
     if name == "radio":
         from drivers.xbee.serial_link import open_serial
 
@@ -95,7 +101,8 @@ def build(name, mission, bus, clock, record, key=None, seed=None, duration_s=Non
         except Exception:
             ser.close()
             raise
-        return Built(name, comp, [ser.close])
+        comp.relay_on_frame = True     # woken by each frame: the relay due leaves with it
+        return Built(name, comp, [ser.close], subscribers=[comp.mocap.sub])
     if name == "allocation":
         from ..operator import OperatorServer
         from ..station import run_config
@@ -132,26 +139,44 @@ class StopFlag:
             signal.signal(s, h)
 
 
-def run(built, clock, step_s=STEP_S, stop=None, limit_s=None, progress=None):
-    """Step ``built.component`` on the wall clock until done, ``stop()`` or ``limit_s``."""
+def run(built, clock, step_s=STEP_S, stop=None, limit_s=None, progress=None, wake=None):
+    """Step ``built.component`` on the wall clock until done, ``stop()`` or ``limit_s``:
+    at every deadline k * ``step_s``, and between them whenever one of ``built.fds`` or
+    ``built.subscribers`` has data (that pass is not deadline k's: the next deadline still
+    stands). ``wake``: the :class:`~.wake.Wake` to wait on (default a new one, closed at the
+    end); its ``by_data`` counts the passes data woke."""
     comp = built.component
+    own = wake is None
+    if own:
+        wake = Wake()
+    for fd in built.fds:
+        wake.watch_fd(fd)
+    for sub in built.subscribers:
+        wake.watch(sub)
     k = 0
-    while True:
-        if stop is not None and stop():
-            break
-        if getattr(comp, "done", False):
-            break
-        if limit_s is not None and clock.monotonic() >= limit_s:
-            break
-        comp.step()
-        if progress is not None and k % 100 == 0:
-            progress(clock.monotonic(), comp)
-        k += 1
-        delay = k * step_s - clock.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        elif delay < -RESYNC_S:
-            k = int(clock.monotonic() / step_s) + 1
+    woke = False
+    try:
+        while True:
+            if stop is not None and stop():
+                break
+            if getattr(comp, "done", False):
+                break
+            if limit_s is not None and clock.monotonic() >= limit_s:
+                break
+            comp.step()
+            if not woke:
+                if progress is not None and k % 100 == 0:
+                    progress(clock.monotonic(), comp)
+                k += 1                                 # this pass was deadline k's
+            delay = k * step_s - clock.monotonic()
+            if delay < -RESYNC_S:
+                k = int(clock.monotonic() / step_s) + 1     # the next pass at once, then on time
+            woke = wake.wait(delay)
+    finally:
+        for sub in built.subscribers:
+            sub.on_data = None
+        if own:
+            wake.close()
     if built.name == "radio":
         hold_all(comp, clock, step_s)          # this radio's boats
 

@@ -35,6 +35,16 @@ class _Subscriber:
             out.append((got.key, got.message))
 
     @property
+    def on_data(self):
+        return self._sub.on_arrival
+
+    @on_data.setter
+    def on_data(self, wake):
+        """``wake()`` on a zenoh thread after each message arrives (the wall-clock loop's
+        alarm, :class:`~ground_station.daemon.components.wake.Wake`); None: nothing."""
+        self._sub.on_arrival = wake
+
+    @property
     def rejected(self):
         return self._sub.rejected
 
