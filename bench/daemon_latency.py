@@ -28,7 +28,18 @@ daemon with a machine of its own; the pass's CPU time is not. Target (issue 9): 
 period and its work show apart. The load average is printed: on a shared
 machine preemption lands in the tail.
 
-    .venv/bin/python bench/daemon_latency.py [--seconds 20] [--steps-ms 10,1]
+``--processes`` adds a row for ``flotilla run --processes``: its supervisor
+(``ground_station.daemon.components.supervise``) starts the mocap bridge, the
+radio bridge, the allocation and the recorder as child processes on loopback
+Zenoh; the mocap and radio children run through this script
+(``--child-probe``, which wraps their ``step`` and their port as above and
+writes the timestamps to a file when the child ends). Six timestamps per
+relay: sent; taken by the mocap bridge from NatNet; put on the bus; taken
+by the radio bridge from its subscriber; written; on the pty. The relay is
+matched to its frame by the frame number it carries (decoded on the pty
+side). ``--only-processes`` runs only that row; ``--rounds N`` repeats all.
+
+    .venv/bin/python bench/daemon_latency.py [--seconds 20] [--steps-ms 10,1] [--processes]
 """
 
 import argparse
@@ -70,6 +81,7 @@ class _Probe:
         self.to_write_cpu = []  # ms of the pass's CPU time from its start to the relay's write
         self.pass_cpu0 = 0
         self.on_pty = []        # s
+        self.on_pty_frame = []  # the mocap frame number (mod 65536) each relay on the pty carries
 
 
 class _TimedSerial:
@@ -105,6 +117,20 @@ class _TimedMocap:
         return getattr(self._src, name)
 
 
+def _relay_parser():
+    from drivers.mavlink import dialect
+
+    return dialect().MAVLink(None)
+
+
+def _relay_frame(mav, payload):
+    """The ``frame`` field of the FLOTILLA_POSE_RELAY in one XBee payload (None: not one)."""
+    for msg in mav.parse_buffer(bytes(payload)) or ():
+        if msg.get_type() == "FLOTILLA_POSE_RELAY":
+            return int(msg.frame)
+    return None
+
+
 def _instrument_world(world, probe):
     server = world.publisher.server
     send = server.send_frame
@@ -117,10 +143,14 @@ def _instrument_world(world, probe):
     core = world.station_module.core
     handle = core.handle
 
+    mav = _relay_parser()
+
     def handle_frame(frame):
         reply, job = handle(frame)
         if job is not None and POSE_RELAY_ID in bytes(job.payload[7:10]):
-            probe.on_pty.append(time.monotonic())
+            t = time.monotonic()
+            probe.on_pty.append(t)
+            probe.on_pty_frame.append(_relay_frame(mav, job.payload))
         return reply, job
 
     core.handle = handle_frame
@@ -170,7 +200,7 @@ def _hil_child(conn, seed):
     conn.recv()
     overruns = world.pacer.overruns if world.pacer else 0
     world.shutdown()
-    conn.send((probe.sent, probe.on_pty, overruns))
+    conn.send((probe.sent, probe.on_pty, probe.on_pty_frame, overruns))
     conn.close()
 
 
@@ -187,11 +217,23 @@ class _HilProcess:
 
     def finish(self):
         self._conn.send("stop")
-        sent, on_pty, overruns = self._conn.recv()
+        sent, on_pty, on_pty_frame, overruns = self._conn.recv()
         self._proc.join(timeout=10)
         probe = _Probe()
-        probe.sent, probe.on_pty = sent, on_pty
+        probe.sent, probe.on_pty, probe.on_pty_frame = sent, on_pty, on_pty_frame
         return probe, overruns
+
+
+def _mission_here(tmp, world):
+    """The tank mission naming this world's pty, NatNet command port and a free bus port."""
+    text = TANK.read_text()
+    text = text.replace("port: /dev/ttyUSB0", f"port: {world.port}")
+    text = text.replace("transport: multicast", "transport: unicast")
+    text = text.replace("command_port: 1510", f"command_port: {world.command_port}")
+    text += f"\nbus:\n  listen: [\"{free_loopback_endpoint()}\"]\n"   # not the default 7447
+    path = tmp / "tank_here.yaml"
+    path.write_text(text)
+    return path
 
 
 def measure(seconds, step_s, seed=3, hil="process"):
@@ -199,13 +241,7 @@ def measure(seconds, step_s, seed=3, hil="process"):
     world = (_HilProcess if hil == "process" else _HilThread)(seed)
     probe = _Probe()             # the daemon's side: taken, written
     tmp = Path(tempfile.mkdtemp(prefix="flotilla-latency-"))
-    text = TANK.read_text()
-    text = text.replace("port: /dev/ttyUSB0", f"port: {world.port}")
-    text = text.replace("transport: multicast", "transport: unicast")
-    text = text.replace("command_port: 1510", f"command_port: {world.command_port}")
-    text += f"\nbus:\n  listen: [\"{free_loopback_endpoint()}\"]\n"   # not the default 7447
-    (tmp / "tank_here.yaml").write_text(text)
-    mission = load_mission(tmp / "tank_here.yaml")
+    mission = load_mission(_mission_here(tmp, world))
     real_step = DaemonStation.step
     pass_cpu = []
 
@@ -256,17 +292,157 @@ def measure(seconds, step_s, seed=3, hil="process"):
             / (wall1 - wall0)}
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=30.0, help="mission seconds per row (30)")
-    ap.add_argument("--steps-ms", default="10", help="daemon timer periods to run, ms (10; e.g. 10,1)")
-    ap.add_argument("--hil", default="process",
-                    help="where the HIL runs: process (a child: the daemon has its interpreter to "
-                         "itself), thread (shares it), or both: process,thread")
-    a = ap.parse_args(argv)
-    print(f"tank experiment, 4 host boats, wall clock, NatNet unicast on loopback, station XBee on a pty; "
-          f"{a.seconds:g} s per row; load average " + " ".join(f"{v:.1f}" for v in os.getloadavg())
-          + f" on {os.cpu_count()} cores")
+# --- the components as processes (`flotilla run --processes`) --------------------------------
+
+def _child_probe(out, argv):
+    """A ``flotilla component`` child with the probe's timestamps: the supervisor runs this in
+    place of ``python -m ground_station.cli component ...`` (:class:`_ProbedSupervisor`); the
+    component's code is not changed. Writes what it saw to ``out`` (JSON) when it ends."""
+    import json
+
+    from ground_station.cli import main as cli_main
+    from ground_station.daemon.components.mocap_bridge import MocapBridge
+    from ground_station.daemon.components.radio import RadioComponent
+
+    probe, pass_cpu, cpu, put = _Probe(), [], [], {}
+    if argv[1] == "radio":
+        real = RadioComponent.step
+
+        def step(self):
+            if not isinstance(self.ser, _TimedSerial):
+                self.ser = _TimedSerial(self.ser, probe, lambda: self.mocap_frame)
+                self.mocap = _TimedMocap(self.mocap, probe)   # its bus subscriber's frames
+            n, c0 = len(probe.written), time.thread_time_ns()
+            probe.pass_cpu0 = c0
+            real(self)
+            if len(probe.written) > n:
+                pass_cpu.append((time.thread_time_ns() - c0) / 1e6)
+                cpu.append((time.monotonic(), time.process_time()))
+
+        RadioComponent.step = step
+    elif argv[1] == "mocap":
+        real = MocapBridge.step
+
+        def step(self):
+            if not isinstance(self.source, _TimedMocap):
+                self.source = _TimedMocap(self.source, probe)  # frames from the NatNet client
+                publish = self.pub.put
+
+                def timed_put(msg):
+                    publish(msg)
+                    put[msg.frame_number] = time.monotonic()
+
+                self.pub.put = timed_put
+            n, c0 = len(probe.taken), time.thread_time_ns()
+            real(self)
+            if len(probe.taken) > n:
+                pass_cpu.append((time.thread_time_ns() - c0) / 1e6)
+                cpu.append((time.monotonic(), time.process_time()))
+
+        MocapBridge.step = step
+    try:
+        return cli_main(argv)
+    finally:
+        with open(out, "w") as fh:
+            json.dump({"taken": probe.taken, "written": probe.written, "put": put,
+                       "to_write_cpu": probe.to_write_cpu, "pass_cpu": pass_cpu,
+                       "cpu": [cpu[0], cpu[-1]] if cpu else []}, fh)
+
+
+def _read_child(path):
+    import json
+
+    with open(path) as fh:
+        d = json.load(fh)
+    d["taken"] = {int(k): v for k, v in d["taken"].items()}
+    d["put"] = {int(k): v for k, v in d["put"].items()}
+    return d
+
+
+def _cpu_pct(d):
+    if len(d["cpu"]) < 2:
+        return float("nan")
+    (t0, c0), (t1, c1) = d["cpu"]
+    return 100 * (c1 - c0) / (t1 - t0) if t1 > t0 else float("nan")
+
+
+def measure_processes(seconds, seed=3):
+    """``flotilla run --processes``'s supervisor (mocap bridge, radio bridge, allocation,
+    recorder: four child processes on loopback Zenoh) against the wall-clock HIL in a child
+    process; the mocap and radio children carry the probe. Latencies per relay, ms."""
+    from drivers.bus import bus_config_from_mission
+    from ground_station.daemon.components.supervise import Supervisor
+
+    class _ProbedSupervisor(Supervisor):
+        def argv(self, name):
+            a = super().argv(name)
+            if name == "mocap" or name in self.radios:
+                assert a[1:3] == ["-m", "ground_station.cli"], a
+                a[1:3] = [str(Path(__file__).resolve()), "--child-probe", str(tmp / f"{name}.probe")]
+            return a
+
+    world = _HilProcess(seed)
+    tmp = Path(tempfile.mkdtemp(prefix="flotilla-latency-"))
+    path = _mission_here(tmp, world)
+    mission = load_mission(path)
+    key = tmp / "fleet.key"
+    key.write_bytes(world.key)
+    key.chmod(0o600)
+    sup = _ProbedSupervisor(path, mission, bus_config_from_mission(mission), tmp / "run.mcap",
+                            key=key, seed=seed, duration_s=seconds, ready_timeout_s=60.0)
+    try:
+        with sup:
+            sup.wait(limit_s=seconds + 120.0)
+    finally:
+        hil_probe, overruns = world.finish()
+    mocap, radio = _read_child(tmp / "mocap.probe"), _read_child(tmp / "radio.probe")
+    sent = hil_probe.sent
+    full = {f & 0xFFFF: f for f in sent}              # the relay carries frame mod 65536
+    written = {}
+    for t_w, f in radio["written"]:
+        if f is not None:
+            written.setdefault(f, t_w)                # a relay's first write
+    rows = []
+    for t_p, f16 in zip(hil_probe.on_pty, hil_probe.on_pty_frame):
+        f = full.get(f16)
+        marks = [sent.get(f), mocap["taken"].get(f), mocap["put"].get(f), radio["taken"].get(f),
+                 written.get(f), t_p]
+        if f is not None and None not in marks:
+            rows.append(marks)
+    a = np.array(rows) * 1e3
+    return {"relays": len(rows), "written": len(radio["written"]), "on_pty": len(hil_probe.on_pty),
+            "frames_sent": len(sent), "frames_taken": len(radio["taken"]),
+            "end_to_end": a[:, 5] - a[:, 0], "natnet": a[:, 1] - a[:, 0],
+            "bridge": a[:, 2] - a[:, 1], "hop": a[:, 3] - a[:, 2], "radio": a[:, 4] - a[:, 3],
+            "write_to_pty": a[:, 5] - a[:, 4],
+            "to_write_cpu": np.array(radio["to_write_cpu"]), "radio_pass_cpu": np.array(radio["pass_cpu"]),
+            "mocap_pass_cpu": np.array(mocap["pass_cpu"]), "radio_cpu_pct": _cpu_pct(radio),
+            "mocap_cpu_pct": _cpu_pct(mocap), "hil_overruns": overruns}
+
+
+def _print_processes(r):
+    p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
+    e = r["end_to_end"]
+    print(f"processes: {r['relays']} relays; end to end p50 {p(e, 50):.2f} p99 {p(e, 99):.2f} "
+          f"max {e.max():.2f} ms, {100 * float(np.mean(e <= TARGET_MS)):.1f}% within {TARGET_MS:g} ms; "
+          f"load {os.getloadavg()[0]:.1f}")
+    for name, what in (("natnet", "sent -> the mocap bridge took it"),
+                       ("bridge", "took -> put on the bus"),
+                       ("hop", "put -> the radio bridge took it (Zenoh, loopback)"),
+                       ("radio", "took -> the relay's write"), ("write_to_pty", "write -> on the pty")):
+        v = r[name]
+        print(f"  {what:<52} p50 {p(v, 50):7.2f}  p99 {p(v, 99):7.2f}")
+    print(f"  CPU (thread time): mocap bridge pass p50 {p(r['mocap_pass_cpu'], 50):.2f} "
+          f"p99 {p(r['mocap_pass_cpu'], 99):.2f}; radio relaying pass p50 "
+          f"{p(r['radio_pass_cpu'], 50):.2f} p99 {p(r['radio_pass_cpu'], 99):.2f}, to the write p99 "
+          f"{p(r['to_write_cpu'], 99):.2f} ms; process CPU mocap {r['mocap_cpu_pct']:.1f} %, "
+          f"radio {r['radio_cpu_pct']:.1f} %")
+    print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken by the radio bridge, "
+          f"{r['written']} relays written, {r['on_pty']} on the pty; HIL step overruns "
+          f"{r['hil_overruns']}", flush=True)
+
+
+def _one_process_rows(a):
     print("ms per relay: end to end = NatNet frame sent -> relay on the pty; wait = sent -> taken by "
           "the daemon's pass; work = taken -> on the pty; pass CPU = the relaying pass's own CPU time "
           "(thread time: free of preemption); to write = that CPU time from the pass's start to the relay's "
@@ -276,8 +452,6 @@ def main(argv=None):
           f"{'wait p50':>8} {'wait p99':>8} {'work p50':>8} {'work p99':>8} {'wr->pty p99':>11} "
           f"{'pass CPU p50':>12} {'p99':>6} {'to write p99':>12} {'<=2ms':>6} {'woken':>6} {'CPU %':>6} {'load':>5}")
     for hil in a.hil.split(","):
-        if hil not in ("process", "thread"):
-            ap.error(f"--hil: {hil!r} is not process or thread")
         for step in (float(s) for s in a.steps_ms.split(",")):
             r = measure(a.seconds, step / 1e3, hil=hil)
             p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
@@ -293,8 +467,37 @@ def main(argv=None):
                 print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
             print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays "
                   f"written, {r['on_pty']} on the pty; HIL step overruns {r['hil_overruns']}")
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["--child-probe"]:
+        return _child_probe(argv[1], argv[2:])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=30.0, help="mission seconds per row (30)")
+    ap.add_argument("--steps-ms", default="10", help="daemon timer periods to run, ms (10; e.g. 10,1)")
+    ap.add_argument("--hil", default="process",
+                    help="where the HIL runs: process (a child: the daemon has its interpreter to "
+                         "itself), thread (shares it), or both: process,thread")
+    ap.add_argument("--processes", action="store_true",
+                    help="also run `flotilla run --processes` (the components as four child "
+                         "processes on loopback Zenoh), after the one-process rows")
+    ap.add_argument("--only-processes", action="store_true", help="only the --processes rows")
+    ap.add_argument("--rounds", type=int, default=1, help="repeat everything this many times (1)")
+    a = ap.parse_args(argv)
+    print(f"tank experiment, 4 host boats, wall clock, NatNet unicast on loopback, station XBee on a pty; "
+          f"{a.seconds:g} s per row; load average " + " ".join(f"{v:.1f}" for v in os.getloadavg())
+          + f" on {os.cpu_count()} cores")
+    for hil in a.hil.split(","):
+        if hil not in ("process", "thread"):
+            ap.error(f"--hil: {hil!r} is not process or thread")
+    for _ in range(a.rounds):
+        if not a.only_processes:
+            _one_process_rows(a)
+        if a.processes or a.only_processes:
+            _print_processes(measure_processes(a.seconds))
     print(f"target: end to end <= {TARGET_MS:g} ms p99")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
