@@ -189,3 +189,40 @@ def test_fuzz_mutated_frames_then_a_good_frame_is_always_recovered(parts, last):
 
 def _ts(frame):
     return int.from_bytes(frame[-12:-6], "little")
+
+
+_pose = st.tuples(st.floats(-32.0, 32.0), st.floats(-32.0, 32.0), st.floats(-10.0, 10.0))
+
+
+@settings(max_examples=60, deadline=None)
+@given(poses=st.dictionaries(st.integers(1, 254), _pose, min_size=1, max_size=20),
+       frame=st.integers(0, 2**32 - 1), seq=st.integers(0, 255), link_id=st.integers(0, 255),
+       signed=st.booleans(), now=st.floats(1.5e9, 2.5e9))
+def test_a_relay_packed_from_its_payload_is_the_messages_bytes(poses, frame, seq, link_id, signed,
+                                                               now):
+    """encode_payload (the daemon's relay, no message objects) gives what encode gives for
+    the same messages: every byte, and the endpoint's seq and signing timestamp after."""
+    key = KEY if signed else None
+    a = MavlinkEndpoint(255, 190, key, link_id=link_id, clock=lambda: now)
+    b = MavlinkEndpoint(255, 190, key, link_id=link_id, clock=lambda: now)
+    for e in (a, b):
+        e._tx.seq = seq
+    want = [a.encode(m) for m in M.pose_relay_messages(poses, frame)]
+    got = [b.encode_payload(cls, payload) for cls, payload in M.pose_relay_payloads(poses, frame)]
+    assert got == want
+    assert b.next_seq == a.next_seq and b.stats.bytes_sent == a.stats.bytes_sent
+    if signed:
+        assert b._tx.signing.timestamp == a._tx.signing.timestamp
+        rx = MavlinkEndpoint(1, 1, KEY, clock=lambda: now)
+        assert len(rx.feed(b"".join(got) * 1)) == len(got)         # and they verify
+
+
+def test_encode_payload_trims_trailing_zeros_as_encode_does():
+    """A COMMAND_LONG whose last fields are zero (the e-stop's confirmation): MAVLink 2 cuts
+    them off the payload, encode_payload as pymavlink's encode."""
+    msg = M.estop_command()
+    payload = msg.unpacker.pack(*[getattr(msg, f) for f in msg.ordered_fieldnames])
+    assert payload.endswith(b"\0")
+    for key in (KEY, None):
+        a, b = (MavlinkEndpoint(255, 190, key, clock=clock) for _ in range(2))
+        assert b.encode_payload(type(msg), payload) == a.encode(msg)

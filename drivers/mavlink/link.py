@@ -28,6 +28,7 @@ MAVLink 1 frames (0xFE) are not accepted: the Flotilla link is MAVLink 2 only.
 """
 
 import hashlib
+import struct
 import time
 from dataclasses import dataclass, field
 
@@ -42,6 +43,8 @@ MAX_FRAME = HEADER_LEN + 255 + CRC_LEN + SIGNATURE_LEN   # 280 bytes
 SIGNING_EPOCH_UNIX_S = 1420070400        # 2015-01-01T00:00:00Z
 SIGNING_TICKS_PER_S = 100_000            # signing timestamps count 10 microseconds
 NEW_STREAM_WINDOW = 60 * SIGNING_TICKS_PER_S
+_HEADER = struct.Struct("<BBBBBBBHB")     # STX, len, incompat, compat, seq, sys, comp, msgid 24 bits
+_SIGN_TAIL = struct.Struct("<BQ")         # link id, timestamp (48 bits used: the first 7 bytes)
 
 
 class LinkError(ValueError):
@@ -139,6 +142,34 @@ class MavlinkEndpoint:
         self.stats.frames_sent += 1
         self.stats.bytes_sent += len(buf)
         return buf
+
+    def encode_payload(self, msg_class, payload):
+        """Wire bytes of one message of ``msg_class`` (a dialect message class: its ``id`` and
+        ``crc_extra``) whose packed payload is ``payload``: the same bytes, sequence number and
+        signing timestamp as :meth:`encode` of that message, without building it (the pose
+        relay, every 50 ms on the daemon's path from a mocap frame to the serial port)."""
+        tx = self._tx
+        plen = len(payload)
+        while plen > 1 and payload[plen - 1] == 0:      # MAVLink 2 trims trailing zeros
+            plen -= 1
+        msgid = msg_class.id
+        signed = self._key is not None
+        buf = bytearray(_HEADER.pack(STX, plen, IFLAG_SIGNED if signed else 0, 0, tx.seq,
+                                     tx.srcSystem, tx.srcComponent, msgid & 0xFFFF, msgid >> 16))
+        buf += payload[:plen]
+        crc = self._d.x25crc(bytes(buf[1:]))
+        crc.accumulate(bytes((msg_class.crc_extra,)))
+        buf += crc.crc.to_bytes(2, "little")
+        if signed:
+            sig = tx.signing
+            sig.timestamp = self._now_ts()
+            buf += _SIGN_TAIL.pack(sig.link_id, sig.timestamp)[:7]
+            buf += hashlib.sha256(self._key + buf).digest()[:6]
+            sig.timestamp += 1
+        tx.seq = (tx.seq + 1) % 256
+        self.stats.frames_sent += 1
+        self.stats.bytes_sent += len(buf)
+        return bytes(buf)
 
     def send(self, msg):
         """Encode ``msg``, hand the bytes to ``write``; returns the header seq it carried."""

@@ -86,14 +86,8 @@ def pose_windows(system_ids):
     return windows
 
 
-def pose_relay_messages(poses, frame):
-    """FLOTILLA_POSE_RELAY messages for one motion-capture frame.
-
-    ``poses``: ``{system_id: (x_m, y_m, yaw_rad)}`` of the tracked boats
-    (tank frame, metres, radians). ``frame``: the mocap frame number (sent
-    modulo 65536). Untracked boats are simply left out (their slot is empty).
-    """
-    d = _d()
+def _relay_slots(poses):
+    """``[(sysid_base, x, y, yaw), ...]``: each relay message's slots, on the wire's scales."""
     out = []
     for base, ids in pose_windows(poses):
         x = [POSE_EMPTY] * POSE_SLOTS
@@ -105,8 +99,28 @@ def pose_relay_messages(poses, frame):
             x[i] = _mm(f"boat {s} x", px)
             y[i] = _mm(f"boat {s} y", py)
             yaw[i] = yaw_to_wire(pyaw)
-        out.append(d.MAVLink_flotilla_pose_relay_message(x, y, yaw, int(frame) & 0xFFFF, base))
+        out.append((base, x, y, yaw))
     return out
+
+
+def pose_relay_messages(poses, frame):
+    """FLOTILLA_POSE_RELAY messages for one motion-capture frame.
+
+    ``poses``: ``{system_id: (x_m, y_m, yaw_rad)}`` of the tracked boats
+    (tank frame, metres, radians). ``frame``: the mocap frame number (sent
+    modulo 65536). Untracked boats are simply left out (their slot is empty).
+    """
+    relay = _d().MAVLink_flotilla_pose_relay_message
+    return [relay(x, y, yaw, int(frame) & 0xFFFF, base) for base, x, y, yaw in _relay_slots(poses)]
+
+
+def pose_relay_payloads(poses, frame):
+    """The same relay as :func:`pose_relay_messages`, as ``(message class, payload bytes)``
+    per message, packed in the dialect's field order without building message objects
+    (the hot path of the daemon's relay: :meth:`MavlinkEndpoint.encode_payload`)."""
+    relay = _d().MAVLink_flotilla_pose_relay_message
+    pack, f = relay.unpacker.pack, int(frame) & 0xFFFF
+    return [(relay, pack(*x, *y, *yaw, f, base)) for base, x, y, yaw in _relay_slots(poses)]
 
 
 def pose_relay_entries(msg):
