@@ -4,6 +4,7 @@ import math
 import time
 
 from drivers.natnet.client import NatNetClient
+from drivers.natnet.frame import RB_TRACKING_VALID
 from drivers.natnet.messages import DEFAULT_COMMAND_PORT, DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP
 
 from .base import Frame, MocapSource, Pose
@@ -12,13 +13,14 @@ from .pose import check_up_axis, position_to_tank, quaternion_yaw
 
 def frame_to_tank(frame, up_axis="y", received_s=0.0):
     """A mocap Frame (tank poses) from a NatNet FrameOfData."""
-    poses = {}
+    up_axis = check_up_axis(up_axis)          # once a frame, not once a body
+    poses, t_s, isfinite = {}, frame.timestamp_s, math.isfinite
     for rb in frame.rigid_bodies:
         x, y, _z = position_to_tank(rb.position_m, up_axis)
         yaw = quaternion_yaw(rb.orientation, up_axis)
-        valid = rb.tracking_valid and math.isfinite(yaw) and math.isfinite(x) and math.isfinite(y)
-        poses[rb.id] = Pose(x, y, yaw, frame.timestamp_s, valid)
-    return Frame(frame.frame_number, frame.timestamp_s, poses, received_s)
+        valid = bool(rb.params & RB_TRACKING_VALID) and isfinite(yaw) and isfinite(x) and isfinite(y)
+        poses[rb.id] = Pose(x, y, yaw, t_s, valid)
+    return Frame(frame.frame_number, t_s, poses, received_s)
 
 
 class NatNetSource(MocapSource):

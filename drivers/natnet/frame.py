@@ -116,12 +116,18 @@ class FrameOfData:
 # ---------------------------------------------------------------- parsing
 
 def _list(r, sized, min_item_bytes, what):
-    """(count, reader for the items): in 4.1+ (``sized``) the window of the declared size."""
+    """(count, reader for the items): in 4.1+ (``sized``) the window of the declared size
+    (an empty list: its declared bytes skipped, no window; the reader is None)."""
     if not sized:
         return r.count(min_item_bytes, f"{what} count"), r
     n, size = r.record(_COUNT_AND_SIZE, f"{what} count and byte size")
     if n < 0:
         raise ParseError("malformed", f"negative {what} count {n}")
+    if n == 0:               # most lists of a frame (the hot path): nothing to read
+        if size < 0:
+            raise ParseError("malformed", f"negative byte size of {what}")
+        r.skip(size, f"{what} of declared size {size}")
+        return 0, None
     sub = r.window(size, what)
     if n * min_item_bytes > size:
         raise ParseError("bad_count", f"{n} {what} cannot fit in {size} bytes")
@@ -131,6 +137,17 @@ def _list(r, sized, min_item_bytes, what):
 def _rigid_body(r):
     rb_id, x, y, z, qx, qy, qz, qw, err, params = r.record(_RIGID_BODY, "rigid body")
     return RigidBodySample(rb_id, (x, y, z), (qx, qy, qz, qw), err, params)
+
+
+def _rigid_bodies(r, n):
+    """``n`` rigid bodies in a row (one bounds check for all: the per-frame hot path)."""
+    r.skip(n * RIGID_BODY_BYTES, "rigid bodies")
+    data, pos, unpack = r.data, r.pos - n * RIGID_BODY_BYTES, _RIGID_BODY.unpack_from
+    out = []
+    for k in range(n):
+        rb_id, x, y, z, qx, qy, qz, qw, err, params = unpack(data, pos + k * RIGID_BODY_BYTES)
+        out.append(RigidBodySample(rb_id, (x, y, z), (qx, qy, qz, qw), err, params))
+    return tuple(out)
 
 
 def _labeled_marker(r):
@@ -164,7 +181,7 @@ def parse_frame(payload, version):
     legacy = tuple(sub.vec3("legacy marker") for _ in range(n))
 
     n, sub = _list(r, sized, RIGID_BODY_BYTES, "rigid bodies")
-    rigid = tuple(_rigid_body(sub) for _ in range(n))
+    rigid = _rigid_bodies(sub, n) if n else ()
 
     n, sub = _list(r, sized, 8, "skeletons")
     skeletons = []
