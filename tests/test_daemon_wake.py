@@ -269,3 +269,50 @@ def test_mocap_link_takes_frames_when_the_socket_is_readable_and_wakes_the_loop(
     assert [link.poll().frame_number, link.poll().frame_number] == [7, 8] and link.poll() is None
     assert set(src.polled_with) == {0.0}          # read from the loop: never a waiting poll
     assert link.frames == 2
+
+
+class _Order(list):
+    """One log of what the port and the record were asked, in order."""
+
+
+class _LoggingSerial(FakeSerial):
+    def __init__(self, log):
+        super().__init__()
+        self.log = log
+
+    @property
+    def in_waiting(self):
+        self.log.append("read port")
+        return 0
+
+    def write(self, data):
+        self.log.append("relay" if (44660).to_bytes(3, "little") in bytes(data) else "write")
+        return super().write(data)
+
+
+class _LoggingRecord(Record):
+    def __init__(self, log):
+        super().__init__()
+        self.log = log
+
+    def add(self, topic, t_us, **fields):
+        self.log.append(topic)
+        super().add(topic, t_us, **fields)
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_in_a_relaying_pass_only_the_frame_precedes_the_relay_write(tank, on):
+    """relay_on_frame: the frame's record and the port's bytes (telemetry, the module check)
+    come after the relay's write; lockstep keeps its order (port, frame record, relay)."""
+    log = _Order()
+    clock, mocap = FakeClock(), Frames(tank)
+    b = RadioBridge(tank, _LoggingSerial(log), mocap, clock, _LoggingRecord(log))
+    b.relay_on_frame = on
+    b.step()                                   # the first pass: the AT queries, no frame
+    clock.t = 0.05
+    mocap.add(clock.t)
+    del log[:]
+    b.step()
+    assert b.stats.relays_sent == 1
+    assert log == (["relay", "/mocap/frame", "read port"] if on
+                   else ["read port", "/mocap/frame", "relay"]), log

@@ -140,6 +140,7 @@ class RadioBridge:
         self.mocap_frame = 0        # the newest mocap frame number taken (the relay's `frame`)
         self.next_pose_s = 0.0
         self.relay_on_frame = False      # True: a due relay waits for the pass taking a new frame
+        self._frame_records = []         # relay_on_frame: (t_us, fields) recorded after the relay
         self.relay_grace_s = RELAY_GRACE_FRAMES / mission.mocap["rate_hz"]
         self.next_hb_s = 0.0
         self._frame_id = 0
@@ -171,20 +172,22 @@ class RadioBridge:
         return self._frame_id
 
     def _broadcast(self, msg):
-        data = self.mav.encode(msg)
+        self._broadcast_bytes(self.mav.encode(msg))
+
+    def _broadcast_bytes(self, data):
         if self.lease is not None:
             self.lease.frame()       # its timestamp inside the reservation on disk
-        if self.mav_tap is not None:
-            self.mav_tap.tx(data)
         self._write_frame(tx_frame_data(self.module, 0, XF.BROADCAST64, data))
+        if self.mav_tap is not None:
+            self.mav_tap.tx(data)        # after the write: the .tlog's file is not in its way
 
     def _unicast(self, boat, msg, frame_id):
         data = self.mav.encode(msg)
         if self.lease is not None:
             self.lease.frame()
+        self._write_frame(tx_frame_data(self.module, frame_id, boat.address64, data))
         if self.mav_tap is not None:
             self.mav_tap.tx(data)
-        self._write_frame(tx_frame_data(self.module, frame_id, boat.address64, data))
 
     def send(self, target_system, msg):
         """One new MAVLink frame: unicast to a boat (by system id) with a tracked frame
@@ -207,19 +210,23 @@ class RadioBridge:
             for cmd in self.module_check.first_queries():
                 self._ask(cmd)
             self.at_sent_s = now
-        self._read(now)
-        got = self.module_check.step(now, self._ask)
-        if got is not None:
-            self._module_event(*got)
+        on_frame = self.relay_on_frame
+        if not on_frame:
+            self._read_port(now)
         taken = self._mocap(now)
         due = now + 1e-9 >= self.next_pose_s
-        if due and self.relay_on_frame and not taken and now < self.next_pose_s + self.relay_grace_s:
+        if due and on_frame and not taken and now < self.next_pose_s + self.relay_grace_s:
             due = False          # the pass that takes the next frame relays it
         if due:
             self._relay(now)
             self.next_pose_s += self.pose_period_s
             if self.next_pose_s <= now:
                 self.next_pose_s = now + self.pose_period_s
+        if on_frame:
+            # what need not precede the relay's write comes after it: the frames' records,
+            # the port's bytes (telemetry), the module check
+            self._record_frames()
+            self._read_port(now)
         if now + 1e-9 >= self.next_hb_s:
             if not self.suppress["heartbeat"]:
                 self._broadcast(P.gcs_heartbeat())
@@ -230,6 +237,19 @@ class RadioBridge:
             self.was_ready = True
         elif not self.was_ready and now >= self.ready_timeout_s:
             self.check_ready(now)
+
+    def _read_port(self, now):
+        self._read(now)
+        got = self.module_check.step(now, self._ask)
+        if got is not None:
+            self._module_event(*got)
+
+    def _record_frames(self):
+        """The ``/mocap/frame`` records of the frames this pass took (relay_on_frame: after
+        the relay's write)."""
+        for t_us, fields in self._frame_records:
+            self.record.add("/mocap/frame", t_us, **fields)
+        self._frame_records.clear()
 
     def port_reconnected(self):
         """The serial port was reopened (a link's ``on_reconnect``): check the module again."""
@@ -289,10 +309,14 @@ class RadioBridge:
                 seen.add(body_id)
                 poses[sid] = (x, y, yaw, now)
             self.mocap_frame = frame.frame_number
-            if ids:
-                self.record.add("/mocap/frame", self.clock.now_us, frame=frame.frame_number,
-                                stamp_s=frame.timestamp_s, boat=ids, x_m=xs, y_m=ys, yaw_rad=yaws,
-                                valid=valids)
+            if not ids:
+                continue
+            fields = {"frame": frame.frame_number, "stamp_s": frame.timestamp_s, "boat": ids,
+                      "x_m": xs, "y_m": ys, "yaw_rad": yaws, "valid": valids}
+            if self.relay_on_frame:
+                self._frame_records.append((self.clock.now_us, fields))   # after the relay
+            else:
+                self.record.add("/mocap/frame", self.clock.now_us, **fields)
 
     def _relay(self, now):
         if self.suppress["poses"]:
@@ -300,8 +324,9 @@ class RadioBridge:
         fresh = {s: p[:3] for s, p in self.poses.items() if now - p[3] <= POSE_FRESH_S}
         if not fresh:
             return
-        for msg in P.pose_relay_messages(fresh, self.mocap_frame):   # the dialect: its mocap frame
-            self._broadcast(msg)
+        # the dialect: its mocap frame; packed straight from the slots (no message objects)
+        for cls, payload in P.pose_relay_payloads(fresh, self.mocap_frame):
+            self._broadcast_bytes(self.mav.encode_payload(cls, payload))
             self.stats.relays_sent += 1
 
     def _read(self, now):
