@@ -79,6 +79,8 @@ class _Probe:
         self.last_taken = None
         self.written = []       # (s, frame number carried)
         self.to_write_cpu = []  # ms of the pass's CPU time from its start to the relay's write
+        self.read_cpu = {}      # frame number -> thread time (ns) when the poll that read it began
+        self.datagram_cpu = []  # ms of thread time from reading the relay's datagram to its write
         self.pass_cpu0 = 0
         self.on_pty = []        # s
         self.on_pty_frame = []  # the mocap frame number (mod 65536) each relay on the pty carries
@@ -92,8 +94,12 @@ class _TimedSerial:
 
     def write(self, data):
         if POSE_RELAY_ID in bytes(data):
-            self._probe.written.append((time.monotonic(), self._carried()))
-            self._probe.to_write_cpu.append((time.thread_time_ns() - self._probe.pass_cpu0) / 1e6)
+            c, carried = time.thread_time_ns(), self._carried()
+            self._probe.written.append((time.monotonic(), carried))
+            self._probe.to_write_cpu.append((c - self._probe.pass_cpu0) / 1e6)
+            c0 = self._probe.read_cpu.pop(carried, None)
+            if c0 is not None:
+                self._probe.datagram_cpu.append((c - c0) / 1e6)
         return self._ser.write(data)
 
     def __getattr__(self, name):
@@ -224,6 +230,92 @@ class _HilProcess:
         return probe, overruns
 
 
+# --- where the CPU of a relaying pass goes (--stages) ------------------------------------
+
+# (module, class or None for a module function, attribute, label): the steps of the path from
+# the NatNet datagram to the pty write, and what follows the write in the same pass
+STAGES = (
+    ("ground_station.daemon.links", "ReconnectingMocap", "_on_readable", "natnet read + parse"),
+    ("drivers.natnet.client", "NatNetClient", "_drain_one", "  recvfrom"),
+    ("drivers.natnet.client", "NatNetClient", "_handle", "  NatNet parse"),
+    ("drivers.mocap.natnet", None, "frame_to_tank", "  to tank frame"),
+    ("ground_station.daemon.supervisor", "_Wake", "data", "  wake the loop"),
+    ("ground_station.daemon.components.lockstep_bus", "LockstepBus", "step", "in-process bus hops"),
+    ("ground_station.daemon.components.mocap_bridge", "MocapBridge", "step", "mocap bridge"),
+    ("ground_station.daemon.radio_bridge", "RadioBridge", "_read", "serial read"),
+    ("ground_station.daemon.module_check", "ModuleCheck", "step", "module check"),
+    ("ground_station.daemon.radio_bridge", "RadioBridge", "_mocap", "take the frame"),
+    ("ground_station.recorder", "StreamingRecord", "add", "record entries"),
+    ("drivers.mavlink.messages", None, "pose_relay_messages", "relay message"),
+    ("drivers.mavlink.messages", None, "pose_relay_payloads", "relay message"),
+    ("drivers.mavlink.link", "MavlinkEndpoint", "encode", "MAVLink encode + sign"),
+    ("drivers.mavlink.link", "MavlinkEndpoint", "encode_payload", "MAVLink encode + sign"),
+    ("ground_station.daemon.radio_bridge", None, "tx_frame_data", "XBee TX frame data"),
+    ("drivers.xbee.frames", None, "encode_frame", "XBee API frame"),
+    ("ground_station.daemon.links", "ReconnectingSerial", "write", "serial write"),
+    ("ground_station.daemon.tlog", "TlogWriter", "tx", ".tlog"),
+    ("ground_station.daemon.components.radio", "RadioComponent", "tick", "radio tick"),
+    ("ground_station.daemon.components.allocation", "AllocationComponent", "step", "allocation"),
+    ("ground_station.daemon.recording", "DaemonRecording", "tick", "recording tick"),
+)
+
+
+class _Stages:
+    """Thread time (inclusive) of each stage of the relaying passes; ``natnet read + parse``
+    is what the loop's socket reader spent since the pass before (the frames this pass takes)."""
+
+    def __init__(self):
+        self.now = {}
+        self.passes = []          # {label: ms} of each relaying pass
+        self._undo = []
+
+    def install(self):
+        import importlib
+
+        for mod_name, cls_name, attr, label in STAGES:
+            try:
+                mod = importlib.import_module(mod_name)
+                owner = getattr(mod, cls_name) if cls_name else mod
+                real = getattr(owner, attr)
+            except (ImportError, AttributeError):
+                continue                          # a stage this code does not have
+            if isinstance(real, staticmethod):
+                continue
+            self._undo.append((owner, attr, owner.__dict__[attr]))
+            setattr(owner, attr, self._wrap(real, label))
+
+    def _wrap(self, real, label):
+        now = self.now
+
+        def timed(*a, **kw):
+            c0 = time.thread_time_ns()
+            try:
+                return real(*a, **kw)
+            finally:
+                now[label] = now.get(label, 0) + time.thread_time_ns() - c0
+        return timed
+
+    def end_pass(self, relayed):
+        if relayed:
+            self.passes.append({k: v / 1e6 for k, v in self.now.items()})
+        self.now.clear()
+
+    def uninstall(self):
+        while self._undo:
+            owner, attr, real = self._undo.pop()
+            setattr(owner, attr, real)
+
+    def table(self):
+        labels = list(dict.fromkeys(s[3] for s in STAGES))
+        rows = []
+        for label in labels:
+            v = np.array([p.get(label, 0.0) for p in self.passes])
+            if v.size and v.max() > 0:
+                rows.append((label, float(np.mean(v)), float(np.percentile(v, 50)),
+                             float(np.percentile(v, 99))))
+        return rows
+
+
 def _mission_here(tmp, world):
     """The tank mission naming this world's pty, NatNet command port and a free bus port."""
     text = TANK.read_text()
@@ -236,8 +328,9 @@ def _mission_here(tmp, world):
     return path
 
 
-def measure(seconds, step_s, seed=3, hil="process"):
-    """One hardware-path run of ``seconds`` against a fresh wall-clock HIL; latencies in ms."""
+def measure(seconds, step_s, seed=3, hil="process", stages=None):
+    """One hardware-path run of ``seconds`` against a fresh wall-clock HIL; latencies in ms.
+    ``stages``: a :class:`_Stages` to fill (the CPU of each stage of the relaying passes)."""
     world = (_HilProcess if hil == "process" else _HilThread)(seed)
     probe = _Probe()             # the daemon's side: taken, written
     tmp = Path(tempfile.mkdtemp(prefix="flotilla-latency-"))
@@ -256,8 +349,23 @@ def measure(seconds, step_s, seed=3, hil="process"):
         real_step(self)
         if len(probe.written) > n:                       # a pass that relayed
             pass_cpu.append((time.thread_time_ns() - c0) / 1e6)
+        if stages is not None:
+            stages.end_pass(len(probe.written) > n)
 
     DaemonStation.step = timed_step
+    from drivers.mocap.natnet import NatNetSource
+    real_poll = NatNetSource.poll
+
+    def timed_poll(self, timeout_s=0.1):
+        c0 = time.thread_time_ns()
+        frame = real_poll(self, timeout_s)
+        if frame is not None:
+            probe.read_cpu[frame.frame_number] = c0
+        return frame
+
+    NatNetSource.poll = timed_poll
+    if stages is not None:
+        stages.install()
     # recorded as `flotilla run` records: streamed to an MCAP (50 ms chunks) and a .tlog
     record = StreamingRecord(str(tmp / "run.mcap"), names={b.system_id: b.name for b in mission.boats},
                              keep=False, flush_on_add=False)
@@ -268,6 +376,9 @@ def measure(seconds, step_s, seed=3, hil="process"):
     finally:
         cpu1, wall1 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
         DaemonStation.step = real_step
+        NatNetSource.poll = real_poll
+        if stages is not None:
+            stages.uninstall()
         record.close()
         hil_probe, overruns = world.finish()
     time.sleep(0.05)
@@ -284,6 +395,7 @@ def measure(seconds, step_s, seed=3, hil="process"):
             "end_to_end": a[:, 3] - a[:, 0], "wait": a[:, 1] - a[:, 0], "work": a[:, 3] - a[:, 1],
             "write_to_pty": a[:, 3] - a[:, 2], "pass_cpu": np.array(pass_cpu),
             "to_write_cpu": np.array(probe.to_write_cpu),
+            "datagram_cpu": np.array(probe.datagram_cpu),
             "acked": sup.daemon.cmds.stats.acked, "hil_overruns": overruns,
             "woken": sup.wake.by_data if hasattr(sup, "wake") else 0,
             # this process's CPU (user + system) per second of the run: the daemon's alone
@@ -446,20 +558,23 @@ def _one_process_rows(a):
     print("ms per relay: end to end = NatNet frame sent -> relay on the pty; wait = sent -> taken by "
           "the daemon's pass; work = taken -> on the pty; pass CPU = the relaying pass's own CPU time "
           "(thread time: free of preemption); to write = that CPU time from the pass's start to the relay's "
-          "write; <=2ms = share of relays within the target; woken = passes run because a link had data; "
+          "write; datagram CPU = thread time from the start of reading the relay's NatNet datagram to "
+          "the write (the parse, the loop's wake-up, the pass); <=2ms = share of relays within the target; woken = passes run because a link had data; "
           "CPU % = this process's CPU per second of the run (the daemon's alone with --hil process)")
     print(f"{'HIL':>7} {'step ms':>7} {'relays':>6} {'e2e p50':>8} {'e2e p99':>8} {'e2e max':>8} "
           f"{'wait p50':>8} {'wait p99':>8} {'work p50':>8} {'work p99':>8} {'wr->pty p99':>11} "
-          f"{'pass CPU p50':>12} {'p99':>6} {'to write p99':>12} {'<=2ms':>6} {'woken':>6} {'CPU %':>6} {'load':>5}")
+          f"{'pass CPU p50':>12} {'p99':>6} {'to write p99':>12} {'dgram CPU p50':>13} {'p99':>6} {'<=2ms':>6} {'woken':>6} {'CPU %':>6} {'load':>5}")
     for hil in a.hil.split(","):
         for step in (float(s) for s in a.steps_ms.split(",")):
-            r = measure(a.seconds, step / 1e3, hil=hil)
+            stages = _Stages() if a.stages else None
+            r = measure(a.seconds, step / 1e3, hil=hil, stages=stages)
             p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
             print(f"{hil:>7} {step:>7g} {r['relays']:>6d} {p(r['end_to_end'], 50):>8.2f} "
                   f"{p(r['end_to_end'], 99):>8.2f} {r['end_to_end'].max():>8.2f} {p(r['wait'], 50):>8.2f} "
                   f"{p(r['wait'], 99):>8.2f} {p(r['work'], 50):>8.2f} {p(r['work'], 99):>8.2f} "
                   f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 50):>12.2f} "
                   f"{p(r['pass_cpu'], 99):>6.2f} {p(r['to_write_cpu'], 99):>12.2f} "
+                  f"{p(r['datagram_cpu'], 50):>13.2f} {p(r['datagram_cpu'], 99):>6.2f} "
                   f"{100 * float(np.mean(r['end_to_end'] <= TARGET_MS)):>5.1f}% {r['woken']:>6d} "
                   f"{r['cpu_pct']:>6.1f} "
                   f"{os.getloadavg()[0]:>5.1f}", flush=True)
@@ -467,6 +582,11 @@ def _one_process_rows(a):
                 print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
             print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays "
                   f"written, {r['on_pty']} on the pty; HIL step overruns {r['hil_overruns']}")
+            if stages is not None:
+                print(f"  CPU of the {len(stages.passes)} relaying passes by stage (thread time, ms; "
+                      "inclusive: a stage's callees are in it too):")
+                for label, mean, p50, p99 in stages.table():
+                    print(f"    {label:<24} mean {mean:6.3f}  p50 {p50:6.3f}  p99 {p99:6.3f}")
 
 
 def main(argv=None):
@@ -483,6 +603,9 @@ def main(argv=None):
                     help="also run `flotilla run --processes` (the components as four child "
                          "processes on loopback Zenoh), after the one-process rows")
     ap.add_argument("--only-processes", action="store_true", help="only the --processes rows")
+    ap.add_argument("--stages", action="store_true",
+                    help="one-process rows: the CPU of each stage of the relaying passes (wrapped "
+                         "functions add a little of their own)")
     ap.add_argument("--rounds", type=int, default=1, help="repeat everything this many times (1)")
     a = ap.parse_args(argv)
     print(f"tank experiment, 4 host boats, wall clock, NatNet unicast on loopback, station XBee on a pty; "
