@@ -98,8 +98,7 @@ class _TimedSerial:
             self._probe.written.append((time.monotonic(), carried))
             self._probe.to_write_cpu.append((c - self._probe.pass_cpu0) / 1e6)
             c0 = self._probe.read_cpu.pop(carried, None)
-            if c0 is not None:
-                self._probe.datagram_cpu.append((c - c0) / 1e6)
+            self._probe.datagram_cpu.append(float("nan") if c0 is None else (c - c0) / 1e6)
         return self._ser.write(data)
 
     def __getattr__(self, name):
@@ -569,12 +568,13 @@ def _one_process_rows(a):
             stages = _Stages() if a.stages else None
             r = measure(a.seconds, step / 1e3, hil=hil, stages=stages)
             p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
+            q = lambda v, k: float(np.nanpercentile(v, k))  # noqa: E731
             print(f"{hil:>7} {step:>7g} {r['relays']:>6d} {p(r['end_to_end'], 50):>8.2f} "
                   f"{p(r['end_to_end'], 99):>8.2f} {r['end_to_end'].max():>8.2f} {p(r['wait'], 50):>8.2f} "
                   f"{p(r['wait'], 99):>8.2f} {p(r['work'], 50):>8.2f} {p(r['work'], 99):>8.2f} "
                   f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 50):>12.2f} "
                   f"{p(r['pass_cpu'], 99):>6.2f} {p(r['to_write_cpu'], 99):>12.2f} "
-                  f"{p(r['datagram_cpu'], 50):>13.2f} {p(r['datagram_cpu'], 99):>6.2f} "
+                  f"{q(r['datagram_cpu'], 50):>13.2f} {q(r['datagram_cpu'], 99):>6.2f} "
                   f"{100 * float(np.mean(r['end_to_end'] <= TARGET_MS)):>5.1f}% {r['woken']:>6d} "
                   f"{r['cpu_pct']:>6.1f} "
                   f"{os.getloadavg()[0]:>5.1f}", flush=True)
@@ -587,6 +587,10 @@ def _one_process_rows(a):
                       "inclusive: a stage's callees are in it too):")
                 for label, mean, p50, p99 in stages.table():
                     print(f"    {label:<24} mean {mean:6.3f}  p50 {p50:6.3f}  p99 {p99:6.3f}")
+                n = min(len(r["datagram_cpu"]), len(r["to_write_cpu"]))
+                gap = r["datagram_cpu"][:n] - r["to_write_cpu"][:n]
+                print(f"    datagram read to the pass's start (read, parse, the loop's wake-up): "
+                      f"p50 {q(gap, 50):.3f}  p99 {q(gap, 99):.3f}")
 
 
 def main(argv=None):
