@@ -117,21 +117,28 @@ class FrameOfData:
 
 def _list(r, sized, min_item_bytes, what):
     """(count, reader for the items): in 4.1+ (``sized``) the window of the declared size
-    (an empty list: its declared bytes skipped, no window; the reader is None)."""
+    (an empty list: its declared bytes skipped, no window; the reader is None). The error
+    texts are built only on an error (eight lists a frame, 120 frames a second)."""
     if not sized:
         return r.count(min_item_bytes, f"{what} count"), r
-    n, size = r.record(_COUNT_AND_SIZE, f"{what} count and byte size")
+    pos = r.pos
+    if pos + 8 > r.end:
+        r._need(8, f"{what} count and byte size")
+    n, size = _COUNT_AND_SIZE.unpack_from(r.data, pos)
+    pos += 8
     if n < 0:
         raise ParseError("malformed", f"negative {what} count {n}")
-    if n == 0:               # most lists of a frame (the hot path): nothing to read
-        if size < 0:
-            raise ParseError("malformed", f"negative byte size of {what}")
-        r.skip(size, f"{what} of declared size {size}")
+    if size < 0:
+        raise ParseError("malformed", f"negative byte size of {what}")
+    if pos + size > r.end:
+        r.pos = pos
+        r._need(size, f"{what} of declared size {size}")
+    r.pos = pos + size
+    if n == 0:               # most lists of a frame: nothing to read
         return 0, None
-    sub = r.window(size, what)
     if n * min_item_bytes > size:
         raise ParseError("bad_count", f"{n} {what} cannot fit in {size} bytes")
-    return n, sub
+    return n, Reader(r.data, pos, pos + size)
 
 
 def _rigid_body(r):
