@@ -316,3 +316,38 @@ def test_in_a_relaying_pass_only_the_frame_precedes_the_relay_write(tank, on):
     assert b.stats.relays_sent == 1
     assert log == (["relay", "/mocap/frame", "read port"] if on
                    else ["read port", "/mocap/frame", "relay"]), log
+
+
+class _WritesSerial(FakeSerial):
+    def __init__(self):
+        super().__init__()
+        self.writes = []
+
+    def write(self, data):
+        self.writes.append(bytes(data))
+        return super().write(data)
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_a_relay_of_several_messages_is_one_write_on_the_wall_clock(on):
+    """50 boats: a relay is 7 FLOTILLA_POSE_RELAY messages; with relay_on_frame they reach
+    the port in one write (one syscall), the same XBee frames as the 7 writes of lockstep."""
+    from drivers.xbee import frames as XF
+    from drivers.xbee.decoder import FrameDecoder
+
+    fleet = load_mission("config/missions/hil_fleet50.yaml")
+    clock, mocap, ser = FakeClock(), Frames(fleet), _WritesSerial()
+    b = RadioBridge(fleet, ser, mocap, clock, Record())
+    b.relay_on_frame = on
+    b.step()
+    clock.t = b.next_pose_s                    # the next relay is due
+    mocap.waiting.append(Frame(1, clock.t, {body: Pose(0.1 * body, 1.0, 0.0, clock.t, True)
+                                            for body in mocap.bodies}))
+    del ser.writes[:]
+    b.step()
+    relay_id = (44660).to_bytes(3, "little")
+    writes = [w for w in ser.writes if relay_id in w]
+    frames = [f for w in writes for f in FrameDecoder(escaped=b.escaped).feed(w)]
+    assert len(frames) == b.stats.relays_sent == 7
+    assert all(isinstance(f, (XF.Tx64Request, XF.TxRequest)) for f in frames)
+    assert len(writes) == (1 if on else 7)

@@ -325,9 +325,22 @@ class RadioBridge:
         if not fresh:
             return
         # the dialect: its mocap frame; packed straight from the slots (no message objects)
-        for cls, payload in P.pose_relay_payloads(fresh, self.mocap_frame):
-            self._broadcast_bytes(self.mav.encode_payload(cls, payload))
-            self.stats.relays_sent += 1
+        mavs = [self.mav.encode_payload(cls, payload)
+                for cls, payload in P.pose_relay_payloads(fresh, self.mocap_frame)]
+        if self.relay_on_frame and len(mavs) > 1:
+            # a fleet of more than 8 boats: every message of the relay in one write
+            data = b"".join(XF.encode_frame(tx_frame_data(self.module, 0, XF.BROADCAST64, m),
+                                            self.escaped) for m in mavs)
+            self.ser.write(data)
+            self.stats.bytes_out += len(data)
+            self.stats.frames_out += len(mavs)
+            if self.mav_tap is not None:
+                for m in mavs:
+                    self.mav_tap.tx(m)
+        else:
+            for m in mavs:
+                self._broadcast_bytes(m)
+        self.stats.relays_sent += len(mavs)
 
     def _read(self, now):
         n = self.ser.in_waiting
