@@ -363,6 +363,16 @@ def measure(seconds, step_s, seed=3, hil="process", stages=None):
         return frame
 
     NatNetSource.poll = timed_poll
+    import gc
+    gc_log, gc_t0 = [], {}
+
+    def gc_watch(phase, info):          # the collector's pauses in the daemon's process
+        if phase == "start":
+            gc_t0["t"] = time.thread_time()
+        elif "t" in gc_t0:
+            gc_log.append((info["generation"], (time.thread_time() - gc_t0.pop("t")) * 1e3))
+
+    gc.callbacks.append(gc_watch)
     if stages is not None:
         stages.install()
     # recorded as `flotilla run` records: streamed to an MCAP (50 ms chunks) and a .tlog
@@ -376,6 +386,7 @@ def measure(seconds, step_s, seed=3, hil="process", stages=None):
         cpu1, wall1 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
         DaemonStation.step = real_step
         NatNetSource.poll = real_poll
+        gc.callbacks.remove(gc_watch)
         if stages is not None:
             stages.uninstall()
         record.close()
@@ -395,6 +406,7 @@ def measure(seconds, step_s, seed=3, hil="process", stages=None):
             "write_to_pty": a[:, 3] - a[:, 2], "pass_cpu": np.array(pass_cpu),
             "to_write_cpu": np.array(probe.to_write_cpu),
             "datagram_cpu": np.array(probe.datagram_cpu),
+            "gc": gc_log,
             "acked": sup.daemon.cmds.stats.acked, "hil_overruns": overruns,
             "woken": sup.wake.by_data if hasattr(sup, "wake") else 0,
             # this process's CPU (user + system) per second of the run: the daemon's alone
@@ -578,6 +590,12 @@ def _one_process_rows(a):
                   f"{100 * float(np.mean(r['end_to_end'] <= TARGET_MS)):>5.1f}% {r['woken']:>6d} "
                   f"{r['cpu_pct']:>6.1f} "
                   f"{os.getloadavg()[0]:>5.1f}", flush=True)
+            gcs = r["gc"]
+            if gcs:
+                by = {g: [d for gg, d in gcs if gg == g] for g in sorted({g for g, _ in gcs})}
+                print("  garbage collections in the daemon's process (CPU ms): " + "; ".join(
+                    f"generation {g}: {len(v)}, {np.median(v):.2f} ms median, {max(v):.2f} max"
+                    for g, v in by.items()))
             if r["relays"] < 0.9 * r["written"]:
                 print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
             print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays "
