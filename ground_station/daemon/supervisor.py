@@ -11,7 +11,8 @@ never turns into drift), and also at once whenever a link has new data
 (a mocap frame queued, bytes from the serial port: the links' ``on_data``),
 so a frame is taken, and the pose relay due goes out, in the pass woken by
 its arrival instead of up to 10 ms later. Such a pass does not use up a
-deadline: the timer passes go on at k * step_s. Nothing outlives the
+deadline: the timer passes go on at k * step_s. The garbage collector runs
+between passes (:mod:`.gc_pace`), never inside the one relaying a frame. Nothing outlives the
 group: when the loop ends (the mission finished, a signal, the time
 limit) the link tasks are cancelled and their ports closed; when any task
 fails, the others are cancelled and the error comes out as the one line
@@ -44,6 +45,7 @@ import signal
 import threading
 
 from ..errors import FlotillaError
+from .gc_pace import PassCollector
 
 STEP_S = 0.01
 HOLD_S = 1.0                 # longest wait for the holds to be acknowledged after a stop, s
@@ -120,6 +122,7 @@ class Supervisor:
         self.stopped_by = None
         self.late_steps = 0             # passes that began more than one step late
         self.wake = _Wake()
+        self.gc = PassCollector()       # the garbage collector runs after passes (gc_pace.py)
         for link in self.links:
             link.on_data = self.wake.data
         self._signals = 0
@@ -199,22 +202,24 @@ class Supervisor:
         k = 0
         woke = False
         try:
-            while not d.done and self.clock.monotonic() < self.limit_s and not self._stopping():
-                try:
-                    d.step()
-                except FlotillaError:
-                    raise
-                except Exception:
-                    # a bug mid-mission: try to hold the fleet before the error comes out
-                    self.stopped_by = self.stopped_by or "error"
+            with self.gc:                       # collections between passes, not in them
+                while not d.done and self.clock.monotonic() < self.limit_s and not self._stopping():
+                    try:
+                        d.step()
+                    except FlotillaError:
+                        raise
+                    except Exception:
+                        # a bug mid-mission: try to hold the fleet before the error comes out
+                        self.stopped_by = self.stopped_by or "error"
+                        await self._hold_all(k)
+                        raise
+                    self._report(k)
+                    self.gc.after_pass()
+                    if not woke:
+                        k += 1                      # this pass was deadline k's
+                    woke = await self._until(k)
+                if self._stopping() and not d.done:
                     await self._hold_all(k)
-                    raise
-                self._report(k)
-                if not woke:
-                    k += 1                      # this pass was deadline k's
-                woke = await self._until(k)
-            if self._stopping() and not d.done:
-                await self._hold_all(k)
         finally:
             for task in link_tasks:
                 task.cancel()
@@ -237,6 +242,7 @@ class Supervisor:
                 d.step()
             except FlotillaError:
                 break
+            self.gc.after_pass()
             if not woke:
                 k += 1
             if d.done or (d.finished_s is None and not any(d.cmds.pending(b.system_id)

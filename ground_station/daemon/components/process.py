@@ -9,7 +9,8 @@ after a stall, such as a SIGSTOP, it skips the missed steps instead of
 running them in a burst), and also at once when what it relays arrives
 (:mod:`.wake`: the mocap bridge when a NatNet socket is readable, the radio
 bridge when a mocap frame comes off the bus, its pose relay then leaving
-from that pass: ``relay_on_frame``), until it is done (the allocation: its mission
+from that pass: ``relay_on_frame``; the garbage collector runs between
+passes, :mod:`..gc_pace`), until it is done (the allocation: its mission
 ended and the holds were answered) or told to stop (SIGTERM, SIGINT, or
 ``stop()``). A radio bridge told to stop holds every boat first. The
 allocation serves the operator desk's queryable ``flotilla/<site>/ctl``
@@ -29,6 +30,7 @@ from .allocation import AllocationComponent, daemon_settings
 from .mocap_bridge import MocapBridge
 from .radio import RadioComponent
 from .recorder import BusRecorder
+from ..gc_pace import PassCollector
 from .wake import Wake
 
 NAMES = ("mocap", "radio", "allocation", "recorder")
@@ -155,7 +157,9 @@ def run(built, clock, step_s=STEP_S, stop=None, limit_s=None, progress=None, wak
         wake.watch(sub)
     k = 0
     woke = False
+    collector = PassCollector()         # the garbage collector between passes (gc_pace.py)
     try:
+        collector.__enter__()
         while True:
             if stop is not None and stop():
                 break
@@ -164,6 +168,7 @@ def run(built, clock, step_s=STEP_S, stop=None, limit_s=None, progress=None, wak
             if limit_s is not None and clock.monotonic() >= limit_s:
                 break
             comp.step()
+            collector.after_pass()
             if not woke:
                 if progress is not None and k % 100 == 0:
                     progress(clock.monotonic(), comp)
@@ -173,6 +178,7 @@ def run(built, clock, step_s=STEP_S, stop=None, limit_s=None, progress=None, wak
                 k = int(clock.monotonic() / step_s) + 1     # the next pass at once, then on time
             woke = wake.wait(delay)
     finally:
+        collector.__exit__(None, None, None)
         for sub in built.subscribers:
             sub.on_data = None
         if own:
