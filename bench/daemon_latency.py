@@ -82,6 +82,8 @@ class _Probe:
         self.read_cpu = {}      # frame number -> thread time (ns) when the poll that read it began
         self.datagram_cpu = []  # ms of thread time from reading the relay's datagram to its write
         self.pass_cpu0 = 0
+        self.pass_t0 = 0.0      # monotonic s when the current pass began
+        self.pass_of_write = []  # pass_t0 of each relay write
         self.on_pty = []        # s
         self.on_pty_frame = []  # the mocap frame number (mod 65536) each relay on the pty carries
 
@@ -96,6 +98,7 @@ class _TimedSerial:
         if POSE_RELAY_ID in bytes(data):
             c, carried = time.thread_time_ns(), self._carried()
             self._probe.written.append((time.monotonic(), carried))
+            self._probe.pass_of_write.append(self._probe.pass_t0)
             self._probe.to_write_cpu.append((c - self._probe.pass_cpu0) / 1e6)
             c0 = self._probe.read_cpu.pop(carried, None)
             self._probe.datagram_cpu.append(float("nan") if c0 is None else (c - c0) / 1e6)
@@ -344,7 +347,7 @@ def measure(seconds, step_s, seed=3, hil="process", stages=None):
             radio.ser = _TimedSerial(radio.ser, probe, lambda: radio.mocap_frame)
             self.mocap_bridge.source = _TimedMocap(self.mocap_bridge.source, probe)
         n, c0 = len(probe.written), time.thread_time_ns()
-        probe.pass_cpu0 = c0
+        probe.pass_cpu0, probe.pass_t0 = c0, time.monotonic()
         real_step(self)
         if len(probe.written) > n:                       # a pass that relayed
             pass_cpu.append((time.thread_time_ns() - c0) / 1e6)
@@ -360,15 +363,17 @@ def measure(seconds, step_s, seed=3, hil="process", stages=None):
         frame = real_poll(self, timeout_s)
         if frame is not None:
             probe.read_cpu[frame.frame_number] = c0
+            read_at[frame.frame_number] = time.monotonic()
         return frame
 
     NatNetSource.poll = timed_poll
     import gc
-    gc_log, gc_t0 = [], {}
+    gc_log, gc_t0, gc_at, read_at = [], {}, [], {}
 
     def gc_watch(phase, info):          # the collector's pauses in the daemon's process
         if phase == "start":
             gc_t0["t"] = time.thread_time()
+            gc_at.append(time.monotonic())
         elif "t" in gc_t0:
             gc_log.append((info["generation"], (time.thread_time() - gc_t0.pop("t")) * 1e3))
 
@@ -407,6 +412,13 @@ def measure(seconds, step_s, seed=3, hil="process", stages=None):
             "to_write_cpu": np.array(probe.to_write_cpu),
             "datagram_cpu": np.array(probe.datagram_cpu),
             "gc": gc_log,
+            # relays with a collection in their pass before their write, and between the
+            # reading of their datagram and their write (which may span passes: a relay
+            # that waited its grace for a frame)
+            "gc_in_pass": sum(1 for (t_w, _), t_p in zip(probe.written, probe.pass_of_write)
+                              if any(t_p <= t <= t_w for t in gc_at)),
+            "gc_in_path": sum(1 for t_w, f in probe.written if f in read_at
+                              and any(read_at[f] <= t <= t_w for t in gc_at)),
             "acked": sup.daemon.cmds.stats.acked, "hil_overruns": overruns,
             "woken": sup.wake.by_data if hasattr(sup, "wake") else 0,
             # this process's CPU (user + system) per second of the run: the daemon's alone
@@ -595,7 +607,9 @@ def _one_process_rows(a):
                 by = {g: [d for gg, d in gcs if gg == g] for g in sorted({g for g, _ in gcs})}
                 print("  garbage collections in the daemon's process (CPU ms): " + "; ".join(
                     f"generation {g}: {len(v)}, {np.median(v):.2f} ms median, {max(v):.2f} max"
-                    for g, v in by.items()))
+                    for g, v in by.items())
+                    + f"; relays with one in their pass before the write: {r['gc_in_pass']}, "
+                    f"between their datagram and the write: {r['gc_in_path']}")
             if r["relays"] < 0.9 * r["written"]:
                 print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
             print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays "
