@@ -329,6 +329,8 @@ class RadioBridge:
                 for cls, payload in P.pose_relay_payloads(fresh, self.mocap_frame)]
         if self.relay_on_frame and len(mavs) > 1:
             # a fleet of more than 8 boats: every message of the relay in one write
+            if self.lease is not None:
+                self.lease.frame()       # the last (largest) timestamp inside the reservation
             data = b"".join(XF.encode_frame(tx_frame_data(self.module, 0, XF.BROADCAST64, m),
                                             self.escaped) for m in mavs)
             self.ser.write(data)
