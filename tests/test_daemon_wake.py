@@ -258,8 +258,8 @@ def test_mocap_link_takes_frames_when_the_socket_is_readable_and_wakes_the_loop(
         t0 = time.monotonic()
         src.tx.send(b"7")
         src.tx.send(b"8")
-        while not woken:
-            assert time.monotonic() - t0 < 2.0, "never woken"
+        while link.frames < 2:                    # one poll a call: a readable socket calls again
+            assert time.monotonic() - t0 < 2.0, f"woken {len(woken)} times, {link.frames} frames"
             await asyncio.sleep(0)
         task.cancel()
         with pytest.raises(asyncio.CancelledError):
@@ -267,5 +267,87 @@ def test_mocap_link_takes_frames_when_the_socket_is_readable_and_wakes_the_loop(
 
     asyncio.run(scenario())
     assert [link.poll().frame_number, link.poll().frame_number] == [7, 8] and link.poll() is None
-    assert set(src.polled_with) == {0.0}          # read from the loop: never a waiting poll
-    assert link.frames == 2
+    assert src.polled_with == [0.0, 0.0]          # from the loop, never waiting, never empty
+    assert link.frames == 2 and len(woken) == 2   # each frame woke the loop as it came
+
+
+class _Order(list):
+    """One log of what the port and the record were asked, in order."""
+
+
+class _LoggingSerial(FakeSerial):
+    def __init__(self, log):
+        super().__init__()
+        self.log = log
+
+    @property
+    def in_waiting(self):
+        self.log.append("read port")
+        return 0
+
+    def write(self, data):
+        self.log.append("relay" if (44660).to_bytes(3, "little") in bytes(data) else "write")
+        return super().write(data)
+
+
+class _LoggingRecord(Record):
+    def __init__(self, log):
+        super().__init__()
+        self.log = log
+
+    def add(self, topic, t_us, **fields):
+        self.log.append(topic)
+        super().add(topic, t_us, **fields)
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_in_a_relaying_pass_only_the_frame_precedes_the_relay_write(tank, on):
+    """relay_on_frame: the frame's record and the port's bytes (telemetry, the module check)
+    come after the relay's write; lockstep keeps its order (port, frame record, relay)."""
+    log = _Order()
+    clock, mocap = FakeClock(), Frames(tank)
+    b = RadioBridge(tank, _LoggingSerial(log), mocap, clock, _LoggingRecord(log))
+    b.relay_on_frame = on
+    b.step()                                   # the first pass: the AT queries, no frame
+    clock.t = 0.05
+    mocap.add(clock.t)
+    del log[:]
+    b.step()
+    assert b.stats.relays_sent == 1
+    assert log == (["relay", "/mocap/frame", "read port"] if on
+                   else ["read port", "/mocap/frame", "relay"]), log
+
+
+class _WritesSerial(FakeSerial):
+    def __init__(self):
+        super().__init__()
+        self.writes = []
+
+    def write(self, data):
+        self.writes.append(bytes(data))
+        return super().write(data)
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_a_relay_of_several_messages_is_one_write_on_the_wall_clock(on):
+    """50 boats: a relay is 7 FLOTILLA_POSE_RELAY messages; with relay_on_frame they reach
+    the port in one write (one syscall), the same XBee frames as the 7 writes of lockstep."""
+    from drivers.xbee import frames as XF
+    from drivers.xbee.decoder import FrameDecoder
+
+    fleet = load_mission("config/missions/hil_fleet50.yaml")
+    clock, mocap, ser = FakeClock(), Frames(fleet), _WritesSerial()
+    b = RadioBridge(fleet, ser, mocap, clock, Record())
+    b.relay_on_frame = on
+    b.step()
+    clock.t = b.next_pose_s                    # the next relay is due
+    mocap.waiting.append(Frame(1, clock.t, {body: Pose(0.1 * body, 1.0, 0.0, clock.t, True)
+                                            for body in mocap.bodies}))
+    del ser.writes[:]
+    b.step()
+    relay_id = (44660).to_bytes(3, "little")
+    writes = [w for w in ser.writes if relay_id in w]
+    frames = [f for w in writes for f in FrameDecoder(escaped=b.escaped).feed(w)]
+    assert len(frames) == b.stats.relays_sent == 7
+    assert all(isinstance(f, (XF.Tx64Request, XF.TxRequest)) for f in frames)
+    assert len(writes) == (1 if on else 7)
