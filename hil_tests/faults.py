@@ -7,6 +7,7 @@ A fault script is YAML (or JSON) with one key, ``faults``, a list of entries::
       - {at_s: 40, until_s: 45, kind: link_down, node: boat2}
       - {at_s: 60, kind: glitch, body: 3, dx_m: 0.5}
       - {at_s: 80, until_s: 100, kind: boat_off, boat: boat1}
+      - {at_s: 90, until_s: 90.2, kind: uart_corrupt, node: station, p: 0.1}
 
 Every entry has ``at_s`` (>= 0) and ``kind``; ``until_s`` (> at_s) where the
 kind lasts. The kinds, who carries them out, and their own fields are in
@@ -47,6 +48,7 @@ KINDS = {
     "corrupt": ("air", True, {"node": "node", "p": "prob"}),
     "air_latency": ("air", True, {"node": "node", "latency_s": "number"}),
     "link_down": ("air", True, {"node": "node"}),
+    "uart_corrupt": ("air", True, {"node": "node", "p": "prob"}),   # bytes on the node's UART
     # the ground-station stand-in (hil_tests.station)
     "heartbeat_off": ("station", True, {}),
     "poses_off": ("station", True, {}),

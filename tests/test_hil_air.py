@@ -333,3 +333,31 @@ def test_serial_endpoint_and_misuse():
         air.add_module(B2, channel=5)
     with pytest.raises(ValueError, match="seeded"):
         Air(loss=0.1)
+
+
+def test_uart_corrupt_garbles_bytes_on_one_nodes_line_both_ways_in_its_window():
+    """uart_corrupt is noise on a node's UART, not on the air: in its window each byte to
+    b's host is replaced with probability p (the decoder drops the frame and resyncs at the
+    next one), and what b's host writes reaches b's module garbled (its frame checksum drops
+    it); a's line and the times outside the window are clean."""
+    air = Air(rng=np.random.default_rng(5))
+    a, b = air.add_module(B1, name="a"), air.add_module(B2, name="b")
+    air.add_fault("uart_corrupt", node="b", start_s=1.0, end_s=2.0, p=0.3)
+    got = _stream(air, a, b, 600)                     # one every 5 ms for 3 s, to b
+    assert [i for i in got if not 200 <= i < 400] == [i for i in range(600) if not 200 <= i < 400]
+    assert len([i for i in got if 200 <= i < 400]) < 200 * 0.7 ** 16 * 4   # whole: 0.3 % of them
+    hit = b.stats()["uart_corrupted"]
+    to_b = b.stats()["uart"]["module_to_host"]["bytes_sent"]
+    assert hit["to_host"] == pytest.approx(0.3 * to_b / 3, rel=0.15) and hit["to_module"] == 0
+    assert a.stats()["uart_corrupted"] == {"to_module": 0, "to_host": 0}
+
+    air = Air(rng=np.random.default_rng(5))
+    a, b = air.add_module(B1, name="a"), air.add_module(B2, name="b")
+    air.add_fault("uart_corrupt", node="b", start_s=0.0, end_s=0.5, p=0.3)
+    for i in range(200):                              # b's host talks, 5 ms apart, for 1 s
+        b.host_write(i * 5_000, tx64(0, fr.BROADCAST64, bytes([i])))
+        air.advance(i * 5_000 + 4_999)
+    air.advance(air.now_us + 50_000)
+    heard = [f.payload[0] for f in frames(a, air.now_us)]
+    assert [i for i in heard if i >= 100] == list(range(100, 200))
+    assert len([i for i in heard if i < 100]) < 10 and b.stats()["uart_corrupted"]["to_module"] > 300

@@ -48,6 +48,8 @@ def test_faults_sorted_and_windows():
     ({"at_s": 1, "until_s": 2, "kind": "lost_body", "body": 7}, "7 is not a rigid body of the mission"),
     ({"at_s": float("nan"), "kind": "rate", "rate_hz": 60}, "at_s: must be a finite number"),
     ({"at_s": 1, "until_s": 2, "kind": "lost_body", "body": 1, "colour": 3}, "lost_body takes no 'colour'"),
+    ({"at_s": 1, "until_s": 2, "kind": "uart_corrupt", "node": "station", "p": -0.1}, "faults[0].p: -0.1 outside"),
+    ({"at_s": 1, "kind": "uart_corrupt", "node": "station", "p": 0.1}, "faults[0].until_s: missing"),
 ])
 def test_bad_fault_entries_are_one_line(entry, message):
     with pytest.raises(FaultScriptError) as err:

@@ -14,7 +14,13 @@ node acts on every frame to or from it. Kinds (the fault-script names of
   it, so on the air it is a loss (counted apart);
 * ``air_latency``: ``latency_s`` more before the receiver hands the frame to
   its host (the channel timing is unchanged);
-* ``link_down``: nothing gets through.
+* ``link_down``: nothing gets through;
+* ``uart_corrupt``: noise on the node's UART lines, not on the air: each byte
+  between the module and its host (both ways) is replaced by another value
+  with probability ``p`` (an XOR with a uniform non-zero byte). Nothing on the
+  line checks it: the receiving parser (the module's API frame checksum, the
+  host's XBee decoder, MAVLink's CRC and signature) must drop what it breaks
+  and find the next frame. A window of a few hundred milliseconds is a burst.
 
 All draws come from the air's seeded generator, in event order.
 """
@@ -23,9 +29,9 @@ from __future__ import annotations
 
 import math
 
-KINDS = ("loss", "burst_loss", "corrupt", "air_latency", "link_down")
+KINDS = ("loss", "burst_loss", "corrupt", "air_latency", "link_down", "uart_corrupt")
 _PARAMS = {"loss": ("p",), "burst_loss": ("p_enter", "p_leave"), "corrupt": ("p",),
-           "air_latency": ("latency_s",), "link_down": ()}
+           "air_latency": ("latency_s",), "link_down": (), "uart_corrupt": ("p",)}
 
 
 class AirFaultError(ValueError):
@@ -55,6 +61,10 @@ class LinkFault:
         self.params = {k: float(v) for k, v in params.items()}
         self._bad: dict = {}          # Gilbert state per directed link
 
+    def on_line(self, node, t_us) -> bool:
+        """Whether this UART fault holds for ``node`` ((name, address64)) at ``t_us``."""
+        return self.start_us <= t_us < self.end_us and (self.node is None or self.node in node)
+
     def applies(self, src, dst, t_us) -> bool:
         if not self.start_us <= t_us < self.end_us:
             return False
@@ -66,13 +76,32 @@ class LinkFaults:
 
     def __init__(self, rng):
         self.rng = rng
-        self.faults: list[LinkFault] = []
+        self.faults: list[LinkFault] = []       # frame verdicts on the air
+        self.uart: list[LinkFault] = []         # byte noise on the UART lines
 
     def add(self, fault: LinkFault):
-        if self.rng is None and fault.kind in ("loss", "burst_loss", "corrupt"):
+        if self.rng is None and fault.kind in ("loss", "burst_loss", "corrupt", "uart_corrupt"):
             raise AirFaultError(f"air fault {fault.kind}: needs the air's seeded "
                                 "numpy.random.Generator (Air(rng=...))")
-        self.faults.append(fault)
+        (self.uart if fault.kind == "uart_corrupt" else self.faults).append(fault)
+
+    def garble(self, node, t_us, data):
+        """``(data, n)``: ``data`` as it crosses ``node``'s UART at ``t_us`` with ``n`` bytes
+        replaced (``node``: (name, address64)). One draw per byte while a fault holds."""
+        p = 0.0
+        for f in self.uart:
+            if f.on_line(node, t_us):
+                p = 1.0 - (1.0 - p) * (1.0 - f.params["p"])
+        if p <= 0.0 or not data:
+            return data, 0
+        hit = self.rng.random(len(data)) < p
+        n = int(hit.sum())
+        if not n:
+            return data, 0
+        out = bytearray(data)
+        for i, x in zip(hit.nonzero()[0].tolist(), self.rng.integers(1, 256, n).tolist()):
+            out[i] ^= x
+        return bytes(out), n
 
     def verdict(self, src, dst, t_us):
         """``(None | "down" | "lost" | "corrupted", extra_latency_us)``.

@@ -90,6 +90,7 @@ class LockstepModule:
                     "no_ack": 0, "cca_failures": 0, "too_large": 0, "broadcasts": 0,
                     "received": 0, "lost": 0, "corrupted": 0, "down": 0, "duplicates": 0,
                     "not_for_me": 0, "collided_rx": 0, "max_queue": 0}
+        self.uart_corrupted = {"to_module": 0, "to_host": 0}   # bytes hit by uart_corrupt
 
     # -- the host side ----------------------------------------------------
 
@@ -146,6 +147,9 @@ class LockstepModule:
         data = self.to_module.read(t)
         if not data:
             return
+        if self.air.faults.uart:
+            data, n = self.air.faults.garble((self.name, self.address64), t, data)
+            self.uart_corrupted["to_module"] += n
         core = self.core
         if core.api_mode not in (1, 2):
             self._transparent += data
@@ -174,6 +178,9 @@ class LockstepModule:
 
     def _to_host(self, t, data: bytes):
         if data:
+            if self.air.faults.uart:
+                data, n = self.air.faults.garble((self.name, self.address64), t, data)
+                self.uart_corrupted["to_host"] += n
             self.to_host.write(t, data)
 
     # -- MAC ---------------------------------------------------------------
@@ -325,4 +332,5 @@ class LockstepModule:
         return {"name": self.name, "address64": fr.format64(self.address64),
                 "uart": {"host_to_module": self.to_module.stats(),
                          "module_to_host": self.to_host.stats()},
+                "uart_corrupted": dict(self.uart_corrupted),
                 "mac": dict(self.mac)}
