@@ -264,6 +264,36 @@ def test_unanswered_command_fails_after_its_attempts_and_the_boat_is_unresponsiv
     assert mgr.unresponsive == set()
 
 
+def test_a_go_is_never_given_up_it_is_resent_slowly_until_acknowledged():
+    """A go past its attempts (the boat deaf for 6 s: a radio link down) is not dropped: the
+    boat is reported unresponsive once and the same id goes out every slow_retry_s until the
+    boat hears again; it is acted on once and acknowledged."""
+    clock, boats, link, mgr = fleet(n=1, loss=0.0, attempts=4, retry_s=0.3, slow_retry_s=1.0)
+    hear = boats[0].receive
+    boats[0].receive = lambda msg: None          # deaf until 6 s
+    go = mgr.go(1, 2, 1.0, 1.0, 0.25)
+    link.run(6.0)
+    events = mgr.pop_events()
+    assert [(e.kind, e.command_id) for e in events] == [("unresponsive", go)]
+    assert not kinds(events, "failed") and mgr.stats.failed == 0 and mgr.unresponsive == {1}
+    times = [s[0] for s in link.sent if s[2] == go]
+    assert times == pytest.approx([0.0, 0.3, 0.6, 0.9, 1.9, 2.9, 3.9, 4.9, 5.9])
+    assert len(link.sent) == len(times)
+    boats[0].receive = hear
+    link.run(8.0)
+    events = mgr.pop_events()
+    assert [e.command_id for e in kinds(events, "acked")] == [go]
+    assert boats[0].executed == [go] and boats[0].task == 2 and boats[0].repeats == 0
+    assert mgr.unresponsive == set() and mgr.stats.failed == 0
+    # a newer go or a stop still supersedes it
+    boats[0].receive = lambda msg: None
+    stuck = mgr.go(1, 1, 1.0, 1.0, 0.25)
+    link.run(12.0)
+    hold = mgr.hold(1)
+    assert [(e.kind, e.command_id) for e in mgr.pop_events() if e.kind == "superseded"] == [("superseded", stuck)]
+    assert mgr.pending(1)[0].command_id == hold
+
+
 def test_an_ack_for_an_old_id_is_ignored():
     clock, boats, link, mgr = fleet(n=1, loss=0.0, retry_s=0.3)
     boats[0].receive = lambda msg: None

@@ -18,10 +18,16 @@ Rules (docs/protocol.md "Command ids"):
 * per boat one command is in flight at a time, the rest wait in order; the
   one in flight is resent (the same message, so the same id, in a new frame)
   every ``retry_s`` until the boat's COMMAND_ACK with that id and MAV_CMD,
-  at most ``attempts`` times; then it has **failed** and the boat is
-  reported **unresponsive** (once, until it ACKs a command again: its
-  telemetry may still come through while it hears nothing); the next
-  queued command is then tried;
+  at most ``attempts`` times; then the boat is reported **unresponsive**
+  (once, until it ACKs a command again: its telemetry may still come
+  through while it hears nothing) and
+  - a **go** is kept and resent every ``slow_retry_s`` until it is
+    acknowledged or superseded: the allocation counts the boat at its new
+    task from the moment the go is sent (the commanded policy), so a go
+    given up would leave X counting a boat where it never went (a radio
+    down for 5 s outlasts the ``attempts``);
+  - any other command has **failed** (its sender is told: the operator's
+    order, the mission's final hold) and the next queued command is tried;
 * an ACK with any other id (a superseded go, an answer that came late) is
   ignored (``stats.stale_acks``);
 * a new command for a boat **supersedes** its un-acked go commands (in
@@ -51,6 +57,8 @@ MAV_CMD_DO_FLIGHTTERMINATION = 185
 
 RETRY_S = 0.3                # a boat answers within ~50 ms; the XBee's MAC retries take < 0.1 s
 ATTEMPTS = 10
+SLOW_RETRY_S = 1.0           # a go past its ATTEMPTS: resent this often until acknowledged
+PERSISTENT = ("go",)         # the kinds never given up
 ESTOP_COPIES = 15            # 0.3**15 = 1.4e-8
 ESTOP_SPACING_S = 0.005
 ESTOP_CONFIRM_S = 2.5        # two 1 Hz statuses and some
@@ -117,16 +125,17 @@ class _Burst:
 class CommandManager:
     def __init__(self, send, clock, first_id=1, retry_s=RETRY_S, attempts=ATTEMPTS,
                  estop_copies=ESTOP_COPIES, estop_spacing_s=ESTOP_SPACING_S,
-                 estop_confirm_s=ESTOP_CONFIRM_S):
+                 estop_confirm_s=ESTOP_CONFIRM_S, slow_retry_s=SLOW_RETRY_S):
         if not 1 <= int(first_id) <= P.COMMAND_ID_MAX:
             raise ValueError(f"first_id must be in 1..{P.COMMAND_ID_MAX}, got {first_id}")
         if not (retry_s > 0 and attempts >= 1 and estop_copies >= 1 and estop_spacing_s >= 0
-                and estop_confirm_s > 0):
+                and estop_confirm_s > 0 and slow_retry_s >= retry_s):
             raise ValueError("need retry_s > 0, attempts >= 1, estop_copies >= 1, "
-                             "estop_spacing_s >= 0, estop_confirm_s > 0")
+                             "estop_spacing_s >= 0, estop_confirm_s > 0, slow_retry_s >= retry_s")
         self.send = send
         self.clock = clock
         self.retry_s = float(retry_s)
+        self.slow_retry_s = float(slow_retry_s)
         self.attempts = int(attempts)
         self.estop_copies = int(estop_copies)
         self.estop_spacing_s = float(estop_spacing_s)
@@ -300,7 +309,13 @@ class CommandManager:
             c = q[0]
             if c.sent_at_s is not None and now + _EPS < c.sent_at_s + self.retry_s:
                 return              # in flight, not due again yet
-            if c.attempts >= self.attempts:
+            if c.attempts >= self.attempts and c.kind in PERSISTENT:
+                if boat not in self.unresponsive:
+                    self.unresponsive.add(boat)
+                    self._event("unresponsive", c, now)
+                if now + _EPS < c.sent_at_s + self.slow_retry_s:
+                    return          # kept until acknowledged (or superseded), resent slowly
+            elif c.attempts >= self.attempts:
                 q.popleft()
                 self.stats.failed += 1
                 self._event("failed", c, now)
