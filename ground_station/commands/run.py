@@ -219,7 +219,7 @@ def _log_path(args, mission):
 
 def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_aware=None,
             progress=None, record=None, tlog=None, serve_ctl=False, realtime=None, replay=(),
-            say=None, stop=None, faults=()):
+            say=None, stop=None, faults=(), on_world=None):
     """The daemon on the lockstep HIL; returns (world, daemon). ``progress(t_s, daemon)``
     is called after every step (it decides itself how often to show anything).
     ``record``: the record to fill (a :class:`~ground_station.recorder.StreamingRecord`
@@ -235,7 +235,8 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     (:func:`~ground_station.daemon.operator.recorded_requests` of an earlier run).
     ``say(line)``: where the operator-control line goes. ``faults``: parsed HIL faults
     (:func:`hil_tests.run.load_script`: mocap dropouts, radio loss, link down, boats
-    switched off ...) the world carries out at their simulated times."""
+    switched off ...) the world carries out at their simulated times. ``on_world(world)``:
+    called once the world is built, before its first step (a test's watcher)."""
     from hil_tests.world import LockstepWorld
 
     from ..daemon.station import DaemonStation
@@ -256,6 +257,8 @@ def run_sim(mission, seed=0, agents=None, duration_s=None, policy=None, transit_
     replay = sorted(replay, key=lambda r: r[0])        # stable: a step's requests in record order
     k = steps = 0
     try:
+        if on_world is not None:
+            on_world(world)
         if serve_ctl:
             from drivers.bus import Bus, keys
 
