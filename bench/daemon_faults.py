@@ -24,7 +24,7 @@ once; for mocap dropouts whether the boats hit stopped (FAILSAFE, motors off)
 and the switches drawn for a stale boat (must be 0); the time from the
 fault's end until every boat is out of FAILSAFE and X counts the whole team.
 
-    python bench/daemon_faults.py [--seeds 3] [--duration 90] [--only mocap_one,link_down]
+    python bench/daemon_faults.py [--seeds 3] [--duration 90] [--only mocap_one,link_down_5s]
 """
 
 import argparse
@@ -68,8 +68,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--duration", type=float, default=90.0, help="mission seconds per run")
-    ap.add_argument("--only", help="comma-separated fault names (none is always run): "
-                    + ", ".join(FAULTS))
+    ap.add_argument("--only", help="comma-separated fault names (none is always run, for the "
+                    "ratio, unless --no-baseline): " + ", ".join(FAULTS))
+    ap.add_argument("--no-baseline", action="store_true", help="do not run the fault-free runs "
+                    "(no ratio: for splitting the rows over processes)")
     args = ap.parse_args(argv)
     names = list(FAULTS)
     if args.only:
@@ -77,7 +79,7 @@ def main(argv=None):
         bad = want - set(FAULTS)
         if bad:
             ap.error(f"--only: unknown {', '.join(sorted(bad))}; known: {', '.join(FAULTS)}")
-        names = ["none"] + [n for n in FAULTS if n in want and n != "none"]
+        names = [n for n in FAULTS if n in want or (n == "none" and not args.no_baseline)]
     mission = load_mission(MISSION)
     seeds = range(1, args.seeds + 1)
     print(f"tank experiment under the daemon, seeds {seeds.start}-{seeds.stop - 1}, "
