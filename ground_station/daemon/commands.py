@@ -18,7 +18,7 @@ Rules (docs/protocol.md "Command ids"):
 * per boat one command is in flight at a time, the rest wait in order; the
   one in flight is resent (the same message, so the same id, in a new frame)
   every ``retry_s`` until the boat's COMMAND_ACK with that id and MAV_CMD,
-  at most ``attempts`` times; then the boat is reported **unresponsive**
+  ``attempts`` times; then the boat is reported **unresponsive**
   (once, until it ACKs a command again: its telemetry may still come
   through while it hears nothing) and
   - a **go** is kept and resent every ``slow_retry_s`` until it is
