@@ -156,3 +156,40 @@ def test_bad_inputs_are_refused():
         _run(x0=[1, 2, 3])
     with pytest.raises(ValueError, match="whole"):
         _run(x0=[5, 15, 5, -5])
+
+
+@pytest.mark.parametrize("beta_scale", [0.0, 1.0, 6.0])
+def test_the_rate_table_gives_the_same_path_as_computing_the_rates(beta_scale):
+    er = EdgeRates(EXAMPLE1_K, per_edge_beta(scale=beta_scale), RING)
+    times = np.linspace(0.0, 3.0, 31)
+    for state in replica_states(5, 0, 4):
+        out = []
+        for table in (False, True):
+            grid, integ, integ_sq = np.zeros((times.size, 4), dtype=np.int32), np.zeros(4), np.zeros(4)
+            ev = run_replica(X0, er.i, er.j, er.k_ji, er.k_ij, er.b, times, 0.5, 3.0, state.copy(),
+                             ZIG_KE, ZIG_WE, ZIG_FE, grid, integ, integ_sq, table=table)
+            out.append((ev, grid, integ, integ_sq))
+        (ev_a, *a), (ev_b, *b) = out
+        assert ev_a == ev_b and ev_a[0] > 20
+        assert all(np.array_equal(p, q) for p, q in zip(a, b))
+
+
+@pytest.mark.parametrize("x0, beta_scale", [(X0, 1.0), (X0, 6.0), (X0 * 10, 0.1)])  # 300 robots: no table
+def test_the_native_kernel_is_the_njit_kernel_replica_by_replica(x0, beta_scale):
+    # simulate() runs the cached object code (sim/native.py) in threads; each replica
+    # must be the one path the reference-checked njit kernel gives its stream.
+    from ground_station.sim.ensemble import rate_table_size
+
+    beta = per_edge_beta(scale=beta_scale)
+    er = EdgeRates(EXAMPLE1_K, beta, RING)
+    assert (rate_table_size(4, x0.sum()) > 0) == (x0.sum() == 30)
+    runs, horizon, after = 24, 4.0, 1.0
+    res = simulate(EXAMPLE1_K, beta, RING, x0, horizon, runs, 17, points=21, after_s=after, threads=2)
+    for r, state in enumerate(replica_states(17, 0, runs)):
+        grid, integ, integ_sq = np.zeros((21, 4), dtype=np.int32), np.zeros(4), np.zeros(4)
+        ev, ev_after = run_replica(x0, er.i, er.j, er.k_ji, er.k_ij, er.b, res.times, after, horizon,
+                                   state.copy(), ZIG_KE, ZIG_WE, ZIG_FE, grid, integ, integ_sq)
+        assert (ev, ev_after) == (res.switches[r], res.switches_after[r])
+        assert np.array_equal(grid, res.counts[r])
+        assert np.array_equal(integ / (horizon - after), res.time_mean[r])
+        assert np.array_equal(integ_sq / (horizon - after), res.time_sq[r])

@@ -27,8 +27,6 @@ is ``q_j = floor(K[j,i] / b) + 1``. Detection rule (:func:`check_closure`):
 """
 
 import numpy as np
-from scipy.linalg import expm, schur
-from scipy.linalg.lapack import dtrsyl
 
 from ..errors import ModelError
 from .gains import GainError, convergence_rate, stationary_mean
@@ -51,9 +49,35 @@ def gain_from_rates(rates):
 
 def mean_ode(K, x0, times):
     """Mean counts ``expm(K t) x0`` at each of ``times`` (s): array (T, M)."""
+    from scipy.linalg import expm  # here: `flotilla simulate` must not pay scipy's import
+
     K = np.asarray(K, dtype=float)
     x0 = np.asarray(x0, dtype=float)
     return np.array([expm(K * float(t)) @ x0 for t in np.atleast_1d(times)])
+
+
+EIGENVECTOR_COND_MAX = 1e6   # above this, the mean path is taken from scipy's expm instead
+
+
+def mean_path(K, x0):
+    """``t -> expm(K t) x0`` (robots per task at t seconds), for many times at the cost of one.
+
+    From the eigendecomposition ``K = V diag(w) V^-1``: ``V (e^(w t) * V^-1 x0)``,
+    whenever ``V`` is well conditioned (condition number below
+    :data:`EIGENVECTOR_COND_MAX`, so the error is below 1e-9 of the team size);
+    a nearly defective K goes to scipy's ``expm``, which does not need ``V``.
+    numpy alone, so that ``flotilla simulate``'s default burn-in costs no
+    scipy import and no matrix exponential per step.
+    """
+    K = np.asarray(K, dtype=float)
+    x0 = np.asarray(x0, dtype=float)
+    w, V = np.linalg.eig(K)
+    if np.isfinite(w).all() and np.linalg.cond(V) < EIGENVECTOR_COND_MAX:
+        c = np.linalg.solve(V, x0)
+        return lambda t: (V @ (np.exp(w * float(t)) * c)).real
+    from scipy.linalg import expm
+
+    return lambda t: expm(K * float(t)) @ x0
 
 
 def burn_in_s(K, x0, runs, min_time_constants=5.0):
@@ -76,9 +100,10 @@ def burn_in_s(K, x0, runs, min_time_constants=5.0):
         return float("inf")
     tol = 0.1 / max(int(runs), 1)
     limit = 200.0  # time constants: e^-200 is below any rounding
-    far = expm(K * (limit / rate)) @ x0
+    path = mean_path(K, x0)
+    far = path(limit / rate)
     n = float(min_time_constants)
-    while n < limit and np.abs(expm(K * (n / rate)) @ x0 - far).max() > tol:
+    while n < limit and np.abs(path(n / rate) - far).max() > tol:
         n += 0.5
     return n / rate
 
@@ -145,6 +170,8 @@ def moment_ode(rates, x0, times, names=None, check=True):
         raise ModelError(f"the moment ODE of {m} tasks has {m + m * m:,} unknowns, more than the "
                          f"{MOMENT_ODE_MAX_UNKNOWNS:,} its dense matrix exponential handles")
     n = float(x0.sum())
+    from scipy.linalg import expm
+
     L = _moment_generator(rates)
     z0 = np.concatenate([x0, np.outer(x0, x0).ravel()])
     times = np.atleast_1d(np.asarray(times, dtype=float))
@@ -176,6 +203,9 @@ def _lyapunov_solver(K):
     ``Kt`` scaled like K. One real Schur form ``Kt = U T U'`` serves every
     solve, each a quasi-triangular Sylvester solve (LAPACK ``trsyl``), O(M^3).
     """
+    from scipy.linalg import schur
+    from scipy.linalg.lapack import dtrsyl
+
     m = K.shape[0]
     s = max(float(np.mean(-np.diag(K))), np.finfo(float).tiny)
     T, U = schur(K - np.full((m, m), s / m), output="real")

@@ -11,17 +11,17 @@ undirected task graph. Replica ``r`` of a seed is the same whatever ``runs``,
 the chunk size or the thread count (see :mod:`.prng`).
 """
 
+import os
 import threading
 import time
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from ..errors import UsageError
 from ..model.rates import EdgeRates
-from .kernel import run_replicas
-from .prng import ZIG_FE, ZIG_KE, ZIG_WE, replica_states
+from . import native
+from .seeding import ZIG_FE, ZIG_KE, ZIG_WE, replica_states
 from .stats import StationaryStats, stationary_stats
 
 
@@ -37,7 +37,7 @@ class SimResult:
     horizon_s: float
     after_s: float
     wall_s: float              # seconds spent in the compiled kernel
-    threads: int               # numba threads used
+    threads: int               # threads used
 
     @property
     def runs(self):
@@ -99,7 +99,7 @@ def simulate(K, beta, edges, x0, horizon_s, runs, seed, *, points=101, times=Non
 
     ``times``: output grid (s); default ``points`` equally spaced times from 0
     to the horizon inclusive. ``after_s``: burn-in (s) before the time averages.
-    ``threads``: numba threads (default: all). ``chunk``: replicas per kernel
+    ``threads``: CPU threads (default: all). ``chunk``: replicas per kernel
     call (``progress(done)`` is called after each). ``watch(runs_done)`` is
     called about 10 times a second while the kernel runs, with the simulated
     time done so far in units of whole runs (a float: 2.5 is two and a half
@@ -127,61 +127,109 @@ def simulate(K, beta, edges, x0, horizon_s, runs, seed, *, points=101, times=Non
     integ_sq = np.zeros((runs, m))
     events = np.zeros(runs, dtype=np.int64)
     events_after = np.zeros(runs, dtype=np.int64)
+    states = np.empty((runs, 4), dtype=np.uint64)
 
-    old_threads = numba.get_num_threads()
-    n_threads = old_threads if threads is None else max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    n_threads = max_threads() if threads is None else max(1, min(int(threads), max_threads()))
     chunk = runs if chunk is None else max(1, int(chunk))
+    n_robots = int(x0.sum(axis=1).max())
+    table = rate_table_size(len(e_i), n_robots)
     wall = 0.0
     reached = np.zeros(runs)
     stop = np.zeros(1, dtype=np.int64)
-    numba.set_num_threads(n_threads)
-    try:
-        _warm_up()
-        for lo in range(0, runs, chunk):
-            hi = min(runs, lo + chunk)
-            states = replica_states(seed, lo, hi - lo)
-            start = time.perf_counter()
-            _in_worker(run_replicas, (x0[lo:hi], e_i, e_j, k_ji, k_ij, b, times, after_s, horizon_s, states,
-                                      ZIG_KE, ZIG_WE, ZIG_FE, counts[lo:hi], integ[lo:hi], integ_sq[lo:hi],
-                                      events[lo:hi], events_after[lo:hi], reached[lo:hi], stop),
-                       stop, None if watch is None else (lambda: watch(float(reached.sum()) / horizon_s)))
-            wall += time.perf_counter() - start
-            if progress is not None:
-                progress(hi - lo)
-    finally:
-        numba.set_num_threads(old_threads)
+    fn = native.kernel()  # built or loaded once per process: not timed
+    shared = (e_i, e_j, k_ji, k_ij, b, times, horizon_s, after_s, n_robots + 1)
+    for lo in range(0, runs, chunk):
+        hi = min(runs, lo + chunk)
+        states[lo:hi] = replica_states(seed, lo, hi - lo)
+        block = (x0[lo:hi], states[lo:hi], counts[lo:hi], integ[lo:hi], integ_sq[lo:hi], events[lo:hi],
+                 events_after[lo:hi], reached[lo:hi])
+        start = time.perf_counter()
+        _in_workers(fn, shared, block, table, stop, min(n_threads, hi - lo),
+                    None if watch is None else (lambda: watch(float(reached.sum()) / horizon_s)))
+        wall += time.perf_counter() - start
+        if progress is not None:
+            progress(hi - lo)
     span = horizon_s - after_s
     return SimResult(times=times, counts=counts, switches=events, switches_after=events_after,
                      time_mean=integ / span, time_sq=integ_sq / span, seed=int(seed),
                      horizon_s=horizon_s, after_s=after_s, wall_s=wall, threads=n_threads)
 
 
-_WARM = []
 WATCH_PERIOD_S = 0.1
+PIECES_PER_THREAD = 8   # a block is cut into this many pieces per thread, taken in turn (load balance)
+TABLE_MAX_BYTES = 512 * 1024  # rate tables up to this size (4 edges: N <= 127); larger teams compute rates
 
 
-def _in_worker(kernel, args, stop, tick):
-    """Run ``kernel(*args)`` (nogil) in a thread; the main thread ticks and takes Ctrl-C.
+def rate_table_size(n_edges, n_robots):
+    """Doubles of the kernel's rate table (:mod:`.kernel`) for a team of ``n_robots``; 0 if too large."""
+    n = n_edges * 2 * (int(n_robots) + 1) ** 2
+    return n if 8 * n <= TABLE_MAX_BYTES else 0
 
-    On KeyboardInterrupt the kernel's ``stop`` flag is raised, the main thread
-    waits for the kernel to end (the replicas notice within a few thousand
+
+def max_threads():
+    """CPU threads this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _ptr(a):
+    return a.ctypes.data
+
+
+def _in_workers(fn, shared, block, table, stop, n_threads, tick):
+    """Run the native kernel over one block of replicas in ``n_threads`` threads; the main thread ticks.
+
+    The block is cut into pieces that the threads take in turn; a replica's
+    path depends only on its own stream, never on the piece or the thread.
+    ctypes releases the GIL for the call, so the threads run at once and the
+    main thread stays free to draw progress and take Ctrl-C. On
+    KeyboardInterrupt the kernel's ``stop`` flag is raised, the main thread
+    waits for every piece to end (the replicas notice within a few thousand
     events: it must not free the arrays the kernel still writes) and the
-    interrupt goes on up. The wait is on an Event the worker sets, not on
-    ``Thread.join``: a join that a KeyboardInterrupt cut short returns at once
-    the next time on CPython 3.11, thread still running (seen here).
+    interrupt goes on up. The wait is on an Event, not on ``Thread.join``: a
+    join that a KeyboardInterrupt cut short returns at once the next time on
+    CPython 3.11, thread still running (seen here).
     """
+    e_i, e_j, k_ji, k_ij, b, times, horizon_s, after_s, stride = shared
+    x0, states, counts, integ, integ_sq, events, events_after, reached = block
+    rows, m = x0.shape
+    n_e = e_i.shape[0]
+    piece = max(1, -(-rows // (n_threads * PIECES_PER_THREAD)))
+    starts = iter(range(0, rows, piece))
+    take = threading.Lock()
     failure = []
+    left = [n_threads]
     finished = threading.Event()
+    fixed = tuple(_ptr(a) for a in (e_i, e_j, k_ji, k_ij, b))
+    zig = tuple(_ptr(a) for a in (ZIG_KE, ZIG_WE, ZIG_FE))
 
     def work():
         try:
-            kernel(*args)
+            tab = np.empty(table)
+            x = np.empty(m, dtype=np.int64)
+            scratch = np.empty(3 * n_e)
+            while True:
+                with take:
+                    lo = next(starts, None)
+                if lo is None:
+                    return
+                hi = min(rows, lo + piece)
+                fn(hi - lo, m, n_e, times.shape[0], stride, table, _ptr(x0[lo:hi]), *fixed, _ptr(tab),
+                   _ptr(times), after_s, horizon_s, _ptr(states[lo:hi]), *zig, _ptr(counts[lo:hi]),
+                   _ptr(integ[lo:hi]), _ptr(integ_sq[lo:hi]), _ptr(events[lo:hi]), _ptr(events_after[lo:hi]),
+                   _ptr(reached[lo:hi]), _ptr(stop), _ptr(x), _ptr(scratch))
         except BaseException as err:      # handed to the main thread below
             failure.append(err)
         finally:
-            finished.set()
+            with take:
+                left[0] -= 1
+                if left[0] == 0:
+                    finished.set()
 
-    threading.Thread(target=work, name="ssa-kernel", daemon=True).start()
+    for k in range(n_threads):
+        threading.Thread(target=work, name=f"ssa-kernel-{k}", daemon=True).start()
     try:
         while not finished.wait(WATCH_PERIOD_S):
             if tick is not None:
@@ -193,16 +241,3 @@ def _in_worker(kernel, args, stop, tick):
         raise
     if failure:
         raise failure[0]
-
-
-def _warm_up():
-    """Compile (or load from the cache) the kernel once so it is not timed."""
-    if _WARM:
-        return
-    one = np.ones(1, dtype=np.int64)
-    run_replicas(np.array([[1, 1]], dtype=np.int64), np.zeros(1, np.int64), one, np.ones(1), np.ones(1),
-                 np.zeros(1), np.zeros(1), 0.0, 1e-3, replica_states(0, 0, 1), ZIG_KE, ZIG_WE, ZIG_FE,
-                 np.zeros((1, 1, 2), np.int32),
-                 np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1, np.int64), np.zeros(1, np.int64),
-                 np.zeros(1), np.zeros(1, np.int64))
-    _WARM.append(True)

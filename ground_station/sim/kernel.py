@@ -1,4 +1,4 @@
-"""The compiled exact SSA (Gillespie's direct method) for many replicas at once.
+"""The exact SSA (Gillespie's direct method) as numba source, for many replicas at once.
 
 Rates come from THE one rate function, :func:`ground_station.model.rates.edge_rate_pair`,
 compiled here by numba from its own source (beta and Remark 1 reversal
@@ -9,12 +9,20 @@ One event: all edge rates at the current state, waiting time ``Exp(1) /
 total`` (ziggurat, :mod:`.prng`), then the transition picked with
 probability proportional to its rate (first the edge from the running sums,
 then the direction), then one robot moves. Each replica is independent and
-owns its random stream, so ``prange`` over replicas uses every core without
-making results depend on the thread count.
+owns its random stream, so replicas can be handed to any number of threads
+without the results depending on how.
 
-The compiled kernel is cached on disk by numba, keyed on the source of this
-file *and* of ``model/rates.py`` and ``sim/prng.py`` whose functions it
-compiles in (:mod:`.jit_cache`), so editing either recompiles it.
+Rate table: a small team (``ensemble.rate_table_size``) has few count pairs per edge,
+so :func:`run_replicas` first evaluates the rate function at every pair
+``(x_i, x_j)`` with ``0 <= x_i, x_j <= N`` and each event then reads the
+rates instead of recomputing them (about 25% faster). The values read are
+the values the function returns, so the path is the same bit for bit.
+
+The simulator does not call these functions through numba's dispatcher:
+:mod:`.native` compiles :func:`run_replicas` once into a plain C function and
+caches its object code, so a simulation loads it without importing numba.
+The njit functions here serve the tests (one replica, event by event, against
+a plain-Python reference) and that build.
 """
 
 import math
@@ -28,41 +36,47 @@ from . import prng
 from .jit_cache import njit_cached
 from .prng import exponential, step, u01
 
-_DEPENDS_ON = (rates, prng)  # modules compiled into the kernels below
-
 _rate_pair = numba.njit(inline="always")(edge_rate_pair)
 
+# The kernel's own modules; tests/test_sim_jit_cache.py and .native key their caches on these files.
+SOURCES = ("model/rates.py", "sim/prng.py", "sim/kernel.py")
 
-@njit_cached(depends_on=_DEPENDS_ON)
+WATCH_EVERY = 4096   # events between writes of the replica's time and reads of the stop flag
+
+
+@njit_cached(depends_on=(rates, prng))
 def compiled_rate_pair(k_ji, k_ij, b, x_i, x_j):
     """The compiled rate function as the kernel sees it (for tests)."""
     return _rate_pair(k_ji, k_ij, b, x_i, x_j)
 
 
-WATCH_EVERY = 4096   # events between writes of the replica's time and reads of the stop flag
+@numba.njit(error_model="numpy", boundscheck=False)
+def fill_rate_table(k_ji, k_ij, b, stride, table):
+    """``table[((e * stride + x_i) * stride + x_j) * 2 + (0, 1)]`` = (rate i -> j, rate i -> j + j -> i)."""
+    for e in range(k_ji.shape[0]):
+        for xi in range(stride):
+            for xj in range(stride):
+                r_ij, r_ji = _rate_pair(k_ji[e], k_ij[e], b[e], np.float64(xi), np.float64(xj))
+                k = ((e * stride + xi) * stride + xj) * 2
+                table[k] = r_ij
+                table[k + 1] = r_ij + r_ji
 
 
-@njit_cached(depends_on=_DEPENDS_ON)
-def run_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, zwe, zfe,
-                grid, integ, integ_sq):
-    """:func:`run_watched_replica` with no one watching."""
-    return run_watched_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, zwe, zfe,
-                               grid, integ, integ_sq, np.zeros(1), np.zeros(1, np.int64))
-
-
-@njit_cached(depends_on=_DEPENDS_ON)
-def run_watched_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, zwe, zfe,
-                        grid, integ, integ_sq, reached, stop):
+@numba.njit(error_model="numpy", boundscheck=False)
+def ssa_path(x0, e_i, e_j, k_ji, k_ij, b, table, stride, times, after, horizon, state, zke, zwe, zfe,
+             grid, integ, integ_sq, reached, stop, x, fwd, pair, cum):
     """One exact SSA path from counts ``x0`` (int64[M]) over [0, horizon] seconds.
 
     ``e_i, e_j`` are the edge ends (i < j), ``k_ji = K[j, i]`` (1/s, i -> j),
-    ``k_ij = K[i, j]``, ``b`` the edge betas. ``state`` (uint64[4]) is the
-    replica's xoshiro256** state, advanced in place. Writes the counts at each
-    ``times[g]`` into ``grid[g]`` (the state after all events at or before
-    that time) and *adds* the time integrals of ``X`` and ``X**2`` over
-    [after, horizon] to ``integ`` / ``integ_sq`` (robot*s, robot**2*s).
-    Returns ``(events in [0, horizon], events in (after, horizon])``; each
-    event is one robot changing task, i.e. one switch.
+    ``k_ij = K[i, j]``, ``b`` the edge betas. ``table`` is the rate table of
+    :func:`fill_rate_table` for counts up to ``stride - 1`` (empty: compute
+    the rates). ``state`` (uint64[4]) is the replica's xoshiro256** state,
+    advanced in place. Writes the counts at each ``times[g]`` into ``grid[g]``
+    (the state after all events at or before that time) and *adds* the time
+    integrals of ``X`` and ``X**2`` over [after, horizon] to ``integ`` /
+    ``integ_sq`` (robot*s, robot**2*s). ``x`` (int64[M]), ``fwd``, ``pair``,
+    ``cum`` (float64[E]) are scratch. Returns ``(events in [0, horizon],
+    events in (after, horizon])``; each event is one robot changing task.
 
     Every :data:`WATCH_EVERY` events the path's time is written to
     ``reached[0]`` (seconds; ``horizon`` at the end) for a progress display,
@@ -72,12 +86,9 @@ def run_watched_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, stat
     n_e = e_i.shape[0]
     m = x0.shape[0]
     n_t = times.shape[0]
-    x = np.empty(m)
+    use_table = table.shape[0] > 0
     for i in range(m):
         x[i] = x0[i]
-    fwd = np.empty(n_e)    # rate i -> j of each edge, 1/s
-    pair = np.empty(n_e)   # rate i -> j plus j -> i
-    cum = np.empty(n_e)    # running sum of pair: the breakpoints of the selection
     s0, s1, s2, s3 = state[0], state[1], state[2], state[3]
     g = 0
     t = 0.0
@@ -86,9 +97,14 @@ def run_watched_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, stat
     while True:
         total = 0.0
         for e in range(n_e):
-            r_ij, r_ji = _rate_pair(k_ji[e], k_ij[e], b[e], x[e_i[e]], x[e_j[e]])
-            fwd[e] = r_ij
-            pair[e] = r_ij + r_ji
+            if use_table:
+                k = ((e * stride + x[e_i[e]]) * stride + x[e_j[e]]) * 2
+                fwd[e] = table[k]
+                pair[e] = table[k + 1]
+            else:
+                r_ij, r_ji = _rate_pair(k_ji[e], k_ij[e], b[e], np.float64(x[e_i[e]]), np.float64(x[e_j[e]]))
+                fwd[e] = r_ij
+                pair[e] = r_ij + r_ji
             total += pair[e]
             cum[e] = total
         s0, s1, s2, s3, wait = exponential(s0, s1, s2, s3, zke, zwe, zfe)
@@ -105,8 +121,9 @@ def run_watched_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, stat
         if hi > lo:
             w = hi - lo
             for i in range(m):
-                integ[i] += x[i] * w
-                integ_sq[i] += x[i] * x[i] * w
+                xi = np.float64(x[i])
+                integ[i] += xi * w
+                integ_sq[i] += xi * xi * w
         if t_next > horizon:
             break
         s0, s1, s2, s3, draw = step(s0, s1, s2, s3)
@@ -125,13 +142,13 @@ def run_watched_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, stat
         a = e_i[edge]
         c = e_j[edge]
         src = c + go_fwd * (a - c)
-        x[src] -= 1.0
-        x[a + c - src] += 1.0
+        x[src] -= 1
+        x[a + c - src] += 1
         events += 1
         if t_next > after:
             events_after += 1
         t = t_next
-        if events % WATCH_EVERY == 0:
+        if (events & (WATCH_EVERY - 1)) == 0:
             reached[0] = t
             if stop[0] != 0:
                 break
@@ -140,25 +157,45 @@ def run_watched_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, stat
     return events, events_after
 
 
-# nogil: the caller runs this in a worker thread, so that the main thread can draw
-# progress and take Ctrl-C (a signal handler runs only in the main thread, and only
-# between bytecodes: never while the main thread itself is inside compiled code).
-@njit_cached(depends_on=_DEPENDS_ON, parallel=True, nogil=True)
-def run_replicas(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, states, zke, zwe, zfe,
-                 grid, integ, integ_sq, events, events_after, reached, stop):
-    """Run ``states.shape[0]`` independent replicas in parallel, one row of every output each.
+@numba.njit(error_model="numpy", boundscheck=False)
+def run_replicas(x0, e_i, e_j, k_ji, k_ij, b, table, stride, times, after, horizon, states, zke, zwe, zfe,
+                 grid, integ, integ_sq, events, events_after, reached, stop, x, fwd, pair, cum):
+    """Run ``states.shape[0]`` independent replicas one after the other, one row of every output each.
 
     ``x0`` ``(R, M) int64``; ``states`` ``(R, 4) uint64`` (advanced in place);
-    ``grid`` ``(R, P, M)``; ``integ``/``integ_sq`` ``(R, M)`` float64 (zeroed
-    here); ``events``/``events_after`` ``(R,)`` int64; ``reached`` ``(R,)``
-    float64, each replica's simulated time so far (s); ``stop`` ``(1,) int64``,
-    nonzero to end every replica early.
+    ``grid`` ``(R, P, M) int32``; ``integ``/``integ_sq`` ``(R, M)`` float64
+    (zeroed here); ``events``/``events_after`` ``(R,)`` int64; ``reached``
+    ``(R,)`` float64, each replica's simulated time so far (s); ``stop``
+    ``(1,) int64``, nonzero to end every replica early. ``table``: empty, or
+    room for the rate table (filled here). The rest is scratch, as in
+    :func:`ssa_path`. Allocates nothing and raises nothing, so that it
+    compiles to a plain C function (:mod:`.native`).
     """
-    for r in numba.prange(states.shape[0]):
-        integ[r, :] = 0.0
-        integ_sq[r, :] = 0.0
-        ev, ev_after = run_watched_replica(x0[r], e_i, e_j, k_ji, k_ij, b, times, after, horizon, states[r],
-                                           zke, zwe, zfe, grid[r], integ[r], integ_sq[r],
-                                           reached[r:r + 1], stop)
+    if table.shape[0] > 0:
+        fill_rate_table(k_ji, k_ij, b, stride, table)
+    for r in range(states.shape[0]):
+        for i in range(x0.shape[1]):
+            integ[r, i] = 0.0
+            integ_sq[r, i] = 0.0
+        ev, ev_after = ssa_path(x0[r], e_i, e_j, k_ji, k_ij, b, table, stride, times, after, horizon,
+                                states[r], zke, zwe, zfe, grid[r], integ[r], integ_sq[r], reached[r:r + 1],
+                                stop, x, fwd, pair, cum)
         events[r] = ev
         events_after[r] = ev_after
+
+
+def run_replica(x0, e_i, e_j, k_ji, k_ij, b, times, after, horizon, state, zke, zwe, zfe, grid, integ, integ_sq,
+                table=False):
+    """One replica through the njit kernel (for tests): ``(events, events after)``; adds to ``integ``.
+
+    ``table=True`` reads the rates from the rate table, as a simulation of a small team does.
+    """
+    x0 = np.asarray(x0, dtype=np.int64)
+    n_e, m = e_i.shape[0], x0.shape[0]
+    stride = int(x0.sum()) + 1
+    tab = np.empty(n_e * 2 * stride * stride if table else 0)
+    if table:
+        fill_rate_table(k_ji, k_ij, b, stride, tab)
+    return ssa_path(x0, e_i, e_j, k_ji, k_ij, b, tab, stride, times, after, horizon, state, zke, zwe, zfe,
+                    grid, integ, integ_sq, np.zeros(1), np.zeros(1, np.int64), np.empty(m, np.int64),
+                    np.empty(n_e), np.empty(n_e), np.empty(n_e))
