@@ -107,6 +107,9 @@ def build_object():
     import numba
     from numba import carray, types
 
+    if numba.config.DISABLE_JIT:
+        raise KernelBuildError(f"NUMBA_DISABLE_JIT=1 and no cached SSA kernel at {cache_file()}: "
+                               "run once without it to build the kernel")
     from . import kernel
 
     i64, f64 = types.int64, types.float64
