@@ -150,16 +150,49 @@ def build_vectors():
             stream += raw
         cuts = sorted(set(int(x) for x in rng.integers(0, len(stream) + 1, int(rng.integers(0, 6)))))
         chunks = [stream[a:b] for a, b in zip([0] + cuts, cuts + [len(stream)])]
-        ref = XD.FrameDecoder(escaped=True, max_frame_data=128)
-        want = []
-        for c in chunks:
-            want += ref.feed_data(c)
         reqs.append({"op": "xbee_decode", "chunks": [c.hex() for c in chunks], "max_len": 128})
-        expect.append(("decode", [w.hex() for w in want]))
+        expect.append(("decode", xbee_ref(chunks)))
+    # 6b. the decoder's fast paths (a run copied in one slice, an escaped pair, an
+    # unescaped length, junk up to the next delimiter) against a stream where every
+    # field needs its escape: escaped lengths (0x7D, 0x7E, 0x11, 0x13), escaped data
+    # and checksums, an escape right before a delimiter, junk with escapes in it;
+    # cut in two at every position and in three around every escape
+    stream = b"\x7d\x11\x13\x00"                                  # junk
+    for n in (0x7D, 0x7E, 0x11, 0x13, 11):   # RX64 frames, the shortest 11 bytes
+        body = bytearray(rng.integers(0x20, 0x60, n, dtype=np.uint8))    # plain runs...
+        body[0] = 0x80
+        for k in rng.choice(np.arange(1, n), 4, replace=False):              # ... and escapes
+            body[k] = (0x7E, 0x7D, 0x11, 0x13)[int(rng.integers(0, 4))]
+        body = bytes(body)
+        stream += XF.encode_frame(body, escaped=True)
+    stream += b"\x7e\x00\x05\x80\x7d\x7e\x00\x02\x80\x01\x7e"  # escape then delimiter; a truncated one
+    stream += XF.encode_frame(bytes([0x80] + [0x7E, 0x7D] * 5), escaped=True)
+    escapes = [k for k in range(len(stream)) if stream[k] == 0x7D]
+    # (every position is 600 requests, too big a batch for MicroPython's heap: the
+    # positions next to an escape, every seventh, and three-piece cuts around escapes)
+    cuts = sorted({c for e in escapes for c in (e, e + 1, e + 2) if 0 < c < len(stream)}
+                  | set(range(1, len(stream), 7)))
+    cuts = [[c] for c in cuts] + [[e, e + 1] for e in escapes[::3]]
+    for cut in cuts:
+        chunks = [stream[a:b] for a, b in zip([0] + cut, cut + [len(stream)])]
+        reqs.append({"op": "xbee_decode", "chunks": [c.hex() for c in chunks], "max_len": 128})
+        expect.append(("decode", xbee_ref(chunks)))
     # 7. an oversize length is dropped without buffering it
     reqs.append({"op": "xbee_decode", "chunks": ["7e0fff" + "00" * 300], "max_len": 128})
     expect.append(("oversize", None))
     return reqs, expect
+
+
+def xbee_ref(chunks):
+    """What drivers.xbee's decoder makes of ``chunks``: frame data and the counters in the
+    onboard decoder's terms (dropped: truncated, oversize, bad checksum; junk: garbage)."""
+    ref = XD.FrameDecoder(escaped=True, max_frame_data=128)
+    frames = []
+    for c in chunks:
+        frames += ref.feed_data(c)
+    st = ref.stats
+    return {"frames": [f.hex() for f in frames], "junk": st.garbage_bytes,
+            "dropped": st.truncated + st.oversize + st.bad_checksum}
 
 
 def run_batch(runtime):
@@ -247,14 +280,15 @@ def test_xbee_decoder_agrees_with_drivers_xbee(runtime):
     n = 0
     for (kind, want), out, req in zip(expect, got, reqs):
         if kind == "decode":
-            assert out["frames"] == want
+            assert out["frames"] == want["frames"], req["chunks"]
+            assert (out["dropped"], out["junk"]) == (want["dropped"], want["junk"]), req["chunks"]
             for fr, rx in zip(out["frames"], out["rx64"]):
                 ref = XF.parse_frame_data(bytes.fromhex(fr))
                 assert rx == [ref.source64, -ref.rssi_dbm, ref.options, ref.payload.hex()]
             n += 1
         elif kind == "oversize":
             assert out["frames"] == [] and out["dropped"] == 1 and out["junk"] == 300
-    assert n == 25
+    assert n > 25 + 100
 
 
 @pytest.mark.parametrize("runtime", RUNTIMES)

@@ -4,8 +4,9 @@ Wire frame: 0x7E | length (u16 big-endian) | frame data | checksum, where
 checksum = 0xFF - (sum(frame data) & 0xFF).  Every byte after the delimiter
 that is 0x7E, 0x7D, 0x11 or 0x13 goes as 0x7D, byte ^ 0x20.
 
-``Decoder.feed(data)`` is a state machine (runs of plain frame data are copied in one
-slice, the rest byte by byte): an unescaped 0x7E
+``Decoder.feed(data)`` is a state machine whose fast paths take whole pieces at once
+(a run of plain frame data in one slice, an escaped pair, a length with no escape
+in it, junk up to the next delimiter), the rest byte by byte: an unescaped 0x7E
 always starts a new frame (a frame cut short by it is dropped and counted),
 frames longer than ``max_len`` and bad checksums are dropped and counted,
 bytes outside any frame are counted as junk.  Buffered bytes never exceed
@@ -86,77 +87,115 @@ class Decoder:
         self._esc = False
         self._need = 0
         self._n = 0
-        self._sum = 0
 
     def feed(self, data):
         if not isinstance(data, bytes):
             data = bytes(data)
+        # the state lives in locals while the bytes are walked, and is put back at the
+        # end (and before on_frame, which sees a decoder between frames)
+        buf = self.buf
+        st = self._state
+        esc = self._esc
+        need = self._need
+        m = self._n
         i = 0
         n = len(data)
         while i < n:
-            if self._state == _DATA and not self._esc:
-                # fast path: a run of frame data with no delimiter and no escape
-                # in it, at most what the frame still needs, copied in one go
-                end = i + self._need - self._n
+            if st == _DATA and not esc:
+                # a run of frame data with no delimiter and no escape in it, at most
+                # what the frame still needs, copied in one slice
+                end = i + need - m
                 if end > n:
                     end = n
-                j = data.find(b"\x7e", i, end)
+                j = data.find(b"\x7d", i, end)
                 if j < 0:
                     j = end
-                k = data.find(b"\x7d", i, j)
+                k = data.find(b"\x7e", i, j)
                 if k >= 0:
                     j = k
                 if j > i:
-                    chunk = data[i:j]
-                    m = self._n
-                    self.buf[m:m + j - i] = chunk
-                    self._n = m + j - i
-                    self._sum += sum(chunk)
-                    if self._n == self._need:
-                        self._state = _CSUM
+                    buf[m:m + j - i] = data[i:j]
+                    m += j - i
                     i = j
+                    if m == need:
+                        st = _CSUM
+                        continue
+                # an escape with its escaped byte here (not a delimiter) is one byte
+                # of data; an escape ending the chunk or followed by a delimiter goes
+                # through the byte-by-byte path below
+                if i + 1 < n and data[i] == ESC and data[i + 1] != START:
+                    buf[m] = data[i + 1] ^ 0x20
+                    m += 1
+                    i += 2
+                    if m == need:
+                        st = _CSUM
                     continue
+                if i >= n:
+                    break
             b = data[i]
             i += 1
             if b == START:
-                if self._state != _WAIT:
+                if st != _WAIT:
                     self.dropped += 1  # cut short by a new delimiter
-                self._state = _LEN_HI
-                self._esc = False
+                esc = False
+                if i + 1 < n:
+                    hi = data[i]
+                    lo = data[i + 1]
+                    if hi != ESC and hi != START and lo != ESC and lo != START:
+                        # the length's two bytes, neither escaped: read at once
+                        i += 2
+                        need = (hi << 8) | lo
+                        if need == 0 or need > self.max_len:
+                            self.dropped += 1
+                            st = _WAIT
+                        else:
+                            m = 0
+                            st = _DATA
+                        continue
+                st = _LEN_HI
                 continue
-            st = self._state
             if st == _WAIT:
-                self.junk += 1
+                # junk: this byte and every one up to the next delimiter
+                k = data.find(b"\x7e", i)
+                if k < 0:
+                    k = n
+                self.junk += 1 + k - i
+                i = k
                 continue
-            if self._esc:
+            if esc:
                 b ^= 0x20
-                self._esc = False
+                esc = False
             elif b == ESC:
-                self._esc = True
+                esc = True
                 continue
             if st == _LEN_HI:
-                self._need = b << 8
-                self._state = _LEN_LO
+                need = b << 8
+                st = _LEN_LO
             elif st == _LEN_LO:
-                need = self._need | b
+                need |= b
                 if need == 0 or need > self.max_len:
                     self.dropped += 1
-                    self._state = _WAIT
+                    st = _WAIT
                 else:
-                    self._need = need
-                    self._n = 0
-                    self._sum = 0
-                    self._state = _DATA
+                    m = 0
+                    st = _DATA
             elif st == _DATA:
-                self.buf[self._n] = b
-                self._n += 1
-                self._sum += b
-                if self._n == self._need:
-                    self._state = _CSUM
+                buf[m] = b
+                m += 1
+                if m == need:
+                    st = _CSUM
             else:  # _CSUM
-                self._state = _WAIT
-                if ((self._sum + b) & 0xFF) == 0xFF:
+                st = _WAIT
+                frame = bytes(buf[:m])
+                if ((sum(frame) + b) & 0xFF) == 0xFF:
                     self.frames += 1
-                    self.on_frame(bytes(self.buf[:self._n]))
+                    self._state = _WAIT
+                    self._esc = False
+                    self._n = m
+                    self.on_frame(frame)
                 else:
                     self.dropped += 1
+        self._state = st
+        self._esc = esc
+        self._need = need
+        self._n = m
