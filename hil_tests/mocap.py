@@ -55,7 +55,7 @@ from collections import deque
 
 import numpy as np
 
-from drivers.mocap.base import Frame, Pose
+from drivers.mocap.base import ColumnFrame, Frame, Pose
 
 from .mocap_faults import active, validate_faults
 
@@ -228,7 +228,8 @@ class VirtualMocap:
             self._emit(numbers[j], times[j], frames[j], *extra[j])
 
     def _rows_python(self, times, t_s, poses, before, draws, stds, offsets):
-        """[(x, y, yaw) per body] per frame in plain floats: cheaper than numpy for a few bodies."""
+        """(xs, ys, yaws) per frame, one value per body, in plain floats: cheaper than numpy
+        for a few bodies."""
         n, now, z_all = self.n, poses.tolist(), draws.tolist()
         if before is not None:
             t0, prev = before[0], before[1].tolist()
@@ -243,7 +244,7 @@ class VirtualMocap:
                 pos_std, yaw_std = stds[j]
             off = offsets[j] if offsets is not None else None
             alpha = (t - t0) / span if before is not None else 0.0
-            rows = []
+            xs, ys, yaws = [], [], []
             for i in range(n):
                 if before is not None:
                     (x0, y0, a0), (dx, dy, da) = prev[i], steps[i]
@@ -255,12 +256,14 @@ class VirtualMocap:
                 yaw += yaw_std[i] * z[2 * n + i]
                 if off is not None and off[i] is not None:
                     x, y, yaw = x + off[i][0], y + off[i][1], yaw + off[i][2]
-                rows.append((x, y, _wrap(yaw)))
-            out.append(rows)
+                xs.append(x)
+                ys.append(y)
+                yaws.append(_wrap(yaw))
+            out.append((xs, ys, yaws))
         return out
 
     def _rows_numpy(self, times, t_s, poses, before, draws, stds, offsets):
-        """The same rows as ``_rows_python`` (same operations in the same order), vectorised."""
+        """The same columns as ``_rows_python`` (same operations in the same order), vectorised."""
         k, n = len(times), self.n
         if before is not None:
             t0, prev = before
@@ -282,7 +285,7 @@ class VirtualMocap:
                 if o is not None:
                     meas[j, i] += o
         meas[:, :, 2] = wrap_angle(meas[:, :, 2])
-        return meas.tolist()
+        return meas.transpose(0, 2, 1).tolist()
 
     def _stds_at(self, t_s):
         """Per-axis position and yaw standard deviations per body at frame time ``t_s``."""
@@ -324,12 +327,12 @@ class VirtualMocap:
                         modes[rb] = f["mode"]
         return modes
 
-    def _poses_with_losses(self, t_s, rows):
+    def _poses_with_losses(self, t_s, cols):
         """The frame's poses when bodies may be lost (held pose, invalid) or absent."""
         lost = self._lost_modes(t_s) if self._lost else {}
         held = self._held
         poses = {}
-        for k, (rb, (x, y, yaw)) in enumerate(zip(self.ids, rows)):
+        for k, (rb, x, y, yaw) in enumerate(zip(self.ids, *cols)):
             if rb in self.undefined:
                 continue
             mode = lost.get(rb)
@@ -345,16 +348,14 @@ class VirtualMocap:
                 poses[rb] = Pose(hx, hy, hyaw, t_s, False)
         return poses
 
-    def _emit(self, number, t_s, rows, z_drop, z_jitter):
-        """One frame's poses (rows: measured (x, y, yaw) per body) into the delivery queue, unless dropped.
+    def _emit(self, number, t_s, cols, z_drop, z_jitter):
+        """One frame's poses (cols: measured xs, ys, yaws, one per body) into the delivery
+        queue, unless dropped.
 
         ``z_drop``, ``z_jitter``: standard normal draws, turned into uniforms when used."""
         self.stats["frames"] += 1
-        if not self._lost and not self.undefined:          # the common case: every body tracked
-            new = tuple.__new__          # Pose(...) without its keyword-taking __new__: a third of the time
-            poses = {rb: new(Pose, (x, y, yaw, t_s, True)) for rb, (x, y, yaw) in zip(self.ids, rows)}
-        else:
-            poses = self._poses_with_losses(t_s, rows)
+        lost = self._lost or self.undefined
+        poses = self._poses_with_losses(t_s, cols) if lost else None
         if self._dropouts and any(active(f, t_s) for f in self._dropouts):
             self.stats["dropped"]["script"] += 1
             return
@@ -366,8 +367,12 @@ class VirtualMocap:
             latency += self.latency_jitter_s * _uniform(z_jitter)
         delivery = max(t_s + latency, self._last_delivery_s)
         self._last_delivery_s = delivery
+        if poses is None:        # the common case, every body tracked: its poses made when read
+            frame = ColumnFrame(number, t_s, (self.ids, *cols), delivery)
+        else:
+            frame = Frame(number, t_s, poses, delivery)
         with self._lock:
-            self._queue.append(Frame(number, t_s, poses, delivery))
+            self._queue.append(frame)
 
     # ------------------------------------------------------------ delivery
 

@@ -30,6 +30,37 @@ class Frame:
     received_s: float = 0.0     # local clock when it arrived, seconds
 
 
+class ColumnFrame(Frame):
+    """A Frame in which every body was tracked, held by column: ``columns`` is
+    ``(rigid_body_ids, xs_m, ys_m, yaws_rad)``, one value per body in each. Its
+    ``poses`` (valid, stamped ``timestamp_s``) are made when first read, so a reader
+    that takes the columns (the radio bridge: one record a frame, by column) never
+    builds the 6,000 Pose tuples a second of 50 bodies at 120 Hz (the HIL's mocap)."""
+
+    def __init__(self, frame_number, timestamp_s, columns, received_s=0.0):
+        for name, value in (("frame_number", frame_number), ("timestamp_s", timestamp_s),
+                            ("received_s", received_s), ("columns", columns), ("_poses", None)):
+            object.__setattr__(self, name, value)
+
+    def __eq__(self, other):        # equal to a Frame of the same poses (dataclass eq is per class)
+        if not isinstance(other, Frame):
+            return NotImplemented
+        return ((self.frame_number, self.timestamp_s, self.poses, self.received_s)
+                == (other.frame_number, other.timestamp_s, other.poses, other.received_s))
+
+    __hash__ = None
+
+    @property
+    def poses(self):
+        poses = self._poses
+        if poses is None:
+            new, t = tuple.__new__, self.timestamp_s    # Pose(...) without its keyword-taking __new__
+            ids, xs, ys, yaws = self.columns
+            poses = {rb: new(Pose, (x, y, yaw, t, True)) for rb, x, y, yaw in zip(ids, xs, ys, yaws)}
+            object.__setattr__(self, "_poses", poses)
+        return poses
+
+
 class MocapSource(ABC):
     """connect(), then poll() frames until close(). Also a context manager."""
 

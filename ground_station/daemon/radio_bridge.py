@@ -34,6 +34,7 @@ the HIL's scripted station) through :meth:`tick`, :meth:`on_pose` and :meth:`on_
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import repeat
 
 from drivers.mavlink import messages as P
 from drivers.mavlink.link import MavlinkEndpoint
@@ -136,6 +137,7 @@ class RadioBridge:
         self.by_body = {b.rigid_body_id: b for b in self.boats.values()}
         self.tasks = {t.name: (i, t.position_m) for i, t in enumerate(mission.tasks)}
         self.poses = {}          # system id -> (x, y, yaw, t_s)
+        self._columns_for = (None, None)   # (body ids, their system ids): _column_boats
         self.bodies_seen = set()
         self.mocap_frame = 0        # the newest mocap frame number taken (the relay's `frame`)
         self.next_pose_s = 0.0
@@ -287,10 +289,22 @@ class RadioBridge:
             self.stats.mocap_frame(frame.frame_number)
             # one record a frame, columns per boat: a pose each would be 6,000
             # records a second for 50 boats at 120 Hz
-            ids, xs, ys, yaws, valids = [], [], [], [], []
             by_body, seen, poses = self.by_body, self.bodies_seen, self.poses
             # (the hook is skipped where no subclass fills it: 6,000 calls a second at 50 boats)
             on_pose = None if type(self).on_pose is RadioBridge.on_pose else self.on_pose
+            cols = getattr(frame, "columns", None)      # a ColumnFrame: every body tracked
+            if cols is not None and on_pose is None:
+                sids = self._column_boats(cols[0])
+                if sids is not None:     # every body is a boat's: the columns are the record's
+                    _ids, xs, ys, yaws = cols
+                    seen.update(_ids)
+                    poses.update(zip(sids, zip(xs, ys, yaws, repeat(now))))
+                    self.mocap_frame = frame.frame_number
+                    self.record.add("/mocap/frame", self.clock.now_us, frame=frame.frame_number,
+                                    stamp_s=frame.timestamp_s, boat=list(sids), x_m=xs, y_m=ys,
+                                    yaw_rad=yaws, valid=[True] * len(sids))
+                    continue
+            ids, xs, ys, yaws, valids = [], [], [], [], []
             for body_id, pose in frame.poses.items():
                 boat = by_body.get(body_id)
                 if boat is None:
@@ -317,6 +331,16 @@ class RadioBridge:
                 self._frame_records.append((self.clock.now_us, fields))   # after the relay
             else:
                 self.record.add("/mocap/frame", self.clock.now_us, **fields)
+
+    def _column_boats(self, body_ids):
+        """The system ids of a ColumnFrame's bodies in its order, or None when one is no
+        boat's (kept for the last tuple of ids asked: the mocap's, every frame)."""
+        if self._columns_for[0] is not body_ids:
+            by_body = self.by_body
+            sids = (tuple(by_body[b].system_id for b in body_ids)
+                    if all(b in by_body for b in body_ids) else None)
+            self._columns_for = (body_ids, sids)
+        return self._columns_for[1]
 
     def _relay(self, now):
         if self.suppress["poses"]:
