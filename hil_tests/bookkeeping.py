@@ -52,19 +52,23 @@ class WorldBookkeeping:
             self.record.add("/boat/state", t_us, boat=self.boats[i].system_id, state=out.state,
                             failsafe=out.failsafe)
 
-    def _motors(self, t_us, pulses, outs, live):
-        """Record each boat's pulse pair when it changes (NaN: no pulse, recorded as null)."""
-        perm = {i: (o.left, o.right) for i, o in zip(live, outs)}
-        rows = pulses.tolist()                  # the same floats as float(pulses[i, k])
+    def _motors(self, t_us, rows, outs, live):
+        """Record each boat's pulse pair when it changes (NaN: no pulse, recorded as null).
+
+        ``rows``: each boat's (left, right) pulse pair, us; ``outs``: the Observations of
+        the boats ``live`` (their commands go with a change)."""
         last = self._last_pulse
-        for i in range(len(self.boats)):
-            new = tuple(rows[i])
+        perm = None
+        for i, new in enumerate(rows):
             old = last.get(i)
             # tuple == is all-equal (a NaN only equal to itself): then pulses_equal is True
             if old is not None and (old == new or pulses_equal(old, new)):
                 continue
-            last[i] = new
-            lp, rp = perm.get(i, (0, 0))
+            last[i] = new = (float(new[0]), float(new[1]))
+            if perm is None:
+                perm = dict(zip(live, outs))
+            o = perm.get(i)
+            lp, rp = (o.left, o.right) if o is not None else (0, 0)
             self.record.add("/boat/motors", t_us, boat=self.boats[i].system_id,
                             left_us=new[0], right_us=new[1], left_permille=int(lp),
                             right_permille=int(rp))

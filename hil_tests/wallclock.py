@@ -404,7 +404,7 @@ class WallClockWorld(WorldBookkeeping):
                 self.record.add("/uart", t1, node=self.boats[i].name, direction="host_tx", data=out.tx)
             pulses[i] = out.pulse_us
             self._boat_state(i, t1, out)
-        self._motors(t1, pulses, outs, live)
+        self._motors(t1, pulses.tolist(), outs, live)
         self.physics.step(self.dt_s, t_us / 1e6, pulses)
         self.mocap.advance(t1 / 1e6, self.physics.hulls.eta)
         self._k += 1

@@ -27,6 +27,7 @@ subsystem never shifts the random draws of another.
 from __future__ import annotations
 
 import math
+from itertools import chain
 
 import numpy as np
 
@@ -335,8 +336,9 @@ class LockstepWorld(WorldBookkeeping):
             rows[i] = out.pulse_us
             if out.state is not None and (out.state, out.failsafe) != states.get(i):
                 self._boat_state(i, t1, out)
-        pulses = np.array(rows, dtype=float)
-        self._motors(t_us, pulses, outs, live)     # they act from the step's start
+        # (one flat pass over the pairs: np.array over 50 tuples costs twice as much)
+        pulses = np.fromiter(chain.from_iterable(rows), float, 2 * len(rows)).reshape(-1, 2)
+        self._motors(t_us, rows, outs, live)     # they act from the step's start
         self.physics.step(self.step_us / 1e6, t_us / 1e6, pulses)
         self.clock.advance(self.step_us)
         eta = self.physics.hulls.eta

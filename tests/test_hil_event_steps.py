@@ -12,8 +12,10 @@ import random
 
 import pytest
 
+from drivers.mavlink import dialect
+
 from ground_station.mission.loader import load_mission
-from hil_tests.agents import inprocess
+from hil_tests.agents import inprocess, permille_to_pulse_us
 from hil_tests.agents.inprocess import HostAgent
 from hil_tests.run import run_mission
 from scenarios import runtimes
@@ -85,12 +87,57 @@ def test_stepping_when_due_gives_the_record_of_stepping_always(monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def boat_rx():
-    """(t_us, bytes) that reached boat1's UART in a real run of the script."""
+def tank_run():
     m = load_mission(TANK)
-    res = run_mission(m, script(m), seed=3, agents="host", duration_s=20.0)
-    return [(t, bytes.fromhex(x["data"])) for t, x in res.record.topic("/uart")
+    return run_mission(m, script(m), seed=3, agents="host", duration_s=20.0)
+
+
+@pytest.fixture(scope="module")
+def boat_rx(tank_run):
+    """(t_us, bytes) that reached boat1's UART in a real run of the script."""
+    return [(t, bytes.fromhex(x["data"])) for t, x in tank_run.record.topic("/uart")
             if x["node"] == "boat1" and x["direction"] == "host_rx"]
+
+
+def test_motor_records_pair_each_pulse_with_its_command(tank_run):
+    """/boat/motors: each pulse pair with the commands of the same boat and side."""
+    rows = [m for _t, m in tank_run.record.topic("/boat/motors") if m["left_us"] is not None]
+    assert len({(m["left_permille"], m["right_permille"]) for m in rows}) > 50
+    for m in rows:
+        assert m["left_us"] == permille_to_pulse_us(m["left_permille"]), m
+        assert m["right_us"] == permille_to_pulse_us(m["right_permille"]), m
+
+
+def test_a_step_reports_the_boat_as_its_pass_left_it(boat_rx):
+    """Every step's Observation is the boat's state, failsafe bits, motors and pins after it,
+    whether the pass made a new one or gave the last one again; among them passes that
+    change the state and nothing else (the first pose ends the pose-lost failsafe with
+    the motors at 0 and nothing sent)."""
+    agent = HostAgent(1)
+    agent.start()
+    boat, k, prev, state_only = agent.boat, 0, None, 0
+    for t_ms in range(10, boat_rx[-1][0] // 1000 + 5000, 10):
+        chunk = b""
+        while k < len(boat_rx) and boat_rx[k][0] // 1000 <= t_ms:
+            chunk += boat_rx[k][1]
+            k += 1
+        out = agent.step(10, chunk)
+        pins = tuple(p.pulse_ns() / 1000.0 for p in (agent.left, agent.right))
+        assert (out.state, out.failsafe, out.left, out.right, out.pulse_us) == (
+            boat.state(), boat.failsafe, agent.left.value, agent.right.value, pins), t_ms
+        now = (out.state, out.failsafe, out.left, out.right)
+        state_only += prev is not None and now[:2] != prev[:2] and now[2:] == prev[2:] and not out.tx
+        prev = now
+    assert state_only >= 2
+    # a state that changes alone (failsafe bits, motors, bytes out all as before)
+    while not agent.step(10, b"\x00").tx:
+        pass                                         # a telemetry pass: the next is 1 s away
+    before = agent.step(10, b"\x00")
+    boat.estop = True
+    out = agent.step(10, b"\x00")                  # a junk byte: the pass runs
+    assert not out.tx and (out.failsafe, out.left, out.right) == (
+        before.failsafe, before.left, before.right)
+    assert out.state == boat.state() == dialect().FLOTILLA_BOAT_STATE_ESTOP != before.state
 
 
 @pytest.mark.parametrize("any_one", [False, True])

@@ -121,12 +121,17 @@ class HostAgent(Agent):
         boat.step()
         left, right = self.left, self.right
         pl, pr = left.pulse_ns(), right.pulse_ns()
-        out = Observation(self.uart.take_tx(), left.value, right.value, boat.state(), boat.failsafe,
-                          (NAN if pl < 0 else pl / 1000.0, NAN if pr < 0 else pr / 1000.0))
-        self._pending = out
+        tx, lv, rv, st, fs = self.uart.take_tx(), left.value, right.value, boat.state(), boat.failsafe
+        pulse = (NAN if pl < 0 else pl / 1000.0, NAN if pr < 0 else pr / 1000.0)
+        last = self._idle
         self._idle_ms = None
-        self._idle = out if not out.tx else Observation(b"", out.left, out.right, out.state,
-                                                        out.failsafe, out.pulse_us)
+        if (not tx and last is not None and last.left == lv and last.right == rv and last.state == st
+                and last.failsafe == fs and last.pulse_us == pulse):
+            self._pending = last    # what the last pass said (most passes with bytes): no new object
+            return
+        out = Observation(tx, lv, rv, st, fs, pulse)
+        self._pending = out
+        self._idle = out if not tx else Observation(b"", lv, rv, st, fs, pulse)
 
     def finish_step(self):
         out, self._pending = self._pending, None

@@ -37,6 +37,8 @@ class HostUart:
         self.rx.extend(data)
 
     def take_tx(self):
+        if not self.tx:
+            return b""
         data = bytes(self.tx)
         self.tx = bytearray()
         return data

@@ -24,7 +24,12 @@ def ticks_add(ticks, delta):
 
 
 def ticks_diff(end, start):
-    return ((end - start + _HALF) & _MASK) - _HALF
+    # ((end - start + _HALF) & _MASK) - _HALF with the constants written out: the HIL's
+    # host boats call it some 16,000 times a simulated second at 50 boats
+    return ((end - start + 0x20000000) & 0x3FFFFFFF) - 0x20000000
+
+
+assert (_HALF, _MASK) == (0x20000000, 0x3FFFFFFF)
 
 
 def install():
