@@ -30,27 +30,15 @@ _DATA = const(3)
 _CSUM = const(4)
 
 
-def _escape_into(out, b):
-    if b == START or b == ESC or b == XON or b == XOFF:
-        out.append(ESC)
-        out.append(b ^ 0x20)
-    else:
-        out.append(b)
-
-
 def encode(frame_data):
     """API mode 2 wire bytes for one frame (frame data starts with the type byte)."""
     n = len(frame_data)
-    out = bytearray()
-    out.append(START)
-    _escape_into(out, (n >> 8) & 0xFF)
-    _escape_into(out, n & 0xFF)
-    s = 0
-    for b in frame_data:
-        s += b
-        _escape_into(out, b)
-    _escape_into(out, 0xFF - (s & 0xFF))
-    return bytes(out)
+    raw = (bytes(((n >> 8) & 0xFF, n & 0xFF)) + bytes(frame_data)
+           + bytes((0xFF - (sum(frame_data) & 0xFF),)))
+    # every special byte after the delimiter escaped, 0x7D first: the escapes put in
+    # are then left alone (the bytes after them, 0x5D 0x5E 0x31 0x33, are plain)
+    raw = raw.replace(b"\x7d", b"\x7d\x5d").replace(b"\x7e", b"\x7d\x5e")
+    return b"\x7e" + raw.replace(b"\x11", b"\x7d\x31").replace(b"\x13", b"\x7d\x33")
 
 
 def tx64(dest64, payload, frame_id=0, options=0):
