@@ -133,6 +133,7 @@ class VirtualMocap:
         self.pos_std = _per_body(ids, noise_position_m, "noise_position_m")
         self.yaw_std = _per_body(ids, noise_yaw_rad, "noise_yaw_rad")
         self._base_stds = (self.pos_std.tolist(), self.yaw_std.tolist())
+        self._std_xy_yaw = np.stack([self.pos_std, self.pos_std, self.yaw_std])
         self.latency_s = float(latency_s)
         self.latency_jitter_s = float(latency_jitter_s)
         self.dropout_prob = float(dropout_prob)
@@ -263,29 +264,29 @@ class VirtualMocap:
         return out
 
     def _rows_numpy(self, times, t_s, poses, before, draws, stds, offsets):
-        """The same columns as ``_rows_python`` (same operations in the same order), vectorised."""
+        """The same columns as ``_rows_python`` (same operations in the same order), vectorised
+        in the frames' own layout: (frame, axis x/y/yaw, body)."""
         k, n = len(times), self.n
         if before is not None:
             t0, prev = before
-            step = poses - prev
-            step[:, 2] = wrap_angle(step[:, 2])
+            step = (poses - prev).T
+            step[2] = wrap_angle(step[2])
             alpha = (np.array(times) - t0) / (t_s - t0)
-            meas = prev[None] + alpha[:, None, None] * step[None]
+            meas = prev.T[None] + alpha[:, None, None] * step[None]
         else:
-            meas = np.broadcast_to(poses, (k, n, 3)).copy()
+            meas = np.broadcast_to(poses.T, (k, 3, n)).copy()
         if stds is None:
-            pos_std, yaw_std = self.pos_std, self.yaw_std
+            std = self._std_xy_yaw                   # (3, n): x, y, yaw per body
         else:
-            pos_std, yaw_std = np.array([s[0] for s in stds]), np.array([s[1] for s in stds])
-        meas[:, :, 0] += pos_std * draws[:, 0:n]
-        meas[:, :, 1] += pos_std * draws[:, n:2 * n]
-        meas[:, :, 2] += yaw_std * draws[:, 2 * n:3 * n]
+            pos = np.array([s[0] for s in stds])
+            std = np.stack([pos, pos, np.array([s[1] for s in stds])], axis=1)
+        meas += std * draws[:, :3 * n].reshape(k, 3, n)
         for j, off in enumerate(offsets or ()):
             for i, o in enumerate(off or ()):
                 if o is not None:
-                    meas[j, i] += o
-        meas[:, :, 2] = wrap_angle(meas[:, :, 2])
-        return meas.transpose(0, 2, 1).tolist()
+                    meas[j, :, i] += o
+        meas[:, 2] = wrap_angle(meas[:, 2])
+        return meas.tolist()
 
     def _stds_at(self, t_s):
         """Per-axis position and yaw standard deviations per body at frame time ``t_s``."""
