@@ -322,8 +322,9 @@ class LockstepWorld(WorldBookkeeping):
         rows = [_NO_PULSE] * len(agents)
         add, boats, states, last = self.record.add, self.boats, self._states, self._last_out
         for i, rx, out in zip(live, rxs, outs):
-            if out is last[i] and not rx:
-                rows[i] = out.pulse_us      # a skipped pass (host agent): nothing new to see
+            seen = out is last[i]           # a skipped pass, or one that said what the last did
+            if seen and not rx:
+                rows[i] = out.pulse_us      # (host agent): nothing new to see
                 continue
             last[i] = out
             if rx:
@@ -334,8 +335,8 @@ class LockstepWorld(WorldBookkeeping):
                 modules[i].host_write(tw, out.tx)
                 add("/uart", tw, node=boats[i].name, direction="host_tx", data=out.tx.hex())
             rows[i] = out.pulse_us
-            if out.state is not None and (out.state, out.failsafe) != states.get(i):
-                self._boat_state(i, t1, out)
+            if not seen and out.state is not None and (out.state, out.failsafe) != states.get(i):
+                self._boat_state(i, t1, out)    # (an Observation seen before had its state looked at)
         # (one flat pass over the pairs: np.array over 50 tuples costs twice as much)
         pulses = np.fromiter(chain.from_iterable(rows), float, 2 * len(rows)).reshape(-1, 2)
         self._motors(t_us, rows, outs, live)     # they act from the step's start

@@ -315,7 +315,8 @@ class LockstepModule:
             self._seen[sender.address64] = j.serial
         self.mac["received"] += 1
         # the host bytes depend on this module only through AP, the module type and RSSI
-        key = (core.api_mode, core.module, self.rssi_dbm)
+        # (AP as set, its bytes: the api_mode property's source, read without the call)
+        key = (core.settings["AP"], core.module, self.rssi_dbm)
         data = heard.host_bytes.get(key)
         if data is None:
             data = heard.host_bytes[key] = core.rx_to_host(
