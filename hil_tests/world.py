@@ -255,6 +255,7 @@ class LockstepWorld(WorldBookkeeping):
                 my16=real.get("my16", 0xFFFE), channel=real.get("channel", own["channel"]),
                 pan_id=real.get("pan_id", 0x3332)))
         self.kinds = kinds
+        self._inproc = [k == "host" for k in kinds]     # stepped in one call (no child to wait for)
         self._clock_rate = [1.0 + ppm * 1e-6 for ppm in self.clock_ppm]    # boat ms per world ms
 
         # boats' real code
@@ -303,8 +304,9 @@ class LockstepWorld(WorldBookkeeping):
         t1 = t_us + self.step_us
         self._faults(t_us)
         self.air.advance(t_us)
-        live, rxs = [], []
+        live, rxs, outs, waiting = [], [], [], []
         agents, modules, powered = self.agents, self.modules, self.powered
+        inproc = self._inproc
         boot_us, rate, local_ms = self.boot_us, self._clock_rate, self._local_ms
         for i in range(len(agents)):
             if not powered[i] or t1 <= boot_us[i]:
@@ -314,11 +316,17 @@ class LockstepWorld(WorldBookkeeping):
             if local <= local_ms[i]:
                 continue            # switched on less than a millisecond ago
             rx = modules[i].host_read(t_us)
-            agents[i].send_step(local - local_ms[i], rx)
+            if inproc[i]:
+                outs.append(agents[i].step(local - local_ms[i], rx))
+            else:                   # a child process: its reply is read once all are asked
+                agents[i].send_step(local - local_ms[i], rx)
+                waiting.append(len(outs))
+                outs.append(None)
             local_ms[i] = local
             live.append(i)
             rxs.append(rx)
-        outs = [agents[i].finish_step() for i in live]
+        for k in waiting:
+            outs[k] = agents[live[k]].finish_step()
         rows = [_NO_PULSE] * len(agents)
         add, boats, states, last = self.record.add, self.boats, self._states, self._last_out
         for i, rx, out in zip(live, rxs, outs):

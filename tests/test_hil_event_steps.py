@@ -53,19 +53,19 @@ def loop_passes(monkeypatch):
 
 def counted_run(monkeypatch, every_pass):
     """The scripted tank run, with the passes the boats' loops ran counted, and the steps."""
-    init, send = HostAgent.__init__, HostAgent.send_step
+    init, send = HostAgent.__init__, HostAgent.step
     steps = []
 
     def patched_init(self, *a, **kw):
         init(self, *a, **kw)
         self.every_pass = every_pass
 
-    def counting_send(self, dt_ms, rx):
+    def counting_send(self, dt_ms, rx):        # (send_step goes through step too)
         steps.append(dt_ms)
-        send(self, dt_ms, rx)
+        return send(self, dt_ms, rx)
 
     monkeypatch.setattr(inprocess.HostAgent, "__init__", patched_init)
-    monkeypatch.setattr(inprocess.HostAgent, "send_step", counting_send)
+    monkeypatch.setattr(inprocess.HostAgent, "step", counting_send)
     passes = loop_passes(monkeypatch)
     m = load_mission(TANK)
     res = run_mission(m, script(m), seed=7, agents="host", duration_s=30.0)

@@ -97,6 +97,11 @@ class HostAgent(Agent):
                 "period": period, "maxsize_bits": 64 if sys.maxsize > (1 << 32) else 32}
 
     def send_step(self, dt_ms, rx):
+        self._pending = self.step(dt_ms, rx)
+
+    def step(self, dt_ms, rx):
+        """``send_step`` and ``finish_step`` in one call: in this process nothing runs in
+        parallel, so the world steps a host agent this way (one call a boat a step less)."""
         boat = self.boat
         if boat is None:
             raise AgentError("host agent: step before start()")
@@ -112,8 +117,7 @@ class HostAgent(Agent):
                 # at most) and nothing is due: the pass would change nothing the world
                 # sees; the clock catches up at the next pass (ticks_add of the sum)
                 self._owed_ms = owed
-                self._pending = self._idle
-                return
+                return self._idle
         self._owed_ms = 0
         self.clock.advance(owed)
         if rx:
@@ -127,11 +131,10 @@ class HostAgent(Agent):
         self._idle_ms = None
         if (not tx and last is not None and last.left == lv and last.right == rv and last.state == st
                 and last.failsafe == fs and last.pulse_us == pulse):
-            self._pending = last    # what the last pass said (most passes with bytes): no new object
-            return
+            return last             # what the last pass said (most passes with bytes): no new object
         out = Observation(tx, lv, rv, st, fs, pulse)
-        self._pending = out
         self._idle = out if not tx else Observation(b"", lv, rv, st, fs, pulse)
+        return out
 
     def finish_step(self):
         out, self._pending = self._pending, None
