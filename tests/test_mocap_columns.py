@@ -54,16 +54,13 @@ def test_bridge_records_columns_as_it_records_poses(mission, seconds, monkeypatc
     assert got == want
 
 
-def test_a_body_that_is_no_boat_takes_the_pose_path(monkeypatch):
-    """A ColumnFrame with a body the mission has no boat for: the bridge reads its poses,
-    records the boats' and leaves the stranger out, as for any frame."""
+@pytest.mark.parametrize("relay_on_frame", [False, True])
+@pytest.mark.parametrize("stranger", [False, True])
+def test_bridge_takes_a_column_frame_as_the_pose_frame(relay_on_frame, stranger):
+    """One frame to a station's bridge by column and as Poses: the same record (now, or
+    with relay_on_frame after the relay), poses and bodies seen; with a body that is no
+    boat's (99) the bridge reads the poses and leaves the stranger out, as for any frame."""
     from ground_station.recorder import Record
-
-    class Clock:
-        now_us = 1_000_000
-
-        def monotonic(self):
-            return 1.0
 
     class Source:
         def __init__(self, frames):
@@ -73,22 +70,22 @@ def test_a_body_that_is_no_boat_takes_the_pose_path(monkeypatch):
             return self.frames.pop(0) if self.frames else None
 
     mission = load_mission("config/missions/tank_experiment.yaml")
-    bodies = [b.rigid_body_id for b in mission.boats]
-    ids = (99,) + tuple(bodies)
-    cols = (ids, [0.5 * k for k in range(len(ids))], [1.0] * len(ids), [0.0] * len(ids))
-    recs = []
-    for frame in (ColumnFrame(1, 0.5, cols, 0.5), Frame(1, 0.5, dict(ColumnFrame(1, 0.5, cols, 0.5).poses), 0.5)):
-        bridge = RadioBridge.__new__(RadioBridge)
-        bridge.mocap, bridge.clock, bridge.record = Source([frame]), Clock(), Record()
-        bridge.by_body = {b.rigid_body_id: b for b in mission.boats}
-        bridge.bodies_seen, bridge.poses, bridge._columns_for = set(), {}, (None, None)
-
-        class Stats:
-            def mocap_frame(self, n):
-                pass
-        bridge.stats = Stats()
-        assert bridge._mocap(1.0) == 1
-        recs.append((bridge.record.entries, bridge.poses, bridge.bodies_seen))
-    assert recs[0] == recs[1]
-    (_, _, fields), = recs[0][0]
-    assert fields["boat"] == [b.system_id for b in mission.boats] and 99 not in recs[0][2]
+    bodies = tuple(b.rigid_body_id for b in mission.boats)
+    ids = (99,) + bodies if stranger else bodies
+    cols = (ids, [0.5 * k for k in range(len(ids))], [1.0] * len(ids), [0.25] * len(ids))
+    column = ColumnFrame(1, 0.5, cols, 0.5)
+    plain = Frame(1, 0.5, dict(ColumnFrame(1, 0.5, cols, 0.5).poses), 0.5)
+    got = []
+    with LockstepWorld(mission, seed=1, agents="host") as world:
+        st = world.station
+        st.relay_on_frame = relay_on_frame
+        for frame in (column, plain):
+            st.mocap, st.record, st.poses, st.bodies_seen = Source([frame]), Record(), {}, set()
+            st._frame_records = []
+            assert st._mocap(1.0) == 1
+            got.append((st.record.entries, list(st._frame_records), st.poses, st.bodies_seen))
+    assert got[0] == got[1]
+    entries, deferred, poses, seen = got[0]
+    (fields,) = [f for _t, f in deferred] if relay_on_frame else [f for _tp, _t, f in entries]
+    assert fields["boat"] == [b.system_id for b in mission.boats] and fields["valid"] == [True] * 4
+    assert set(poses) == set(fields["boat"]) and seen == set(bodies) and 99 not in seen

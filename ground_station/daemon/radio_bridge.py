@@ -295,14 +295,14 @@ class RadioBridge:
             cols = getattr(frame, "columns", None)      # a ColumnFrame: every body tracked
             if cols is not None and on_pose is None:
                 sids = self._column_boats(cols[0])
-                if sids is not None:     # every body is a boat's: the columns are the record's
+                if sids:                 # every body is a boat's: the columns are the record's
                     _ids, xs, ys, yaws = cols
                     seen.update(_ids)
                     poses.update(zip(sids, zip(xs, ys, yaws, repeat(now))))
                     self.mocap_frame = frame.frame_number
-                    self.record.add("/mocap/frame", self.clock.now_us, frame=frame.frame_number,
-                                    stamp_s=frame.timestamp_s, boat=list(sids), x_m=xs, y_m=ys,
-                                    yaw_rad=yaws, valid=[True] * len(sids))
+                    self._frame_record({"frame": frame.frame_number, "stamp_s": frame.timestamp_s,
+                                        "boat": list(sids), "x_m": xs, "y_m": ys, "yaw_rad": yaws,
+                                        "valid": [True] * len(sids)})
                     continue
             ids, xs, ys, yaws, valids = [], [], [], [], []
             for body_id, pose in frame.poses.items():
@@ -325,12 +325,15 @@ class RadioBridge:
             self.mocap_frame = frame.frame_number
             if not ids:
                 continue
-            fields = {"frame": frame.frame_number, "stamp_s": frame.timestamp_s, "boat": ids,
-                      "x_m": xs, "y_m": ys, "yaw_rad": yaws, "valid": valids}
-            if self.relay_on_frame:
-                self._frame_records.append((self.clock.now_us, fields))   # after the relay
-            else:
-                self.record.add("/mocap/frame", self.clock.now_us, **fields)
+            self._frame_record({"frame": frame.frame_number, "stamp_s": frame.timestamp_s,
+                                "boat": ids, "x_m": xs, "y_m": ys, "yaw_rad": yaws, "valid": valids})
+
+    def _frame_record(self, fields):
+        """A frame's ``/mocap/frame`` record: now, or (relay_on_frame) after the relay."""
+        if self.relay_on_frame:
+            self._frame_records.append((self.clock.now_us, fields))
+        else:
+            self.record.add("/mocap/frame", self.clock.now_us, **fields)
 
     def _column_boats(self, body_ids):
         """The system ids of a ColumnFrame's bodies in its order, or None when one is no
