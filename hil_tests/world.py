@@ -27,6 +27,7 @@ subsystem never shifts the random draws of another.
 from __future__ import annotations
 
 import math
+from itertools import chain
 
 import numpy as np
 
@@ -254,6 +255,7 @@ class LockstepWorld(WorldBookkeeping):
                 my16=real.get("my16", 0xFFFE), channel=real.get("channel", own["channel"]),
                 pan_id=real.get("pan_id", 0x3332)))
         self.kinds = kinds
+        self._inproc = [k == "host" for k in kinds]     # stepped in one call (no child to wait for)
         self._clock_rate = [1.0 + ppm * 1e-6 for ppm in self.clock_ppm]    # boat ms per world ms
 
         # boats' real code
@@ -302,8 +304,9 @@ class LockstepWorld(WorldBookkeeping):
         t1 = t_us + self.step_us
         self._faults(t_us)
         self.air.advance(t_us)
-        live, rxs = [], []
+        live, rxs, outs, waiting = [], [], [], []
         agents, modules, powered = self.agents, self.modules, self.powered
+        inproc = self._inproc
         boot_us, rate, local_ms = self.boot_us, self._clock_rate, self._local_ms
         for i in range(len(agents)):
             if not powered[i] or t1 <= boot_us[i]:
@@ -313,16 +316,23 @@ class LockstepWorld(WorldBookkeeping):
             if local <= local_ms[i]:
                 continue            # switched on less than a millisecond ago
             rx = modules[i].host_read(t_us)
-            agents[i].send_step(local - local_ms[i], rx)
+            if inproc[i]:
+                outs.append(agents[i].step(local - local_ms[i], rx))
+            else:                   # a child process: its reply is read once all are asked
+                agents[i].send_step(local - local_ms[i], rx)
+                waiting.append(len(outs))
+                outs.append(None)
             local_ms[i] = local
             live.append(i)
             rxs.append(rx)
-        outs = [agents[i].finish_step() for i in live]
+        for k in waiting:
+            outs[k] = agents[live[k]].finish_step()
         rows = [_NO_PULSE] * len(agents)
         add, boats, states, last = self.record.add, self.boats, self._states, self._last_out
         for i, rx, out in zip(live, rxs, outs):
-            if out is last[i] and not rx:
-                rows[i] = out.pulse_us      # a skipped pass (host agent): nothing new to see
+            seen = out is last[i]           # a skipped pass, or one that said what the last did
+            if seen and not rx:
+                rows[i] = out.pulse_us      # (host agent): nothing new to see
                 continue
             last[i] = out
             if rx:
@@ -333,10 +343,11 @@ class LockstepWorld(WorldBookkeeping):
                 modules[i].host_write(tw, out.tx)
                 add("/uart", tw, node=boats[i].name, direction="host_tx", data=out.tx.hex())
             rows[i] = out.pulse_us
-            if out.state is not None and (out.state, out.failsafe) != states.get(i):
-                self._boat_state(i, t1, out)
-        pulses = np.array(rows, dtype=float)
-        self._motors(t_us, pulses, outs, live)     # they act from the step's start
+            if not seen and out.state is not None and (out.state, out.failsafe) != states.get(i):
+                self._boat_state(i, t1, out)    # (an Observation seen before had its state looked at)
+        # (one flat pass over the pairs: np.array over 50 tuples costs twice as much)
+        pulses = np.fromiter(chain.from_iterable(rows), float, 2 * len(rows)).reshape(-1, 2)
+        self._motors(t_us, rows, outs, live)     # they act from the step's start
         self.physics.step(self.step_us / 1e6, t_us / 1e6, pulses)
         self.clock.advance(self.step_us)
         eta = self.physics.hulls.eta
