@@ -56,8 +56,9 @@ def _original_def(src_funcs, mangled):
 
 
 def _body_lines(text, node):
+    """The function's lines, its name taken out of the def line (the mutant's name differs)."""
     lines = text.splitlines()[node.lineno - 1:node.end_lineno]
-    return lines[1:]          # without the def line (the mutant's name differs)
+    return [lines[0].replace(node.name, "NAME", 1)] + lines[1:]
 
 
 def survivors_of(path, keys, mutants_dir):
@@ -79,7 +80,7 @@ def survivors_of(path, keys, mutants_dir):
         idx = next((n for n, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
         before = a[idx].strip() if idx < len(a) else ""
         after = b[idx].strip() if idx < len(b) else "(line removed)"
-        out.append((key, src.lineno + 1 + idx, before, after))
+        out.append((key, src.lineno + idx, before.replace("NAME", src.name), after.replace("NAME", src.name)))
     return out
 
 
@@ -100,7 +101,12 @@ def main(argv=None):
             if not meta.is_file():
                 print(f"mutation: {meta}: missing (run mutmut first)", file=sys.stderr)
                 return 2
-            codes = json.loads(meta.read_text())["exit_code_by_key"]
+            try:
+                codes = json.loads(meta.read_text())["exit_code_by_key"]
+            except ValueError:
+                if not args.partial:
+                    raise
+                continue          # being written by the run under way
             pending = [k for k, c in codes.items() if c is None]
             if pending and not args.partial:
                 print(f"mutation: {path}: {len(pending)} mutants not run (e.g. {pending[0]})", file=sys.stderr)

@@ -217,3 +217,33 @@ def test_seeded_runs_give_the_pinned_decisions(tank):
     cases = [(f"{name} #{k}", d) for name, ds in runs for k, d in enumerate(ds)]
     assert all(len(ds) >= 4 for _, ds in runs), [len(ds) for _, ds in runs]
     check("allocator_decisions", cases + [(f"{name} count", str(len(ds))) for name, ds in runs])
+
+
+def test_transit_aware_draws_only_settled_boats_at_a_mixed_task(tank):
+    # task 1 holds two settled boats (2, 3) and boat 0, commanded there and still in transit
+    for seed in range(40):
+        fleet = placed(tank, [0, 0, 1, 1])
+        fleet.command_sent(0, 1, 0.0)
+        alloc = Allocator(tank, fleet, np.random.default_rng(seed), transit_aware=True)
+        while True:
+            (d,) = alloc.advance(alloc.next_event_s)
+            if d.src == 1:
+                break
+        assert d.boat_index in (2, 3), (seed, d)
+
+
+def test_a_decision_is_journalled_as_the_allocators(tank):
+    fleet = placed(tank, [0, 0, 1, 3])
+    heard = []
+    fleet.journal = lambda by, t_s, *rest: heard.append(by)
+    alloc = Allocator(tank, fleet, np.random.default_rng(2))
+    (d,) = alloc.advance(alloc.next_event_s)
+    assert heard == ["decision"]
+
+
+def test_integer_gains_still_give_float_rates():
+    er = EdgeRates([[-1, 2], [1, -2]], [[0, 0], [0, 0]], [(0, 1)])
+    assert er.k_ji.dtype == np.float64 and er.b.dtype == np.float64 and er.jumps.dtype == np.int64
+    assert er.rates([3, 1]).tolist() == [3.0, 2.0]
+    half = EdgeRates([[-1, 2], [1, -2]], [[0, 0.5], [0.5, 0]], [(0, 1)])
+    assert half.b.tolist() == [0.5] and half.rates([1, 1]).tolist() == [0.5, 1.5]

@@ -146,3 +146,15 @@ def test_configuration_error_messages():
     for sysid, compid, link in ((0, 0, 0), (255, 255, 255)):
         ep = MavlinkEndpoint(sysid, compid, KEY, link_id=link, clock=_clock())
         assert ep.encode(M.gcs_heartbeat())[-13] == link
+
+
+def test_signing_timestamps_follow_the_clock():
+    now = [T0]
+    tx = MavlinkEndpoint(255, 190, KEY, clock=lambda: now[0])
+    first = int.from_bytes(tx.encode(M.gcs_heartbeat())[-12:-6], "little")
+    now[0] = T0 + 10.0
+    second = int.from_bytes(tx.encode(M.gcs_heartbeat())[-12:-6], "little")
+    assert first == signing_timestamp(T0) and second == signing_timestamp(T0 + 10.0)
+    with pytest.raises(LinkError, match=r"^system/component id out of 0..255: 1/256$"):
+        MavlinkEndpoint(1, 256)
+    assert MavlinkEndpoint(255, 255).component_id == 255

@@ -103,3 +103,39 @@ def test_stats_sum_and_dict():
     assert s.dropped() == 54321
     assert s.as_dict() == {"frames": 100, "garbage_bytes": 1, "bad_checksum": 20, "oversize": 300,
                            "truncated": 4000, "malformed": 50000}
+
+
+def test_long_frames_and_plain_bytes_behind_them():
+    # lengths of 256 and more use the length field's high byte; garbage without 0x7E follows
+    for n in (256, 300):
+        data = bytes([0x90]) + bytes(range(1, 12)) + bytes((k % 100) + 0x20 for k in range(n - 12))
+        for escaped in (True, False):
+            wire = fr.encode_frame(data, escaped) + b"\x01\x02\x03"
+            for step in (len(wire), 1, 7):
+                dec = FrameDecoder(escaped=escaped)
+                got = [f for k in range(0, len(wire), step) for f in dec.feed_data(wire[k:k + step])]
+                assert got == [data], (n, escaped, step)
+                assert dec.stats.garbage_bytes == 3 and dec.buffered == 0
+
+
+def test_an_escaped_checksum_completes_the_frame():
+    for special in (0x7E, 0x7D, 0x11, 0x13):
+        data = bytes([0x8A, (0xFF - special - 0x8A) & 0xFF])
+        assert fr.checksum(data) == special
+        wire = fr.encode_frame(data, escaped=True)
+        assert wire[-2:] == bytes([0x7D, special ^ 0x20])
+        for step in (len(wire), 1):
+            dec = FrameDecoder(escaped=True)
+            got = [f for k in range(0, len(wire), step) for f in dec.feed_data(wire[k:k + step])]
+            assert got == [data] and dec.buffered == 0
+
+
+def test_counters_add_up_over_many_drops():
+    for escaped in (True, False):
+        good = fr.encode_frame(FRAMES[1], escaped)
+        bad_sum = good[:-1] + bytes([good[-1] ^ 0x01])
+        short = fr.encode_frame(FRAMES[2], escaped)
+        dec = FrameDecoder(escaped=escaped)
+        got = dec.feed(bad_sum + short + bad_sum + short + good + short)
+        assert len(got) == 1
+        assert (dec.stats.bad_checksum, dec.stats.malformed, dec.stats.frames) == (2, 3, 1)

@@ -88,37 +88,39 @@ def test_rssi_field_error_says_minus_dbm():
             builder(*args, rssi_dbm=-256)
 
 
-# Every builder with its defaults, as bytes (the defaults are part of the contract).
+# Every builder with its defaults, as bytes (the defaults are part of the contract). Built
+# inside the tests, not at import, so that a changed builder is what the test sees.
 DEFAULT_LAYOUTS = [
-    (fr.tx64_request(0x21, A64, b"\xAA"), "00" "21" + A64_HEX + "00" "AA"),
-    (fr.tx16_request(0x21, 0xBEEF, b"\xAA"), "01" "21" "BEEF" "00" "AA"),
-    (fr.tx_request(0x21, A64, b"\xAA"), "10" "21" + A64_HEX + "FFFE" "00" "00" "AA"),
-    (fr.tx_request(0x21, A64, b"\xAA", 0x1234, 5, 6), "10" "21" + A64_HEX + "1234" "05" "06" "AA"),
-    (fr.at_command(0x21, "NI"), "08" "21" "4E49"),
-    (fr.at_command(0x21, b"NI", b"\x01\x02"), "08" "21" "4E49" "0102"),
-    (fr.at_response(0x21, "NI"), "88" "21" "4E49" "00"),
-    (fr.at_response(0x21, "NI", 3, b"\x09"), "88" "21" "4E49" "03" "09"),
-    (fr.rx_packet(A64, b"\xAA"), "90" + A64_HEX + "FFFE" "00" "AA"),
-    (fr.rx_packet(A64, b"\xAA", 0x1234, 2), "90" + A64_HEX + "1234" "02" "AA"),
-    (fr.rx64_packet(A64, b"\xAA"), "80" + A64_HEX + "28" "00" "AA"),
-    (fr.rx64_packet(A64, b"\xAA", -77, 4), "80" + A64_HEX + "4D" "04" "AA"),
-    (fr.rx16_packet(0xBEEF, b"\xAA"), "81" "BEEF" "28" "00" "AA"),
-    (fr.rx16_packet(0xBEEF, b"\xAA", -77, 4), "81" "BEEF" "4D" "04" "AA"),
-    (fr.tx_status_802(0x21), "89" "21" "00"),
-    (fr.tx_status_802(0x21, 2), "89" "21" "02"),
-    (fr.tx_status(0x21), "8B" "21" "FFFE" "00" "00" "00"),
-    (fr.tx_status(0x21, 0x1234, 1, 2, 3), "8B" "21" "1234" "01" "02" "03"),
-    (fr.modem_status(6), "8A" "06"),
+    (lambda: fr.tx64_request(0x21, A64, b"\xAA"), "00" "21" + A64_HEX + "00" "AA"),
+    (lambda: fr.tx16_request(0x21, 0xBEEF, b"\xAA"), "01" "21" "BEEF" "00" "AA"),
+    (lambda: fr.tx_request(0x21, A64, b"\xAA"), "10" "21" + A64_HEX + "FFFE" "00" "00" "AA"),
+    (lambda: fr.tx_request(0x21, A64, b"\xAA", 0x1234, 5, 6), "10" "21" + A64_HEX + "1234" "05" "06" "AA"),
+    (lambda: fr.at_command(0x21, "NI"), "08" "21" "4E49"),
+    (lambda: fr.at_command(0x21, b"NI", b"\x01\x02"), "08" "21" "4E49" "0102"),
+    (lambda: fr.at_response(0x21, "NI"), "88" "21" "4E49" "00"),
+    (lambda: fr.at_response(0x21, "NI", 3, b"\x09"), "88" "21" "4E49" "03" "09"),
+    (lambda: fr.rx_packet(A64, b"\xAA"), "90" + A64_HEX + "FFFE" "00" "AA"),
+    (lambda: fr.rx_packet(A64, b"\xAA", 0x1234, 2), "90" + A64_HEX + "1234" "02" "AA"),
+    (lambda: fr.rx64_packet(A64, b"\xAA"), "80" + A64_HEX + "28" "00" "AA"),
+    (lambda: fr.rx64_packet(A64, b"\xAA", -77, 4), "80" + A64_HEX + "4D" "04" "AA"),
+    (lambda: fr.rx16_packet(0xBEEF, b"\xAA"), "81" "BEEF" "28" "00" "AA"),
+    (lambda: fr.rx16_packet(0xBEEF, b"\xAA", -77, 4), "81" "BEEF" "4D" "04" "AA"),
+    (lambda: fr.tx_status_802(0x21), "89" "21" "00"),
+    (lambda: fr.tx_status_802(0x21, 2), "89" "21" "02"),
+    (lambda: fr.tx_status(0x21), "8B" "21" "FFFE" "00" "00" "00"),
+    (lambda: fr.tx_status(0x21, 0x1234, 1, 2, 3), "8B" "21" "1234" "01" "02" "03"),
+    (lambda: fr.modem_status(6), "8A" "06"),
 ]
 
 
-@pytest.mark.parametrize("data,hexed", DEFAULT_LAYOUTS)
-def test_builder_layouts_and_defaults(data, hexed):
-    assert data == bytes.fromhex(hexed)
+@pytest.mark.parametrize("build,hexed", DEFAULT_LAYOUTS)
+def test_builder_layouts_and_defaults(build, hexed):
+    assert build() == bytes.fromhex(hexed)
 
 
-@pytest.mark.parametrize("data,hexed", DEFAULT_LAYOUTS)
-def test_parse_then_build_gives_the_same_bytes(data, hexed):
+@pytest.mark.parametrize("build,hexed", DEFAULT_LAYOUTS)
+def test_parse_then_build_gives_the_same_bytes(build, hexed):
+    data = bytes.fromhex(hexed)
     assert fr.build_frame_data(fr.parse_frame_data(data)) == data
 
 
