@@ -8,7 +8,9 @@ in an error, a check that only the fuzz tests reached without looking at its mes
 """
 
 import dataclasses
+import enum
 import math
+import struct
 
 import pytest
 
@@ -175,3 +177,31 @@ def test_telemetry_counter_lookup():
 @pytest.mark.parametrize("msg", EXAMPLES, ids=lambda x: type(x).__name__)
 def test_examples_round_trip_exactly(msg):
     assert m.decode(m.encode(msg)) == msg
+
+
+def test_doubles_set_to_nan_and_infinity_anywhere_golden():
+    cases = []
+    for msg in EXAMPLES:
+        data = m.encode(msg)
+        for k in range(4, len(data) - 7):
+            for name, v in (("nan", math.nan), ("inf", math.inf), ("-inf", -math.inf)):
+                bad = data[:k] + struct.pack("<d", v) + data[k + 8:]
+                cases.append((f"{type(msg).__name__} {name} at {k}", _outcome_decode(bad)))
+    check("bus_decode_nonfinite", cases)
+
+
+class _Body(enum.IntEnum):
+    BOAT = 3
+
+
+class _TaggedPose(m.Pose):
+    """A Pose subclass: not the fast path's exact type."""
+
+
+def test_poses_off_the_fast_path_encode_the_same():
+    # an int subclass for the id, a Pose subclass: the checked path must give the fast path's bytes
+    plain = m.MocapFrame(1.0, 2, (m.Pose(3, 0.5, -0.25, 1.0, True), m.Pose(-4, 2.0, 0.0, -1.0, False)))
+    typed = m.MocapFrame(1.0, 2, (m.Pose(_Body.BOAT, 0.5, -0.25, 1.0, True),
+                                  _TaggedPose(-4, 2.0, 0.0, -1.0, False)))
+    assert m.encode(typed) == m.encode(plain)
+    assert m.decode(m.encode(typed)) == plain
