@@ -249,3 +249,20 @@ def test_fuzz_mutated_valid_messages(msg, data):
     _only_decode_error(bytes(raw))
     _only_decode_error(bytes(raw[:cut]))
     _only_decode_error(bytes(raw) + tail)
+
+
+LIST_FIELDS = {"MocapFrame": ["poses"], "AllocationState": ["counts"], "CtlReply": ["boats"],
+               "SwitchingCounts": ["counts"], "SwitchingSetup": ["tasks", "edges"]}
+
+
+@pytest.mark.parametrize("bad", [None, 5, 2.5, object()], ids=["None", "int", "float", "object"])
+def test_a_list_field_that_is_no_sequence_is_an_encode_error_naming_it(bad):
+    import dataclasses
+
+    checked = 0
+    for msg in example_messages():
+        for field in LIST_FIELDS.get(type(msg).__name__, []):
+            with pytest.raises(EncodeError, match=rf"^{field}: .* is not a sequence"):
+                m.encode(dataclasses.replace(msg, **{field: bad}))
+            checked += 1
+    assert checked == 8

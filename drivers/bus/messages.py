@@ -347,6 +347,15 @@ def _text(value, field, size, low, high):
     return size.pack(len(raw)) + raw
 
 
+def _seq(value, field):
+    """A list field as a tuple; a value that is no sequence (None, a number) is an
+    EncodeError naming the field, not a TypeError from deep inside."""
+    try:
+        return tuple(value)
+    except TypeError:
+        raise EncodeError(f"{field}: {value!r} is not a sequence of items") from None
+
+
 def _pack_poses(poses):
     # Fast path for well-formed poses; anything odd goes through the checks that name it.
     try:
@@ -378,14 +387,14 @@ def encode(msg):
         raise EncodeError(f"not a bus message: {type(msg).__name__}")
     parts = [_HEADER.pack(MAGIC, SCHEMA_VERSION, mtype)]
     if mtype is MessageType.MOCAP_FRAME:
-        poses = tuple(msg.poses)
+        poses = _seq(msg.poses, "poses")
         if len(poses) > MAX_POSES:
             raise EncodeError(f"poses: {len(poses)} poses, at most {MAX_POSES}")
         parts.append(_FRAME_HEAD.pack(_finite(msg.t_s, "t_s"),
                                       _uint(msg.frame_number, 32, "frame_number"), len(poses)))
         parts.append(_pack_poses(poses))
     elif mtype is MessageType.ALLOCATION_STATE:
-        counts = tuple(msg.counts)
+        counts = _seq(msg.counts, "counts")
         if len(counts) > MAX_TASKS:
             raise EncodeError(f"counts: {len(counts)} tasks, at most {MAX_TASKS}")
         parts.append(_ALLOC_HEAD.pack(_finite(msg.t_s, "t_s"), len(counts)))
@@ -405,7 +414,7 @@ def encode(msg):
                   _CTL_TAIL.pack(_uint(msg.pid, 32, "pid"), _finite(msg.sent_unix_s, "sent_unix_s"),
                                  timeout)]
     elif mtype is MessageType.CTL_REPLY:
-        boats = tuple(msg.boats)
+        boats = _seq(msg.boats, "boats")
         if len(boats) > MAX_OUTCOMES:
             raise EncodeError(f"boats: {len(boats)} outcomes, at most {MAX_OUTCOMES}")
         parts += [_U32.pack(_uint(msg.request_id, 32, "request_id")), _label(msg.status, "status"),
@@ -437,7 +446,7 @@ def encode(msg):
     elif mtype is MessageType.SWITCHING_SETUP:
         parts += _encode_setup(msg)
     elif mtype is MessageType.SWITCHING_COUNTS:
-        counts = tuple(msg.counts)
+        counts = _seq(msg.counts, "counts")
         if len(counts) > MAX_SWITCH_TASKS:
             raise EncodeError(f"counts: {len(counts)} tasks, at most {MAX_SWITCH_TASKS}")
         for f in ("enabled", "settled_only"):
@@ -454,7 +463,7 @@ def encode(msg):
                                   _uint(msg.switches, 16, "switches"), _uint(msg.epoch, 16, "epoch"),
                                   _uint(msg.src, 8, "src"), _uint(msg.dst, 8, "dst")))
     else:
-        counters = tuple(msg.counters)
+        counters = _seq(msg.counters, "counters")
         if len(counters) > MAX_COUNTERS:
             raise EncodeError(f"counters: {len(counters)} counters, at most {MAX_COUNTERS}")
         parts.append(_F64.pack(_finite(msg.t_s, "t_s")))
@@ -489,7 +498,7 @@ def _encode_setup(msg):
     radius = _finite(msg.radius_m, "radius_m")
     if radius <= 0:
         raise EncodeError(f"radius_m: {radius} is not > 0")
-    tasks, edges = tuple(msg.tasks), tuple(msg.edges)
+    tasks, edges = _seq(msg.tasks, "tasks"), _seq(msg.edges, "edges")
     if len(tasks) > MAX_SWITCH_TASKS:
         raise EncodeError(f"tasks: {len(tasks)} tasks, at most {MAX_SWITCH_TASKS}")
     if len(edges) > MAX_SWITCH_EDGES:
