@@ -15,7 +15,8 @@ clock::
 before it waits for any, so boats in child processes run in parallel.
 
 Paths (``ROOT``, ``ONBOARD`` ...) are those of this checkout: the onboard code
-and the firmware build are not part of the installed package.
+and the firmware build are not part of the installed package.  ``ONBOARD`` is
+``$FLOTILLA_ONBOARD_DIR`` when that is set (a mutant's copy of onboard/).
 """
 
 import math
@@ -24,7 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-ONBOARD = ROOT / "onboard"
+# FLOTILLA_ONBOARD_DIR: another copy of onboard/ to run instead (the boat's
+# mutation testing, boat_mutants/, points it at one mutant's copy)
+ONBOARD = Path(os.environ.get("FLOTILLA_ONBOARD_DIR") or ROOT / "onboard")
 HOST = ONBOARD / "host"
 BUILD = ROOT / "build" / "onboard"
 FIRMWARE_SIM = ROOT / "firmware" / "sim"
