@@ -27,20 +27,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios import harness, runtimes
+from scenarios import agreement, harness, runtimes
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "firmware" / "sim"))
 import fwsim  # noqa: E402
 
 NAMES = harness.all_names()
 WRAP_NAMES = ("pose_loss", "heartbeat_loss")   # timeouts measured across the wrap
-
-# Agreement tolerances with the MicroPython boat (see test docstrings).
-STATE_CHANGE_S = 1.15       # one telemetry period + a step
-ACK_TIME_S = 0.11           # two steps (bytes arrive at UART speed)
-MOTOR_ONOFF_AGREE = 0.97    # fraction of steps with the same on/off decision
-PATH_M = 0.08               # largest distance between the two boats' paths
-
 
 def _firmware_run(name, wrap_in_ms=None):
     sc = harness.load(name)
@@ -85,33 +78,6 @@ def fingerprint(trace):
             for t, m in sorted(trace.heartbeats + trace.statuses + trace.acks,
                                key=lambda tm: (tm[0], tm[1].get_seq()))]
     return list(zip(trace.left, trace.right)), msgs
-
-
-_MOVING = "moving"   # GO and CIRCLE: when the boat captures the circle depends on its path
-
-
-def state_changes(trace):
-    """[(t, (state, task, failsafe, last_command_seq))] at every change in the
-    statuses, with GO and CIRCLE folded into one "moving" state."""
-    out = []
-    for t, m in trace.statuses:
-        st = _MOVING if m.state in (harness.STATES["go"], harness.STATES["circle"]) else m.state
-        key = (st, m.task, m.failsafe, m.last_command_seq)
-        if not out or out[-1][1] != key:
-            out.append((t, key))
-    return out
-
-
-def captures(trace):
-    """{(task, last_command_seq): (time the status first says CIRCLE, end of that command)}."""
-    out = {}
-    ends = {}
-    for t, m in trace.statuses:
-        k = (m.task, m.last_command_seq)
-        ends[k] = t
-        if m.state == harness.STATES["circle"] and k not in out:
-            out[k] = t
-    return {k: (t, ends[k]) for k, t in out.items()}
 
 
 def test_scenarios_found():
@@ -170,46 +136,7 @@ def test_firmware_meets_scenario(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_firmware_agrees_with_micropython(name):
     _, fw = firmware(name)
-    py = reference_run(name)
-    assert not fw.bad_boat_frames and not py.bad_boat_frames
-
-    # same story told by the telemetry: states, tasks, failsafes, accepted commands
-    a, b = state_changes(fw), state_changes(py)
-    assert [k for _, k in a] == [k for _, k in b], f"firmware {a}\nmicropython {b}"
-    for (ta, ka), (tb, _) in zip(a[1:], b[1:]):
-        assert abs(ta - tb) <= STATE_CHANGE_S, f"{ka} at {ta:.2f} s (firmware) vs {tb:.2f} s"
-
-    # the circle captured after the same commands at about the same time (or,
-    # in one run only, just before the next command came)
-    ca, cb = captures(fw), captures(py)
-    for k in set(ca) | set(cb):
-        if k in ca and k in cb:
-            assert abs(ca[k][0] - cb[k][0]) <= STATE_CHANGE_S, f"circle of {k}: {ca[k][0]:.2f} vs {cb[k][0]:.2f} s"
-        else:
-            t_cap, t_end = ca.get(k, cb.get(k))
-            assert t_end - t_cap <= STATE_CHANGE_S, f"circle of {k} at {t_cap:.2f} s in one run only"
-
-    # the same ACKs, in the same order, at about the same time
-    acks = lambda tr: [(m.command, m.result, m.result_param2, m.target_system) for _, m in tr.acks]
-    assert acks(fw) == acks(py)
-    for (ta, _), (tb, _) in zip(fw.acks, py.acks):
-        assert abs(ta - tb) <= ACK_TIME_S, f"ACK at {ta:.2f} s (firmware) vs {tb:.2f} s"
-
-    # the same counters at the end
-    last = lambda tr, f: getattr(tr.statuses[-1][1], f)
-    for f in ("rx_dropped_xbee", "rx_bad_crc", "rx_bad_signature", "task", "last_command_seq"):
-        assert last(fw, f) == last(py, f), f"{f}: firmware {last(fw, f)}, micropython {last(py, f)}"
-
-    # motors on and off together; the boats take the same path
-    fl, fr, pl, pr = (np.array(v) for v in (fw.left, fw.right, py.left, py.right))
-    agree = float((((fl != 0) | (fr != 0)) == ((pl != 0) | (pr != 0))).mean())
-    assert agree >= MOTOR_ONOFF_AGREE, f"motors on/off agree on {agree:.1%} of steps"
-    gap = float(np.hypot(*(np.array(fw.pose) - np.array(py.pose))[:, :2].T).max())
-    assert gap <= PATH_M, f"paths {gap:.3f} m apart"
-    # and, over the whole run, the same mean forward and turning thrust
-    for what, f, p in (("forward", fl + fr, pl + pr), ("turn", fr - fl, pr - pl)):
-        assert abs(float(f.mean() - p.mean())) <= 25, \
-            f"mean {what} thrust {f.mean() / 2:.0f} vs {p.mean() / 2:.0f} per mille"
+    agreement.firmware_agrees(fw, reference_run(name))
 
 
 @pytest.mark.parametrize("name", WRAP_NAMES)
