@@ -35,7 +35,9 @@ Scenario keys (see tests/scenarios/*.json)::
              split_reads: N: the boat reads this event's bytes in N steps
              (its UART is behind: the first part ends what it reads this
              step, the rest comes first in the following steps)
-    expect: [{check: ..., ...}]  (see CHECKS)
+    expect: [{check: ..., ...}]  (see CHECKS; heartbeats may also check the last one's
+             armed, guided (base_mode flags) and system_status: STANDBY, ACTIVE,
+             CRITICAL, EMERGENCY)
 """
 
 import json
@@ -514,10 +516,18 @@ def check_heartbeats(trace, c):
     assert abs(n - want) <= 1, f"{n} heartbeats in [{a}, {b}] s, expected about {want:.0f}"
     for t, m in trace.heartbeats:
         assert m.type == dialect().MAV_TYPE_SURFACE_BOAT, f"heartbeat type {m.type}"
+    last = [m for t, m in trace.heartbeats if a <= t <= b][-1]
     if "state" in c:
-        last = [m for t, m in trace.heartbeats if a <= t <= b][-1]
         state, _task, _fs = P.decode_custom_mode(last.custom_mode)
         assert state == STATES[c["state"]], f"heartbeat state {state}, expected {c['state']}"
+    # the last heartbeat's MAVLink mode flags and system status (what a GCS shows)
+    d = dialect()
+    for key, flag in (("armed", d.MAV_MODE_FLAG_SAFETY_ARMED), ("guided", d.MAV_MODE_FLAG_GUIDED_ENABLED)):
+        if key in c:
+            assert bool(last.base_mode & flag) == c[key], f"heartbeat base_mode {last.base_mode:#x}: {key} is not {c[key]}"
+    if "system_status" in c:
+        want = getattr(d, "MAV_STATE_" + c["system_status"])
+        assert last.system_status == want, f"heartbeat system_status {last.system_status}, expected {c['system_status']}"
 
 
 def check_silent(trace, c):
