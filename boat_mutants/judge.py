@@ -73,7 +73,7 @@ def _play(harness, sc, runner, runtime):
     except Exception as err:   # a crash of the boat, or output the harness cannot take
         if hung:
             return None, f"hang: no answer within {limit:.0f} s"
-        return None, f"{type(err).__name__}: {' '.join(str(err).split())[:250]}"
+        return None, f"{type(err).__name__}: {' '.join(str(err).split())}"
     finally:
         timer.cancel()
         try:
@@ -95,8 +95,9 @@ def judge_onboard(name, order):
             except runtimes.AgentError as err:
                 raise Killed(runtime, sc_name, f"AgentError: {err}")
             trace, why = _play(harness, sc, runner, runtime)
-            if why and "SyntaxError" in why and trace is None:
-                return {"status": "stillborn", "runtime": runtime, "by": "", "why": why[:300]}
+            if why and "SyntaxError" in why and trace is None:   # the runtime does not compile it
+                at = why.index("SyntaxError")
+                return {"status": "stillborn", "runtime": runtime, "by": "", "why": why[at:at + 300]}
             if why is None:
                 failures = harness.check(sc, trace)
                 why = failures[0] if failures else None
