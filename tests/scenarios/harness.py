@@ -31,7 +31,8 @@ Scenario keys (see tests/scenarios/*.json)::
              packing), from_system: N (sent by another system id) and
              command_id: N (1..65535 in z; two events with one id are a
              command and its retry: two frames, two header seqs)
-             corrupt: xbee_checksum | xbee_truncated | mavlink_crc
+             corrupt: xbee_checksum | xbee_truncated | mavlink_crc | mavlink_incompat
+             (an unknown incompatibility flag set, the CRC made good)
              split_reads: N: the boat reads this event's bytes in N steps
              (its UART is behind: the first part ends what it reads this
              step, the rest comes first in the following steps)
@@ -46,6 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from pymavlink.generator.mavcrc import x25crc
 
 from drivers.mavlink import dialect
 from drivers.mavlink import messages as P
@@ -214,6 +216,16 @@ def _corrupt(raw, how):
         fd = bytearray(XF.decode_frame(bytes(data), escaped=True))
         fd[11 + 12] ^= 0xFF   # a payload byte of the MAVLink frame inside the RX64
         return XF.encode_frame(bytes(fd), escaped=True)
+    if how == "mavlink_incompat":   # an incompatibility flag the boat does not know, CRC made good
+        fd = bytearray(XF.decode_frame(bytes(data), escaped=True))
+        mav = fd[11:]
+        mav[2] |= 0x02
+        plen = mav[1]
+        extra = dialect().mavlink_map[mav[7] | mav[8] << 8 | mav[9] << 16].crc_extra
+        crc = x25crc(bytes(mav[1:10 + plen]))
+        crc.accumulate(bytes([extra]))
+        mav[10 + plen:12 + plen] = crc.crc.to_bytes(2, "little")
+        return XF.encode_frame(bytes(fd[:11] + mav), escaped=True)
     raise ValueError(f"corrupt: unknown kind {how!r}")
 
 
