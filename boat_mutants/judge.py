@@ -25,6 +25,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 from pathlib import Path
 
@@ -108,9 +109,10 @@ def judge_onboard(name, order):
 
 def _unit_tests(name):
     for path, expr in UNIT_TESTS[name]:
-        cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", path]
-        proc = subprocess.run(cmd + (["-k", expr] if expr else []), cwd=ROOT, capture_output=True,
-                              text=True, timeout=900)
+        cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", str(ROOT / path)]
+        with tempfile.TemporaryDirectory(prefix="boat-mutant-cwd-") as cwd:   # whatever a mutant writes
+            proc = subprocess.run(cmd + (["-k", expr] if expr else []), cwd=cwd, capture_output=True,
+                                  text=True, timeout=900)
         if proc.returncode != 0:
             lines = [ln for ln in proc.stdout.splitlines() if ln.startswith(("FAILED", "ERROR"))]
             why = (lines or proc.stdout.splitlines()[-1:] or ["pytest failed"])[0]
