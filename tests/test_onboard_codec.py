@@ -101,6 +101,14 @@ def build_vectors():
         bad[pos] ^= 1 << int(rng.integers(0, 8))
         reqs.append({"op": "mav_parse", "hex": bytes(bad).hex(), "key": None})
         expect.append(("rejected", pos))
+    # each CRC byte one above and one below the right value (a check that only
+    # compared one way, or one byte, would pass half of these)
+    for pos in (len(good) - 2, len(good) - 1):
+        for delta in (1, 255):
+            bad = bytearray(good)
+            bad[pos] = (bad[pos] + delta) % 256
+            reqs.append({"op": "mav_parse", "hex": bytes(bad).hex(), "key": None})
+            expect.append(("rejected", pos))
     # truncated anywhere
     for cut in range(1, len(good)):
         reqs.append({"op": "mav_parse", "hex": good[:cut].hex(), "key": None})
