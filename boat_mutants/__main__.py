@@ -1,6 +1,6 @@
 """``python -m boat_mutants``: mutation testing of the boat code, on every runtime.
 
-    python -m boat_mutants                       # a seeded sample: 10 mutants per file (make mutants-boat)
+    python -m boat_mutants --sample 20 --firmware-sample 30   # make mutants-boat's seeded sample
     python -m boat_mutants --sample all          # every mutant (hours)
     python -m boat_mutants --sample 10 --files guidance.py,boat.cpp --seed 3
 
@@ -177,12 +177,13 @@ class Runner:
             ms = generate.mutants_of(kind, name)
             live = [m for m in ms if not m.stillborn]
             population[(kind, name)] = (len(ms), len(ms) - len(live))
-            if a.sample != "all" and int(a.sample) < len(live):
+            sample = a.firmware_sample if kind == "firmware" and a.firmware_sample else a.sample
+            if sample != "all" and int(sample) < len(live):
                 # one seeded shuffle per file, the sample its first N: a smaller
                 # sample is part of a larger one with the same seed
                 file_no = (ONBOARD_FILES + FIRMWARE_FILES).index(name)
                 order = np.random.default_rng([a.seed, file_no]).permutation(len(live))
-                live = [live[i] for i in sorted(order[:int(a.sample)])]
+                live = [live[i] for i in sorted(order[:int(sample)])]
             chosen += live
         results, todo = [], []
         for m in chosen:
@@ -194,7 +195,9 @@ class Runner:
             else:
                 todo.append(m)
         self.total = len(todo)
-        print(f"boat_mutants: {len(chosen)} mutants sampled (seed {a.seed}, {a.sample} per file), "
+        self.reviewed = reviewed_equivalents()
+        print(f"boat_mutants: {len(chosen)} mutants sampled (seed {a.seed}, {a.sample} per file, "
+              f"{a.firmware_sample or a.sample} per firmware file), "
               f"{len(results)} judged before, {len(todo)} to judge on {a.workers} workers; "
               f"load {os.getloadavg()[0]:.1f}", flush=True)
         t0 = time.time()
@@ -202,9 +205,23 @@ class Runner:
         todo.sort(key=lambda m: (m.kind != "onboard", m.key))
         with ThreadPoolExecutor(max_workers=a.workers) as pool:
             results += list(pool.map(self.judge, todo))
+        for r in results:   # a survivor reviewed as equivalent (boat_mutants/equivalent.txt)
+            why = self.reviewed.get((r["key"], r["digest"]))
+            if why and r["status"] == "survived":
+                r.update(status="equivalent", runtime="review", why=why)
         shutil.rmtree(self.tmp, ignore_errors=True)
         report(results, population, time.time() - t0, a)
         return 0
+
+
+def reviewed_equivalents():
+    """{(key, digest): why} from boat_mutants/equivalent.txt."""
+    out = {}
+    for line in (ROOT / "boat_mutants" / "equivalent.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            key, digest, why = line.split(None, 2)
+            out[(key, digest)] = why
+    return out
 
 
 def _children_cpu():
@@ -219,7 +236,8 @@ def report(results, population, wall, a):
         by[(r["kind"], r["file"])][r["status"]] += 1
         if r["status"] == "killed":
             by[(r["kind"], r["file"])]["on " + r["runtime"]] += 1
-    print(f"\nboat mutants (universalmutator; sample {a.sample} per file, seed {a.seed}); "
+    print(f"\nboat mutants (universalmutator; sample {a.sample} per file, {a.firmware_sample or a.sample} "
+          f"per firmware file, seed {a.seed}); "
           f"{wall:.0f} s wall this run, load {os.getloadavg()[0]:.1f}")
     head = f"{'file':22s} {'mutants':>8s} {'sampled':>8s} {'killed':>7s} {'survived':>9s} " \
            f"{'stillborn':>10s} {'equiv':>6s} {'score':>6s}  killed on"
@@ -239,8 +257,17 @@ def report(results, population, wall, a):
     k, s = tot["killed"], tot["survived"]
     print(f"{'all':22s} {tot['mutants']:8d} {tot['sampled']:8d} {k:7d} {s:9d} {tot['stillborn']:10d} "
           f"{tot['equivalent']:6d} {100 * k / max(1, k + s):5.1f}%")
+    rev = sum(1 for r in results if r["status"] == "equivalent" and r["runtime"] == "review")
+    print(f"score = killed / (killed + survived); counting the {rev} reviewed equivalents as survivors: "
+          f"{100 * k / max(1, k + s + rev):.1f}%")
     print("(stillborn counts the Python mutants of the whole file that do not parse, and the sampled "
-          "C++ ones that do not build)")
+          "C++ ones that do not build; equiv: the same flash image, or reviewed in boat_mutants/equivalent.txt)")
+    eq = sorted((r for r in results if r["status"] == "equivalent"), key=lambda r: (r["kind"], r["file"], r["line"]))
+    if eq:
+        print(f"\n{len(eq)} equivalent:")
+        for r in eq:
+            print(f"  {r['kind']}/{r['file']}:{r['line']} #{r['index']}: {r['before'].strip()}  ==>  "
+                  f"{r['after'].strip()}  ({r['why']})")
     surv = sorted((r for r in results if r["status"] == "survived"), key=lambda r: (r["kind"], r["file"], r["line"]))
     if surv:
         print(f"\n{len(surv)} survivors:")
@@ -255,13 +282,17 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m boat_mutants", description=__doc__.split("\n\n")[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sample", default="10", help="mutants per file, or 'all' (default 10)")
+    p.add_argument("--firmware-sample", help="mutants per firmware file (default: --sample); most "
+                   "C++ mutants do not build, so a larger sample gives as many live ones")
     p.add_argument("--seed", type=int, default=1, help="seed of the sample (default 1)")
     p.add_argument("--workers", type=int, default=2, help="mutants judged at once (default 2)")
     p.add_argument("--files", help="comma-separated file names (default: all the boat logic)")
     p.add_argument("--fresh", action="store_true", help="judge every mutant again (ignore results.jsonl)")
     a = p.parse_args(argv)
-    if a.sample != "all" and not (a.sample.isdigit() and int(a.sample) > 0):
-        p.error(f"--sample: {a.sample!r} is neither a positive number nor 'all'")
+    for name in ("sample", "firmware_sample"):
+        v = getattr(a, name)
+        if v is not None and v != "all" and not (v.isdigit() and int(v) > 0):
+            p.error(f"--{name.replace('_', '-')}: {v!r} is neither a positive number nor 'all'")
     return Runner(a).run()
 
 
