@@ -549,7 +549,16 @@ def check_silent(trace, c):
             assert not c["from_s"] <= t <= c["to_s"], f"boat sent {m.get_type()} at {t:.2f} s"
 
 
+def check_speed_over_ground(trace, c):
+    """The hull's mean speed over ground (from its poses) in [from_s, to_s] is in [min_mps, max_mps]."""
+    t, _, _, pose = _window(trace, c["from_s"], c["to_s"])
+    v = float(np.hypot(np.diff(pose[:, 0]), np.diff(pose[:, 1])).sum() / (t[-1] - t[0]))
+    assert c["min_mps"] <= v <= c["max_mps"], \
+        f"speed over ground {v:.3f} m/s outside [{c['min_mps']}, {c['max_mps']}]"
+
+
 CHECKS = {
+    "speed_over_ground": check_speed_over_ground,
     "silent": check_silent,
     "motors_off": check_motors_off,
     "motors_running": check_motors_running,
