@@ -14,7 +14,8 @@ MUTANTS_BOAT_SAMPLE ?= 20
 MUTANTS_BOAT_FIRMWARE_SAMPLE ?= 30
 MUTANTS_BOAT_SEED ?= 1
 
-mutants: mutants-boat
+# both halves: the ground station's (mk/mutants_ground.mk) and the boat's
+mutants: mutants-ground mutants-boat
 
 mutants-boat: venv onboard-tools firmware
 	PYTHONPATH=$(CURDIR) $(BIN)/python -m boat_mutants --sample $(MUTANTS_BOAT_SAMPLE) \
