@@ -31,11 +31,14 @@ Scenario keys (see tests/scenarios/*.json)::
              packing), from_system: N (sent by another system id) and
              command_id: N (1..65535 in z; two events with one id are a
              command and its retry: two frames, two header seqs)
-             corrupt: xbee_checksum | xbee_truncated | mavlink_crc
+             corrupt: xbee_checksum | xbee_truncated | mavlink_crc | mavlink_incompat
+             (an unknown incompatibility flag set, the CRC made good)
              split_reads: N: the boat reads this event's bytes in N steps
              (its UART is behind: the first part ends what it reads this
              step, the rest comes first in the following steps)
-    expect: [{check: ..., ...}]  (see CHECKS)
+    expect: [{check: ..., ...}]  (see CHECKS; heartbeats may also check the last one's
+             armed, guided (base_mode flags) and system_status: STANDBY, ACTIVE,
+             CRITICAL, EMERGENCY)
 """
 
 import json
@@ -44,6 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from pymavlink.generator.mavcrc import x25crc
 
 from drivers.mavlink import dialect
 from drivers.mavlink import messages as P
@@ -212,6 +216,16 @@ def _corrupt(raw, how):
         fd = bytearray(XF.decode_frame(bytes(data), escaped=True))
         fd[11 + 12] ^= 0xFF   # a payload byte of the MAVLink frame inside the RX64
         return XF.encode_frame(bytes(fd), escaped=True)
+    if how == "mavlink_incompat":   # an incompatibility flag the boat does not know, CRC made good
+        fd = bytearray(XF.decode_frame(bytes(data), escaped=True))
+        mav = fd[11:]
+        mav[2] |= 0x02
+        plen = mav[1]
+        extra = dialect().mavlink_map[mav[7] | mav[8] << 8 | mav[9] << 16].crc_extra
+        crc = x25crc(bytes(mav[1:10 + plen]))
+        crc.accumulate(bytes([extra]))
+        mav[10 + plen:12 + plen] = crc.crc.to_bytes(2, "little")
+        return XF.encode_frame(bytes(fd[:11] + mav), escaped=True)
     raise ValueError(f"corrupt: unknown kind {how!r}")
 
 
@@ -514,10 +528,18 @@ def check_heartbeats(trace, c):
     assert abs(n - want) <= 1, f"{n} heartbeats in [{a}, {b}] s, expected about {want:.0f}"
     for t, m in trace.heartbeats:
         assert m.type == dialect().MAV_TYPE_SURFACE_BOAT, f"heartbeat type {m.type}"
+    last = [m for t, m in trace.heartbeats if a <= t <= b][-1]
     if "state" in c:
-        last = [m for t, m in trace.heartbeats if a <= t <= b][-1]
         state, _task, _fs = P.decode_custom_mode(last.custom_mode)
         assert state == STATES[c["state"]], f"heartbeat state {state}, expected {c['state']}"
+    # the last heartbeat's MAVLink mode flags and system status (what a GCS shows)
+    d = dialect()
+    for key, flag in (("armed", d.MAV_MODE_FLAG_SAFETY_ARMED), ("guided", d.MAV_MODE_FLAG_GUIDED_ENABLED)):
+        if key in c:
+            assert bool(last.base_mode & flag) == c[key], f"heartbeat base_mode {last.base_mode:#x}: {key} is not {c[key]}"
+    if "system_status" in c:
+        want = getattr(d, "MAV_STATE_" + c["system_status"])
+        assert last.system_status == want, f"heartbeat system_status {last.system_status}, expected {c['system_status']}"
 
 
 def check_silent(trace, c):
@@ -527,7 +549,16 @@ def check_silent(trace, c):
             assert not c["from_s"] <= t <= c["to_s"], f"boat sent {m.get_type()} at {t:.2f} s"
 
 
+def check_speed_over_ground(trace, c):
+    """The hull's mean speed over ground (from its poses) in [from_s, to_s] is in [min_mps, max_mps]."""
+    t, _, _, pose = _window(trace, c["from_s"], c["to_s"])
+    v = float(np.hypot(np.diff(pose[:, 0]), np.diff(pose[:, 1])).sum() / (t[-1] - t[0]))
+    assert c["min_mps"] <= v <= c["max_mps"], \
+        f"speed over ground {v:.3f} m/s outside [{c['min_mps']}, {c['max_mps']}]"
+
+
 CHECKS = {
+    "speed_over_ground": check_speed_over_ground,
     "silent": check_silent,
     "motors_off": check_motors_off,
     "motors_running": check_motors_running,
