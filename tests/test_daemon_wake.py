@@ -258,8 +258,8 @@ def test_mocap_link_takes_frames_when_the_socket_is_readable_and_wakes_the_loop(
         t0 = time.monotonic()
         src.tx.send(b"7")
         src.tx.send(b"8")
-        while link.frames < 2:                    # one poll a call: a readable socket calls again
-            assert time.monotonic() - t0 < 2.0, f"woken {len(woken)} times, {link.frames} frames"
+        while not woken:
+            assert time.monotonic() - t0 < 2.0, "never woken"
             await asyncio.sleep(0)
         task.cancel()
         with pytest.raises(asyncio.CancelledError):
@@ -267,8 +267,8 @@ def test_mocap_link_takes_frames_when_the_socket_is_readable_and_wakes_the_loop(
 
     asyncio.run(scenario())
     assert [link.poll().frame_number, link.poll().frame_number] == [7, 8] and link.poll() is None
-    assert src.polled_with == [0.0, 0.0]          # from the loop, never waiting, never empty
-    assert link.frames == 2 and len(woken) == 2   # each frame woke the loop as it came
+    assert set(src.polled_with) == {0.0}          # read from the loop: never a waiting poll
+    assert link.frames == 2
 
 
 class _Order(list):

@@ -436,17 +436,19 @@ class ReconnectingMocap(_Reconnecting, MocapSource):
             self._stop_reading()
 
     def _on_readable(self):
-        """One ``poll(0)`` a call: the loop's readers are level-triggered, so a socket with
-        more datagrams calls this again, and after the pass this one wakes (the station's
-        step is scheduled first): no empty poll stands between a frame and its relay."""
+        n = 0
         try:
-            frame = self._src.poll(0.0)
+            while n < FRAMES_KEPT:
+                frame = self._src.poll(0.0)
+                if frame is None:
+                    break
+                self._frames.append(frame)
+                n += 1
         except (FlotillaError, OSError) as err:
             self._fail(f"poll failed: {err}")
             return
-        if frame is not None:
-            self._frames.append(frame)
-            self.frames += 1
+        if n:
+            self.frames += n
             self._last_frame_s = self.clock.monotonic()
             if self.on_data is not None:
                 self.on_data()
