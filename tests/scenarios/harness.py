@@ -23,7 +23,9 @@ Scenario keys (see tests/scenarios/*.json)::
     streams: {"poses": [[on_s, off_s], ...], "heartbeat": [[on_s, off_s], ...]}
     events: [{at_s, send: go|estop|resume|hold|continue, ...args, corrupt?}
              | {at_s, raw_hex} | {at_s, raw_unsigned: {send: ...}, xbee_source: hex}
-             | {at_s, clock_jump_ms: N}]  (the boat's tick counter jumps
+             | {at_s, clock_jump_ms: N} | {at_s, signing_link_id: N}]  (the
+             station's frames from then on are a new signed stream, link id N,
+             its timestamps going on: a station restarted on another link)  (the boat's tick counter jumps
              N ms < 2**29 before the step: a long silence, e.g. across
              the tick wrap, without simulating it)
              send: command takes {command: MAV_CMD number, param1}; any command
@@ -333,6 +335,9 @@ def run_scenario(sc, runner):
                 trace.sent[idx] = Sent(t1, ev, None, None)
             elif "station_xbee" in ev:      # the station now sends from another XBee
                 gs.address = int(ev["station_xbee"], 16)
+                trace.sent[idx] = Sent(t1, ev, None, None)
+            elif "signing_link_id" in ev:   # the station goes on as a new signed stream
+                gs.tx.signing.link_id = int(ev["signing_link_id"])
                 trace.sent[idx] = Sent(t1, ev, None, None)
             elif "clock_jump_ms" in ev:
                 jump += int(ev["clock_jump_ms"])
