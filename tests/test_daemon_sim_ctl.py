@@ -107,10 +107,15 @@ def test_ctl_pauses_and_estops_a_running_sim_and_the_run_replays(fast_mission, t
     for sysid in range(1, 5):
         states = [(t / 1e6, m["state"]) for tp_, t, m in entries
                   if tp_ == "/boat/state" and m["boat"] == sysid and t / 1e6 > te]
-        assert states and states[0][0] < te + 0.5 and {s for _, s in states} == {ESTOP}, (sysid, states)
+        # a go already on the air when the e-stop was applied may land first (the boat then
+        # goes GO for a few ms): ESTOP within 0.5 s, and nothing else from then on
+        first = next((k for k, (_, st_) in enumerate(states) if st_ == ESTOP), None)
+        assert first is not None and states[first][0] < te + 0.5, (sysid, states)
+        assert {st_ for _, st_ in states[first:]} == {ESTOP}, (sysid, states)
         motors = [(t / 1e6, m["left_permille"], m["right_permille"]) for tp_, t, m in entries
                   if tp_ == "/boat/motors" and m["boat"] == sysid and t / 1e6 > te]
-        off = [k for k, (_, left, right) in enumerate(motors) if left == 0 and right == 0]
+        off = [k for k, (t_, left, right) in enumerate(motors)
+               if left == 0 and right == 0 and t_ >= states[first][0] - 0.05]
         assert off and motors[off[0]][0] < te + 0.5, (sysid, motors[:5])
         assert all(left == 0 and right == 0 for _, left, right in motors[off[0]:]), (sysid, motors)
     assert not [t for t in switches if t > te]
