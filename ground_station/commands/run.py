@@ -552,11 +552,10 @@ def _run(args, mission, log, progress):
                              "(the script's faults only)")
     key = None
     if not args.sim:          # before the log is opened: a start refused for its key leaves no file
-        from ..daemon.hardware import read_key
+        from ..daemon.hardware import read_key, require_key
 
         key = read_key(args.key) if args.key else None
-        if mission.radio.get("signing") and key is None:
-            raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
+        require_key(mission, key)
     # streamed as it is made (docs/daemon.md, "Recording"); a hardware run keeps nothing in memory
     record = StreamingRecord(str(log), metadata={"mission": mission.source, "seed": args.seed,
                                                  "clock": "simulated" if args.sim else "wall"},

@@ -77,6 +77,12 @@ def read_key(path):
     return key
 
 
+def require_key(mission, key):
+    """A signed mission needs the fleet key: one line (exit 2) when ``key`` is None."""
+    if mission.radio.get("signing") and key is None:
+        raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
+
+
 def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=None,
                  transit_aware=None, step_s=STEP_S, ready_timeout_s=None, settle_s=10.0,
                  progress=None, stop=None, say=None, environ=None, tlog=None, resume=None):
@@ -97,8 +103,7 @@ def run_hardware(mission, record, key=None, seed=None, duration_s=None, policy=N
     :class:`~.resume.FloorClock`, even if the wall clock went back) and draws from its
     own generator, ``SeedSequence([seed, RESUME_STREAM, n])``.
     """
-    if mission.radio.get("signing") and key is None:
-        raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
+    require_key(mission, key)
     rng = np.random.default_rng(seed)        # seed None: fresh entropy, printed by the caller
     signing_clock = time.time
     if resume is not None:

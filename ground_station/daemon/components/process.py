@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from ...errors import FlotillaError, UsageError
-from ..hardware import WallClock
+from ..hardware import WallClock, require_key
 from .allocation import AllocationComponent, daemon_settings
 from .mocap_bridge import MocapBridge
 from .radio import RadioComponent
@@ -91,8 +91,7 @@ def build(name, mission, bus, clock, record, key=None, seed=None, duration_s=Non
         from drivers.xbee.serial_link import open_serial
 
         k = radio_index(mission, radio)
-        if mission.radio.get("signing") and key is None:
-            raise UsageError("radio.signing is on: give the fleet key with --key FILE (32 bytes)")
+        require_key(mission, key)
         r = mission.radio_list[k or 0]
         ser = open_serial(r["port"], r["baud"], read_timeout_s=0)
         try:
