@@ -37,6 +37,7 @@ docs/hil_wallclock.md has the topology and what is real.
 
 from __future__ import annotations
 
+import gc
 import os
 import time
 
@@ -384,6 +385,12 @@ class WallClockWorld(WorldBookkeeping):
         self.clock.restart(self.publisher.restart_clock())
         self.pacer = Pacer(self.dt_s, self.clock.origin_s)
         self._started = True
+        # the built world, the boat code and every module loaded go to the collector's
+        # permanent generation: a full collection scans only what the run makes since. A
+        # 30 s tank run otherwise met one of 91 ms near 28 s (measured by bench/
+        # daemon_latency.py), in which the virtual Motive sent no frame and the module read
+        # nothing: no real tank stops its mocap for that
+        gc.freeze()
 
     def step(self):
         """Step k at nominal t = k * dt; does not wait (``run`` paces)."""
@@ -446,6 +453,8 @@ class WallClockWorld(WorldBookkeeping):
         if self._closed:
             return
         self._closed = True
+        if getattr(self, "_started", False):      # a world that failed to build did not
+            gc.unfreeze()
         while self._cleanup:
             close = self._cleanup.pop()
             try:

@@ -264,3 +264,20 @@ def test_run_ends_at_the_first_step_its_stop_says_so(tank):
         assert world._k == 40
     finally:
         world.shutdown()
+
+
+def test_start_freezes_what_was_built_so_full_collections_skip_it(tank):
+    """The wall-clock world freezes the built world at its start (gc.freeze): without it a
+    full collection of everything loaded stopped the virtual Motive's frames for ~90 ms."""
+    import gc
+
+    world = WallClockWorld(tank, seed=2, free_ports=True, transport="unicast")
+    try:
+        built = world.__dict__                      # a tracked object made while building
+        assert any(o is built for o in gc.get_objects())
+        world.start()
+        assert gc.get_freeze_count() > 0
+        assert not any(o is built for o in gc.get_objects())   # no collection scans it now
+    finally:
+        world.shutdown()
+    assert gc.get_freeze_count() == 0
