@@ -48,6 +48,7 @@ from .module_check import FRAME_IDS, ModuleCheck
 SIGNING_EPOCH_S = 1.8e9          # lockstep signing clock: fixed Unix time + simulated time
 POSE_FRESH_S = 0.1               # only poses newer than this are relayed
 RELAY_GRACE_FRAMES = 2           # relay_on_frame: a due relay waits for a frame this many periods
+RELAY_QUIET_S = 0.002            # relay_on_frame: work that can wait does, from this long before a due relay
 
 
 class FleetNotReady(FlotillaError):
@@ -252,6 +253,14 @@ class RadioBridge:
         for t_us, fields in self._frame_records:
             self.record.add("/mocap/frame", t_us, **fields)
         self._frame_records.clear()
+
+    def relay_soon(self, now):
+        """relay_on_frame: a pose relay is due within ``RELAY_QUIET_S`` seconds, or is due and
+        waits for its frame. Work that can wait (a record chunk, a .tlog flush, the garbage
+        collector) is put off until the relay is written, so the frame that carries it does not
+        wait in the socket behind a millisecond of it (at most a frame period and the grace
+        later: ``relay_grace_s``)."""
+        return self.relay_on_frame and now + RELAY_QUIET_S >= self.next_pose_s
 
     def port_reconnected(self):
         """The serial port was reopened (a link's ``on_reconnect``): check the module again."""

@@ -73,6 +73,8 @@ class DaemonRecording:
             self._next_link_s += self.link_period_s
             if self._next_link_s <= now:
                 self._next_link_s = now + self.link_period_s
+        if any(b.relay_soon(now) for b in self.bridges if hasattr(b, "relay_soon")):
+            return                  # a relay's frame may come at any moment: flush after it
         st.record.poll(st.clock.now_us)
         for t in self.tlogs:
             t.poll()

@@ -253,6 +253,12 @@ class DaemonStation:
             raise FleetNotReady("; ".join(p for r in self.radios for p in r.problems(now))) from None
         self.recording.tick(self.clock.monotonic())
 
+    def relay_soon(self):
+        """A pose relay is about to go out on some radio (:meth:`RadioBridge.relay_soon`):
+        the supervisor puts the garbage collector off."""
+        now = self.clock.monotonic()
+        return any(r.relay_soon(now) for r in self.radios)
+
     def send(self, sysid, msg):
         """Send a MAVLink message on the boat's radio bridge (0: broadcast on every radio)."""
         if len(self.radios) == 1:

@@ -129,6 +129,7 @@ class Supervisor:
         self._ready_sent = False
         self._next_status_s = 0.0
         self._next_watchdog_s = 0.0
+        self._relay_soon = getattr(daemon, "relay_soon", lambda: False)
 
     # --- signals --------------------------------------------------------------------
     def _on_signal(self, sig):
@@ -214,7 +215,8 @@ class Supervisor:
                         await self._hold_all(k)
                         raise
                     self._report(k)
-                    self.gc.after_pass()
+                    if not self._relay_soon():
+                        self.gc.after_pass()
                     if not woke:
                         k += 1                      # this pass was deadline k's
                     woke = await self._until(k)

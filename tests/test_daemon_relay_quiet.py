@@ -1,0 +1,147 @@
+"""Work that can wait keeps out of the way of a pose relay (the hardware path, relay_on_frame):
+from RELAY_QUIET_S before a relay is due until it is written, the record's chunk, the
+.tlog flush and the garbage collector are put off, so the frame carrying the relay does not
+wait in the socket behind them; they run in the relay's own pass, after its write."""
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from drivers.mocap.base import Frame, Pose
+from ground_station.daemon.radio_bridge import RELAY_QUIET_S, RadioBridge
+from ground_station.daemon.station import DaemonStation
+from ground_station.daemon.supervisor import Supervisor
+from ground_station.mission.loader import load_mission
+from ground_station.recorder import Record
+
+TANK = "config/missions/tank_experiment.yaml"
+
+
+@pytest.fixture(scope="module")
+def tank():
+    return load_mission(TANK)
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def monotonic(self):
+        return self.t
+
+    @property
+    def now_us(self):
+        return int(round(self.t * 1e6))
+
+
+class FakeSerial:
+    in_waiting = 0
+
+    def read(self, n):
+        return b""
+
+    def write(self, data):
+        return len(data)
+
+
+class Frames:
+    def __init__(self, mission):
+        self.bodies = [b.rigid_body_id for b in mission.boats]
+        self.waiting, self.n = [], 0
+
+    def add(self, t_s):
+        self.n += 1
+        self.waiting.append(Frame(self.n, t_s, {b: Pose(1.0 + b, 1.0, 0.0, t_s, True)
+                                                for b in self.bodies}))
+
+    def poll(self, timeout_s=0.0):
+        return self.waiting.pop(0) if self.waiting else None
+
+
+class CountingRecord(Record):
+    """An in-memory record that notes when the loop gave it its turn to write a chunk."""
+
+    def __init__(self, clock):
+        super().__init__()
+        self.clock, self.polls = clock, []
+
+    def poll(self, t_us):
+        self.polls.append(self.clock.t)
+
+
+def test_relay_soon_from_the_quiet_margin_before_a_due_relay_until_it_is_written(tank):
+    b = RadioBridge(tank, FakeSerial(), Frames(tank), FakeClock(), Record())
+    b.relay_on_frame = True
+    b.next_pose_s = 0.05
+    assert not b.relay_soon(0.05 - RELAY_QUIET_S - 1e-4)
+    assert b.relay_soon(0.05 - RELAY_QUIET_S + 1e-4)
+    assert b.relay_soon(0.055)                     # due, waiting for its frame
+    b.next_pose_s = 0.10                           # written: the next is 50 ms away
+    assert not b.relay_soon(0.055)
+    b.relay_on_frame = False                       # lockstep: nothing is put off
+    assert not b.relay_soon(0.0999)
+
+
+def test_the_record_chunk_waits_for_the_relay_and_follows_it_in_its_pass(tank):
+    """Timer passes every 10 ms and frames at 120 Hz offset from them: no chunk is written
+    between a relay's quiet margin and its write, one is written in each relay's own
+    pass, and the record never waits longer than the grace and a frame period for its turn."""
+    clock, mocap = FakeClock(), Frames(tank)
+    record = CountingRecord(clock)
+    st = DaemonStation(tank, FakeSerial(), mocap, clock, record, rng=np.random.default_rng(1),
+                       relay_on_frame=True)
+    frames = [0.0037 + k / 120 for k in range(240)]
+    relays = []
+    for t in sorted({round(k * 0.01, 6) for k in range(201)} | {round(f, 6) for f in frames}):
+        clock.t = t
+        while frames and frames[0] <= t + 1e-12:
+            mocap.add(frames.pop(0))
+        before = st.radio.stats.relays_sent
+        st.step()
+        if st.radio.stats.relays_sent > before:
+            relays.append(t)
+    assert len(relays) >= 39
+    polls = record.polls
+    for k, r in enumerate(relays[1:], start=1):
+        due = k * st.radio.pose_period_s
+        assert not [p for p in polls if due - RELAY_QUIET_S <= p < r], (due, r)
+        assert r in polls                          # after the write, in the same pass
+    gaps = np.diff(polls)
+    assert gaps.max() <= RELAY_QUIET_S + st.radio.relay_grace_s + 0.01 + 1e-9
+
+
+class _Daemon:
+    done = False
+    started_s = finished_s = None
+    boats = {}
+
+    def __init__(self, clock, quiet):
+        self.clock, self.quiet, self.passes = clock, quiet, 0
+
+    def step(self):
+        self.passes += 1
+        self.done = self.passes >= 8
+
+    def relay_soon(self):
+        return self.passes in self.quiet
+
+
+class _Notifier:
+    enabled = False
+    watchdog_s = None
+
+    def status(self, line):
+        pass
+
+
+def test_the_supervisor_puts_the_collector_off_while_a_relay_is_near():
+    from ground_station.daemon.hardware import WallClock
+
+    clock = WallClock()
+    d = _Daemon(clock, quiet={2, 3, 6})
+    sup = Supervisor(d, [], clock, limit_s=5.0, notifier=_Notifier(), step_s=0.001)
+    after = []
+    sup.gc.after_pass = lambda: after.append(d.passes)
+    asyncio.run(sup.run())
+    assert after == [1, 4, 5, 7, 8]
