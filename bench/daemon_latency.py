@@ -74,10 +74,13 @@ class _Probe:
     """The four timestamp logs, filled from the server thread, the daemon and the module thread."""
 
     def __init__(self):
-        self.sent = {}          # frame number -> s
+        self.sent = {}          # frame number -> s (send_frame called: before the frame is packed)
+        self.sendto = {}        # frame number -> s (just before its datagram's sendto)
+        self.sending = None     # the frame number send_frame is sending
         self.taken = {}         # frame number -> s (first time the daemon took it)
         self.last_taken = None
         self.written = []       # (s, frame number carried)
+        self.write_done = []    # s when each relay's write returned (the bytes in the pty)
         self.to_write_cpu = []  # ms of the pass's CPU time from its start to the relay's write
         self.read_cpu = {}      # frame number -> thread time (ns) when the poll that read it began
         self.datagram_cpu = []  # ms of thread time from reading the relay's datagram to its write
@@ -102,6 +105,9 @@ class _TimedSerial:
             self._probe.to_write_cpu.append((c - self._probe.pass_cpu0) / 1e6)
             c0 = self._probe.read_cpu.pop(carried, None)
             self._probe.datagram_cpu.append(float("nan") if c0 is None else (c - c0) / 1e6)
+            n = self._ser.write(data)
+            self._probe.write_done.append(time.monotonic())
+            return n
         return self._ser.write(data)
 
     def __getattr__(self, name):
@@ -144,10 +150,20 @@ def _instrument_world(world, probe):
     send = server.send_frame
 
     def send_frame(*args, **kw):
-        probe.sent[kw["frame_number"]] = time.monotonic()
+        probe.sent[kw["frame_number"]] = probe.sendto[kw["frame_number"]] = time.monotonic()
+        probe.sending = kw["frame_number"]
         return send(*args, **kw)
 
+    reply = server._reply
+
+    def timed_reply(packet, addr):      # unicast: the datagram's sendto, after the packing
+        if probe.sending is not None:
+            probe.sendto[probe.sending] = time.monotonic()
+            probe.sending = None
+        return reply(packet, addr)
+
     server.send_frame = send_frame
+    server._reply = timed_reply
     core = world.station_module.core
     handle = core.handle
 
@@ -203,12 +219,24 @@ def _hil_child(conn, seed):
                            transport="unicast")
     probe = _Probe()
     _instrument_world(world, probe)
+    import gc
+    pauses, t0 = [], {}
+
+    def gc_watch(phase, info):          # the HIL's own collections: a long one stops its frames
+        if phase == "start":
+            t0["t"] = time.monotonic()
+        elif "t" in t0:
+            pauses.append((time.monotonic() - t0.pop("t")) * 1e3)
+
+    gc.callbacks.append(gc_watch)
     conn.send((world.station_module.port, world.publisher.command_port, world.key))
     _step_world(world, conn.poll)
     conn.recv()
+    gc.callbacks.remove(gc_watch)
     overruns = world.pacer.overruns if world.pacer else 0
     world.shutdown()
-    conn.send((probe.sent, probe.on_pty, probe.on_pty_frame, overruns))
+    conn.send((probe.sent, probe.sendto, probe.on_pty, probe.on_pty_frame, overruns,
+               max(pauses, default=0.0)))
     conn.close()
 
 
@@ -225,10 +253,10 @@ class _HilProcess:
 
     def finish(self):
         self._conn.send("stop")
-        sent, on_pty, on_pty_frame, overruns = self._conn.recv()
+        sent, sendto, on_pty, on_pty_frame, overruns, self.gc_max_ms = self._conn.recv()
         self._proc.join(timeout=10)
         probe = _Probe()
-        probe.sent, probe.on_pty, probe.on_pty_frame = sent, on_pty, on_pty_frame
+        probe.sent, probe.sendto, probe.on_pty, probe.on_pty_frame = sent, sendto, on_pty, on_pty_frame
         return probe, overruns
 
 
@@ -398,15 +426,24 @@ def measure(seconds, step_s, seed=3, hil="process", stages=None):
         hil_probe, overruns = world.finish()
     time.sleep(0.05)
     sent, on_pty = hil_probe.sent, hil_probe.on_pty
-    n = min(len(probe.written), len(on_pty))
-    rows = []
-    for (t_w, frame), t_p in zip(probe.written[:n], on_pty[:n]):
+    sendto = hil_probe.sendto
+    n = min(len(probe.written), len(on_pty), len(probe.write_done))
+    rows, fresh, last = [], [], None
+    for (t_w, frame), t_d, t_p in zip(probe.written[:n], probe.write_done[:n], on_pty[:n]):
+        new = frame is not None and (last is None or frame != last)
+        last = frame if frame is not None else last
         if frame is None or frame not in sent:
             continue
-        rows.append((sent[frame], probe.taken[frame], t_w, t_p))
+        rows.append((sent[frame], probe.taken[frame], t_w, t_p, sendto.get(frame, sent[frame]), t_d))
+        fresh.append(new)
     a = np.array(rows) * 1e3
+    fresh = np.array(fresh, dtype=bool)
     return {"step_ms": step_s * 1e3, "relays": len(rows), "written": len(probe.written),
             "on_pty": len(on_pty), "frames_sent": len(sent), "frames_taken": len(probe.taken),
+            # the target's figure: the frame's datagram sent -> the relay's write returned (its
+            # bytes in the pty), for each relay carrying a frame no relay carried before
+            "in_out": (a[:, 5] - a[:, 4])[fresh], "stale_relays": int((~fresh).sum()),
+            "hil_gc_max_ms": getattr(world, "gc_max_ms", None),
             "end_to_end": a[:, 3] - a[:, 0], "wait": a[:, 1] - a[:, 0], "work": a[:, 3] - a[:, 1],
             "write_to_pty": a[:, 3] - a[:, 2], "pass_cpu": np.array(pass_cpu),
             "to_write_cpu": np.array(probe.to_write_cpu),
@@ -480,6 +517,7 @@ def _child_probe(out, argv):
     finally:
         with open(out, "w") as fh:
             json.dump({"taken": probe.taken, "written": probe.written, "put": put,
+                       "write_done": probe.write_done,
                        "to_write_cpu": probe.to_write_cpu, "pass_cpu": pass_cpu,
                        "cpu": [cpu[0], cpu[-1]] if cpu else []}, fh)
 
@@ -533,20 +571,22 @@ def measure_processes(seconds, seed=3):
     mocap, radio = _read_child(tmp / "mocap.probe"), _read_child(tmp / "radio.probe")
     sent = hil_probe.sent
     full = {f & 0xFFFF: f for f in sent}              # the relay carries frame mod 65536
-    written = {}
-    for t_w, f in radio["written"]:
+    written, done = {}, {}
+    for (t_w, f), t_d in zip(radio["written"], radio["write_done"]):
         if f is not None:
             written.setdefault(f, t_w)                # a relay's first write
+            done.setdefault(f, t_d)
     rows = []
     for t_p, f16 in zip(hil_probe.on_pty, hil_probe.on_pty_frame):
         f = full.get(f16)
         marks = [sent.get(f), mocap["taken"].get(f), mocap["put"].get(f), radio["taken"].get(f),
                  written.get(f), t_p]
         if f is not None and None not in marks:
-            rows.append(marks)
+            rows.append(marks + [hil_probe.sendto.get(f, marks[0]), done[f]])
     a = np.array(rows) * 1e3
     return {"relays": len(rows), "written": len(radio["written"]), "on_pty": len(hil_probe.on_pty),
             "frames_sent": len(sent), "frames_taken": len(radio["taken"]),
+            "in_out": a[:, 7] - a[:, 6],
             "end_to_end": a[:, 5] - a[:, 0], "natnet": a[:, 1] - a[:, 0],
             "bridge": a[:, 2] - a[:, 1], "hop": a[:, 3] - a[:, 2], "radio": a[:, 4] - a[:, 3],
             "write_to_pty": a[:, 5] - a[:, 4],
@@ -557,8 +597,10 @@ def measure_processes(seconds, seed=3):
 
 def _print_processes(r):
     p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
-    e = r["end_to_end"]
-    print(f"processes: {r['relays']} relays; end to end p50 {p(e, 50):.2f} p99 {p(e, 99):.2f} "
+    e, io = r["end_to_end"], r["in_out"]
+    print(f"processes: {r['relays']} relays; in->out p50 {p(io, 50):.2f} p99 {p(io, 99):.2f} "
+          f"max {io.max():.2f} ms, {100 * float(np.mean(io <= TARGET_MS)):.1f}% within "
+          f"{TARGET_MS:g} ms; end to end p50 {p(e, 50):.2f} p99 {p(e, 99):.2f} "
           f"max {e.max():.2f} ms, {100 * float(np.mean(e <= TARGET_MS)):.1f}% within {TARGET_MS:g} ms; "
           f"load {os.getloadavg()[0]:.1f}")
     for name, what in (("natnet", "sent -> the mocap bridge took it"),
@@ -578,13 +620,19 @@ def _print_processes(r):
 
 
 def _one_process_rows(a):
-    print("ms per relay: end to end = NatNet frame sent -> relay on the pty; wait = sent -> taken by "
+    print("ms per relay: in->out (the target's figure) = the NatNet frame's datagram sent "
+          "(sendto, after packing) -> the write of the relay carrying it returned (the bytes in "
+          "the pty, readable at its other end), over the relays carrying a frame no relay carried "
+          "before; stale = relays that carried the same frame as the one before (no new frame came: "
+          "the HIL sent none); end to end = send_frame called -> relay read by the HIL's module "
+          "(an upper bound: the HIL's packing and its module thread's wake-up in); wait = sent -> taken by "
           "the daemon's pass; work = taken -> on the pty; pass CPU = the relaying pass's own CPU time "
           "(thread time: free of preemption); to write = that CPU time from the pass's start to the relay's "
           "write; datagram CPU = thread time from the start of reading the relay's NatNet datagram to "
           "the write (the parse, the loop's wake-up, the pass); <=2ms = share of relays within the target; woken = passes run because a link had data; "
           "CPU % = this process's CPU per second of the run (the daemon's alone with --hil process)")
-    print(f"{'HIL':>7} {'step ms':>7} {'relays':>6} {'e2e p50':>8} {'e2e p99':>8} {'e2e max':>8} "
+    print(f"{'HIL':>7} {'step ms':>7} {'relays':>6} {'in->out p50':>11} {'p99':>6} {'max':>6} "
+          f"{'<=2ms':>6} {'stale':>5} {'e2e p50':>8} {'e2e p99':>8} {'e2e max':>8} "
           f"{'wait p50':>8} {'wait p99':>8} {'work p50':>8} {'work p99':>8} {'wr->pty p99':>11} "
           f"{'pass CPU p50':>12} {'p99':>6} {'to write p99':>12} {'dgram CPU p50':>13} {'p99':>6} {'<=2ms':>6} {'woken':>6} {'CPU %':>6} {'load':>5}")
     for hil in a.hil.split(","):
@@ -593,7 +641,10 @@ def _one_process_rows(a):
             r = measure(a.seconds, step / 1e3, hil=hil, stages=stages)
             p = lambda v, q: float(np.percentile(v, q))  # noqa: E731
             q = lambda v, k: float(np.nanpercentile(v, k))  # noqa: E731
-            print(f"{hil:>7} {step:>7g} {r['relays']:>6d} {p(r['end_to_end'], 50):>8.2f} "
+            io = r["in_out"]
+            print(f"{hil:>7} {step:>7g} {r['relays']:>6d} {p(io, 50):>11.2f} {p(io, 99):>6.2f} "
+                  f"{io.max():>6.2f} {100 * float(np.mean(io <= TARGET_MS)):>5.1f}% "
+                  f"{r['stale_relays']:>5d} {p(r['end_to_end'], 50):>8.2f} "
                   f"{p(r['end_to_end'], 99):>8.2f} {r['end_to_end'].max():>8.2f} {p(r['wait'], 50):>8.2f} "
                   f"{p(r['wait'], 99):>8.2f} {p(r['work'], 50):>8.2f} {p(r['work'], 99):>8.2f} "
                   f"{p(r['write_to_pty'], 99):>11.2f} {p(r['pass_cpu'], 50):>12.2f} "
@@ -613,7 +664,9 @@ def _one_process_rows(a):
             if r["relays"] < 0.9 * r["written"]:
                 print(f"  warning: only {r['relays']} of {r['written']} relays matched a sent frame")
             print(f"  {r['frames_sent']} frames sent, {r['frames_taken']} taken, {r['written']} relays "
-                  f"written, {r['on_pty']} on the pty; HIL step overruns {r['hil_overruns']}")
+                  f"written, {r['on_pty']} on the pty; HIL step overruns {r['hil_overruns']}"
+                  + ("" if r["hil_gc_max_ms"] is None else
+                     f"; the HIL's longest collection {r['hil_gc_max_ms']:.1f} ms"))
             if stages is not None:
                 print(f"  CPU of the {len(stages.passes)} relaying passes by stage (thread time, ms; "
                       "inclusive: a stage's callees are in it too):")
@@ -655,7 +708,7 @@ def main(argv=None):
             _one_process_rows(a)
         if a.processes or a.only_processes:
             _print_processes(measure_processes(a.seconds))
-    print(f"target: end to end <= {TARGET_MS:g} ms p99")
+    print(f"target: in->out <= {TARGET_MS:g} ms p99")
 
 
 if __name__ == "__main__":
