@@ -8,6 +8,7 @@ import sys
 
 from . import __version__, commands
 from .errors import FlotillaError
+from .held_warnings import HeldWarnings
 
 EPILOG = """\
 Start with:  flotilla check config/missions/tank_experiment.yaml
@@ -49,7 +50,7 @@ def build_parser(only=None):
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        p.set_defaults(_run=module.run, _hold_warnings=getattr(module, "HOLD_WARNINGS", True))
     return parser
 
 
@@ -58,9 +59,15 @@ def main(argv=None):
     first = argv[0] if argv and not argv[0].startswith("-") else None
     parser = build_parser(only=first)
     args = parser.parse_args(argv)
+    held = HeldWarnings() if args._hold_warnings else None
     try:
-        return int(args._run(args) or 0)
-    except FlotillaError as err:
+        if held is None:
+            return int(args._run(args) or 0)
+        with held:
+            status = int(args._run(args) or 0)
+        held.show(args.command)          # after the output: it succeeded, but say what warned
+        return status
+    except FlotillaError as err:         # the one line; warnings on the way to it are dropped
         print(err.render(args.command), file=sys.stderr)
         return err.exit_status
     except BrokenPipeError:
@@ -73,6 +80,10 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f"flotilla {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception:
+        if held is not None:
+            held.show(args.command)      # a bug: what warned on the way may help
+        raise
 
 
 if __name__ == "__main__":

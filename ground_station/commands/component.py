@@ -9,6 +9,7 @@ from ..errors import UsageError
 from ..mission.loader import load_mission
 
 NAME = "component"
+HOLD_WARNINGS = False      # runs for hours: its warnings show as they come (held_warnings.py)
 HELP = "run one component of the daemon (mocap, radio, allocation, recorder) on the Zenoh bus"
 DESCRIPTION = """\
 Run one component of the ground-station daemon in this process, on the

@@ -16,6 +16,7 @@ from ..recorder import FLUSH_EVERY_S, HARDWARE_FLUSH_EVERY_S, StreamingRecord
 from ..daemon.tlog import tlog_paths
 
 NAME = "run"
+HOLD_WARNINGS = False      # runs for hours: its warnings show as they come (held_warnings.py)
 HELP = "run a mission: live stochastic allocation of the fleet (--sim: in the HIL harness)"
 DESCRIPTION = """\
 Run the ground-station daemon on a mission: motion-capture poses give each

@@ -42,6 +42,9 @@ DEFAULT_POINTS = 101
 PIPE_AFTER_S = 5.0     # a piped run says nothing for this long ...
 PIPE_EVERY_S = 10.0    # ... then one progress line this often
 MAX_GRID_BYTES = 2 * 1024 ** 3  # the (runs, points, tasks) int32 output grid is held in memory
+# switches a run may be asked for, all runs together: at the kernel's 2.5e7 a second on two
+# cores (measured, Example 1) 1e12 is 11 hours; more is a mistyped --horizon or --runs
+MAX_SWITCHES = 1e12
 
 
 def add_arguments(parser):
@@ -94,6 +97,22 @@ def _check_args(args, horizon, after, n_tasks):
         raise UsageError(f"--horizon must be a positive number of seconds, got {horizon:g}")
     if not (math.isfinite(after) and 0 <= after < horizon):
         raise UsageError(f"--after must be in [0, horizon) = [0, {horizon:g}) s, got {after:g}")
+
+
+def _check_work(mission, beta, runs, horizon):
+    """Refuse a simulation of more than ``MAX_SWITCHES`` expected switches (all runs): the
+    ensemble's total rate at the mission's start and at its target (1/s, per run) times
+    the runs and the horizon (s)."""
+    from ..model.rates import EdgeRates
+
+    er = EdgeRates(mission.K, beta, mission.edges)
+    rate = max(float(er.rates(mission.initial).sum()), float(er.rates(mission.target).sum()))
+    switches = rate * horizon * runs
+    if switches > MAX_SWITCHES:
+        about = f"about {switches:.2g}" if math.isfinite(switches) else "more than 1e+308"
+        raise UsageError(f"--runs {runs} x --horizon {horizon:g} s is {about} switches "
+                         f"(the mission switches about {rate:.3g} times a second per run), over "
+                         f"{MAX_SWITCHES:.0e}: hours to days of simulation; lower --horizon or --runs")
 
 
 def _default_after(mission, runs, horizon):
@@ -224,6 +243,7 @@ def run(args):
     after = float(args.after) if args.after is not None else default_after
     _check_args(args, horizon, after, mission.n_tasks)
     beta = _beta(mission, args.quiet)
+    _check_work(mission, beta, args.runs, horizon)
 
     from ..sim import simulate
 
