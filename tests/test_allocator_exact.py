@@ -247,3 +247,19 @@ def test_integer_gains_still_give_float_rates():
     assert er.rates([3, 1]).tolist() == [3.0, 2.0]
     half = EdgeRates([[-1, 2], [1, -2]], [[0, 0.5], [0.5, 0]], [(0, 1)])
     assert half.b.tolist() == [0.5] and half.rates([1, 1]).tolist() == [0.5, 1.5]
+
+
+def test_transit_aware_picks_from_the_settled_list_not_the_eligible_one(tank):
+    # boat 0 is sent to task 1 and boat 2 away from it: task 1's eligible list is then
+    # [boat 0 (in transit), boat 3] and its settled list [boat 3]; task 0's [boat 1, boat 2]
+    # and [boat 1]. The k-th settled boat is not the k-th eligible one, so each first
+    # decision must name a settled boat of its source task.
+    for seed in range(10):
+        fleet = placed(tank, [0, 0, 1, 1])
+        fleet.command_sent(0, 1, 0.0)
+        fleet.command_sent(2, 0, 0.0)
+        assert fleet.eligible(1) == ["boat1", "boat4"] and fleet.eligible(1, True) == ["boat4"]
+        assert fleet.eligible(0) == ["boat2", "boat3"] and fleet.eligible(0, True) == ["boat2"]
+        alloc = Allocator(tank, fleet, np.random.default_rng(seed), transit_aware=True)
+        (d,) = alloc.advance(alloc.next_event_s)
+        assert d.src in (0, 1) and d.boat == {0: "boat2", 1: "boat4"}[d.src], (seed, d)

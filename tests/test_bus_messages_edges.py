@@ -205,3 +205,18 @@ def test_poses_off_the_fast_path_encode_the_same():
                                   _TaggedPose(-4, 2.0, 0.0, -1.0, False)))
     assert m.encode(typed) == m.encode(plain)
     assert m.decode(m.encode(typed)) == plain
+
+
+def test_list_items_one_past_their_range_and_a_task_of_minus_two():
+    # the probes set whole lists: one count of 65536 inside a list, a counters field that is
+    # no sequence, and a decoded task of -2 (two bytes changed from -1) are checked here
+    for msg in (m.AllocationState(3.25, (1, 65536)), m.SwitchingCounts(20.0, 65535, 17, True, True, (2, 65536))):
+        with pytest.raises(EncodeError, match=r"^counts\[1\]: 65536 outside \[0, 65535\]$"):
+            m.encode(msg)
+    with pytest.raises(EncodeError, match=r"^counters: None is not a sequence of items$"):
+        m.encode(m.Telemetry(4.0, "circling", 2, 9, None))
+    data = m.encode(m.Telemetry(4.0, "circling", -1, 9, ()))
+    assert m.decode(data).task == -1 and data.count(b"\xff\xff") == 1
+    with pytest.raises(DecodeError) as err:
+        m.decode(data.replace(b"\xff\xff", b"\xfe\xff"))
+    assert str(err.value) == "telemetry: task -2 < -1"

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from drivers.mavlink import dialect
 from drivers.mavlink import messages as M
 from drivers.mavlink.link import MAX_FRAME, LinkError, MavlinkEndpoint
 
@@ -226,3 +227,21 @@ def test_encode_payload_trims_trailing_zeros_as_encode_does():
     for key in (KEY, None):
         a, b = (MavlinkEndpoint(255, 190, key, clock=clock) for _ in range(2))
         assert b.encode_payload(type(msg), payload) == a.encode(msg)
+
+
+def test_encode_payload_trims_odd_zero_runs_and_keeps_one_byte_of_an_all_zero_payload():
+    """Runs of 1 and 3 trailing zeros are cut one byte at a time; an all-zero payload keeps
+    its first byte (MAVLink 2 never sends an empty payload). Each frame is encode's, and the
+    counters and sequence number move as encode's do."""
+    d = dialect()
+    long_ = d.MAVLink_command_long_message
+    msgs = [long_(1, 2, 400, 0, 1.0, 0, 0, 0, 0, 0, 0),     # confirmation 0: one zero
+            long_(0, 0, 0x0100, 0, 1.0, 0, 0, 0, 0, 0, 0),  # 0x0100, 0, 0, 0: three zeros
+            long_(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)]         # all zero: one byte kept
+    for key in (KEY, None):
+        a, b = (MavlinkEndpoint(255, 190, key, clock=clock) for _ in range(2))
+        for msg, kept in zip(msgs, (32, 30, 1)):
+            payload = msg.unpacker.pack(*[getattr(msg, f) for f in msg.ordered_fieldnames])
+            frame = b.encode_payload(type(msg), payload)
+            assert frame == a.encode(msg) and frame[1] == kept
+        assert (b.stats.frames_sent, b.stats.bytes_sent, b.next_seq) == (3, a.stats.bytes_sent, 3)

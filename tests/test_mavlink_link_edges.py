@@ -158,3 +158,23 @@ def test_signing_timestamps_follow_the_clock():
     with pytest.raises(LinkError, match=r"^system/component id out of 0..255: 1/256$"):
         MavlinkEndpoint(1, 256)
     assert MavlinkEndpoint(255, 255).component_id == 255
+
+
+def test_a_parser_error_other_than_crc_is_counted_malformed():
+    # framing and the CRC are good, but pymavlink refuses the frame for another reason (it
+    # raises e.g. "Unable to instantiate" when a message cannot be built; no frame our
+    # framing passes makes it do so, so its decode is stood in for): malformed, not bad CRC
+    from drivers.mavlink import dialect
+
+    rx = MavlinkEndpoint(1, 1, None, clock=_clock())
+    frame = MavlinkEndpoint(7, 1, None, clock=_clock()).encode(M.boat_heartbeat(0))
+    assert frame.count(0xFD) == 1
+
+    def refuse(buf):
+        raise dialect().MAVError("Unable to instantiate MAVLink message of type x : y")
+
+    rx._rx.decode = refuse
+    assert rx.feed(frame + frame) == []
+    s = rx.stats
+    assert (s.malformed, s.bad_crc, s.frames_received, rx.buffered) == (2, 0, 0, 0)
+    assert s.garbage_bytes == 2 * (len(frame) - 1)

@@ -13,7 +13,7 @@ import hashlib
 import pytest
 
 from drivers.natnet import messages as nm
-from drivers.natnet.frame import RigidBodySample, pack_frame, parse_frame
+from drivers.natnet.frame import Asset, RigidBodySample, pack_frame, parse_frame
 from drivers.natnet.modeldef import ModelDefs, pack_model_defs, parse_model_defs
 from drivers.natnet.wire import MAX_NAME_BYTES, ParseError, Reader, Writer
 from golden_cases import check
@@ -230,3 +230,25 @@ def test_frame_properties():
     assert ModelDefs((), (), (), ()).rigid_body_names == {}
     defs = sample_defs((4, 1))
     assert defs.rigid_body_names == {1: "boat1", 2: "boat2"}
+
+
+def test_frame_errors_and_the_packers_edges():
+    # an unsupported version and a NaN timestamp: the reason and the whole text
+    with pytest.raises(ParseError) as err:
+        parse_frame(b"", (2, 9))
+    assert (err.value.reason, str(err.value)) == ("unsupported_version", "unsupported_version: NatNet 2.9 frames")
+    for version in VERSIONS:
+        bad = _payload(pack_frame(dataclasses.replace(sample_frame(version), timestamp_s=float("nan")), version))
+        with pytest.raises(ParseError) as err:
+            parse_frame(bad, version)
+        assert (err.value.reason, str(err.value)) == ("malformed", "malformed: timestamp is not finite")
+    with pytest.raises(ValueError, match=r"^only NatNet 3\.0 and later are packed$"):
+        pack_frame(sample_frame((3, 0)), (2, 9))
+    # 4.1: absent precision timestamps are packed as 0; an asset of no bodies and no markers
+    # (12 bytes: id and two counts) fills its list exactly
+    v41 = (4, 1)
+    frame = dataclasses.replace(sample_frame(v41), precision_timestamp_s=None, precision_timestamp_frac=None,
+                                assets=(Asset(5),))
+    got = parse_frame(_payload(pack_frame(frame, v41)), v41)
+    assert (got.precision_timestamp_s, got.precision_timestamp_frac) == (0, 0)
+    assert got.assets == (Asset(5),)

@@ -139,3 +139,20 @@ def test_counters_add_up_over_many_drops():
         got = dec.feed(bad_sum + short + bad_sum + short + good + short)
         assert len(got) == 1
         assert (dec.stats.bad_checksum, dec.stats.malformed, dec.stats.frames) == (2, 3, 1)
+
+
+def test_an_escaped_checksum_completes_a_long_frame():
+    # the byte loop (not the bulk copy) takes an escaped last byte: its end-of-frame test
+    # must read the length field's high byte too (data of 256 and more bytes)
+    for n in (256, 300):
+        for special in (0x7E, 0x7D, 0x11, 0x13):
+            head = bytes([0x90]) + bytes(0x20 + k % 0x50 for k in range(n - 2))
+            data = head + bytes([(0xFF - special - sum(head)) & 0xFF])
+            assert len(data) == n and fr.checksum(data) == special
+            wire = fr.encode_frame(data, escaped=True)
+            assert wire[1] == n >> 8 and wire[-2:] == bytes([0x7D, special ^ 0x20])
+            for step in (len(wire), 1, 7):
+                dec = FrameDecoder(escaped=True)
+                got = [f for k in range(0, len(wire), step) for f in dec.feed_data(wire[k:k + step])]
+                assert got == [data] and dec.buffered == 0, (n, special, step)
+                assert dec.stats.frames == 1 and dec.stats.truncated == 0

@@ -180,7 +180,8 @@ def test_minimum_lengths_and_their_errors(t, n, name, exact):
 def test_empty_frame_data_errors():
     with pytest.raises(fr.FrameError, match="^frame data: empty$"):
         fr.parse_frame_data(b"")
-    with pytest.raises(fr.FrameError, match=re.escape("frame data: empty (needs at least the frame-type byte)")):
+    with pytest.raises(fr.FrameError,
+                       match="^" + re.escape("frame data: empty (needs at least the frame-type byte)") + "$"):
         fr.encode_frame(b"", escaped=False)
 
 
@@ -235,6 +236,7 @@ ADDRESS_ERRORS = [
     ("0x", "64-bit address: '0x' is not up to 16 hex digits"),
     ("1" * 17, f"64-bit address: {'1' * 17!r} is not up to 16 hex digits"),
     ("12G4", "64-bit address: '12G4' is not up to 16 hex digits"),
+    ("12X4", "64-bit address: '12X4' is not up to 16 hex digits"),
     (1.5, "64-bit address: expected int, bytes or hex string, got float"),
     (-1, "64-bit address: -1 out of range"),
     (1 << 64, f"64-bit address: {1 << 64!r} out of range"),
@@ -252,7 +254,7 @@ def test_address64_forms():
                  memoryview(A64.to_bytes(8, "big")), A64_HEX, "0x" + A64_HEX, "0X" + A64_HEX.lower(),
                  " 01:02:03:04 05:06:07:08 "):
         assert fr.address64(form) == A64
-    assert fr.address64("ff") == 0xFF
+    assert fr.address64("ff") == 0xFF and fr.address64("0xff") == 0xFF and fr.address64("0XF1") == 0xF1
     assert fr.address64(0xFFFF_FFFF_FFFF_FFFF) == 0xFFFF_FFFF_FFFF_FFFF
     assert fr.address64(0) == 0
     assert fr.format64(A64) == A64_HEX and fr.format64(0xAB) == "00000000000000AB"
