@@ -263,3 +263,23 @@ def test_transit_aware_picks_from_the_settled_list_not_the_eligible_one(tank):
         alloc = Allocator(tank, fleet, np.random.default_rng(seed), transit_aware=True)
         (d,) = alloc.advance(alloc.next_event_s)
         assert d.src in (0, 1) and d.boat == {0: "boat2", 1: "boat4"}[d.src], (seed, d)
+
+
+def test_beta_auto_takes_the_designed_betas_of_the_mission(monkeypatch):
+    # a `beta: auto` mission: the allocator asks design_beta for this mission's betas and
+    # uses them (the design itself takes seconds: here it is stood in for by betas of 0.25)
+    from types import SimpleNamespace
+
+    from ground_station.model import beta_design
+
+    mission = load_mission(MISSIONS / "paper_table1_n16_auto.yaml")
+    assert mission.beta_auto
+    m = len(mission.task_names)
+    fixed = np.full((m, m), 0.25) - 0.25 * np.eye(m)
+    asked = []
+    monkeypatch.setattr(beta_design, "design_beta",
+                        lambda mis, **kw: asked.append(mis) or SimpleNamespace(beta=fixed))
+    fleet = placed(mission, [0] * mission.n_robots)
+    alloc = Allocator(mission, fleet, np.random.default_rng(1))
+    assert asked == [mission]
+    assert alloc.edge_rates.b.tolist() == [0.25] * len(alloc.edge_rates.edges)
