@@ -252,3 +252,22 @@ def test_frame_errors_and_the_packers_edges():
     got = parse_frame(_payload(pack_frame(frame, v41)), v41)
     assert (got.precision_timestamp_s, got.precision_timestamp_frac) == (0, 0)
     assert got.assets == (Asset(5),)
+
+
+def test_the_second_skeleton_plate_or_device_cut_short_names_its_id():
+    # a list's count is checked against the bytes left for its smallest items; with two
+    # items the first one's bones or channels can take those bytes, and the second's id
+    # read is then what fails (NatNet 3.0: no list sizes, a cut packet shows it)
+    v30 = (3, 0)
+    base = sample_frame(v30)
+    frame = dataclasses.replace(base, skeletons=base.skeletons * 2, force_plates=base.force_plates * 2,
+                                devices=base.devices * 2)
+    data = _payload(pack_frame(frame, v30))
+    texts = set()
+    for n in range(len(data)):
+        try:
+            parse_frame(data[:n], v30)
+        except ParseError as err:
+            texts.add(str(err).split(" at offset ")[0])
+    for what in ("skeleton id", "force plate id", "device id"):
+        assert f"truncated: {what} needs 4 bytes" in texts, what
