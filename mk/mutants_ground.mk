@@ -4,8 +4,8 @@
 # its rate function; the NatNet, XBee, MAVLink link and bus decoders), runs per mutant
 # only the fast tests that reach the mutated function, and mutation/ground.py prints the
 # kill rate per group and every survivor, failing below 90% in any group. Each run starts
-# afresh (mutants/ removed), so the score is that of the tree as it is. About 5,000
-# mutants; on 2 cores ~30 CPU-minutes (docs/mutation.md has the measured figures).
+# afresh (mutants/ removed), so the score is that of the tree as it is. About 5,200
+# mutants; about 24 CPU-minutes (docs/mutation.md has the measured figures).
 # MUTANTS_JOBS sets mutmut's parallel children.
 
 .PHONY: mutants-ground
