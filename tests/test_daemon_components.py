@@ -18,21 +18,10 @@ from ground_station.daemon.components.lockstep_bus import LockstepBus, key_match
 from ground_station.daemon.station import DaemonStation
 from ground_station.mission.loader import load_mission
 from hil_tests.world import LockstepWorld
+from tests.fake_station import FakeClock as Clock
 
 TANK = "config/missions/tank_experiment.yaml"
 IDLE, GO, CIRCLE = 0, 1, 2          # FLOTILLA_BOAT_STATE
-
-
-class Clock:
-    def __init__(self):
-        self.t = 0.0
-
-    def monotonic(self):
-        return self.t
-
-    @property
-    def now_us(self):
-        return int(round(self.t * 1e6))
 
 
 # --- the lockstep bus ---------------------------------------------------------------

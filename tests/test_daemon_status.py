@@ -26,22 +26,11 @@ from ground_station.daemon.station import DaemonStation
 from ground_station.mission.loader import load_mission
 from ground_station.model.rates import EdgeRates
 from ground_station.recorder import Record
+from tests.fake_station import FakeClock as Clock
 
 ROOT = Path(__file__).resolve().parents[1]
 TANK = "config/missions/tank_experiment.yaml"
 NOBETA = "config/missions/tank_experiment_nobeta.yaml"
-
-
-class Clock:
-    def __init__(self):
-        self.t = 0.0
-
-    def monotonic(self):
-        return self.t
-
-    @property
-    def now_us(self):
-        return int(round(self.t * 1e6))
 
 
 class Port:

@@ -19,21 +19,10 @@ from ground_station.daemon.fleet import Fleet
 from ground_station.daemon.operator import OperatorDesk
 from ground_station.mission.loader import load_mission
 from ground_station.recorder import Record
+from tests.fake_station import FakeClock as Clock
 
 TANK = "config/missions/tank_experiment.yaml"
 ESTOP, CIRCLE = 4, 2
-
-
-class Clock:
-    def __init__(self):
-        self.t = 0.0
-
-    def monotonic(self):
-        return self.t
-
-    @property
-    def now_us(self):
-        return int(round(self.t * 1e6))
 
 
 def radio(bus, clock, node, boats):
