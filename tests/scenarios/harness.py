@@ -562,7 +562,18 @@ def check_speed_over_ground(trace, c):
         f"speed over ground {v:.3f} m/s outside [{c['min_mps']}, {c['max_mps']}]"
 
 
+def check_yaw_rate(trace, c):
+    """The hull's yaw rate (its poses' heading differenced step by step) stays
+    within max_rad_s in [from_s, to_s]."""
+    t, _, _, pose = _window(trace, c["from_s"], c["to_s"])
+    rate = np.abs(np.diff(np.unwrap(pose[:, 2])) / np.diff(t))
+    k = int(np.argmax(rate))
+    assert rate[k] <= c["max_rad_s"], \
+        f"yaw rate {rate[k]:.2f} rad/s at {t[k + 1]:.2f} s, over {c['max_rad_s']} rad/s"
+
+
 CHECKS = {
+    "yaw_rate": check_yaw_rate,
     "speed_over_ground": check_speed_over_ground,
     "silent": check_silent,
     "motors_off": check_motors_off,
