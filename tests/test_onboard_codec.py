@@ -123,6 +123,20 @@ def build_vectors():
     replay = mav_ref(d.MAVLink_heartbeat_message, hb, 255, 190, 1, KEY, 77)
     reqs.append({"op": "mav_parse", "hex": (replay + replay).hex(), "key": KEY.hex()})
     expect.append(("replay", None))
+    # a message id the boat does not know between two it does, in one radio payload:
+    # skipped by its own length (counted), the next one still parsed
+    # (a Generator of its own: the vectors above and below stay what they were)
+    urng = np.random.default_rng(20261216)
+    hb_cls, ack_cls = d.MAVLink_heartbeat_message, d.MAVLink_command_ack_message
+    first_vals, last_vals = random_values(urng, ack_cls), random_values(urng, hb_cls)
+    first = mav_ref(ack_cls, first_vals, 255, 190, 10)
+    unknown = bytearray(mav_ref(hb_cls, random_values(urng, hb_cls), 255, 190, 11))
+    unknown[7:10] = (0xBEEF01).to_bytes(3, "little")    # in no table: its CRC cannot be checked
+    assert 0xBEEF01 not in d.mavlink_map
+    last = mav_ref(hb_cls, last_vals, 255, 190, 12)
+    reqs.append({"op": "mav_parse", "hex": (first + bytes(unknown) + last).hex(), "key": None})
+    expect.append(("unknown_between", [(ack_cls.id, 255, 190, 10, first_vals),
+                                       (hb_cls.id, 255, 190, 12, last_vals)]))
     # 4. CRC-16/MCRF4XX check value
     reqs.append({"op": "crc16", "hex": b"123456789".hex()})
     expect.append(("crc", 0x6F91))
@@ -252,6 +266,20 @@ def test_mavlink_parses_pymavlink_frames(runtime):
                 assert _values_equal(gvals[name], v), (name, gvals[name], v)
             n += 1
     assert n >= 30
+
+
+@pytest.mark.parametrize("runtime", RUNTIMES)
+def test_mavlink_skips_an_unknown_message_inside_a_payload(runtime):
+    """An unknown message id after a known one in the same radio payload is
+    skipped by its length (from where it starts) and counted; the frame after
+    it is parsed."""
+    reqs, expect, got = run_batch(runtime)
+    (want,), (out,) = ([w for k, w in expect if k == "unknown_between"],
+                       [o for (k, _), o in zip(expect, got) if k == "unknown_between"])
+    assert out["drops"] == [0, 0, 0, 1, 0, 0]     # DROP_UNKNOWN only
+    assert [tuple(m[:4]) for m in out["msgs"]] == [w[:4] for w in want]
+    for (_, _, _, _, vals), m in zip(want, out["msgs"]):
+        assert all(_values_equal(m[4][name], v) for name, v in vals.items())
 
 
 @pytest.mark.parametrize("runtime", RUNTIMES)
