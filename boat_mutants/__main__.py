@@ -43,7 +43,8 @@ SCENARIOS = ROOT / "tests" / "scenarios"
 # what a survivor's verdict depends on: judged again when one of these changes
 JUDGES = [SCENARIOS / "harness.py", SCENARIOS / "agreement.py", ROOT / "boat_mutants" / "judge.py",
           ROOT / "tests" / "test_onboard_codec.py", ROOT / "tests" / "test_onboard_recovery.py",
-          ROOT / "tests" / "test_hil_event_steps.py", ROOT / "tests" / "test_onboard_switching_hil.py"]
+          ROOT / "tests" / "test_hil_event_steps.py", ROOT / "tests" / "test_onboard_switching_hil.py",
+          ROOT / "tests" / "test_guidance_hull.py"]
 JOB_TIMEOUT_S = 3600
 
 

@@ -10,7 +10,8 @@ parent puts the best killers first).  Prints one JSON line:
 The onboard mutant is played by the scenario harness (tests/scenarios) on the
 unix MicroPython port first (real MicroPython, and the fastest), then CPython,
 then the file's own unit tests (codecs: tests/test_onboard_codec.py, latch
-and boat.py: the latch test of tests/test_onboard_recovery.py), then the WebAssembly port
+and boat.py: the latch test of tests/test_onboard_recovery.py, guidance: the
+mixer test of tests/test_guidance_hull.py), then the WebAssembly port
 (32-bit, the slowest); it stops at the first failure.  The firmware mutant is
 built once (the firmware's own Makefile, only the mutated object recompiled),
 compared with the real build's flash image (the same bytes: equivalent), then
@@ -41,11 +42,13 @@ HANG_S_MIN = 30.0
 # The unit tests that judge a file's mutants besides the scenarios (pytest -k expression).
 # boat.py: when a pass may be skipped (Boat.idle_ms, the HIL's host agent),
 # onboard switching (the switching messages, the switch reports) and the
-# e-stop kept across a reset (Boat with a FileLatch), which no scenario plays.
+# e-stop kept across a reset (Boat with a FileLatch), which no scenario plays;
+# guidance.py: the mixer's limits where no scenario's hull drives it (CPython).
 UNIT_TESTS = {
     "mavlink.py": [("tests/test_onboard_codec.py", "micropython-unix")],
     "xbee.py": [("tests/test_onboard_codec.py", "micropython-unix")],
     "latch.py": [("tests/test_onboard_recovery.py", "latch")],
+    "guidance.py": [("tests/test_guidance_hull.py", "mixer")],
     "boat.py": [("tests/test_hil_event_steps.py", ""),
                 ("tests/test_onboard_switching_hil.py", "pause or lost_broadcasts"),
                 ("tests/test_onboard_recovery.py", "latch")],

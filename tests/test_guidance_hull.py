@@ -12,6 +12,7 @@ random hulls and prints the figures (docs/onboard.md).
 """
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -19,7 +20,9 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT / "onboard" / "host"), str(ROOT / "onboard")]
+# FLOTILLA_ONBOARD_DIR: another copy of onboard/ (a mutant's, boat_mutants/judge.py)
+ONBOARD = Path(os.environ.get("FLOTILLA_ONBOARD_DIR") or ROOT / "onboard")
+sys.path[:0] = [str(ONBOARD / "host"), str(ONBOARD)]
 import cpython_shim  # noqa: E402
 
 cpython_shim.install()
@@ -237,3 +240,9 @@ def test_mixer_sqrt_thrust_reverse_and_esc_dead_band():
     assert left == right == -1000                           # full reverse force
     left, right = G.mix_forces(0.0, 10.0)                   # surge first: no net force
     assert left == -1000 and right == round(db + math.sqrt(C.REVERSE_THRUST_PERMILLE / 1000.0) * (1000 - db))
+    # surge first at 0.8 of one thruster's force: there the forward side's full
+    # thrust is the limit (turn room 2 - 0.8 = 1.2, sides -0.2 and 1.0), not the
+    # reverse side's (0.8 + 2 * 0.4 = 1.6 would ask 1.2 of the forward side)
+    left, right = G.mix_forces(0.8, 10.0)
+    assert right == 1000 and left == -round(db + math.sqrt(0.2 / (C.REVERSE_THRUST_PERMILLE / 1000.0)) * (1000 - db))
+    assert G.turn_room(0.8) == pytest.approx(1.2) and G.turn_room(0.2) == pytest.approx(1.0)
