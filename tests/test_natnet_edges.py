@@ -271,3 +271,31 @@ def test_the_second_skeleton_plate_or_device_cut_short_names_its_id():
             texts.add(str(err).split(" at offset ")[0])
     for what in ("skeleton id", "force plate id", "device id"):
         assert f"truncated: {what} needs 4 bytes" in texts, what
+
+
+def test_the_second_asset_cut_short_by_its_lists_declared_size_names_its_id():
+    # NatNet 4.1 sizes each list: two assets in a window that ends 2 bytes after the first
+    # (a consistent count, 2 x 12 bytes fit) leave the second asset's id read short
+    import struct
+
+    v41 = (4, 1)
+    base = sample_frame(v41)
+    frame = dataclasses.replace(base, assets=base.assets * 2)
+    data = bytearray(_payload(pack_frame(frame, v41)))
+    one = 4 + 4 + 38 + 4 + 26                       # id, bodies (1), markers (1)
+    head = struct.pack("<iii", 2, 2 * one, base.assets[0].id)
+    at = bytes(data).find(head)
+    assert at >= 0 and bytes(data).count(head) == 1
+    data[at + 4:at + 8] = struct.pack("<i", one + 2)
+    with pytest.raises(ParseError, match="truncated: asset id needs 4 bytes"):
+        parse_frame(bytes(data), v41)
+
+
+def test_a_natnet_2_rigid_body_description_has_no_markers():
+    # before NatNet 3.0 a rigid body's description carries no markers: an empty tuple
+    from drivers.natnet.modeldef import RigidBodyDescription
+
+    rb = RigidBodyDescription("boat1", 1, -1, (0.5, 0.0, 0.0))
+    for v in ((2, 9), (2, 10)):
+        defs = parse_model_defs(_payload(pack_model_defs(ModelDefs((rb,)), v)), v)
+        assert defs.rigid_bodies == (rb,) and defs.rigid_bodies[0].markers == ()
