@@ -80,12 +80,14 @@ class _Daemon:
     started_s = finished_s = None
     boats = {}
 
+    stop_after = 8
+
     def __init__(self, clock, quiet):
         self.clock, self.quiet, self.passes = clock, quiet, 0
 
     def step(self):
         self.passes += 1
-        self.done = self.passes >= 8
+        self.done = self.passes >= self.stop_after
 
     def relay_soon(self):
         return self.passes in self.quiet
@@ -109,3 +111,53 @@ def test_the_supervisor_puts_the_collector_off_while_a_relay_is_near():
     sup.gc.after_pass = lambda: after.append(d.passes)
     asyncio.run(sup.run())
     assert after == [1, 4, 5, 7, 8]
+
+
+def test_put_off_never_waits_longer_than_its_bound():
+    """Several radios' quiet windows could tile a whole period: the work put off runs anyway
+    once it has waited MAX_PUT_OFF_S, then a new wait may begin."""
+    from ground_station.daemon.radio_bridge import MAX_PUT_OFF_S, PutOff
+
+    clock, near = FakeClock(), [True]
+    put_off = PutOff(lambda: near[0], clock)
+    ran = []
+    for k in range(41):                              # 200 ms of passes 5 ms apart, always near
+        clock.t = k * 0.005
+        if not put_off():
+            ran.append(round(clock.t, 3))
+    assert ran == [0.025, 0.055, 0.085, 0.115, 0.145, 0.175], ran
+    assert MAX_PUT_OFF_S == 0.025
+    near[0] = False
+    assert not put_off()                             # no relay near: at once
+
+
+def test_a_record_chunk_still_comes_when_relays_are_always_near(tank, monkeypatch):
+    clock, mocap = FakeClock(), Frames(tank)
+    record = CountingRecord(clock)
+    st = DaemonStation(tank, FakeSerial(), mocap, clock, record, rng=np.random.default_rng(1),
+                       relay_on_frame=True)
+    monkeypatch.setattr(RadioBridge, "relay_soon", lambda self, now: True)
+    for k in range(60):
+        clock.t = k * 0.005
+        st.step()
+    assert len(record.polls) >= 9 and np.diff(record.polls).max() <= 0.03 + 1e-9, record.polls
+
+
+def test_the_collector_still_runs_when_relays_are_always_near():
+    clock = FakeClock()
+
+    class Always(_Daemon):
+        def step(self):
+            clock.t += 0.005
+            super().step()
+
+        def relay_soon(self):
+            return True
+
+    d = Always(clock, quiet=set())
+    d.stop_after = 30
+    sup = Supervisor(d, [], clock, limit_s=5.0, notifier=_Notifier(), step_s=0.005)
+    after = []
+    sup.gc.after_pass = lambda: after.append(d.passes)
+    asyncio.run(sup.run())
+    assert after and np.diff([0] + after).max() <= 6, after

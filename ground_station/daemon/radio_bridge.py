@@ -49,6 +49,7 @@ SIGNING_EPOCH_S = 1.8e9          # lockstep signing clock: fixed Unix time + sim
 POSE_FRESH_S = 0.1               # only poses newer than this are relayed
 RELAY_GRACE_FRAMES = 2           # relay_on_frame: a due relay waits for a frame this many periods
 RELAY_QUIET_S = 0.002            # relay_on_frame: work that can wait does, from this long before a due relay
+MAX_PUT_OFF_S = 0.025            # ... for this long in a row at most (several radios' windows could tile a period)
 
 
 class FleetNotReady(FlotillaError):
@@ -464,3 +465,27 @@ class RadioBridge:
         if probs:
             raise FleetNotReady("; ".join(probs))
         self.ready = True
+
+
+class PutOff:
+    """Should work that can wait (a record chunk, a .tlog flush, the collector) wait this pass?
+    Yes while ``soon()`` (a relay is near: :meth:`RadioBridge.relay_soon`), but never for more
+    than ``max_s`` seconds in a row on ``clock``: then it runs, and a new wait may begin. One
+    radio's window is at most 2 ms + a frame period + the grace (about 19 ms at 120 Hz);
+    the bound is for several radios whose windows fall apart and could cover every pass."""
+
+    def __init__(self, soon, clock, max_s=MAX_PUT_OFF_S):
+        self.soon, self.clock, self.max_s = soon, clock, float(max_s)
+        self._since = None
+
+    def __call__(self):
+        if not self.soon():
+            self._since = None
+            return False
+        t = self.clock.monotonic()
+        if self._since is None:
+            self._since = t
+        if t - self._since < self.max_s - 1e-9:     # (clock steps that sum to it, in floats)
+            return True
+        self._since = None
+        return False

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .radio_bridge import PutOff
 from .tlog import TlogWriter
 
 LINK_PERIOD_S = 1.0
@@ -53,6 +54,10 @@ class DaemonRecording:
                 bridge.mav_tap = TlogWriter(path, bridge.unix_clock)
                 self.tlogs.append(bridge.mav_tap)
         self.tlog = self.tlogs[0] if self.tlogs else None
+        # a relay's frame may come at any moment: the chunk and the .tlogs flush after it
+        quiet = [b for b in self.bridges if hasattr(b, "relay_soon")]
+        self._put_off = PutOff(lambda: any(b.relay_soon(station.clock.monotonic()) for b in quiet),
+                               station.clock)
 
     def tick(self, now):
         st = self.st
@@ -73,8 +78,8 @@ class DaemonRecording:
             self._next_link_s += self.link_period_s
             if self._next_link_s <= now:
                 self._next_link_s = now + self.link_period_s
-        if any(b.relay_soon(now) for b in self.bridges if hasattr(b, "relay_soon")):
-            return                  # a relay's frame may come at any moment: flush after it
+        if self._put_off():
+            return
         st.record.poll(st.clock.now_us)
         for t in self.tlogs:
             t.poll()

@@ -46,6 +46,7 @@ import threading
 
 from ..errors import FlotillaError
 from .gc_pace import PassCollector
+from .radio_bridge import PutOff
 
 STEP_S = 0.01
 HOLD_S = 1.0                 # longest wait for the holds to be acknowledged after a stop, s
@@ -129,7 +130,7 @@ class Supervisor:
         self._ready_sent = False
         self._next_status_s = 0.0
         self._next_watchdog_s = 0.0
-        self._relay_soon = getattr(daemon, "relay_soon", lambda: False)
+        self._relay_soon = PutOff(getattr(daemon, "relay_soon", lambda: False), clock)
 
     # --- signals --------------------------------------------------------------------
     def _on_signal(self, sig):
