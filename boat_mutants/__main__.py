@@ -263,18 +263,15 @@ def report(results, population, wall, a):
           f"{100 * k / max(1, k + s + rev):.1f}%")
     print("(stillborn counts the Python mutants of the whole file that do not parse, and the sampled "
           "C++ ones that do not build; equiv: the same flash image, or reviewed in boat_mutants/equivalent.txt)")
-    eq = sorted((r for r in results if r["status"] == "equivalent"), key=lambda r: (r["kind"], r["file"], r["line"]))
-    if eq:
-        print(f"\n{len(eq)} equivalent:")
-        for r in eq:
+    for status, title in (("equivalent", "equivalent"), ("survived", "survivors")):
+        rows = sorted((r for r in results if r["status"] == status),
+                      key=lambda r: (r["kind"], r["file"], r["line"]))
+        if rows:
+            print(f"\n{len(rows)} {title}:")
+        for r in rows:
+            why = f"  ({r['why']})" if status == "equivalent" else ""
             print(f"  {r['kind']}/{r['file']}:{r['line']} #{r['index']}: {r['before'].strip()}  ==>  "
-                  f"{r['after'].strip()}  ({r['why']})")
-    surv = sorted((r for r in results if r["status"] == "survived"), key=lambda r: (r["kind"], r["file"], r["line"]))
-    if surv:
-        print(f"\n{len(surv)} survivors:")
-        for r in surv:
-            print(f"  {r['kind']}/{r['file']}:{r['line']} #{r['index']}: {r['before'].strip()}  ==>  "
-                  f"{r['after'].strip()}")
+                  f"{r['after'].strip()}{why}")
     (OUT / "report.json").write_text(json.dumps({"results": results, "seed": a.seed, "sample": a.sample},
                                                 indent=1))
 

@@ -55,9 +55,7 @@ class DaemonRecording:
                 self.tlogs.append(bridge.mav_tap)
         self.tlog = self.tlogs[0] if self.tlogs else None
         # a relay's frame may come at any moment: the chunk and the .tlogs flush after it
-        quiet = [b for b in self.bridges if hasattr(b, "relay_soon")]
-        self._put_off = PutOff(lambda: any(b.relay_soon(station.clock.monotonic()) for b in quiet),
-                               station.clock)
+        self._put_off = PutOff(getattr(station, "relay_soon", lambda: False), station.clock)
 
     def tick(self, now):
         st = self.st

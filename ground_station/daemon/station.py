@@ -255,7 +255,7 @@ class DaemonStation:
 
     def relay_soon(self):
         """A pose relay is about to go out on some radio (:meth:`RadioBridge.relay_soon`):
-        the supervisor puts the garbage collector off."""
+        the record's chunk and the supervisor's collector are put off (``PutOff``)."""
         now = self.clock.monotonic()
         return any(r.relay_soon(now) for r in self.radios)
 
